@@ -1,0 +1,294 @@
+//! Alg. 1 (find existing connection pairs) and Alg. 2 (connection-pair assignment).
+
+use puzzle_shared::geometry::BodyGeometry;
+use puzzle_shared::goal::coincident_points;
+use puzzle_shared::{Goal, Pose, Vec2};
+use serde::Serialize;
+
+/// One edge of the goal's spanning tree with the connection points that close it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GoalPair {
+    /// The slot nearer the root of the execution order, and its connection point.
+    pub slot_a: usize,
+    pub point_a: usize,
+    pub slot_b: usize,
+    pub point_b: usize,
+    /// Distance between the two slots' centres in the goal, metres (the sort key of Alg. 2).
+    pub slot_distance: f64,
+}
+
+/// The result of Alg. 2 on a goal and the robots' current poses.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Plan {
+    /// `slot_of[r]`: the goal slot assigned to robot `r` (scenario order).
+    pub slot_of: Vec<usize>,
+    /// `robot_of[s]`: the robot assigned to slot `s`.
+    pub robot_of: Vec<usize>,
+    /// Σ d_ij of the assignment, with the paper's d_ij = ‖p′_gi − p_j‖² (m²).
+    pub assignment_cost: f64,
+    /// Goal pairs in execution order.
+    pub pairs: Vec<GoalPair>,
+    /// Total length of the spanning tree over the goal's slot centres, metres.
+    pub mst_weight: f64,
+    /// The slot the execution order grows from.
+    pub root_slot: usize,
+}
+
+/// Why a plan could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The number of robots differs from the number of goal slots.
+    #[error("{robots} robots for {slots} goal slots")]
+    CountMismatch { robots: usize, slots: usize },
+    /// A tree edge of the goal has no coincident connection points.
+    #[error(
+        "goal slots {a} and {b} are neighbours in the spanning tree but share no connection pair"
+    )]
+    NoContact { a: usize, b: usize },
+    /// A pose was NaN or infinite.
+    #[error("pose {index} is not finite")]
+    NonFinite { index: usize },
+    /// The assignment solver failed.
+    #[error("assignment failed: {0}")]
+    Assignment(String),
+}
+
+/// A minimum spanning tree edge: vertices and length.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TreeEdge {
+    pub a: usize,
+    pub b: usize,
+    pub length: f64,
+}
+
+/// Minimum spanning tree of the complete Euclidean graph over `points` (dense Prim, O(n²)).
+/// Edges come out in the order Prim adds them, each as (tree vertex, new vertex); ties are
+/// broken by the lower index, so the result is deterministic.
+pub fn minimum_spanning_tree(points: &[Vec2], root: usize) -> Vec<TreeEdge> {
+    let n = points.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let mut in_tree = vec![false; n];
+    let mut best = vec![f64::INFINITY; n];
+    let mut parent = vec![usize::MAX; n];
+    in_tree[root] = true;
+    for v in 0..n {
+        if !in_tree[v] {
+            best[v] = (points[v] - points[root]).norm();
+            parent[v] = root;
+        }
+    }
+    let mut edges = Vec::with_capacity(n - 1);
+    for _ in 1..n {
+        let mut pick = usize::MAX;
+        for v in 0..n {
+            // A relative tolerance keeps lattice ties (equal lengths up to rounding) deterministic.
+            if !in_tree[v]
+                && (pick == usize::MAX || best[v] < best[pick] - 1e-12 * best[pick].max(1.0))
+            {
+                pick = v;
+            }
+        }
+        in_tree[pick] = true;
+        edges.push(TreeEdge {
+            a: parent[pick],
+            b: pick,
+            length: best[pick],
+        });
+        for v in 0..n {
+            if !in_tree[v] {
+                let d = (points[v] - points[pick]).norm();
+                if d < best[v] - 1e-12 * best[v].max(1.0) {
+                    best[v] = d;
+                    parent[v] = pick;
+                }
+            }
+        }
+    }
+    edges
+}
+
+/// The connection-point pair of minimum distance between two bodies (Alg. 1's
+/// findMinDistancePair), restricted to knob–hole pairs on facing sides when any exist.
+pub fn min_distance_pair(body: &BodyGeometry, pa: &Pose, pb: &Pose) -> (usize, usize, f64) {
+    let facing = coincident_points(body, pa, pb, f64::INFINITY);
+    if let Some(best) = facing.into_iter().min_by(|x, y| x.2.total_cmp(&y.2)) {
+        return best;
+    }
+    let mut best = (0, 0, f64::INFINITY);
+    for i in 0..body.points.len() {
+        for j in 0..body.points.len() {
+            let d = (body.point_world(pa, i) - body.point_world(pb, j)).norm();
+            if d < best.2 {
+                best = (i, j, d);
+            }
+        }
+    }
+    best
+}
+
+/// Alg. 1: the connection pairs that hold a configuration together: the MST over the pose
+/// graph, then the minimum-distance point pair on each edge.
+pub fn find_exist_pairs(
+    poses: &[Pose],
+    body: &BodyGeometry,
+    root: usize,
+) -> Vec<(TreeEdge, (usize, usize, f64))> {
+    let centres: Vec<Vec2> = poses.iter().map(|p| p.position()).collect();
+    minimum_spanning_tree(&centres, root)
+        .into_iter()
+        .map(|e| (e, min_distance_pair(body, &poses[e.a], &poses[e.b])))
+        .collect()
+}
+
+/// alignCenter of Alg. 2: p′_g = p_g − mean(p_g) + mean(p), on positions (headings unchanged).
+pub fn align_center(goal: &Goal, poses: &[Pose]) -> Vec<Pose> {
+    let mean = |ps: &[Pose]| {
+        ps.iter().fold(Vec2::zeros(), |acc, p| acc + p.position()) / ps.len().max(1) as f64
+    };
+    let shift = mean(poses) - mean(&goal.poses);
+    goal.poses
+        .iter()
+        .map(|p| Pose::new(p.x + shift.x, p.y + shift.y, p.theta))
+        .collect()
+}
+
+/// Minimum-cost assignment of rows to columns for a square row-major cost matrix
+/// (the Hungarian step of Alg. 2). Returns `col_of[row]`.
+pub fn assign_min_cost(n: usize, cost: &[f64]) -> Result<Vec<usize>, PlanError> {
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let (rows, cols) = lsap::solve(n, n, &cost.to_vec(), false)
+        .map_err(|e| PlanError::Assignment(format!("{e:?}")))?;
+    let mut col_of = vec![usize::MAX; n];
+    for (r, c) in rows.into_iter().zip(cols) {
+        col_of[r] = c;
+    }
+    Ok(col_of)
+}
+
+/// Alg. 2: align the goal's centre with the robots', assign robots to slots by the Hungarian
+/// algorithm on d_ij = ‖p′_gi − p_j‖², and order the goal pairs.
+///
+/// `root_robot` chooses where the execution order grows from: the slot assigned to that robot
+/// (the coordinator passes the first pilot, which cannot move on its own). Without one, the
+/// root is the slot nearest the goal's centre. Pairs are sorted by slot distance as in the paper
+/// (convex assemblies first); equal distances keep the order in which the tree reaches them from
+/// the root, so each new pair touches what is already built.
+pub fn plan(
+    goal: &Goal,
+    poses: &[Pose],
+    body: &BodyGeometry,
+    root_robot: Option<usize>,
+) -> Result<Plan, PlanError> {
+    let n = goal.len();
+    if poses.len() != n {
+        return Err(PlanError::CountMismatch {
+            robots: poses.len(),
+            slots: n,
+        });
+    }
+    if let Some(index) = poses
+        .iter()
+        .chain(goal.poses.iter())
+        .position(|p| !p.is_finite())
+    {
+        return Err(PlanError::NonFinite { index });
+    }
+    let shifted = align_center(goal, poses);
+    let mut cost = vec![0.0; n * n];
+    for s in 0..n {
+        for r in 0..n {
+            cost[s * n + r] = (shifted[s].position() - poses[r].position()).norm_squared();
+        }
+    }
+    let robot_of = assign_min_cost(n, &cost)?;
+    let mut slot_of = vec![0; n];
+    for (s, &r) in robot_of.iter().enumerate() {
+        slot_of[r] = s;
+    }
+    let assignment_cost = (0..n).map(|s| cost[s * n + robot_of[s]]).sum();
+
+    let root_slot = match root_robot {
+        Some(r) if r < n => slot_of[r],
+        _ => {
+            let c = goal
+                .poses
+                .iter()
+                .fold(Vec2::zeros(), |a, p| a + p.position())
+                / n.max(1) as f64;
+            (0..n)
+                .min_by(|&a, &b| {
+                    (goal.poses[a].position() - c)
+                        .norm()
+                        .total_cmp(&(goal.poses[b].position() - c).norm())
+                })
+                .unwrap_or(0)
+        }
+    };
+    let mut pairs = Vec::with_capacity(n.saturating_sub(1));
+    let mut mst_weight = 0.0;
+    for (edge, (pa, pb, d)) in find_exist_pairs(&goal.poses, body, root_slot) {
+        if d > 1e-6 {
+            return Err(PlanError::NoContact {
+                a: edge.a,
+                b: edge.b,
+            });
+        }
+        mst_weight += edge.length;
+        pairs.push(GoalPair {
+            slot_a: edge.a,
+            point_a: pa,
+            slot_b: edge.b,
+            point_b: pb,
+            slot_distance: edge.length,
+        });
+    }
+    // A stable sort keeps the tree order among equal distances; lattice distances that differ
+    // only by rounding compare equal.
+    pairs.sort_by(|x, y| {
+        let (a, b) = (x.slot_distance, y.slot_distance);
+        if (a - b).abs() <= 1e-9 {
+            std::cmp::Ordering::Equal
+        } else {
+            a.total_cmp(&b)
+        }
+    });
+    Ok(Plan {
+        slot_of,
+        robot_of,
+        assignment_cost,
+        pairs,
+        mst_weight,
+        root_slot,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use puzzle_shared::GoalLayout;
+
+    #[test]
+    fn mesh4_plan_has_three_unit_pairs_grown_from_the_root() {
+        let body = BodyGeometry::puzzlebot();
+        let goal = Goal::generate(&GoalLayout::Mesh { rows: 2, cols: 2 }, body.side);
+        let poses = vec![
+            Pose::new(0.0, 0.0, 0.3),
+            Pose::new(0.2, 0.0, 1.0),
+            Pose::new(0.0, 0.2, -1.0),
+            Pose::new(0.2, 0.2, 2.0),
+        ];
+        let plan = plan(&goal, &poses, &body, Some(3)).unwrap();
+        assert_eq!(plan.pairs.len(), 3);
+        assert!((plan.mst_weight - 0.15).abs() < 1e-9);
+        assert_eq!(plan.pairs[0].slot_a, plan.root_slot);
+        let mut built = vec![plan.root_slot];
+        for p in &plan.pairs {
+            assert!(built.contains(&p.slot_a), "each pair grows the built part");
+            built.push(p.slot_b);
+        }
+    }
+}

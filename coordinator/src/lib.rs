@@ -1,0 +1,18 @@
+//! The coordinator's pure core: the paper's global decisions.
+//!
+//! - [`assignment`]: Alg. 1 (MST over the pose graph, then the closest connection-point pair
+//!   per edge) and Alg. 2 (centre alignment, sorted goal pairs, Hungarian assignment).
+//! - [`schedule`]: Alg. 3's bookkeeping (busy, C_goal, C_exec, C_conn, completion at ε) as a
+//!   state machine that turns poses into per-robot tasks and assemblies.
+//! - [`qp`]: the assembly QP of eq. 6 with the linearised pair constraints of eq. 5, each
+//!   robot's feasibility polygon and box, solved with clarabel once per assembly.
+//!
+//! Every function takes inputs and returns outputs; the runtime loop owns clocks and transports.
+
+pub mod assignment;
+pub mod qp;
+pub mod schedule;
+
+pub use assignment::{GoalPair, Plan, PlanError, plan};
+pub use qp::{QpOutcome, QpSettings, solve_assembly};
+pub use schedule::{Directive, Schedule, ScheduleSettings};

@@ -1,0 +1,323 @@
+//! Alg. 3's bookkeeping as a pure state machine: poses in, tasks and assemblies out.
+//!
+//! State: `busy` per robot, C_goal (the plan's pairs, in order), C_exec (pairs being aligned)
+//! and C_conn (connection pairs seen in the current poses, rebuilt every tick from the poses,
+//! never remembered). Each tick:
+//!
+//! 1. C_conn ← every pair of connection points of two different robots within ε (knob facing
+//!    hole); assemblies are the connected components of C_conn.
+//! 2. A goal pair whose points are in C_conn is done, whether or not it was being executed:
+//!    every newly touching pair counts, not only the tree edge being aligned. Its robots leave
+//!    C_exec and become non-busy (Alg. 3's last loop). A done pair that falls apart is redone.
+//! 3. Goal pairs start in C_goal order when neither robot is busy (Alg. 3). Two changes from the
+//!    paper, both measured to matter (DESIGN.md): one side of the pair moves and the other holds
+//!    still ("one robot at a time toward an assembly"), and at most `max_parallel` pairs execute
+//!    at once (default 1), so a moving robot never meets another moving robot. The side that moves
+//!    is the one that can: a lone pilot never moves (§VII-B); a single robot is preferred over an
+//!    assembly, a smaller assembly over a larger one.
+//! 4. The mover gets a `Dock` task toward its goal pose relative to its partner; the other members
+//!    of its assembly `Follow` it (leader mimic); everyone else holds still.
+
+use crate::assignment::Plan;
+use puzzle_shared::goal::coincident_points;
+use puzzle_shared::{BodyGeometry, ConnPair, Goal, Pose, RobotKind, Task};
+
+/// Tuning of the schedule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScheduleSettings {
+    /// ε of Alg. 3: two connection points closer than this are connected, metres (typical 0.002).
+    pub epsilon_conn: f64,
+    /// Pairs executed at the same time (1: one mover at a time).
+    pub max_parallel: usize,
+    /// Ticks a pair may execute before it is abandoned and retried later.
+    pub pair_timeout_ticks: u64,
+}
+
+impl Default for ScheduleSettings {
+    fn default() -> Self {
+        Self {
+            epsilon_conn: 0.002,
+            max_parallel: 1,
+            pair_timeout_ticks: 12_000,
+        }
+    }
+}
+
+/// A goal pair in C_exec.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Exec {
+    /// Index into the plan's pairs.
+    pub pair: usize,
+    pub mover: usize,
+    pub anchor: usize,
+    pub started_tick: u64,
+}
+
+/// What the schedule decided for one tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Directive {
+    pub tasks: Vec<Task>,
+    /// Assemblies (two or more coupled robots), members in ascending order.
+    pub assemblies: Vec<Vec<usize>>,
+    /// `assembly_of[r]`: index into `assemblies`, or `None` for a free robot.
+    pub assembly_of: Vec<Option<usize>>,
+    /// C_conn.
+    pub conn: Vec<ConnPair>,
+}
+
+/// Alg. 3's state.
+#[derive(Debug, Clone)]
+pub struct Schedule {
+    goal: Goal,
+    plan: Plan,
+    kinds: Vec<RobotKind>,
+    body: BodyGeometry,
+    settings: ScheduleSettings,
+    busy: Vec<bool>,
+    exec: Vec<Exec>,
+    done: Vec<bool>,
+    /// Pairs abandoned after a timeout are retried only after every other ready pair.
+    retries: Vec<u32>,
+}
+
+impl Schedule {
+    pub fn new(
+        goal: Goal,
+        plan: Plan,
+        kinds: Vec<RobotKind>,
+        body: BodyGeometry,
+        settings: ScheduleSettings,
+    ) -> Self {
+        let n = kinds.len();
+        let p = plan.pairs.len();
+        Self {
+            goal,
+            plan,
+            kinds,
+            body,
+            settings,
+            busy: vec![false; n],
+            exec: Vec::new(),
+            done: vec![false; p],
+            retries: vec![0; p],
+        }
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    pub fn executing(&self) -> &[Exec] {
+        &self.exec
+    }
+
+    pub fn busy(&self) -> &[bool] {
+        &self.busy
+    }
+
+    /// Goal pairs whose points are connected.
+    pub fn pairs_done(&self) -> usize {
+        self.done.iter().filter(|d| **d).count()
+    }
+
+    /// Every goal pair is connected: the goal configuration is formed.
+    pub fn is_formed(&self) -> bool {
+        self.done.iter().all(|d| *d)
+    }
+
+    /// The robots of goal pair `k` as (robot at slot_a, robot at slot_b).
+    pub fn pair_robots(&self, k: usize) -> (usize, usize) {
+        let p = &self.plan.pairs[k];
+        (self.plan.robot_of[p.slot_a], self.plan.robot_of[p.slot_b])
+    }
+
+    /// One tick of Alg. 3 on the current poses (scenario order).
+    pub fn update(&mut self, poses: &[Pose], tick: u64) -> Directive {
+        let n = poses.len();
+        let conn = detect_connections(poses, &self.body, self.settings.epsilon_conn);
+        let comp = components(n, &conn);
+
+        // Completion (and un-completion when a pair falls apart).
+        for k in 0..self.plan.pairs.len() {
+            let (ra, rb) = self.pair_robots(k);
+            let p = self.plan.pairs[k];
+            self.done[k] = conn.iter().any(|c| {
+                (c.a == ra && c.point_a == p.point_a && c.b == rb && c.point_b == p.point_b)
+                    || (c.a == rb && c.point_a == p.point_b && c.b == ra && c.point_b == p.point_a)
+            });
+        }
+        let done = &self.done;
+        let busy = &mut self.busy;
+        let timeout = self.settings.pair_timeout_ticks;
+        let retries = &mut self.retries;
+        self.exec.retain(|e| {
+            let finished = done[e.pair];
+            let timed_out = tick.saturating_sub(e.started_tick) > timeout;
+            if timed_out && !finished {
+                retries[e.pair] += 1;
+            }
+            if finished || timed_out {
+                busy[e.mover] = false;
+                busy[e.anchor] = false;
+                false
+            } else {
+                true
+            }
+        });
+
+        // Start ready pairs in C_goal order; pairs that timed out go after the others.
+        let mut order: Vec<usize> = (0..self.plan.pairs.len()).collect();
+        order.sort_by_key(|&k| self.retries[k]);
+        for k in order {
+            if self.exec.len() >= self.settings.max_parallel {
+                break;
+            }
+            if self.done[k] || self.exec.iter().any(|e| e.pair == k) {
+                continue;
+            }
+            let (ra, rb) = self.pair_robots(k);
+            if self.busy[ra] || self.busy[rb] || comp[ra] == comp[rb] {
+                continue;
+            }
+            let Some((mover, anchor)) = self.choose_mover(ra, rb, &comp) else {
+                continue;
+            };
+            self.exec.push(Exec {
+                pair: k,
+                mover,
+                anchor,
+                started_tick: tick,
+            });
+            self.busy[ra] = true;
+            self.busy[rb] = true;
+        }
+
+        // Tasks.
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        let mut group_of_comp = vec![usize::MAX; n];
+        let mut assembly_of = vec![None; n];
+        for r in 0..n {
+            if comp_size(&comp, comp[r]) >= 2 {
+                if group_of_comp[comp[r]] == usize::MAX {
+                    group_of_comp[comp[r]] = groups.len();
+                    groups.push(Vec::new());
+                }
+                groups[group_of_comp[comp[r]]].push(r);
+                assembly_of[r] = Some(group_of_comp[comp[r]]);
+            }
+        }
+        let mut tasks: Vec<Task> = (0..n)
+            .map(|r| {
+                if assembly_of[r].is_some() {
+                    Task::Hold
+                } else {
+                    Task::Idle
+                }
+            })
+            .collect();
+        for e in &self.exec {
+            let p = self.plan.pairs[e.pair];
+            let (ra, _) = self.pair_robots(e.pair);
+            let (mover_slot, mover_point, anchor_slot, anchor_point) = if e.mover == ra {
+                (p.slot_a, p.point_a, p.slot_b, p.point_b)
+            } else {
+                (p.slot_b, p.point_b, p.slot_a, p.point_a)
+            };
+            let relative = self.goal.poses[anchor_slot].relative(&self.goal.poses[mover_slot]);
+            tasks[e.mover] = Task::Dock {
+                pair: e.pair,
+                partner: e.anchor,
+                my_point: mover_point,
+                partner_point: anchor_point,
+                relative,
+            };
+            if let Some(g) = assembly_of[e.mover] {
+                for &m in &groups[g] {
+                    if m != e.mover {
+                        tasks[m] = Task::Follow { leader: e.mover };
+                    }
+                }
+            }
+        }
+        Directive {
+            tasks,
+            assemblies: groups,
+            assembly_of,
+            conn,
+        }
+    }
+
+    /// Which side of a pair moves: the side that contains a non-pilot; a single robot before an
+    /// assembly; the smaller assembly before the larger; the robot farther from the root last.
+    fn choose_mover(&self, ra: usize, rb: usize, comp: &[usize]) -> Option<(usize, usize)> {
+        let movable = |r: usize| {
+            (0..self.kinds.len())
+                .any(|m| comp[m] == comp[r] && self.kinds[m] == RobotKind::NonPilot)
+        };
+        let size = |r: usize| comp_size(comp, comp[r]);
+        match (movable(ra), movable(rb)) {
+            (false, false) => None,
+            (true, false) => Some((ra, rb)),
+            (false, true) => Some((rb, ra)),
+            (true, true) => {
+                if size(ra) < size(rb) {
+                    Some((ra, rb))
+                } else {
+                    Some((rb, ra))
+                }
+            }
+        }
+    }
+}
+
+fn comp_size(comp: &[usize], c: usize) -> usize {
+    comp.iter().filter(|&&x| x == c).count()
+}
+
+/// C_conn from poses: every knob–hole pair of two robots within `eps` of each other.
+pub fn detect_connections(poses: &[Pose], body: &BodyGeometry, eps: f64) -> Vec<ConnPair> {
+    let reach = 2.0 * body.circumradius() + eps;
+    let mut out = Vec::new();
+    for a in 0..poses.len() {
+        for b in a + 1..poses.len() {
+            if poses[a].distance(&poses[b]) > reach {
+                continue;
+            }
+            for (pa, pb, _) in coincident_points(body, &poses[a], &poses[b], eps) {
+                out.push(ConnPair {
+                    a,
+                    point_a: pa,
+                    b,
+                    point_b: pb,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Connected components of the coupling graph: `comp[r]` is the smallest robot index of r's component.
+pub fn components(n: usize, conn: &[ConnPair]) -> Vec<usize> {
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], x: usize) -> usize {
+        let mut r = x;
+        while p[r] != r {
+            r = p[r];
+        }
+        let mut y = x;
+        while p[y] != r {
+            let next = p[y];
+            p[y] = r;
+            y = next;
+        }
+        r
+    }
+    for c in conn {
+        let (ra, rb) = (find(&mut parent, c.a), find(&mut parent, c.b));
+        if ra != rb {
+            let (lo, hi) = (ra.min(rb), ra.max(rb));
+            parent[hi] = lo;
+        }
+    }
+    (0..n).map(|r| find(&mut parent, r)).collect()
+}

@@ -1,0 +1,174 @@
+//! Goal configurations: N relative poses (paper §II). Any rigid transform of a goal is the same goal.
+
+use crate::geometry::{BodyGeometry, penetration};
+use crate::math::Pose;
+use serde::{Deserialize, Serialize};
+
+/// How a goal was described in the scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum GoalLayout {
+    /// `n` robots front to back along the heading.
+    Line { n: usize },
+    /// A rows × cols grid; rows run across the heading, columns along it.
+    Mesh { rows: usize, cols: usize },
+    /// Explicit relative poses.
+    Poses(Vec<Pose>),
+}
+
+/// Two connection points that coincide in a goal: point `point_a` of slot `a`, `point_b` of `b`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoalContact {
+    pub a: usize,
+    pub point_a: usize,
+    pub b: usize,
+    pub point_b: usize,
+    pub distance: f64,
+}
+
+/// A goal configuration: slot poses, relative, metres and radians.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Goal {
+    pub poses: Vec<Pose>,
+}
+
+/// Two points closer than this count as coincident in a goal.
+pub const COINCIDENT_TOL: f64 = 1e-6;
+
+impl Goal {
+    /// Generates the slot poses for `layout` with bodies of side `side`.
+    pub fn generate(layout: &GoalLayout, side: f64) -> Self {
+        let poses = match layout {
+            // Slot 0 is the front of the line; each next slot sits one body length behind.
+            GoalLayout::Line { n } => (0..*n)
+                .map(|k| Pose::new(-(k as f64) * side, 0.0, 0.0))
+                .collect(),
+            // Row r, column c: column 0 is the front, row 0 the left.
+            GoalLayout::Mesh { rows, cols } => (0..*rows)
+                .flat_map(|r| {
+                    (0..*cols).map(move |c| Pose::new(-(c as f64) * side, -(r as f64) * side, 0.0))
+                })
+                .collect(),
+            GoalLayout::Poses(p) => p.clone(),
+        };
+        Self { poses }
+    }
+
+    pub fn len(&self) -> usize {
+        self.poses.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.poses.is_empty()
+    }
+
+    /// Connection points of slots `a` and `b` that coincide (within [`COINCIDENT_TOL`]) with a
+    /// knob meeting a hole on facing sides.
+    pub fn contacts_between(&self, body: &BodyGeometry, a: usize, b: usize) -> Vec<GoalContact> {
+        coincident_points(body, &self.poses[a], &self.poses[b], COINCIDENT_TOL)
+            .into_iter()
+            .map(|(pa, pb, d)| GoalContact {
+                a,
+                point_a: pa,
+                b,
+                point_b: pb,
+                distance: d,
+            })
+            .collect()
+    }
+
+    /// Every coincident contact of the goal, each pair of slots once (a < b).
+    pub fn all_contacts(&self, body: &BodyGeometry) -> Vec<GoalContact> {
+        let mut out = Vec::new();
+        for a in 0..self.len() {
+            for b in a + 1..self.len() {
+                out.extend(self.contacts_between(body, a, b));
+            }
+        }
+        out
+    }
+
+    /// Slots that have no connection pair with any other slot, and pairs of slots whose bodies
+    /// overlap: a goal with either cannot be formed.
+    pub fn defects(&self, body: &BodyGeometry) -> GoalDefects {
+        let contacts = self.all_contacts(body);
+        let isolated = (0..self.len())
+            .filter(|&s| self.len() > 1 && !contacts.iter().any(|c| c.a == s || c.b == s))
+            .collect();
+        let mut overlapping = Vec::new();
+        for a in 0..self.len() {
+            for b in a + 1..self.len() {
+                let pa = body.outline_world(&self.poses[a]);
+                let pb = body.outline_world(&self.poses[b]);
+                if penetration(&pa, &pb).is_some_and(|d| d > 1e-6) {
+                    overlapping.push((a, b));
+                }
+            }
+        }
+        GoalDefects {
+            isolated,
+            overlapping,
+        }
+    }
+}
+
+/// What makes a goal impossible to form.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GoalDefects {
+    pub isolated: Vec<usize>,
+    pub overlapping: Vec<(usize, usize)>,
+}
+
+/// Point pairs (index on `a`, index on `b`, distance) of two bodies at `pa`, `pb` that are within
+/// `tol` of each other, a knob facing a hole on opposite sides.
+pub fn coincident_points(
+    body: &BodyGeometry,
+    pa: &Pose,
+    pb: &Pose,
+    tol: f64,
+) -> Vec<(usize, usize, f64)> {
+    let mut out = Vec::new();
+    for (i, ci) in body.points.iter().enumerate() {
+        let wi = pa.transform_point(ci.offset());
+        let ni = pa.rotate(ci.normal());
+        for (j, cj) in body.points.iter().enumerate() {
+            if ci.gender == cj.gender {
+                continue;
+            }
+            let wj = pb.transform_point(cj.offset());
+            let nj = pb.rotate(cj.normal());
+            let d = (wi - wj).norm();
+            if d <= tol && ni.dot(&nj) < -0.9 {
+                out.push((i, j, d));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mesh_2x2_has_four_contacting_sides() {
+        let body = BodyGeometry::puzzlebot();
+        let g = Goal::generate(&GoalLayout::Mesh { rows: 2, cols: 2 }, body.side);
+        let contacts = g.all_contacts(&body);
+        // Four adjacent sides, two connection pairs per side.
+        assert_eq!(contacts.len(), 8);
+        assert_eq!(g.defects(&body), GoalDefects::default());
+    }
+
+    #[test]
+    fn isolated_slot_is_a_defect() {
+        let body = BodyGeometry::puzzlebot();
+        let g = Goal {
+            poses: vec![
+                Pose::new(0.0, 0.0, 0.0),
+                Pose::new(0.05, 0.0, 0.0),
+                Pose::new(0.3, 0.0, 0.0),
+            ],
+        };
+        assert_eq!(g.defects(&body).isolated, vec![2]);
+    }
+}

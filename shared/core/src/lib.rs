@@ -1,0 +1,32 @@
+//! The vocabulary every PuzzleSwarm process speaks.
+//!
+//! - [`math`] aliases the nalgebra types and defines the planar [`Pose`] with SE(2) algebra.
+//! - [`ids`] holds the newtypes for robots, goal slots and connection points.
+//! - [`geometry`] describes a robot body: its square outline and its connection points
+//!   (the paper's Fig. 2a: eight points, a knob and a hole on each side).
+//! - [`profile`] holds the calibrated actuation of each robot kind (paper §V–VI): k_v, k_ω,
+//!   PWM limits and the v–ω feasibility polygon built from the calibration points A and B.
+//! - [`kinematics`] is the unicycle of eq. 1 with its Jacobian J and pseudo-inverse J⁺.
+//! - [`goal`] builds goal configurations (line, mesh, explicit poses) and finds which
+//!   connection points of a goal coincide.
+//! - [`scenario`] reads and validates scenario files (TOML); every error names the file and field.
+//! - [`task`] is what the coordinator asks of a robot each tick, and the connection pairs it sees.
+//!
+//! Nothing here touches a clock, a socket or a logger.
+
+pub mod geometry;
+pub mod goal;
+pub mod ids;
+pub mod kinematics;
+pub mod math;
+pub mod profile;
+pub mod scenario;
+pub mod task;
+
+pub use geometry::{BodyGeometry, ConnectionPoint, Gender};
+pub use goal::{Goal, GoalLayout};
+pub use ids::{PointId, RobotId, SlotId};
+pub use math::{Pose, Vec2, wrap_angle};
+pub use profile::{Polygon, RobotKind, RobotProfile};
+pub use scenario::{AlignLaw, ControlSettings, RobotSpec, Scenario, ScenarioError, WorldSettings};
+pub use task::{ConnPair, Task};

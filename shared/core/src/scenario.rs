@@ -1,0 +1,483 @@
+//! Scenario files: a goal, the robots with their kinds and start poses, world and control settings.
+//!
+//! ```toml
+//! name = "mesh4"
+//! [goal]
+//! layout = "mesh"          # "line" (n = …), "mesh" (rows = …, cols = …) or "poses" (poses = [[x, y, θ], …])
+//! rows = 2
+//! cols = 2
+//! [world]                  # all optional
+//! seed = 7
+//! time_limit_s = 300.0
+//! control_rate_hz = 100.0
+//! noise = true
+//! [control]                # all optional
+//! law = "staged"           # or "paper"
+//! [[robot]]
+//! id = 1
+//! kind = "non-pilot"       # or "pilot"
+//! start = [0.0, 0.0, 0.3]  # metres, metres, radians
+//! ```
+//!
+//! Every error names the file and the field, so a user can fix it without reading code.
+
+use crate::geometry::penetration;
+use crate::goal::{Goal, GoalLayout};
+use crate::ids::RobotId;
+use crate::math::Pose;
+use crate::profile::{RobotKind, RobotProfile};
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+use std::path::Path;
+
+/// Why a scenario could not be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {message}")]
+    Read { file: String, message: String },
+    /// The text is not valid TOML, or a field has the wrong type or an unknown name.
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    /// A field is well-formed but its value is unusable.
+    #[error("{file}: {field}: {message}")]
+    Invalid {
+        file: String,
+        field: String,
+        message: String,
+    },
+}
+
+/// The control law a scenario's agents use for single-pair alignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AlignLaw {
+    /// The project's convergent staged docking law (the default).
+    #[default]
+    Staged,
+    /// The paper's eq. 2 as written, with θ_bias.
+    Paper,
+}
+
+impl AlignLaw {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            AlignLaw::Staged => "staged",
+            AlignLaw::Paper => "paper",
+        }
+    }
+}
+
+/// World settings of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldSettings {
+    /// Seed of the actuation noise (and of anything else random), so a run can be repeated.
+    pub seed: u64,
+    /// Simulated seconds allowed to form the goal (300 s is generous for nine robots).
+    pub time_limit_s: f64,
+    /// Control and simulation rate, Hz (100 Hz: 10 ms ticks).
+    pub control_rate_hz: f64,
+    /// Whether actuation noise is on.
+    pub noise: bool,
+    /// Relative standard deviation of each wheel's speed (0.03 = 3 %).
+    pub noise_level: f64,
+}
+
+impl Default for WorldSettings {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            time_limit_s: 300.0,
+            control_rate_hz: 100.0,
+            noise: true,
+            noise_level: 0.03,
+        }
+    }
+}
+
+/// Control settings of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlSettings {
+    pub law: AlignLaw,
+    /// Weight of the connection bias of Alg. 3 (0 ≤ k_bias < 1).
+    pub k_bias: f64,
+    /// θ_bias of eq. 2 for side-by-side pairs, radians (used by the `paper` law).
+    pub theta_bias: f64,
+}
+
+impl Default for ControlSettings {
+    fn default() -> Self {
+        Self {
+            law: AlignLaw::Staged,
+            k_bias: 0.1,
+            theta_bias: 0.35,
+        }
+    }
+}
+
+/// One robot of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotSpec {
+    pub id: RobotId,
+    pub kind: RobotKind,
+    pub start: Pose,
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    pub name: String,
+    pub layout: GoalLayout,
+    pub goal: Goal,
+    pub robots: Vec<RobotSpec>,
+    pub world: WorldSettings,
+    pub control: ControlSettings,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: Option<String>,
+    description: Option<String>,
+    goal: RawGoal,
+    world: Option<RawWorld>,
+    control: Option<RawControl>,
+    robot: Vec<RawRobot>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGoal {
+    layout: String,
+    n: Option<i64>,
+    rows: Option<i64>,
+    cols: Option<i64>,
+    poses: Option<Vec<[f64; 3]>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWorld {
+    seed: Option<u64>,
+    time_limit_s: Option<f64>,
+    control_rate_hz: Option<f64>,
+    noise: Option<bool>,
+    noise_level: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawControl {
+    law: Option<AlignLaw>,
+    k_bias: Option<f64>,
+    theta_bias: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    id: i64,
+    kind: String,
+    start: [f64; 3],
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml(&text, &file)
+    }
+
+    /// Parses and validates scenario text; `file` names the source in errors.
+    pub fn from_toml(text: &str, file: &str) -> Result<Self, ScenarioError> {
+        let raw: RawScenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: file.to_string(),
+            message: e.to_string().trim_end().replace('\n', "\n  "),
+        })?;
+        let _ = &raw.description;
+        let invalid = |field: &str, message: String| ScenarioError::Invalid {
+            file: file.to_string(),
+            field: field.to_string(),
+            message,
+        };
+        let count = |field: &str, v: Option<i64>| -> Result<usize, ScenarioError> {
+            match v {
+                None => Err(invalid(
+                    field,
+                    format!("is required for layout \"{}\"", raw.goal.layout),
+                )),
+                Some(k) if k < 1 => Err(invalid(field, format!("must be at least 1, got {k}"))),
+                Some(k) if k > 4096 => {
+                    Err(invalid(field, format!("must be at most 4096, got {k}")))
+                }
+                Some(k) => Ok(k as usize),
+            }
+        };
+        let layout = match raw.goal.layout.as_str() {
+            "line" => GoalLayout::Line {
+                n: count("goal.n", raw.goal.n)?,
+            },
+            "mesh" => GoalLayout::Mesh {
+                rows: count("goal.rows", raw.goal.rows)?,
+                cols: count("goal.cols", raw.goal.cols)?,
+            },
+            "poses" => {
+                let poses = raw.goal.poses.as_ref().ok_or_else(|| {
+                    invalid("goal.poses", "is required for layout \"poses\"".into())
+                })?;
+                for (k, p) in poses.iter().enumerate() {
+                    if p.iter().any(|v| !v.is_finite()) {
+                        return Err(invalid(
+                            &format!("goal.poses[{k}]"),
+                            format!("must be finite numbers, got {p:?}"),
+                        ));
+                    }
+                }
+                GoalLayout::Poses(poses.iter().map(|p| Pose::from_array(*p)).collect())
+            }
+            other => {
+                return Err(invalid(
+                    "goal.layout",
+                    format!("unknown layout \"{other}\"; expected \"line\", \"mesh\" or \"poses\""),
+                ));
+            }
+        };
+        let body = RobotProfile::non_pilot().body;
+        let goal = Goal::generate(&layout, body.side);
+
+        let mut world = WorldSettings::default();
+        if let Some(w) = raw.world {
+            if let Some(s) = w.seed {
+                world.seed = s;
+            }
+            if let Some(t) = w.time_limit_s {
+                if !t.is_finite() || t <= 0.0 {
+                    return Err(invalid(
+                        "world.time_limit_s",
+                        format!("must be a positive finite number of seconds, got {t}"),
+                    ));
+                }
+                world.time_limit_s = t;
+            }
+            if let Some(r) = w.control_rate_hz {
+                if !r.is_finite() || !(1.0..=10_000.0).contains(&r) {
+                    return Err(invalid(
+                        "world.control_rate_hz",
+                        format!("must be between 1 and 10000 Hz, got {r}"),
+                    ));
+                }
+                world.control_rate_hz = r;
+            }
+            if let Some(n) = w.noise {
+                world.noise = n;
+            }
+            if let Some(l) = w.noise_level {
+                if !l.is_finite() || !(0.0..=0.5).contains(&l) {
+                    return Err(invalid(
+                        "world.noise_level",
+                        format!("must be between 0 and 0.5, got {l}"),
+                    ));
+                }
+                world.noise_level = l;
+            }
+        }
+        let mut control = ControlSettings::default();
+        if let Some(c) = raw.control {
+            if let Some(l) = c.law {
+                control.law = l;
+            }
+            if let Some(k) = c.k_bias {
+                if !k.is_finite() || !(0.0..1.0).contains(&k) {
+                    return Err(invalid(
+                        "control.k_bias",
+                        format!("must be in [0, 1), got {k}"),
+                    ));
+                }
+                control.k_bias = k;
+            }
+            if let Some(t) = c.theta_bias {
+                if !t.is_finite() || t.abs() > std::f64::consts::FRAC_PI_2 {
+                    return Err(invalid(
+                        "control.theta_bias",
+                        format!("must be a finite angle within ±π/2, got {t}"),
+                    ));
+                }
+                control.theta_bias = t;
+            }
+        }
+
+        let mut robots = Vec::with_capacity(raw.robot.len());
+        let mut seen = HashSet::new();
+        for (k, r) in raw.robot.iter().enumerate() {
+            if r.id < 0 || r.id > u32::MAX as i64 {
+                return Err(invalid(
+                    &format!("robot[{k}].id"),
+                    format!("must be a non-negative 32-bit integer, got {}", r.id),
+                ));
+            }
+            let id = RobotId(r.id as u32);
+            if !seen.insert(id) {
+                return Err(invalid(
+                    &format!("robot[{k}].id"),
+                    format!("duplicate robot id {id}"),
+                ));
+            }
+            let kind = match r.kind.as_str() {
+                "non-pilot" => RobotKind::NonPilot,
+                "pilot" => RobotKind::Pilot,
+                other => {
+                    return Err(invalid(
+                        &format!("robot[{k}].kind"),
+                        format!("unknown kind \"{other}\"; expected \"non-pilot\" or \"pilot\""),
+                    ));
+                }
+            };
+            if r.start.iter().any(|v| !v.is_finite()) {
+                return Err(invalid(
+                    &format!("robot[{k}].start"),
+                    format!("must be finite numbers [x, y, θ], got {:?}", r.start),
+                ));
+            }
+            robots.push(RobotSpec {
+                id,
+                kind,
+                start: Pose::from_array(r.start),
+            });
+        }
+        if robots.is_empty() {
+            return Err(invalid(
+                "robot",
+                "at least one [[robot]] is required".into(),
+            ));
+        }
+        if robots.len() != goal.len() {
+            return Err(invalid(
+                "robot",
+                format!(
+                    "{} robots but the goal has {} slots; they must match",
+                    robots.len(),
+                    goal.len()
+                ),
+            ));
+        }
+        let defects = goal.defects(&body);
+        if let Some(s) = defects.isolated.first() {
+            return Err(invalid(
+                "goal",
+                format!(
+                    "slot {s} has no connection pair with any other slot; every robot of a goal must couple"
+                ),
+            ));
+        }
+        if let Some((a, b)) = defects.overlapping.first() {
+            return Err(invalid("goal", format!("slots {a} and {b} overlap")));
+        }
+        for a in 0..robots.len() {
+            for b in a + 1..robots.len() {
+                let pa = body.outline_world(&robots[a].start);
+                let pb = body.outline_world(&robots[b].start);
+                if penetration(&pa, &pb).is_some_and(|d| d > 1e-9) {
+                    return Err(invalid(
+                        &format!("robot[{b}].start"),
+                        format!(
+                            "robot {} starts overlapping robot {} (robot[{a}])",
+                            robots[b].id, robots[a].id
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(Self {
+            name: raw.name.unwrap_or_else(|| {
+                Path::new(file)
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            }),
+            layout,
+            goal,
+            robots,
+            world,
+            control,
+        })
+    }
+
+    /// The robot profile of robot `k` (scenario order).
+    pub fn profile(&self, k: usize) -> RobotProfile {
+        RobotProfile::for_kind(self.robots[k].kind)
+    }
+
+    /// Number of simulation ticks within the time limit.
+    pub fn max_ticks(&self) -> u64 {
+        (self.world.time_limit_s * self.world.control_rate_hz).ceil() as u64
+    }
+
+    pub fn dt(&self) -> f64 {
+        1.0 / self.world.control_rate_hz
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OK: &str = r#"
+[goal]
+layout = "line"
+n = 2
+[[robot]]
+id = 1
+kind = "non-pilot"
+start = [0.0, 0.0, 0.0]
+[[robot]]
+id = 2
+kind = "pilot"
+start = [0.3, 0.0, 1.0]
+"#;
+
+    fn err(text: &str) -> String {
+        Scenario::from_toml(text, "s.toml").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn parses_a_minimal_scenario() {
+        let s = Scenario::from_toml(OK, "dir/two.toml").unwrap();
+        assert_eq!(s.name, "two");
+        assert_eq!(s.goal.len(), 2);
+        assert_eq!(s.robots[1].kind, RobotKind::Pilot);
+        assert_eq!(s.world, WorldSettings::default());
+    }
+
+    #[test]
+    fn bad_input_names_file_and_field() {
+        assert!(
+            err(&OK.replace("\"pilot\"", "\"wheelie\""))
+                .contains("s.toml: robot[1].kind: unknown kind \"wheelie\"")
+        );
+        assert!(err(&OK.replace("id = 2", "id = 1")).contains("robot[1].id: duplicate robot id 1"));
+        assert!(err(&OK.replace("n = 2", "n = 3")).contains("2 robots but the goal has 3 slots"));
+        assert!(
+            err(&OK.replace("0.3, 0.0, 1.0", "0.01, 0.0, 1.0"))
+                .contains("robot[1].start: robot 2 starts overlapping robot 1")
+        );
+        assert!(
+            err(&OK.replace("0.3, 0.0, 1.0", "nan, 0.0, 1.0"))
+                .contains("robot[1].start: must be finite")
+        );
+        assert!(err(&OK.replace("0.3, 0.0, 1.0", "inf, 0.0, 1.0")).contains("robot[1].start"));
+        assert!(err("[goal\nlayout=").starts_with("s.toml: "));
+        assert!(
+            err(&OK.replace("layout = \"line\"", "layout = \"ring\""))
+                .contains("goal.layout: unknown layout")
+        );
+        let isolated = OK.replace(
+            "layout = \"line\"\nn = 2",
+            "layout = \"poses\"\nposes = [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]]",
+        );
+        assert!(err(&isolated).contains("goal: slot 0 has no connection pair"));
+    }
+}

@@ -1,0 +1,53 @@
+//! What the coordinator asks of each robot, and the couplings it sees (Alg. 3's vocabulary).
+
+use crate::math::Pose;
+use serde::{Deserialize, Serialize};
+
+/// A connection pair seen in the poses: point `point_a` of robot `a` within ε of point
+/// `point_b` of robot `b` (an element of C_conn). Robots are scenario indices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct ConnPair {
+    pub a: usize,
+    pub point_a: usize,
+    pub b: usize,
+    pub point_b: usize,
+}
+
+impl ConnPair {
+    /// The same pair seen from robot `r` (which must be `a` or `b`): (my point, partner, partner point).
+    pub fn from_side(&self, r: usize) -> Option<(usize, usize, usize)> {
+        if self.a == r {
+            Some((self.point_a, self.b, self.point_b))
+        } else if self.b == r {
+            Some((self.point_b, self.a, self.point_a))
+        } else {
+            None
+        }
+    }
+}
+
+/// A robot's task for one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Task {
+    /// Free and not needed now: stand still.
+    Idle,
+    /// Anchor of a pair being executed, or a member of an assembly that is not moving: stand still.
+    Hold,
+    /// Align `my_point` with `partner_point` of robot `partner` (busy in Alg. 3): drive to the pose
+    /// `relative` expressed in the partner's frame (the goal's relative pose of the two slots).
+    Dock {
+        pair: usize,
+        partner: usize,
+        my_point: usize,
+        partner_point: usize,
+        relative: Pose,
+    },
+    /// Member of a moving assembly: mimic robot `leader` (Alg. 3's û_j = û_i).
+    Follow { leader: usize },
+}
+
+impl Task {
+    pub fn is_moving(&self) -> bool {
+        matches!(self, Task::Dock { .. } | Task::Follow { .. })
+    }
+}

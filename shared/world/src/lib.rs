@@ -1,0 +1,646 @@
+//! The simulated world: robot bodies driven by wheel PWM, contacts, and couplings.
+//!
+//! Model, per tick of length dt:
+//!
+//! 1. **Actuation.** Each wheel's PWM passes the start-up dead band (|M| < M_min gives no motion,
+//!    §V) and the driver range, gets seeded multiplicative noise, and eq. 7 turns the pair into
+//!    (v, ω) = (k_v (M_r + M_l)/2, k_ω (M_r − M_l)). The result is clamped to the kind's
+//!    feasibility polygon (§VI-A): the calibrated region of what the robot really does, which
+//!    excludes turning in place.
+//! 2. **Motion.** A free body integrates the unicycle (eq. 1) exactly over dt. Coupled bodies form
+//!    one rigid assembly; its planar twist is the weighted least-squares compromise of all member
+//!    wheels: each wheel's rolling speed is matched along its heading, and sliding across it is
+//!    resisted with weight `lateral_weight` (a skid-steer model). A pilot's four geared wheels
+//!    weigh `pilot_wheel_weight` times a non-pilot's.
+//! 3. **Contacts.** Bodies never interpenetrate: a group whose next pose would overlap a body of
+//!    another group stays where it is, and the contact is counted as one collision (counted again
+//!    only after the bodies separate) unless it latches.
+//! 4. **Latching.** Two bodies of different groups couple when a knob faces a hole within
+//!    `latch_epsilon`, the sides are parallel within `latch_heading_rad` and the bodies are flush
+//!    (gap ≤ `latch_gap`). A real knob-in-hole coupling self-centres; the world models that capture
+//!    by snapping the smaller group onto the exact coupled relative pose. Every other pair of
+//!    points that then coincides latches too.
+//! 5. **Breaking.** Each coupling accumulates strain from the relative velocity that its two
+//!    members' own wheel commands would give its contact point, less what the knob's compliance
+//!    absorbs (`break_relax_mps`); past `break_strain_m` it breaks and is counted.
+
+use puzzle_shared::geometry::{penetration, polygon_distance};
+use puzzle_shared::goal::coincident_points;
+use puzzle_shared::kinematics::integrate;
+use puzzle_shared::{ConnPair, Pose, RobotProfile, Vec2, wrap_angle};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+
+/// Physical parameters of the simulated world. Units in each field's name or doc.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldConfig {
+    /// Capture radius of a knob–hole pair, metres (0.004).
+    pub latch_epsilon: f64,
+    /// Largest misalignment of two sides that still latches, radians (6°).
+    pub latch_heading_rad: f64,
+    /// Largest gap between two bodies that still latches, metres (0.003).
+    pub latch_gap: f64,
+    /// Distance between a robot's two drive wheels, metres (0.04).
+    pub wheel_base: f64,
+    /// Weight of the no-sideways-sliding condition relative to rolling (1.0).
+    pub lateral_weight: f64,
+    /// Weight of a pilot's wheels relative to a non-pilot's (2.0: four geared wheels).
+    pub pilot_wheel_weight: f64,
+    /// Relative velocity of two coupled contact points that the coupling absorbs, m/s (0.05).
+    pub break_relax_mps: f64,
+    /// Accumulated separation at which a coupling breaks, metres (0.005).
+    pub break_strain_m: f64,
+    /// Actuation noise on.
+    pub noise: bool,
+    /// Relative standard deviation of each wheel's speed (0.03).
+    pub noise_level: f64,
+    /// Seed of the actuation noise.
+    pub seed: u64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            latch_epsilon: 0.004,
+            latch_heading_rad: 6f64.to_radians(),
+            latch_gap: 0.003,
+            wheel_base: 0.04,
+            lateral_weight: 1.0,
+            pilot_wheel_weight: 2.0,
+            break_relax_mps: 0.05,
+            break_strain_m: 0.005,
+            noise: true,
+            noise_level: 0.03,
+            seed: 1,
+        }
+    }
+}
+
+/// Left and right wheel PWM of one robot, counts (sign = direction).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pwm {
+    pub left: f64,
+    pub right: f64,
+}
+
+/// A latched coupling.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Coupling {
+    pub pair: ConnPair,
+    /// Accumulated strain, metres.
+    pub strain: f64,
+}
+
+/// Counters over the whole run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WorldStats {
+    pub latches: u64,
+    pub breaks: u64,
+    pub collisions: u64,
+}
+
+/// What happened in one step.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepEvents {
+    pub latched: Vec<ConnPair>,
+    pub broken: Vec<ConnPair>,
+    /// Body pairs (a < b) that started touching without latching.
+    pub collisions: Vec<(usize, usize)>,
+}
+
+/// The simulated world.
+#[derive(Debug, Clone)]
+pub struct World {
+    config: WorldConfig,
+    profiles: Vec<RobotProfile>,
+    poses: Vec<Pose>,
+    /// The (v, ω) each body executed in the last step.
+    velocities: Vec<[f64; 2]>,
+    couplings: Vec<Coupling>,
+    touching: BTreeSet<(usize, usize)>,
+    /// Body pairs whose coupling broke: they do not latch again until they have separated.
+    separated_since_break: BTreeSet<(usize, usize)>,
+    stats: WorldStats,
+    rng: ChaCha8Rng,
+}
+
+impl World {
+    pub fn new(poses: Vec<Pose>, profiles: Vec<RobotProfile>, config: WorldConfig) -> Self {
+        assert_eq!(poses.len(), profiles.len(), "one profile per body");
+        let rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let n = poses.len();
+        Self {
+            config,
+            profiles,
+            poses,
+            velocities: vec![[0.0; 2]; n],
+            couplings: Vec::new(),
+            touching: BTreeSet::new(),
+            separated_since_break: BTreeSet::new(),
+            stats: WorldStats::default(),
+            rng,
+        }
+    }
+
+    pub fn poses(&self) -> &[Pose] {
+        &self.poses
+    }
+
+    pub fn couplings(&self) -> &[Coupling] {
+        &self.couplings
+    }
+
+    pub fn stats(&self) -> WorldStats {
+        self.stats
+    }
+
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    pub fn velocities(&self) -> &[[f64; 2]] {
+        &self.velocities
+    }
+
+    /// (v, ω) that a wheel command produces on a robot of `profile` without noise: dead band,
+    /// eq. 7, then the feasibility polygon.
+    pub fn actuate(profile: &RobotProfile, pwm: Pwm, noise: [f64; 2]) -> [f64; 2] {
+        let wheel = |m: f64, k: f64| {
+            let m = if m.is_finite() {
+                m.clamp(-profile.pwm_range, profile.pwm_range)
+            } else {
+                0.0
+            };
+            if m.abs() < profile.m_min {
+                0.0
+            } else {
+                m * (1.0 + k)
+            }
+        };
+        let (l, r) = (wheel(pwm.left, noise[0]), wheel(pwm.right, noise[1]));
+        let (v, w) =
+            profile.clamp_keep_speed(profile.k_v * (r + l) / 2.0, profile.k_omega * (r - l));
+        [v, w]
+    }
+
+    /// Advances the world by `dt` seconds under the given wheel commands (one per body).
+    pub fn step(&mut self, pwm: &[Pwm], dt: f64) -> StepEvents {
+        let n = self.poses.len();
+        let mut events = StepEvents::default();
+        for k in 0..n {
+            let noise = if self.config.noise {
+                let a: f64 = StandardNormal.sample(&mut self.rng);
+                let b: f64 = StandardNormal.sample(&mut self.rng);
+                [a * self.config.noise_level, b * self.config.noise_level]
+            } else {
+                [0.0, 0.0]
+            };
+            let cmd = pwm.get(k).copied().unwrap_or_default();
+            self.velocities[k] = Self::actuate(&self.profiles[k], cmd, noise);
+        }
+
+        // Strain and breaking.
+        let relax = self.config.break_relax_mps;
+        let limit = self.config.break_strain_m;
+        let mut broken = Vec::new();
+        for c in &mut self.couplings {
+            let pa = &self.poses[c.pair.a];
+            let pb = &self.poses[c.pair.b];
+            let contact = self.profiles[c.pair.a].body.point_world(pa, c.pair.point_a);
+            let va = point_velocity(pa, self.velocities[c.pair.a], contact);
+            let vb = point_velocity(pb, self.velocities[c.pair.b], contact);
+            c.strain = (c.strain + ((va - vb).norm() - relax) * dt).max(0.0);
+            if c.strain > limit {
+                broken.push(c.pair);
+            }
+        }
+        if !broken.is_empty() {
+            self.couplings.retain(|c| !broken.contains(&c.pair));
+            self.stats.breaks += broken.len() as u64;
+            for p in &broken {
+                self.separated_since_break
+                    .insert((p.a.min(p.b), p.a.max(p.b)));
+            }
+            events.broken = broken;
+        }
+
+        // Tentative motion per group.
+        let group = self.groups();
+        let mut next = self.poses.clone();
+        let mut members: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for k in 0..n {
+            members[group[k]].push(k);
+        }
+        for g in 0..n {
+            match members[g].len() {
+                0 => {}
+                1 => {
+                    let k = members[g][0];
+                    next[k] = integrate(
+                        &self.poses[k],
+                        self.velocities[k][0],
+                        self.velocities[k][1],
+                        dt,
+                    );
+                }
+                _ => self.move_rigid(&members[g], dt, &mut next),
+            }
+        }
+
+        // Contacts: revert groups that would interpenetrate, latching first where a pair captures.
+        let mut reverted = vec![false; n];
+        for _round in 0..n + 1 {
+            let mut changed = false;
+            for a in 0..n {
+                for b in a + 1..n {
+                    if group[a] == group[b] || (reverted[group[a]] && reverted[group[b]]) {
+                        continue;
+                    }
+                    if next[a].distance(&next[b])
+                        > 2.0 * self.profiles[a].body.circumradius() + 1e-3
+                    {
+                        continue;
+                    }
+                    let oa = self.profiles[a].body.outline_world(&next[a]);
+                    let ob = self.profiles[b].body.outline_world(&next[b]);
+                    if penetration(&oa, &ob).is_some_and(|d| d > 1e-9) {
+                        if !self.touching.contains(&(a, b)) && self.capture(a, b, &next).is_none() {
+                            self.touching.insert((a, b));
+                            self.stats.collisions += 1;
+                            events.collisions.push((a, b));
+                        }
+                        self.touching.insert((a, b));
+                        for k in 0..n {
+                            if group[k] == group[a] || group[k] == group[b] {
+                                next[k] = self.poses[k];
+                            }
+                        }
+                        reverted[group[a]] = true;
+                        reverted[group[b]] = true;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        self.poses = next;
+
+        // Latching between bodies of different groups.
+        loop {
+            let group = self.groups();
+            let mut latched_any = false;
+            'search: for a in 0..n {
+                for b in a + 1..n {
+                    if group[a] == group[b] || self.separated_since_break.contains(&(a, b)) {
+                        continue;
+                    }
+                    if let Some((pa, pb)) = self.capture(a, b, &self.poses) {
+                        if let Some(new) = self.latch(a, pa, b, pb, &group) {
+                            self.stats.latches += new.len() as u64;
+                            events.latched.extend(new);
+                            latched_any = true;
+                            break 'search;
+                        }
+                    }
+                }
+            }
+            if !latched_any {
+                break;
+            }
+        }
+
+        // Forget contacts of bodies that have separated.
+        let poses = &self.poses;
+        let profiles = &self.profiles;
+        let gap = |&(a, b): &(usize, usize)| {
+            let oa = profiles[a].body.outline_world(&poses[a]);
+            let ob = profiles[b].body.outline_world(&poses[b]);
+            polygon_distance(&oa, &ob)
+        };
+        self.touching.retain(|p| gap(p) < 1e-3);
+        let latch_gap = self.config.latch_gap;
+        self.separated_since_break
+            .retain(|p| gap(p) <= 2.0 * latch_gap);
+        events
+    }
+
+    /// Group id of every body: the smallest body index of its coupled assembly.
+    pub fn groups(&self) -> Vec<usize> {
+        let n = self.poses.len();
+        let mut g: Vec<usize> = (0..n).collect();
+        loop {
+            let mut changed = false;
+            for c in &self.couplings {
+                let m = g[c.pair.a].min(g[c.pair.b]);
+                if g[c.pair.a] != m || g[c.pair.b] != m {
+                    g[c.pair.a] = m;
+                    g[c.pair.b] = m;
+                    changed = true;
+                }
+            }
+            if !changed {
+                return g;
+            }
+        }
+    }
+
+    /// A knob–hole pair of bodies `a`, `b` at `poses` that the coupling would capture.
+    fn capture(&self, a: usize, b: usize, poses: &[Pose]) -> Option<(usize, usize)> {
+        let body = &self.profiles[a].body;
+        if poses[a].distance(&poses[b]) > 2.0 * body.circumradius() + self.config.latch_gap {
+            return None;
+        }
+        let oa = body.outline_world(&poses[a]);
+        let ob = self.profiles[b].body.outline_world(&poses[b]);
+        let gap = polygon_distance(&oa, &ob);
+        let depth = penetration(&oa, &ob).unwrap_or(0.0);
+        if gap > self.config.latch_gap || depth > self.config.latch_gap {
+            return None;
+        }
+        let cos_tol = self.config.latch_heading_rad.cos();
+        let mut best: Option<(usize, usize, f64)> = None;
+        for (i, ci) in body.points.iter().enumerate() {
+            let wi = poses[a].transform_point(ci.offset());
+            let ni = poses[a].rotate(ci.normal());
+            for (j, cj) in self.profiles[b].body.points.iter().enumerate() {
+                if ci.gender == cj.gender {
+                    continue;
+                }
+                let nj = poses[b].rotate(cj.normal());
+                if ni.dot(&nj) > -cos_tol {
+                    continue;
+                }
+                let d = (wi - poses[b].transform_point(cj.offset())).norm();
+                if d <= self.config.latch_epsilon && best.is_none_or(|x| d < x.2) {
+                    best = Some((i, j, d));
+                }
+            }
+        }
+        best.map(|(i, j, _)| (i, j))
+    }
+
+    /// Snaps the smaller of the two groups onto the exact coupled pose of point `pa` of `a` with
+    /// point `pb` of `b`, and latches every pair that then coincides. `None` if the snapped group
+    /// would overlap a third body.
+    fn latch(
+        &mut self,
+        a: usize,
+        pa: usize,
+        b: usize,
+        pb: usize,
+        group: &[usize],
+    ) -> Option<Vec<ConnPair>> {
+        let size = |g: usize| group.iter().filter(|&&x| x == g).count();
+        // The moving side is the smaller group; the fixed body and its point.
+        let (fixed, fp, moving, mp) = if size(group[b]) <= size(group[a]) {
+            (a, pa, b, pb)
+        } else {
+            (b, pb, a, pa)
+        };
+        let body_f = &self.profiles[fixed].body;
+        let body_m = &self.profiles[moving].body;
+        let cf = body_f.points[fp];
+        let cm = body_m.points[mp];
+        // Relative pose of `moving` in `fixed`'s frame: its point's normal opposes the fixed
+        // point's normal and the two points coincide.
+        let nf = cf.normal();
+        let nm = cm.normal();
+        let theta = wrap_angle((-nf.y).atan2(-nf.x) - nm.y.atan2(nm.x));
+        let rel_rot = Pose::new(0.0, 0.0, theta);
+        let t = cf.offset() - rel_rot.rotate(cm.offset());
+        let target = self.poses[fixed].compose(&Pose::new(t.x, t.y, theta));
+        // Rigid correction that takes `moving` onto `target`, applied to its whole group.
+        let correction = target.compose(&self.poses[moving].inverse());
+        let mut trial = self.poses.clone();
+        for k in 0..trial.len() {
+            if group[k] == group[moving] {
+                trial[k] = correction.compose(&self.poses[k]);
+            }
+        }
+        for k in 0..trial.len() {
+            if group[k] != group[moving] {
+                continue;
+            }
+            for o in 0..trial.len() {
+                if group[o] == group[moving] {
+                    continue;
+                }
+                let ok = self.profiles[k].body.outline_world(&trial[k]);
+                let oo = self.profiles[o].body.outline_world(&trial[o]);
+                if penetration(&ok, &oo).is_some_and(|d| d > 1e-6) {
+                    return None;
+                }
+            }
+        }
+        self.poses = trial;
+        let mut new = Vec::new();
+        let (ga, gb) = (group[a], group[b]);
+        for x in 0..self.poses.len() {
+            for y in x + 1..self.poses.len() {
+                let cross =
+                    (group[x] == ga && group[y] == gb) || (group[x] == gb && group[y] == ga);
+                if !cross {
+                    continue;
+                }
+                for (px, py, _) in
+                    coincident_points(&self.profiles[x].body, &self.poses[x], &self.poses[y], 1e-6)
+                {
+                    let pair = ConnPair {
+                        a: x,
+                        point_a: px,
+                        b: y,
+                        point_b: py,
+                    };
+                    self.couplings.push(Coupling { pair, strain: 0.0 });
+                    new.push(pair);
+                }
+            }
+        }
+        if new.is_empty() { None } else { Some(new) }
+    }
+
+    /// Least-squares rigid twist of a group of coupled bodies, applied over `dt`.
+    fn move_rigid(&self, group: &[usize], dt: f64, next: &mut [Pose]) {
+        let c = group
+            .iter()
+            .fold(Vec2::zeros(), |acc, &k| acc + self.poses[k].position())
+            / group.len() as f64;
+        let mut ata = nalgebra::Matrix3::<f64>::zeros();
+        let mut atb = nalgebra::Vector3::<f64>::zeros();
+        let half = self.config.wheel_base / 2.0;
+        for &k in group {
+            let p = &self.poses[k];
+            let w = match self.profiles[k].kind {
+                puzzle_shared::RobotKind::Pilot => self.config.pilot_wheel_weight,
+                puzzle_shared::RobotKind::NonPilot => 1.0,
+            };
+            let [v, om] = self.velocities[k];
+            let h = p.heading();
+            let nrm = Vec2::new(-h.y, h.x);
+            for (side, speed) in [(1.0, v - om * half), (-1.0, v + om * half)] {
+                let q = p.position() + nrm * (side * half);
+                let r = q - c;
+                let perp = Vec2::new(-r.y, r.x);
+                let roll = nalgebra::Vector3::new(h.x, h.y, h.dot(&perp));
+                let slide = nalgebra::Vector3::new(nrm.x, nrm.y, nrm.dot(&perp));
+                ata += roll * roll.transpose() * w
+                    + slide * slide.transpose() * (w * self.config.lateral_weight);
+                atb += roll * (w * speed);
+            }
+        }
+        let x = ata
+            .lu()
+            .solve(&atb)
+            .unwrap_or_else(nalgebra::Vector3::zeros);
+        let motion = Pose::new(x[0] * dt, x[1] * dt, x[2] * dt);
+        for &k in group {
+            let p = self.poses[k];
+            let r = Pose::new(0.0, 0.0, motion.theta).rotate(p.position() - c);
+            next[k] = Pose::new(
+                c.x + motion.x + r.x,
+                c.y + motion.y + r.y,
+                wrap_angle(p.theta + motion.theta),
+            );
+        }
+    }
+}
+
+/// Velocity of the world point `q` carried by a body at `pose` moving with u = [v, ω].
+fn point_velocity(pose: &Pose, u: [f64; 2], q: Vec2) -> Vec2 {
+    let r = q - pose.position();
+    pose.heading() * u[0] + Vec2::new(-r.y, r.x) * u[1]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quiet() -> WorldConfig {
+        WorldConfig {
+            noise: false,
+            ..WorldConfig::default()
+        }
+    }
+
+    #[test]
+    fn dead_band_and_eq7() {
+        let np = RobotProfile::non_pilot();
+        assert_eq!(
+            World::actuate(
+                &np,
+                Pwm {
+                    left: 50.0,
+                    right: 50.0
+                },
+                [0.0; 2]
+            ),
+            [0.0, 0.0]
+        );
+        let [v, w] = World::actuate(
+            &np,
+            Pwm {
+                left: 100.0,
+                right: 100.0,
+            },
+            [0.0; 2],
+        );
+        assert!((v - 0.06).abs() < 1e-12 && w == 0.0);
+        // Opposite wheels would turn in place, which the polygon forbids.
+        assert_eq!(
+            World::actuate(
+                &np,
+                Pwm {
+                    left: -80.0,
+                    right: 80.0
+                },
+                [0.0; 2]
+            ),
+            [0.0, 0.0]
+        );
+    }
+
+    #[test]
+    fn reversing_onto_a_front_latches_and_snaps() {
+        let np = RobotProfile::non_pilot();
+        // Robot 1 sits 2 mm short of coupling onto the front of robot 0, 1.5 mm off to the side.
+        let poses = vec![Pose::new(0.0, 0.0, 0.0), Pose::new(0.053, 0.0015, 0.02)];
+        let mut w = World::new(poses, vec![np.clone(), np], quiet());
+        let back = Pwm {
+            left: -62.0,
+            right: -62.0,
+        };
+        let mut latched = false;
+        for _ in 0..100 {
+            let e = w.step(&[Pwm::default(), back], 0.01);
+            latched |= !e.latched.is_empty();
+            assert!(e.collisions.is_empty());
+        }
+        assert!(latched);
+        // Robot 1 keeps reversing and pushes robot 0 along: check the coupled relative pose.
+        let p = w.poses()[0].relative(&w.poses()[1]);
+        assert!(
+            (p.x - 0.05).abs() < 1e-9 && p.y.abs() < 1e-9 && p.theta.abs() < 1e-9,
+            "{p:?}"
+        );
+        assert_eq!(
+            w.couplings().len(),
+            2,
+            "both connection pairs of the side latch"
+        );
+    }
+
+    #[test]
+    fn misaligned_contact_is_a_collision_and_blocks() {
+        let np = RobotProfile::non_pilot();
+        let poses = vec![Pose::new(0.0, 0.0, 0.0), Pose::new(0.06, 0.0, 0.6)];
+        let mut w = World::new(poses, vec![np.clone(), np], quiet());
+        for _ in 0..200 {
+            w.step(
+                &[
+                    Pwm::default(),
+                    Pwm {
+                        left: -70.0,
+                        right: -70.0,
+                    },
+                ],
+                0.01,
+            );
+        }
+        assert_eq!(w.stats().collisions, 1);
+        assert!(w.couplings().is_empty());
+        let a = w.profiles[0].body.outline_world(&w.poses()[0]);
+        let b = w.profiles[1].body.outline_world(&w.poses()[1]);
+        assert!(penetration(&a, &b).is_none_or(|d| d < 1e-9));
+    }
+
+    #[test]
+    fn coupled_robots_driven_apart_break() {
+        let np = RobotProfile::non_pilot();
+        let poses = vec![Pose::new(0.0, 0.0, 0.0), Pose::new(0.0505, 0.0, 0.0)];
+        let mut w = World::new(poses, vec![np.clone(), np], quiet());
+        w.step(&[Pwm::default(), Pwm::default()], 0.01);
+        assert_eq!(w.couplings().len(), 2);
+        for _ in 0..100 {
+            w.step(
+                &[
+                    Pwm {
+                        left: -150.0,
+                        right: -150.0,
+                    },
+                    Pwm {
+                        left: 150.0,
+                        right: 150.0,
+                    },
+                ],
+                0.01,
+            );
+        }
+        assert_eq!(w.stats().breaks, 2);
+        assert!(w.couplings().is_empty());
+    }
+}
