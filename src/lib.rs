@@ -1,1 +1,6 @@
-//! stub
+//! The `puzzle` front command's library: the in-process closed loop ([`sim`]), pictures
+//! ([`plot`]) and the subcommands ([`cli`]). Integration tests drive the same functions.
+
+pub mod cli;
+pub mod plot;
+pub mod sim;

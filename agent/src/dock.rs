@@ -1,0 +1,313 @@
+//! The default single-pair alignment law: a staged docking manoeuvre that converges.
+//!
+//! What changed from eq. 2, and why (measured, DESIGN.md): eq. 2 steers the connection point
+//! along the line of sight, so the relative heading on arrival is uncontrolled and the pair
+//! rarely couples (0–22 %). This law instead regulates the robot's *pose* relative to its
+//! partner: the goal is T = partner pose ∘ (goal relative pose), the pose at which the two
+//! connection points coincide. A unicycle can only arrive at T along its own heading axis, so:
+//!
+//! 1. **Corridor choice.** The robot may arrive driving forward (coming from behind T) or in
+//!    reverse (coming from in front). Each corridor is swept with the mover's whole assembly
+//!    against every other body; a corridor is usable if the swept bodies never penetrate another
+//!    body, and its staging distance is the first distance beyond which they stay at least
+//!    `clearance` clear of all bodies. The cheaper usable corridor wins; the choice is kept for
+//!    the task (hysteresis: the sign of v never flips on its own).
+//! 2. **Approach.** Outside the corridor the robot drives to the corridor's entry (staging distance
+//!    plus `entry_extra` out), in the corridor's direction of travel, by pure pursuit; a
+//!    waypoint around any body whose disc the straight path would cross keeps it clear of others.
+//! 3. **Final approach.** On the docking axis the robot tracks the axis line with a law whose
+//!    curvature stays bounded (ω = −2ζω_n ψ − ω_n² e / v, the linearised lateral error dynamics
+//!    ë + 2ζω_n ė + ω_n² e = 0 for either sign of v), at cruise speed to the staging distance,
+//!    then creeps. The target is offset `standoff` outward along the docking side's normal so a
+//!    side-by-side approach slides past its partner without rubbing it. It keeps creeping until
+//!    the coupling captures (the task ends), rather than stopping at a tolerance.
+//! 4. **Retry.** Misaligned close to contact, past the target, or not progressing: back off along
+//!    the axis to the staging distance and try the final approach again.
+
+use puzzle_shared::geometry::{penetration, polygon_distance};
+use puzzle_shared::{Pose, RobotProfile, Vec2, wrap_angle};
+use std::f64::consts::PI;
+
+/// Tuning of the staged docking law. Distances in metres, speeds in m/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DockParams {
+    /// Shortest staging distance from the target along the docking axis (0.07).
+    pub min_stage: f64,
+    /// Extra distance beyond staging where the corridor starts (0.04).
+    pub entry_extra: f64,
+    /// Clearance kept between staging and entry poses and other bodies (0.01).
+    pub clearance: f64,
+    /// Extra radius around other bodies that approach paths avoid (0.015).
+    pub avoid_margin: f64,
+    /// Cruise speed (0.07) and the creep speed of the final approach (0.045).
+    pub v_cruise: f64,
+    pub v_creep: f64,
+    /// How far behind the corridor entry a robot that is level with it goes to rejoin the axis (0.08).
+    pub rejoin_extra: f64,
+    /// Look-ahead of the pursuit along the docking axis (0.04).
+    pub lookahead: f64,
+    /// Natural frequency (rad/s) and damping of the axis-tracking law.
+    pub omega_n: f64,
+    pub zeta: f64,
+    /// Lateral offset of the target away from the partner's side (0.0015).
+    pub standoff: f64,
+    /// Within this distance of contact the alignment must be good enough to latch, else retry.
+    pub check_distance: f64,
+    pub max_lateral_error: f64,
+    pub max_heading_error: f64,
+}
+
+impl Default for DockParams {
+    fn default() -> Self {
+        Self {
+            min_stage: 0.07,
+            entry_extra: 0.04,
+            clearance: 0.01,
+            avoid_margin: 0.015,
+            v_cruise: 0.07,
+            v_creep: 0.045,
+            lookahead: 0.04,
+            rejoin_extra: 0.08,
+            omega_n: 3.0,
+            zeta: 1.0,
+            standoff: 0.0015,
+            check_distance: 0.012,
+            max_lateral_error: 0.003,
+            max_heading_error: 5f64.to_radians(),
+        }
+    }
+}
+
+/// A body the mover must keep clear of.
+#[derive(Debug, Clone, Copy)]
+pub struct Obstacle<'a> {
+    pub pose: Pose,
+    pub profile: &'a RobotProfile,
+}
+
+/// The mover's bodies: the leader first, then the rest of its assembly, with their poses.
+#[derive(Debug, Clone, Copy)]
+pub struct MoverBody<'a> {
+    pub pose: Pose,
+    pub profile: &'a RobotProfile,
+}
+
+/// Phase of the docking manoeuvre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Phase {
+    Approach,
+    Final,
+    Backoff,
+}
+
+/// Memory of one docking task, kept across ticks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DockState {
+    /// +1: arrive driving forward; −1: arrive in reverse.
+    pub dir: f64,
+    /// Staging distance of the chosen corridor.
+    pub stage: f64,
+    pub phase: Phase,
+    /// Progress watchdog: best along-axis position and ticks since it improved.
+    pub best_along: f64,
+    pub stall_ticks: u32,
+    /// Approach: heading for a point behind the corridor entry before joining the axis.
+    pub rejoin: bool,
+}
+
+/// A corridor's usability and staging distance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Corridor {
+    pub dir: f64,
+    pub stage: f64,
+    pub cost: f64,
+}
+
+/// Checks both corridors into `target` and returns the usable ones, cheaper first.
+pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> Vec<Corridor> {
+    let leader = movers[0].pose;
+    // Each mover body's pose relative to the leader stays fixed (a rigid assembly).
+    let rel: Vec<Pose> = movers.iter().map(|m| leader.relative(&m.pose)).collect();
+    let h = target.heading();
+    let mut out = Vec::new();
+    for dir in [1.0, -1.0] {
+        // Arriving with direction of travel dir·h, the corridor lies at T − dir·s·h.
+        let mut stage = None;
+        let mut blocked = false;
+        let step = 0.004;
+        let max_s = 0.40;
+        let mut s = 0.003;
+        let mut clear_run = 0.0;
+        while s <= max_s {
+            let lp = Pose::new(target.x - dir * s * h.x, target.y - dir * s * h.y, target.theta);
+            let mut min_gap = f64::INFINITY;
+            for (m, r) in movers.iter().zip(&rel) {
+                let outline = m.profile.body.outline_world(&lp.compose(r));
+                for o in obstacles {
+                    if o.pose.distance(&lp.compose(r)) > 0.3 {
+                        continue;
+                    }
+                    let oo = o.profile.body.outline_world(&o.pose);
+                    if penetration(&outline, &oo).is_some_and(|d| d > 2e-4) {
+                        blocked = true;
+                    }
+                    min_gap = min_gap.min(polygon_distance(&outline, &oo));
+                }
+            }
+            if blocked {
+                break;
+            }
+            if min_gap >= params.clearance {
+                clear_run += step;
+                if stage.is_none() && s >= params.min_stage {
+                    stage = Some(s);
+                }
+            } else {
+                clear_run = 0.0;
+                stage = None;
+            }
+            if stage.is_some() && clear_run >= params.entry_extra + params.rejoin_extra + 0.02 {
+                break;
+            }
+            s += step;
+        }
+        if blocked {
+            continue;
+        }
+        let Some(stage) = stage else { continue };
+        let entry = Vec2::new(target.x, target.y) - h * (dir * (stage + params.entry_extra));
+        // Cost: distance to the entry, plus a turn-around penalty when the robot travels the
+        // other way now, plus the staging distance itself.
+        let travel = leader.heading() * dir;
+        let to_entry = entry - leader.position();
+        let facing = if to_entry.norm() > 1e-9 { travel.dot(&to_entry.normalize()) } else { 1.0 };
+        let cost = to_entry.norm() + stage + 0.05 * (1.0 - facing);
+        out.push(Corridor { dir, stage, cost });
+    }
+    out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    out
+}
+
+/// One tick of the staged law for the leader. `target` is the goal pose T; `side_normal` the
+/// world-frame outward normal of the leader's docking point. Returns û = [v, ω] (feasible for the
+/// leader's polygon) and updates `state`.
+pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> [f64; 2] {
+    let me = movers[0].pose;
+    let profile = movers[0].profile;
+    let dir = state.dir;
+    let h = target.heading();
+    // The point aimed at: T backed off `standoff` from the partner along the side normal.
+    let aim = target.position() - side_normal * params.standoff;
+    let travel_axis = h * dir;
+    let lateral_axis = Vec2::new(-travel_axis.y, travel_axis.x);
+    let d = me.position() - aim;
+    let along = d.dot(&travel_axis); // negative before the target
+    let lateral = d.dot(&lateral_axis);
+    let travel_heading = wrap_angle(me.theta + if dir < 0.0 { PI } else { 0.0 });
+    let psi = wrap_angle(travel_heading - travel_axis.y.atan2(travel_axis.x));
+
+    let entry_dist = state.stage + params.entry_extra;
+    let in_corridor = along >= -(entry_dist + params.rejoin_extra + 0.03) && along <= 0.03 && lateral.abs() <= 0.02 + 0.1 * (-along).max(0.0) && psi.abs() < 1.2;
+
+    match state.phase {
+        Phase::Approach if in_corridor && lateral.abs() < 0.012 && psi.abs() < 0.9 => {
+            state.phase = Phase::Final;
+            state.best_along = along;
+            state.stall_ticks = 0;
+        }
+        Phase::Final => {
+            let close = along > -params.check_distance;
+            let misaligned = lateral.abs() > params.max_lateral_error || psi.abs() > params.max_heading_error;
+            if along > state.best_along + 1e-4 {
+                state.best_along = along;
+                state.stall_ticks = 0;
+            } else {
+                state.stall_ticks += 1;
+            }
+            if !in_corridor || (close && misaligned) || along > 0.015 || state.stall_ticks > 300 {
+                state.phase = if in_corridor { Phase::Backoff } else { Phase::Approach };
+            }
+        }
+        Phase::Backoff if along <= -state.stage || !in_corridor => {
+            state.phase = if in_corridor { Phase::Final } else { Phase::Approach };
+            state.best_along = along;
+            state.stall_ticks = 0;
+        }
+        _ => {}
+    }
+
+    let (v_travel, omega) = match state.phase {
+        Phase::Final | Phase::Backoff => {
+            let backing = state.phase == Phase::Backoff;
+            let speed = if backing {
+                params.v_cruise * 0.6
+            } else if along < -(state.stage - 0.01) {
+                params.v_cruise
+            } else {
+                params.v_creep
+            };
+            // Backing off moves against the travel direction: same line, opposite v.
+            let s = if backing { -speed } else { speed };
+            let w = -2.0 * params.zeta * params.omega_n * psi - params.omega_n * params.omega_n * lateral / s;
+            (s, w)
+        }
+        Phase::Approach => {
+            // Pure pursuit of a carrot on the docking axis, never nearer the target than the
+            // corridor entry. A robot already level with or past the entry first heads for a
+            // point well behind it, so it joins the axis from behind instead of orbiting the
+            // entry (a unicycle orbits any point inside its turning circle).
+            if along > -(entry_dist + 0.01) {
+                state.rejoin = true;
+            } else if along < -(entry_dist + params.rejoin_extra - 0.02) {
+                state.rejoin = false;
+            }
+            let carrot_along = if state.rejoin { -(entry_dist + params.rejoin_extra) } else { (along + params.lookahead).min(-entry_dist) };
+            let carrot = aim + travel_axis * carrot_along;
+            let goal = waypoint(me.position(), carrot, target, movers, obstacles, params);
+            let to = goal - me.position();
+            let bearing = wrap_angle(to.y.atan2(to.x) - travel_heading);
+            let speed = if bearing.abs() > 0.5 { profile.a_v } else { params.v_cruise };
+            (speed, 3.0 * bearing)
+        }
+    };
+    if std::env::var("DOCK_TRACE").is_ok() {
+        eprintln!("{:?} rejoin={} along={:.3} lat={:.3} psi={:.2} stage={:.3} dir={} v={:.3} w={:.2}", state.phase, state.rejoin, along, lateral, psi, state.stage, dir, v_travel, omega);
+    }
+    let (v, w) = profile.clamp_keep_speed(v_travel * dir, omega);
+    [v, w]
+}
+
+/// The next point to steer at on the way from `from` to `to`: `to` itself if the straight path is
+/// clear of every obstacle's disc, otherwise a detour point beside the first disc in the way.
+fn waypoint(from: Vec2, to: Vec2, target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> Vec2 {
+    let leader = movers[0].pose.position();
+    let reach = movers.iter().map(|m| (m.pose.position() - leader).norm() + m.profile.body.circumradius()).fold(0.0, f64::max);
+    let mut first: Option<(f64, Vec2, f64)> = None;
+    for o in obstacles {
+        let r = reach + o.profile.body.circumradius() + params.avoid_margin;
+        let c = o.pose.position();
+        // The bodies next to the goal pose (the partner and its neighbours) are the corridor's
+        // business: the corridor check keeps them clear of the axis.
+        if (target.position() - c).norm() < 2.0 * o.profile.body.circumradius() + 0.005 {
+            continue;
+        }
+        let seg = to - from;
+        let t = if seg.norm_squared() > 0.0 { ((c - from).dot(&seg) / seg.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
+        let closest = from + seg * t;
+        if (closest - c).norm() < r && first.is_none_or(|f| t < f.0) {
+            first = Some((t, c, r));
+        }
+    }
+    let Some((_, c, r)) = first else { return to };
+    if (from - c).norm() < r {
+        // Already inside the disc: leave it radially first.
+        let away = from - c;
+        let away = if away.norm() > 1e-9 { away.normalize() } else { Vec2::new(1.0, 0.0) };
+        return c + away * (r + 0.02);
+    }
+    let seg = (to - from).normalize();
+    let perp = Vec2::new(-seg.y, seg.x);
+    let cands = [c + perp * (r + 0.02), c - perp * (r + 0.02)];
+    let len = |w: &Vec2| (w - from).norm() + (to - w).norm();
+    if len(&cands[0]) <= len(&cands[1]) { cands[0] } else { cands[1] }
+}

@@ -1,0 +1,61 @@
+//! Formation success over seeded random starts, for both alignment laws.
+
+use crate::util::{random_variant, shipped};
+use puzzle_shared::AlignLaw;
+use puzzleswarm::sim::Simulation;
+
+struct Rate {
+    formed: usize,
+    collisions_in_formed: u64,
+    breaks: u64,
+    trials: usize,
+    failures: Vec<u64>,
+}
+
+fn rate(name: &str, law: AlignLaw, trials: u64) -> Rate {
+    let base = shipped(name);
+    let mut r = Rate { formed: 0, collisions_in_formed: 0, breaks: 0, trials: trials as usize, failures: Vec::new() };
+    for seed in 0..trials {
+        let mut s = random_variant(&base, 1000 + seed);
+        s.control.law = law;
+        let summary = Simulation::new(&s).expect("plans").run(|_| {});
+        if summary.formed && summary.collisions == 0 {
+            r.formed += 1;
+        } else {
+            r.failures.push(1000 + seed);
+        }
+        if summary.formed {
+            r.collisions_in_formed += summary.collisions;
+        }
+        r.breaks += summary.coupling_breaks;
+    }
+    println!(
+        "{name} law={}: formed without collision {}/{} ({:.0} %), breaks {}, failing seeds {:?}",
+        law.as_str(),
+        r.formed,
+        r.trials,
+        100.0 * r.formed as f64 / r.trials as f64,
+        r.breaks,
+        r.failures
+    );
+    r
+}
+
+fn check_default_law(name: &str) {
+    let r = rate(name, AlignLaw::Staged, 50);
+    assert!(r.formed * 100 >= 95 * r.trials, "{name}: only {}/{} formed without collision", r.formed, r.trials);
+    assert_eq!(r.breaks, 0, "{name}: couplings broke");
+    // The paper's law is reported for comparison, not required to succeed.
+    let paper = rate(name, AlignLaw::Paper, 50);
+    assert!(paper.formed <= paper.trials);
+}
+
+#[test]
+fn mesh4_forms_from_random_starts() {
+    check_default_law("mesh4");
+}
+
+#[test]
+fn line4_forms_from_random_starts() {
+    check_default_law("line4");
+}
