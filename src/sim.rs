@@ -109,6 +109,9 @@ impl Simulation {
         if self.schedule.is_formed() {
             return true;
         }
+        if std::env::var("SIM_TRACE").is_ok() && self.tick % 200 == 0 {
+            eprintln!("t={} tasks={:?} asm={:?} exec={:?}", self.tick, directive.tasks, directive.assemblies, self.schedule.executing());
+        }
         let solo: Vec<Vec<usize>> = (0..n).map(|r| vec![r]).collect();
         let assembly_of = |r: usize| -> &[usize] {
             match directive.assembly_of[r] {

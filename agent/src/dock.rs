@@ -25,6 +25,7 @@
 //!    the axis to the staging distance and try the final approach again.
 
 use puzzle_shared::geometry::{penetration, polygon_distance};
+use puzzle_shared::goal::coincident_points;
 use puzzle_shared::{Pose, RobotProfile, Vec2, wrap_angle};
 use std::f64::consts::PI;
 
@@ -44,6 +45,10 @@ pub struct DockParams {
     pub v_creep: f64,
     /// How far behind the corridor entry a robot that is level with it goes to rejoin the axis (0.08).
     pub rejoin_extra: f64,
+    /// Along a corridor farther than `catch_free_from` from the goal, no knob may come within
+    /// `catch_radius` of a hole (0.011 and 0.006: beyond the world's capture radius of 0.004; closer in, the goal's own pairs are within reach).
+    pub catch_free_from: f64,
+    pub catch_radius: f64,
     /// Look-ahead of the pursuit along the docking axis (0.04).
     pub lookahead: f64,
     /// Natural frequency (rad/s) and damping of the axis-tracking law.
@@ -67,6 +72,8 @@ impl Default for DockParams {
             v_cruise: 0.07,
             v_creep: 0.045,
             lookahead: 0.04,
+            catch_free_from: 0.011,
+            catch_radius: 0.006,
             rejoin_extra: 0.08,
             omega_n: 3.0,
             zeta: 1.0,
@@ -134,7 +141,7 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
         // Arriving with direction of travel dir·h, the corridor lies at T − dir·s·h.
         let mut stage = None;
         let mut blocked = false;
-        let step = 0.004;
+        let step = 0.003;
         let max_s = 0.40;
         let mut s = 0.003;
         let mut clear_run = 0.0;
@@ -152,6 +159,14 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
                         blocked = true;
                     }
                     min_gap = min_gap.min(polygon_distance(&outline, &oo));
+                    // Knobs catch wherever a knob meets a hole: a corridor that slides past a
+                    // body at a pose where the two would couple would latch there, short of the
+                    // goal (for example through the slot of a robot still to come).
+                    if s >= params.catch_free_from
+                        && !coincident_points(&m.profile.body, &lp.compose(r), &o.pose, params.catch_radius).is_empty()
+                    {
+                        blocked = true;
+                    }
                 }
             }
             if blocked {
@@ -263,7 +278,7 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             }
             let carrot_along = if state.rejoin { -(entry_dist + params.rejoin_extra) } else { (along + params.lookahead).min(-entry_dist) };
             let carrot = aim + travel_axis * carrot_along;
-            let goal = waypoint(me.position(), carrot, target, movers, obstacles, params);
+            let goal = waypoint(me.position(), carrot, movers, obstacles, params);
             let to = goal - me.position();
             let bearing = wrap_angle(to.y.atan2(to.x) - travel_heading);
             let speed = if bearing.abs() > 0.5 { profile.a_v } else { params.v_cruise };
@@ -279,18 +294,13 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
 
 /// The next point to steer at on the way from `from` to `to`: `to` itself if the straight path is
 /// clear of every obstacle's disc, otherwise a detour point beside the first disc in the way.
-fn waypoint(from: Vec2, to: Vec2, target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> Vec2 {
+fn waypoint(from: Vec2, to: Vec2, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> Vec2 {
     let leader = movers[0].pose.position();
     let reach = movers.iter().map(|m| (m.pose.position() - leader).norm() + m.profile.body.circumradius()).fold(0.0, f64::max);
     let mut first: Option<(f64, Vec2, f64)> = None;
     for o in obstacles {
         let r = reach + o.profile.body.circumradius() + params.avoid_margin;
         let c = o.pose.position();
-        // The bodies next to the goal pose (the partner and its neighbours) are the corridor's
-        // business: the corridor check keeps them clear of the axis.
-        if (target.position() - c).norm() < 2.0 * o.profile.body.circumradius() + 0.005 {
-            continue;
-        }
         let seg = to - from;
         let t = if seg.norm_squared() > 0.0 { ((c - from).dot(&seg) / seg.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
         let closest = from + seg * t;

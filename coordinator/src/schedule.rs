@@ -51,6 +51,8 @@ pub struct Exec {
     pub mover: usize,
     pub anchor: usize,
     pub started_tick: u64,
+    /// Size of the mover's assembly when the pair started.
+    pub mover_size: usize,
 }
 
 /// What the schedule decided for one tick.
@@ -152,7 +154,10 @@ impl Schedule {
         let retries = &mut self.retries;
         self.exec.retain(|e| {
             let finished = done[e.pair];
-            let timed_out = tick.saturating_sub(e.started_tick) > timeout;
+            // The mover coupled to something other than its partner on the way: docking cannot
+            // finish this pair any more, and driving on would drag the new assembly along.
+            let derailed = comp[e.mover] == comp[e.anchor] || comp_size(&comp, comp[e.mover]) != e.mover_size;
+            let timed_out = tick.saturating_sub(e.started_tick) > timeout || derailed;
             if timed_out && !finished {
                 retries[e.pair] += 1;
             }
@@ -187,6 +192,7 @@ impl Schedule {
                 mover,
                 anchor,
                 started_tick: tick,
+                mover_size: comp_size(&comp, comp[mover]),
             });
             self.busy[ra] = true;
             self.busy[rb] = true;

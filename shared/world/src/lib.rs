@@ -252,6 +252,7 @@ impl World {
 
         // Contacts: revert groups that would interpenetrate, latching first where a pair captures.
         let mut reverted = vec![false; n];
+        let mut new_contacts = Vec::new();
         for _round in 0..n + 1 {
             let mut changed = false;
             for a in 0..n {
@@ -267,12 +268,9 @@ impl World {
                     let oa = self.profiles[a].body.outline_world(&next[a]);
                     let ob = self.profiles[b].body.outline_world(&next[b]);
                     if penetration(&oa, &ob).is_some_and(|d| d > 1e-9) {
-                        if !self.touching.contains(&(a, b)) && self.capture(a, b, &next).is_none() {
-                            self.touching.insert((a, b));
-                            self.stats.collisions += 1;
-                            events.collisions.push((a, b));
+                        if self.touching.insert((a, b)) {
+                            new_contacts.push((a, b));
                         }
-                        self.touching.insert((a, b));
                         for k in 0..n {
                             if group[k] == group[a] || group[k] == group[b] {
                                 next[k] = self.poses[k];
@@ -311,6 +309,15 @@ impl World {
             }
             if !latched_any {
                 break;
+            }
+        }
+
+        // A new contact that did not end in a coupling is a collision.
+        let group = self.groups();
+        for (a, b) in new_contacts {
+            if group[a] != group[b] {
+                self.stats.collisions += 1;
+                events.collisions.push((a, b));
             }
         }
 
