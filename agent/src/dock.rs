@@ -211,8 +211,27 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
     let profile = movers[0].profile;
     let dir = state.dir;
     let h = target.heading();
-    // The point aimed at: T backed off `standoff` from the partner along the side normal.
-    let aim = target.position() - side_normal * params.standoff;
+    // The point aimed at: T backed off `standoff` from the partner along the side normal, and
+    // from every other body the goal pose sits flush against, so the last centimetres of a
+    // corner docking slide past the side neighbour without rubbing it.
+    let mut aim = target.position() - side_normal * params.standoff;
+    let outline = profile.body.outline_world(target);
+    for o in obstacles {
+        if o.pose.distance(target) > 2.0 * o.profile.body.circumradius() + 0.005 {
+            continue;
+        }
+        let oo = o.profile.body.outline_world(&o.pose);
+        if polygon_distance(&outline, &oo) > 1e-3 {
+            continue;
+        }
+        // The target-frame axis that points away from the neighbour.
+        let away = target.inverse_transform_point(target.position() + (target.position() - o.pose.position()));
+        let axis = if away.x.abs() >= away.y.abs() { Vec2::new(away.x.signum(), 0.0) } else { Vec2::new(0.0, away.y.signum()) };
+        let n = target.rotate(axis);
+        if n.dot(&side_normal) > -0.5 {
+            aim += n * params.standoff;
+        }
+    }
     let travel_axis = h * dir;
     let lateral_axis = Vec2::new(-travel_axis.y, travel_axis.x);
     let d = me.position() - aim;
