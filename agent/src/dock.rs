@@ -49,8 +49,10 @@ pub struct DockParams {
     /// `catch_radius` of a hole (0.011 and 0.006: beyond the world's capture radius of 0.004; closer in, the goal's own pairs are within reach).
     pub catch_free_from: f64,
     pub catch_radius: f64,
-    /// Look-ahead of the pursuit along the docking axis (0.04).
-    pub lookahead: f64,
+    /// Guidance field onto the docking axis: largest approach angle (1.4 rad) and the lateral
+    /// offset at which the approach angle is half of it (0.03 m).
+    pub approach_angle: f64,
+    pub approach_width: f64,
     /// Natural frequency (rad/s) and damping of the axis-tracking law.
     pub omega_n: f64,
     pub zeta: f64,
@@ -71,7 +73,8 @@ impl Default for DockParams {
             avoid_margin: 0.015,
             v_cruise: 0.07,
             v_creep: 0.045,
-            lookahead: 0.04,
+            approach_angle: 1.4,
+            approach_width: 0.03,
             catch_free_from: 0.011,
             catch_radius: 0.006,
             rejoin_extra: 0.08,
@@ -286,22 +289,30 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             (s, w)
         }
         Phase::Approach => {
-            // Pure pursuit of a carrot on the docking axis, never nearer the target than the
-            // corridor entry. A robot already level with or past the entry first heads for a
-            // point well behind it, so it joins the axis from behind instead of orbiting the
-            // entry (a unicycle orbits any point inside its turning circle).
-            if along > -(entry_dist + 0.01) {
+            // A robot level with or past the corridor entry first heads for a rejoin point well
+            // behind it (by pure pursuit, around other bodies), so it joins the axis from behind
+            // instead of orbiting the entry: a unicycle orbits any point inside its turning circle.
+            if along > -(entry_dist - 0.005) {
                 state.rejoin = true;
             } else if along < -(entry_dist + params.rejoin_extra - 0.02) {
                 state.rejoin = false;
             }
-            let carrot_along = if state.rejoin { -(entry_dist + params.rejoin_extra) } else { (along + params.lookahead).min(-entry_dist) };
-            let carrot = aim + travel_axis * carrot_along;
-            let goal = waypoint(me.position(), carrot, movers, obstacles, params);
-            let to = goal - me.position();
-            let bearing = wrap_angle(to.y.atan2(to.x) - travel_heading);
-            let speed = if bearing.abs() > 0.5 { profile.a_v } else { params.v_cruise };
-            (speed, 3.0 * bearing)
+            let entry = aim - travel_axis * entry_dist;
+            let rejoin_point = aim - travel_axis * (entry_dist + params.rejoin_extra);
+            let target_point = if state.rejoin { rejoin_point } else { entry };
+            let detour = waypoint(me.position(), target_point, movers, obstacles, params);
+            let heading_wanted = if state.rejoin || detour != target_point {
+                let to = detour - me.position();
+                to.y.atan2(to.x)
+            } else {
+                // Behind the entry with a clear way: a guidance field onto the axis line,
+                // χ = χ_axis − χ∞ (2/π) atan(k e), which converges onto the line from any offset.
+                let chi_axis = travel_axis.y.atan2(travel_axis.x);
+                chi_axis - params.approach_angle * (2.0 / PI) * (lateral / params.approach_width).atan()
+            };
+            let err = wrap_angle(heading_wanted - travel_heading);
+            let speed = if err.abs() > 0.3 { profile.a_v } else { params.v_cruise };
+            (speed, 4.0 * err)
         }
     };
     if std::env::var("DOCK_TRACE").is_ok() {
