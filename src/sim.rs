@@ -111,6 +111,7 @@ impl Simulation {
         }
         if std::env::var("SIM_TRACE").is_ok() && self.tick % 200 == 0 {
             eprintln!("t={} tasks={:?} asm={:?} exec={:?}", self.tick, directive.tasks, directive.assemblies, self.schedule.executing());
+            eprintln!("   world couplings {:?} poses {:?}", self.world.couplings().iter().map(|c| (c.pair.a, c.pair.b)).collect::<Vec<_>>(), poses);
         }
         let solo: Vec<Vec<usize>> = (0..n).map(|r| vec![r]).collect();
         let assembly_of = |r: usize| -> &[usize] {
@@ -153,7 +154,10 @@ impl Simulation {
                 Pwm { left, right }
             })
             .collect();
-        self.world.step(&pwm, self.scenario.dt());
+        let events = self.world.step(&pwm, self.scenario.dt());
+        if std::env::var("SIM_TRACE").is_ok() && !events.collisions.is_empty() {
+            eprintln!("COLLISION t={} {:?} tasks={:?} phases={:?} poses={:?}", self.tick, events.collisions, directive.tasks, self.agents.iter().map(|a| a.dock_phase()).collect::<Vec<_>>(), poses);
+        }
         self.tick += 1;
         false
     }

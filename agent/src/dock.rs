@@ -34,7 +34,7 @@ use std::f64::consts::PI;
 pub struct DockParams {
     /// Shortest staging distance from the target along the docking axis (0.07).
     pub min_stage: f64,
-    /// Extra distance beyond staging where the corridor starts (0.04).
+    /// Extra distance beyond staging where the corridor starts (0.08).
     pub entry_extra: f64,
     /// Clearance kept between staging and entry poses and other bodies (0.01).
     pub clearance: f64,
@@ -58,8 +58,8 @@ pub struct DockParams {
     pub zeta: f64,
     /// Lateral offset of the target away from the partner's side (0.0015).
     pub standoff: f64,
-    /// Within this distance of contact the alignment must be good enough to latch, else retry.
-    pub check_distance: f64,
+    /// A retry backs off this far beyond the staging distance before approaching again (0.04).
+    pub backoff_extra: f64,
     pub max_lateral_error: f64,
     pub max_heading_error: f64,
 }
@@ -68,7 +68,7 @@ impl Default for DockParams {
     fn default() -> Self {
         Self {
             min_stage: 0.07,
-            entry_extra: 0.04,
+            entry_extra: 0.08,
             clearance: 0.01,
             avoid_margin: 0.015,
             v_cruise: 0.07,
@@ -81,7 +81,7 @@ impl Default for DockParams {
             omega_n: 3.0,
             zeta: 1.0,
             standoff: 0.0015,
-            check_distance: 0.012,
+            backoff_extra: 0.04,
             max_lateral_error: 0.003,
             max_heading_error: 5f64.to_radians(),
         }
@@ -247,13 +247,15 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
     let in_corridor = along >= -(entry_dist + params.rejoin_extra + 0.03) && along <= 0.03 && lateral.abs() <= 0.02 + 0.1 * (-along).max(0.0) && psi.abs() < 1.2;
 
     match state.phase {
-        Phase::Approach if in_corridor && lateral.abs() < 0.012 && psi.abs() < 0.9 => {
+        Phase::Approach if in_corridor && lateral.abs() < 0.012 && psi.abs() < 0.9 && along < -(state.stage + 0.02) => {
             state.phase = Phase::Final;
             state.best_along = along;
             state.stall_ticks = 0;
         }
         Phase::Final => {
-            let close = along > -params.check_distance;
+            // Past the staging pose the alignment must already be good enough to latch: from
+            // there on a side-by-side approach slides along its partner.
+            let close = along > -state.stage;
             let misaligned = lateral.abs() > params.max_lateral_error || psi.abs() > params.max_heading_error;
             if along > state.best_along + 1e-4 {
                 state.best_along = along;
@@ -263,14 +265,25 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             }
             if !in_corridor || (close && misaligned) || along > 0.015 || state.stall_ticks > 300 {
                 state.phase = if in_corridor { Phase::Backoff } else { Phase::Approach };
+                state.best_along = along;
+                state.stall_ticks = 0;
             }
         }
-        Phase::Backoff if along <= -state.stage || !in_corridor => {
-            state.phase = if in_corridor { Phase::Final } else { Phase::Approach };
-            state.best_along = along;
-            state.stall_ticks = 0;
+        Phase::Backoff => {
+            if along < state.best_along - 1e-4 {
+                state.best_along = along;
+                state.stall_ticks = 0;
+            } else {
+                state.stall_ticks += 1;
+            }
+            if along <= -(state.stage + params.backoff_extra) || !in_corridor || state.stall_ticks > 100 {
+                state.phase = if in_corridor && state.stall_ticks <= 100 { Phase::Final } else { Phase::Approach };
+                state.rejoin = state.phase == Phase::Approach;
+                state.best_along = along;
+                state.stall_ticks = 0;
+            }
         }
-        _ => {}
+        Phase::Approach => {}
     }
 
     let (v_travel, omega) = match state.phase {
@@ -278,15 +291,19 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             let backing = state.phase == Phase::Backoff;
             let speed = if backing {
                 params.v_cruise * 0.6
-            } else if along < -(state.stage - 0.01) {
+            } else if along < -state.stage {
                 params.v_cruise
             } else {
                 params.v_creep
             };
-            // Backing off moves against the travel direction: same line, opposite v.
-            let s = if backing { -speed } else { speed };
-            let w = -2.0 * params.zeta * params.omega_n * psi - params.omega_n * params.omega_n * lateral / s;
-            (s, w)
+            if backing {
+                // Straight back out along the way in: steering now would swing the body into
+                // the neighbour it is close to.
+                (-speed, 0.0)
+            } else {
+                let w = -2.0 * params.zeta * params.omega_n * psi - params.omega_n * params.omega_n * lateral / speed;
+                (speed, w)
+            }
         }
         Phase::Approach => {
             // A robot level with or past the corridor entry first heads for a rejoin point well
