@@ -154,6 +154,13 @@ impl Simulation {
                 Pwm { left, right }
             })
             .collect();
+        if std::env::var("SIM_TRACE2").is_ok() {
+            for r in 0..n {
+                if matches!(directive.tasks[r], Task::Dock { .. }) {
+                    eprintln!("T{} r{} pose={:?} uhat={:?} u={:?} pwm={:?} vel={:?}", self.tick, r, poses[r], u_hat[r], u[r], pwm[r], self.world.velocities()[r]);
+                }
+            }
+        }
         let events = self.world.step(&pwm, self.scenario.dt());
         if std::env::var("SIM_TRACE").is_ok() && !events.collisions.is_empty() {
             eprintln!("COLLISION t={} {:?} tasks={:?} phases={:?} poses={:?}", self.tick, events.collisions, directive.tasks, self.agents.iter().map(|a| a.dock_phase()).collect::<Vec<_>>(), poses);

@@ -38,9 +38,11 @@ pub struct DockParams {
     pub entry_extra: f64,
     /// Clearance kept between staging and entry poses and other bodies (0.01).
     pub clearance: f64,
+    /// Least clear room beyond the staging distance for a usable corridor (0.03).
+    pub min_room: f64,
     /// Extra radius around other bodies that approach paths avoid (0.015).
     pub avoid_margin: f64,
-    /// Cruise speed (0.07) and the creep speed of the final approach (0.045).
+    /// Cruise speed (0.06) and the creep speed of the final approach (0.045).
     pub v_cruise: f64,
     pub v_creep: f64,
     /// How far behind the corridor entry a robot that is level with it goes to rejoin the axis (0.08).
@@ -50,7 +52,7 @@ pub struct DockParams {
     pub catch_free_from: f64,
     pub catch_radius: f64,
     /// Guidance field onto the docking axis: largest approach angle (1.4 rad) and the lateral
-    /// offset at which the approach angle is half of it (0.03 m).
+    /// offset at which the approach angle is half of it (0.05 m).
     pub approach_angle: f64,
     pub approach_width: f64,
     /// Natural frequency (rad/s) and damping of the axis-tracking law.
@@ -70,15 +72,16 @@ impl Default for DockParams {
             min_stage: 0.07,
             entry_extra: 0.08,
             clearance: 0.01,
+            min_room: 0.03,
             avoid_margin: 0.015,
-            v_cruise: 0.07,
+            v_cruise: 0.06,
             v_creep: 0.045,
             approach_angle: 1.4,
-            approach_width: 0.03,
+            approach_width: 0.05,
             catch_free_from: 0.011,
             catch_radius: 0.006,
             rejoin_extra: 0.08,
-            omega_n: 3.0,
+            omega_n: 4.0,
             zeta: 1.0,
             standoff: 0.0015,
             backoff_extra: 0.04,
@@ -108,6 +111,8 @@ pub enum Phase {
     Approach,
     Final,
     Backoff,
+    /// Stuck against a body during the approach: drive straight back out for a moment.
+    Unstick,
 }
 
 /// Memory of one docking task, kept across ticks.
@@ -115,14 +120,20 @@ pub enum Phase {
 pub struct DockState {
     /// +1: arrive driving forward; −1: arrive in reverse.
     pub dir: f64,
-    /// Staging distance of the chosen corridor.
+    /// Staging distance of the chosen corridor, and the clear room beyond it.
     pub stage: f64,
+    pub room: f64,
     pub phase: Phase,
     /// Progress watchdog: best along-axis position and ticks since it improved.
     pub best_along: f64,
     pub stall_ticks: u32,
     /// Approach: heading for a point behind the corridor entry before joining the axis.
     pub rejoin: bool,
+    /// Stall watchdog of the approach: where the robot was and how many ticks it has not moved.
+    pub anchor_pos: [f64; 2],
+    pub still_ticks: u32,
+    /// Direction of the last approach command (+1 / −1 along the travel heading).
+    pub last_sign: f64,
 }
 
 /// A corridor's usability and staging distance.
@@ -130,6 +141,8 @@ pub struct DockState {
 pub struct Corridor {
     pub dir: f64,
     pub stage: f64,
+    /// Clear length of the corridor beyond the staging distance.
+    pub room: f64,
     pub cost: f64,
 }
 
@@ -141,20 +154,25 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
     let h = target.heading();
     let mut out = Vec::new();
     for dir in [1.0, -1.0] {
-        // Arriving with direction of travel dir·h, the corridor lies at T − dir·s·h.
-        let mut stage = None;
-        let mut blocked = false;
+        // Arriving with direction of travel dir·h, the corridor lies at T − dir·s·h. Walk it
+        // outward: up to the staging distance the swept bodies may slide flush past others but
+        // never penetrate or catch; from the staging distance on they keep `clearance`, for as
+        // much room as the approach can use.
+        let mut stage: Option<f64> = None;
+        let mut room = 0.0;
         let step = 0.003;
-        let max_s = 0.40;
+        let wanted_room = params.entry_extra + params.rejoin_extra + 0.02;
         let mut s = 0.003;
-        let mut clear_run = 0.0;
-        while s <= max_s {
+        let mut usable = true;
+        while s <= params.min_stage + 0.25 {
             let lp = Pose::new(target.x - dir * s * h.x, target.y - dir * s * h.y, target.theta);
             let mut min_gap = f64::INFINITY;
+            let mut blocked = false;
             for (m, r) in movers.iter().zip(&rel) {
-                let outline = m.profile.body.outline_world(&lp.compose(r));
+                let pose = lp.compose(r);
+                let outline = m.profile.body.outline_world(&pose);
                 for o in obstacles {
-                    if o.pose.distance(&lp.compose(r)) > 0.3 {
+                    if o.pose.distance(&pose) > 0.3 {
                         continue;
                     }
                     let oo = o.profile.body.outline_world(&o.pose);
@@ -165,42 +183,42 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
                     // Knobs catch wherever a knob meets a hole: a corridor that slides past a
                     // body at a pose where the two would couple would latch there, short of the
                     // goal (for example through the slot of a robot still to come).
-                    if s >= params.catch_free_from
-                        && !coincident_points(&m.profile.body, &lp.compose(r), &o.pose, params.catch_radius).is_empty()
-                    {
+                    if s >= params.catch_free_from && !coincident_points(&m.profile.body, &pose, &o.pose, params.catch_radius).is_empty() {
                         blocked = true;
                     }
                 }
             }
-            if blocked {
-                break;
-            }
-            if min_gap >= params.clearance {
-                clear_run += step;
-                if stage.is_none() && s >= params.min_stage {
-                    stage = Some(s);
+            match stage {
+                None if blocked => {
+                    usable = false;
+                    break;
                 }
-            } else {
-                clear_run = 0.0;
-                stage = None;
-            }
-            if stage.is_some() && clear_run >= params.entry_extra + params.rejoin_extra + 0.02 {
-                break;
+                None => {
+                    if s >= params.min_stage && min_gap >= params.clearance {
+                        stage = Some(s);
+                    }
+                }
+                Some(_) => {
+                    if blocked || min_gap < params.clearance {
+                        break;
+                    }
+                    room += step;
+                    if room >= wanted_room {
+                        break;
+                    }
+                }
             }
             s += step;
         }
-        if blocked {
-            continue;
-        }
-        let Some(stage) = stage else { continue };
-        let entry = Vec2::new(target.x, target.y) - h * (dir * (stage + params.entry_extra));
+        let Some(stage) = stage.filter(|_| usable && room >= params.min_room) else { continue };
+        let entry = Vec2::new(target.x, target.y) - h * (dir * (stage + params.entry_extra.min(0.5 * room)));
         // Cost: distance to the entry, plus a turn-around penalty when the robot travels the
         // other way now, plus the staging distance itself.
         let travel = leader.heading() * dir;
         let to_entry = entry - leader.position();
         let facing = if to_entry.norm() > 1e-9 { travel.dot(&to_entry.normalize()) } else { 1.0 };
         let cost = to_entry.norm() + stage + 0.05 * (1.0 - facing);
-        out.push(Corridor { dir, stage, cost });
+        out.push(Corridor { dir, stage, room, cost });
     }
     out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     out
@@ -243,11 +261,37 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
     let travel_heading = wrap_angle(me.theta + if dir < 0.0 { PI } else { 0.0 });
     let psi = wrap_angle(travel_heading - travel_axis.y.atan2(travel_axis.x));
 
-    let entry_dist = state.stage + params.entry_extra;
-    let in_corridor = along >= -(entry_dist + params.rejoin_extra + 0.03) && along <= 0.03 && lateral.abs() <= 0.02 + 0.1 * (-along).max(0.0) && psi.abs() < 1.2;
+    // The entry and the rejoin point sit as far out as the corridor's clear room allows.
+    let entry_dist = state.stage + params.entry_extra.min(0.5 * state.room);
+    let rejoin_dist = state.stage + (params.entry_extra + params.rejoin_extra).min(state.room);
+    let in_corridor = along >= -(rejoin_dist + 0.03) && along <= 0.03 && lateral.abs() <= 0.02 + 0.1 * (-along).max(0.0) && psi.abs() < 1.2;
+
+    // A robot that commands motion but has not moved is pressed against something: the world
+    // (like a real body) refuses to interpenetrate. Back straight out of it.
+    let moved = (me.position() - Vec2::new(state.anchor_pos[0], state.anchor_pos[1])).norm();
+    if moved > 0.002 {
+        state.anchor_pos = [me.x, me.y];
+        state.still_ticks = 0;
+    } else {
+        state.still_ticks += 1;
+    }
+    if state.phase == Phase::Approach && state.still_ticks > 100 {
+        state.phase = Phase::Unstick;
+        state.still_ticks = 0;
+        state.stall_ticks = 0;
+    }
+    if state.phase == Phase::Unstick {
+        state.stall_ticks += 1;
+        if state.stall_ticks > 60 {
+            state.phase = Phase::Approach;
+            state.rejoin = true;
+            state.still_ticks = 0;
+            state.stall_ticks = 0;
+        }
+    }
 
     match state.phase {
-        Phase::Approach if in_corridor && lateral.abs() < 0.012 && psi.abs() < 0.9 && along < -(state.stage + 0.02) => {
+        Phase::Approach if in_corridor && lateral.abs() < 0.012 && psi.abs() < 0.9 && along < -(state.stage + 0.01) => {
             state.phase = Phase::Final;
             state.best_along = along;
             state.stall_ticks = 0;
@@ -283,10 +327,11 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
                 state.stall_ticks = 0;
             }
         }
-        Phase::Approach => {}
+        Phase::Approach | Phase::Unstick => {}
     }
 
     let (v_travel, omega) = match state.phase {
+        Phase::Unstick => (-state.last_sign * profile.a_v, 0.0),
         Phase::Final | Phase::Backoff => {
             let backing = state.phase == Phase::Backoff;
             let speed = if backing {
@@ -306,19 +351,20 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             }
         }
         Phase::Approach => {
-            // A robot level with or past the corridor entry first heads for a rejoin point well
+            // A robot level with or past the staging pose first heads for a rejoin point well
             // behind it (by pure pursuit, around other bodies), so it joins the axis from behind
             // instead of orbiting the entry: a unicycle orbits any point inside its turning circle.
-            if along > -(entry_dist - 0.005) {
+            if along > -(state.stage + 0.01) {
                 state.rejoin = true;
-            } else if along < -(entry_dist + params.rejoin_extra - 0.02) {
+            } else if along < -(rejoin_dist - 0.02) {
                 state.rejoin = false;
             }
             let entry = aim - travel_axis * entry_dist;
-            let rejoin_point = aim - travel_axis * (entry_dist + params.rejoin_extra);
+            let rejoin_point = aim - travel_axis * rejoin_dist;
             let target_point = if state.rejoin { rejoin_point } else { entry };
             let detour = waypoint(me.position(), target_point, movers, obstacles, params);
-            let heading_wanted = if state.rejoin || detour != target_point {
+            let pursuing = state.rejoin || detour != target_point;
+            let heading_wanted = if pursuing {
                 let to = detour - me.position();
                 to.y.atan2(to.x)
             } else {
@@ -328,8 +374,19 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
                 chi_axis - params.approach_angle * (2.0 / PI) * (lateral / params.approach_width).atan()
             };
             let err = wrap_angle(heading_wanted - travel_heading);
-            let speed = if err.abs() > 0.3 { profile.a_v } else { params.v_cruise };
-            (speed, 4.0 * err)
+            // Pursuing a point (rejoin point or detour) the robot may back up to it rather than
+            // turn round in a tight spot, with hysteresis on the choice; on the guidance field
+            // it always travels in the corridor's direction.
+            if !pursuing {
+                state.last_sign = 1.0;
+            } else if state.last_sign > 0.0 && err.abs() > 2.0 {
+                state.last_sign = -1.0;
+            } else if state.last_sign < 0.0 && err.abs() < 1.1 {
+                state.last_sign = 1.0;
+            }
+            let steer = if state.last_sign > 0.0 { err } else { wrap_angle(err - PI) };
+            let speed = if steer.abs() > 0.3 { profile.a_v } else { params.v_cruise };
+            (state.last_sign * speed, 4.0 * steer)
         }
     };
     if std::env::var("DOCK_TRACE").is_ok() {

@@ -98,7 +98,7 @@ impl Agent {
                         self.dock = None;
                         return [0.0, 0.0];
                     };
-                    self.dock = Some((pair, DockState { dir: best.dir, stage: best.stage, phase: Phase::Approach, best_along: f64::NEG_INFINITY, stall_ticks: 0, rejoin: false }));
+                    self.dock = Some((pair, DockState { dir: best.dir, stage: best.stage, room: best.room, phase: Phase::Approach, best_along: f64::NEG_INFINITY, stall_ticks: 0, rejoin: false, anchor_pos: [me.x, me.y], still_ticks: 0, last_sign: 1.0 }));
                 }
                 let (_, state) = self.dock.as_mut().expect("docking state was just set");
                 let normal = me.rotate(self.profile.body.points[my_point].normal());
