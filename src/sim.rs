@@ -51,6 +51,8 @@ pub struct Simulation {
     trajectory: Trajectory,
     /// Record a trajectory sample every this many ticks (0: never).
     sample_every: u64,
+    /// Movers whose corridors were blocked this tick, and by whom (reported to the next update).
+    blocked: Vec<(usize, Vec<usize>)>,
 }
 
 impl Simulation {
@@ -78,7 +80,7 @@ impl Simulation {
         };
         let agents = profiles.iter().enumerate().map(|(k, p)| Agent::new(k, p.clone(), settings)).collect();
         let sample_every = (scenario.world.control_rate_hz / 10.0).round().max(1.0) as u64;
-        Ok(Self { scenario: scenario.clone(), profiles, world, schedule, agents, qp: QpSettings::default(), tick: 0, trajectory: Trajectory::default(), sample_every })
+        Ok(Self { scenario: scenario.clone(), profiles, world, schedule, agents, qp: QpSettings::default(), tick: 0, trajectory: Trajectory::default(), sample_every, blocked: Vec::new() })
     }
 
     pub fn plan(&self) -> &Plan {
@@ -105,7 +107,7 @@ impl Simulation {
         self.record();
         let poses = self.world.poses().to_vec();
         let n = poses.len();
-        let directive = self.schedule.update(&poses, self.tick);
+        let directive = self.schedule.update(&poses, self.tick, &self.blocked);
         if self.schedule.is_formed() {
             return true;
         }
@@ -126,6 +128,7 @@ impl Simulation {
             let view = View { poses: &poses, profiles: &self.profiles, assembly: assembly_of(r), conn: &directive.conn };
             u_hat[r] = self.agents[r].target_command(&directive.tasks[r], &view);
         }
+        self.blocked = (0..n).filter(|&r| !self.agents[r].blocked_by().is_empty()).map(|r| (r, self.agents[r].blocked_by().to_vec())).collect();
         for r in 0..n {
             if let Task::Follow { leader } = directive.tasks[r] {
                 u_hat[r] = mimic(&poses[leader], u_hat[leader], &poses[r]);

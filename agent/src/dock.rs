@@ -94,6 +94,8 @@ impl Default for DockParams {
 /// A body the mover must keep clear of.
 #[derive(Debug, Clone, Copy)]
 pub struct Obstacle<'a> {
+    /// The robot's index (scenario order), so an obstruction can be reported.
+    pub index: usize,
     pub pose: Pose,
     pub profile: &'a RobotProfile,
 }
@@ -134,6 +136,8 @@ pub struct DockState {
     pub still_ticks: u32,
     /// Direction of the last approach command (+1 / −1 along the travel heading).
     pub last_sign: f64,
+    /// Sign of the last commanded v (along the robot's heading).
+    pub last_v_sign: f64,
 }
 
 /// A corridor's usability and staging distance.
@@ -146,13 +150,23 @@ pub struct Corridor {
     pub cost: f64,
 }
 
-/// Checks both corridors into `target` and returns the usable ones, cheaper first.
-pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> Vec<Corridor> {
+/// Result of checking both corridors into a target.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CorridorSearch {
+    /// Usable corridors, cheaper first.
+    pub usable: Vec<Corridor>,
+    /// Robots that made a corridor unusable (in its way, or crowding its staging room).
+    pub obstructions: Vec<usize>,
+}
+
+/// Checks both corridors into `target`.
+pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> CorridorSearch {
     let leader = movers[0].pose;
     // Each mover body's pose relative to the leader stays fixed (a rigid assembly).
     let rel: Vec<Pose> = movers.iter().map(|m| leader.relative(&m.pose)).collect();
     let h = target.heading();
     let mut out = Vec::new();
+    let mut obstructions: Vec<usize> = Vec::new();
     for dir in [1.0, -1.0] {
         // Arriving with direction of travel dir·h, the corridor lies at T − dir·s·h. Walk it
         // outward: up to the staging distance the swept bodies may slide flush past others but
@@ -168,6 +182,7 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
             let lp = Pose::new(target.x - dir * s * h.x, target.y - dir * s * h.y, target.theta);
             let mut min_gap = f64::INFINITY;
             let mut blocked = false;
+            let mut crowding: Vec<usize> = Vec::new();
             for (m, r) in movers.iter().zip(&rel) {
                 let pose = lp.compose(r);
                 let outline = m.profile.body.outline_world(&pose);
@@ -176,21 +191,28 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
                         continue;
                     }
                     let oo = o.profile.body.outline_world(&o.pose);
+                    let gap = polygon_distance(&outline, &oo);
                     if penetration(&outline, &oo).is_some_and(|d| d > 2e-4) {
                         blocked = true;
+                        crowding.push(o.index);
+                    } else if gap < params.clearance {
+                        crowding.push(o.index);
                     }
-                    min_gap = min_gap.min(polygon_distance(&outline, &oo));
+                    min_gap = min_gap.min(gap);
                     // Knobs catch wherever a knob meets a hole: a corridor that slides past a
                     // body at a pose where the two would couple would latch there, short of the
                     // goal (for example through the slot of a robot still to come).
                     if s >= params.catch_free_from && !coincident_points(&m.profile.body, &pose, &o.pose, params.catch_radius).is_empty() {
                         blocked = true;
+                        crowding.push(o.index);
                     }
                 }
             }
+            let last_crowding = crowding;
             match stage {
                 None if blocked => {
                     usable = false;
+                    obstructions.extend(&last_crowding);
                     break;
                 }
                 None => {
@@ -200,6 +222,9 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
                 }
                 Some(_) => {
                     if blocked || min_gap < params.clearance {
+                        if room < params.min_room {
+                            obstructions.extend(&last_crowding);
+                        }
                         break;
                     }
                     room += step;
@@ -221,7 +246,9 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
         out.push(Corridor { dir, stage, room, cost });
     }
     out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-    out
+    obstructions.sort_unstable();
+    obstructions.dedup();
+    CorridorSearch { usable: out, obstructions }
 }
 
 /// One tick of the staged law for the leader. `target` is the goal pose T; `side_normal` the
@@ -331,7 +358,20 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
     }
 
     let (v_travel, omega) = match state.phase {
-        Phase::Unstick => (-state.last_sign * profile.a_v, 0.0),
+        Phase::Unstick => {
+            // Straight out the way it came if that is free, else straight on, else wait.
+            let free = |sign: f64| {
+                let probe = Pose::new(me.x + sign * 0.02 * me.theta.cos(), me.y + sign * 0.02 * me.theta.sin(), me.theta);
+                let outline = profile.body.outline_world(&probe);
+                obstacles.iter().all(|o| {
+                    o.pose.distance(&probe) > 0.1 || penetration(&outline, &o.profile.body.outline_world(&o.pose)).is_none_or(|d| d < 1e-4)
+                })
+            };
+            let back = -state.last_v_sign;
+            let actual = if free(back) { back } else if free(-back) { -back } else { 0.0 };
+            // v_travel is multiplied by dir below.
+            (actual * dir * profile.a_v, 0.0)
+        }
         Phase::Final | Phase::Backoff => {
             let backing = state.phase == Phase::Backoff;
             let speed = if backing {
@@ -393,7 +433,40 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
         eprintln!("{:?} rejoin={} along={:.3} lat={:.3} psi={:.2} stage={:.3} dir={} v={:.3} w={:.2}", state.phase, state.rejoin, along, lateral, psi, state.stage, dir, v_travel, omega);
     }
     let (v, w) = profile.clamp_keep_speed(v_travel * dir, omega);
+    if v != 0.0 && state.phase != Phase::Unstick {
+        state.last_v_sign = v.signum();
+    }
     [v, w]
+}
+
+/// Memory of a go-to manoeuvre (the `Clear` task: moving out of another robot's way).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GotoState {
+    /// +1 forward, −1 reverse, chosen with hysteresis.
+    pub sign: f64,
+}
+
+/// Drives a free robot to `goal` (position only) around other bodies; zero once within `tol`.
+pub fn goto_command(state: &mut GotoState, me: &MoverBody<'_>, goal: Vec2, obstacles: &[Obstacle<'_>], tol: f64, params: &DockParams) -> [f64; 2] {
+    let p = me.pose.position();
+    if (goal - p).norm() < tol {
+        return [0.0, 0.0];
+    }
+    if state.sign == 0.0 {
+        state.sign = 1.0;
+    }
+    let w = waypoint(p, goal, std::slice::from_ref(me), obstacles, params);
+    let to = w - p;
+    let err = wrap_angle(to.y.atan2(to.x) - me.pose.theta);
+    if state.sign > 0.0 && err.abs() > 2.0 {
+        state.sign = -1.0;
+    } else if state.sign < 0.0 && err.abs() < 1.1 {
+        state.sign = 1.0;
+    }
+    let steer = if state.sign > 0.0 { err } else { wrap_angle(err - PI) };
+    let speed = if steer.abs() > 0.3 { me.profile.a_v } else { params.v_cruise };
+    let (v, om) = me.profile.clamp_keep_speed(state.sign * speed, 4.0 * steer);
+    [v, om]
 }
 
 /// The next point to steer at on the way from `from` to `to`: `to` itself if the straight path is

@@ -55,11 +55,18 @@ pub struct Agent {
     pub profile: RobotProfile,
     pub settings: AgentSettings,
     dock: Option<(usize, DockState)>,
+    goto: dock::GotoState,
+    blocked_by: Vec<usize>,
 }
 
 impl Agent {
     pub fn new(index: usize, profile: RobotProfile, settings: AgentSettings) -> Self {
-        Self { index, profile, settings, dock: None }
+        Self { index, profile, settings, dock: None, goto: dock::GotoState::default(), blocked_by: Vec::new() }
+    }
+
+    /// Robots that block both corridors of the current docking task (empty when not blocked).
+    pub fn blocked_by(&self) -> &[usize] {
+        &self.blocked_by
     }
 
     /// Phase of the current docking task, if any.
@@ -71,8 +78,20 @@ impl Agent {
     /// A pilot that is not coupled to anything holds still whatever it is asked (§VII-B).
     pub fn target_command(&mut self, task: &Task, view: &View<'_>) -> [f64; 2] {
         let me = view.poses[self.index];
+        if let Task::Clear { goal } = *task {
+            self.dock = None;
+            self.blocked_by.clear();
+            let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
+                .filter(|&k| k != self.index)
+                .map(|k| Obstacle { index: k, pose: view.poses[k], profile: &view.profiles[k] })
+                .collect();
+            let body = MoverBody { pose: me, profile: &self.profile };
+            return dock::goto_command(&mut self.goto, &body, Vec2::new(goal[0], goal[1]), &obstacles, 0.02, &self.settings.dock);
+        }
+        self.goto = dock::GotoState::default();
         let Task::Dock { pair, partner, my_point, partner_point, relative } = *task else {
             self.dock = None;
+            self.blocked_by.clear();
             return [0.0, 0.0];
         };
         if self.profile.kind == RobotKind::Pilot && view.assembly.len() < 2 {
@@ -89,16 +108,23 @@ impl Agent {
                     .collect();
                 let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
                     .filter(|k| !view.assembly.contains(k) && *k != self.index)
-                    .map(|k| Obstacle { pose: view.poses[k], profile: &view.profiles[k] })
+                    .map(|k| Obstacle { index: k, pose: view.poses[k], profile: &view.profiles[k] })
                     .collect();
                 let params = self.settings.dock;
+                self.blocked_by.clear();
                 if self.dock.is_none_or(|(p, _)| p != pair) {
-                    let Some(best) = dock::corridors(&target, &movers, &obstacles, &params).first().copied() else {
-                        // Both corridors blocked: wait; the coordinator retries the pair later.
+                    let search = dock::corridors(&target, &movers, &obstacles, &params);
+                    let Some(best) = search.usable.first().copied() else {
+                        // Both corridors blocked: stand still and tell the coordinator who is in
+                        // the way; it tries another pair or moves the obstruction aside.
                         self.dock = None;
+                        self.blocked_by = search.obstructions;
+                        if self.blocked_by.is_empty() {
+                            self.blocked_by.push(partner);
+                        }
                         return [0.0, 0.0];
                     };
-                    self.dock = Some((pair, DockState { dir: best.dir, stage: best.stage, room: best.room, phase: Phase::Approach, best_along: f64::NEG_INFINITY, stall_ticks: 0, rejoin: false, anchor_pos: [me.x, me.y], still_ticks: 0, last_sign: 1.0 }));
+                    self.dock = Some((pair, DockState { dir: best.dir, stage: best.stage, room: best.room, phase: Phase::Approach, best_along: f64::NEG_INFINITY, stall_ticks: 0, rejoin: false, anchor_pos: [me.x, me.y], still_ticks: 0, last_sign: 1.0, last_v_sign: 1.0 }));
                 }
                 let (_, state) = self.dock.as_mut().expect("docking state was just set");
                 let normal = me.rotate(self.profile.body.points[my_point].normal());

@@ -31,6 +31,13 @@ pub struct ScheduleSettings {
     pub max_parallel: usize,
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
+    /// Grow the goal only from the root's assembly, so no second assembly forms that would later
+    /// have to move as a whole (assemblies turn poorly: their wheels fight each other).
+    pub grow_from_root: bool,
+    /// Ticks a robot that was in another's way spends moving aside.
+    pub clear_ticks: u64,
+    /// How far a robot in the way moves aside, metres.
+    pub clear_distance: f64,
 }
 
 impl Default for ScheduleSettings {
@@ -38,7 +45,10 @@ impl Default for ScheduleSettings {
         Self {
             epsilon_conn: 0.002,
             max_parallel: 1,
-            pair_timeout_ticks: 12_000,
+            pair_timeout_ticks: 6_000,
+            grow_from_root: true,
+            clear_ticks: 1_500,
+            clear_distance: 0.2,
         }
     }
 }
@@ -80,6 +90,10 @@ pub struct Schedule {
     done: Vec<bool>,
     /// Pairs abandoned after a timeout are retried only after every other ready pair.
     retries: Vec<u32>,
+    /// A pair whose corridors were blocked does not restart before this tick.
+    blocked_until: Vec<u64>,
+    /// Robots moving out of another's way: goal and the tick they stop.
+    clearing: Vec<Option<([f64; 2], u64)>>,
 }
 
 impl Schedule {
@@ -102,6 +116,8 @@ impl Schedule {
             exec: Vec::new(),
             done: vec![false; p],
             retries: vec![0; p],
+            blocked_until: vec![0; p],
+            clearing: vec![None; n],
         }
     }
 
@@ -133,11 +149,43 @@ impl Schedule {
         (self.plan.robot_of[p.slot_a], self.plan.robot_of[p.slot_b])
     }
 
-    /// One tick of Alg. 3 on the current poses (scenario order).
-    pub fn update(&mut self, poses: &[Pose], tick: u64) -> Directive {
+    /// The robot at the root slot, where the goal grows from.
+    pub fn root_robot(&self) -> usize {
+        self.plan.robot_of[self.plan.root_slot]
+    }
+
+    /// One tick of Alg. 3 on the current poses (scenario order). `blocked` lists the movers that
+    /// found both corridors of their pair blocked last tick, with the robots in the way.
+    pub fn update(&mut self, poses: &[Pose], tick: u64, blocked: &[(usize, Vec<usize>)]) -> Directive {
         let n = poses.len();
         let conn = detect_connections(poses, &self.body, self.settings.epsilon_conn);
         let comp = components(n, &conn);
+        let root = self.root_robot();
+
+        // A blocked mover gives up its pair for a while; free robots in its way move aside.
+        for (mover, blockers) in blocked {
+            let Some(pos) = self.exec.iter().position(|e| e.mover == *mover) else { continue };
+            let e = self.exec.remove(pos);
+            self.busy[e.mover] = false;
+            self.busy[e.anchor] = false;
+            self.retries[e.pair] += 1;
+            self.blocked_until[e.pair] = tick + 300;
+            let centre = component_centre(poses, &comp, comp[root]);
+            for &b in blockers {
+                let free = comp_size(&comp, comp[b]) == 1 && !self.busy[b] && b != root && self.kinds[b] == RobotKind::NonPilot;
+                if free && self.clearing[b].is_none() {
+                    let away = poses[b].position() - centre;
+                    let away = if away.norm() > 1e-9 { away.normalize() } else { puzzle_shared::Vec2::new(1.0, 0.0) };
+                    let goal = poses[b].position() + away * self.settings.clear_distance;
+                    self.clearing[b] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+                }
+            }
+        }
+        for c in &mut self.clearing {
+            if c.is_some_and(|(_, until)| tick >= until) {
+                *c = None;
+            }
+        }
 
         // Completion (and un-completion when a pair falls apart).
         for k in 0..self.plan.pairs.len() {
@@ -177,11 +225,14 @@ impl Schedule {
             if self.exec.len() >= self.settings.max_parallel {
                 break;
             }
-            if self.done[k] || self.exec.iter().any(|e| e.pair == k) {
+            if self.done[k] || self.exec.iter().any(|e| e.pair == k) || tick < self.blocked_until[k] {
                 continue;
             }
             let (ra, rb) = self.pair_robots(k);
-            if self.busy[ra] || self.busy[rb] || comp[ra] == comp[rb] {
+            if self.busy[ra] || self.busy[rb] || comp[ra] == comp[rb] || self.clearing[ra].is_some() || self.clearing[rb].is_some() {
+                continue;
+            }
+            if self.settings.grow_from_root && comp[ra] != comp[root] && comp[rb] != comp[root] {
                 continue;
             }
             let Some((mover, anchor)) = self.choose_mover(ra, rb, &comp) else {
@@ -274,6 +325,11 @@ impl Schedule {
             }
         }
     }
+}
+
+fn component_centre(poses: &[Pose], comp: &[usize], c: usize) -> puzzle_shared::Vec2 {
+    let members: Vec<_> = (0..poses.len()).filter(|&r| comp[r] == c).collect();
+    members.iter().fold(puzzle_shared::Vec2::zeros(), |a, &r| a + poses[r].position()) / members.len().max(1) as f64
 }
 
 fn comp_size(comp: &[usize], c: usize) -> usize {

@@ -44,10 +44,12 @@ pub enum Task {
     },
     /// Member of a moving assembly: mimic robot `leader` (Alg. 3's û_j = û_i).
     Follow { leader: usize },
+    /// A free robot in the way of another's docking corridor: drive to `goal` (metres) and wait.
+    Clear { goal: [f64; 2] },
 }
 
 impl Task {
     pub fn is_moving(&self) -> bool {
-        matches!(self, Task::Dock { .. } | Task::Follow { .. })
+        matches!(self, Task::Dock { .. } | Task::Follow { .. } | Task::Clear { .. })
     }
 }
