@@ -2,10 +2,10 @@
 //! 0 done (formed), 1 not formed within the time limit, 2 bad input.
 
 use crate::plot;
-use crate::sim::{Progress, Simulation};
+use crate::sim::{Progress, Simulation, plan_scenario};
 use clap::{Args, Parser, Subcommand};
-use puzzle_coordinator::{PlanError, plan};
-use puzzle_shared::{AlignLaw, Pose, RobotKind, Scenario, ScenarioError};
+use puzzle_coordinator::PlanError;
+use puzzle_shared::{AlignLaw, Scenario, ScenarioError};
 use serde_json::json;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -15,7 +15,11 @@ pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/mesh4.toml");
 const DEFAULT_NAME: &str = "built-in mesh4";
 
 #[derive(Parser, Debug)]
-#[command(name = "puzzle", version, about = "PuzzleSwarm: couple a swarm of robots into a goal configuration")]
+#[command(
+    name = "puzzle",
+    version,
+    about = "PuzzleSwarm: couple a swarm of robots into a goal configuration"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -74,7 +78,10 @@ pub struct Failure {
 
 impl Failure {
     fn bad_input(message: impl Into<String>) -> Self {
-        Self { code: 2, message: message.into() }
+        Self {
+            code: 2,
+            message: message.into(),
+        }
     }
 }
 
@@ -97,7 +104,10 @@ fn plan_failure(file: &str, e: PlanError) -> Failure {
 }
 
 fn scenario_label(arg: &ScenarioArg) -> String {
-    arg.scenario.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| DEFAULT_NAME.to_string())
+    arg.scenario
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| DEFAULT_NAME.to_string())
 }
 
 /// Runs one parsed command; returns the exit code, having printed its output.
@@ -116,15 +126,15 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
 }
 
 fn io(e: std::io::Error) -> Failure {
-    Failure { code: 1, message: format!("cannot write output: {e}") }
+    Failure {
+        code: 1,
+        message: format!("cannot write output: {e}"),
+    }
 }
 
 fn cmd_plan(a: &PlanArgs, out: &mut dyn Write) -> Result<i32, Failure> {
     let s = load_scenario(&a.scenario)?;
-    let starts: Vec<Pose> = s.robots.iter().map(|r| r.start).collect();
-    let root = s.robots.iter().position(|r| r.kind == RobotKind::Pilot);
-    let body = s.profile(0).body;
-    let p = plan(&s.goal, &starts, &body, root).map_err(|e| plan_failure(&scenario_label(&a.scenario), e))?;
+    let p = plan_scenario(&s).map_err(|e| plan_failure(&scenario_label(&a.scenario), e))?;
     let id = |r: usize| s.robots[r].id.0;
     if a.json {
         let v = json!({
@@ -139,58 +149,150 @@ fn cmd_plan(a: &PlanArgs, out: &mut dyn Write) -> Result<i32, Failure> {
         });
         writeln!(out, "{v}").map_err(io)?;
     } else {
-        writeln!(out, "scenario {} — {} robots, goal {:?}", s.name, s.robots.len(), s.layout).map_err(io)?;
-        writeln!(out, "assignment (cost Σ‖p′_g − p‖² = {:.6} m²):", p.assignment_cost).map_err(io)?;
+        writeln!(
+            out,
+            "scenario {} — {} robots, goal {:?}",
+            s.name,
+            s.robots.len(),
+            s.layout
+        )
+        .map_err(io)?;
+        writeln!(
+            out,
+            "assignment (cost Σ‖p′_g − p‖² = {:.6} m²):",
+            p.assignment_cost
+        )
+        .map_err(io)?;
         for r in 0..s.robots.len() {
-            writeln!(out, "  robot {:>4} ({:<9}) → slot {}", id(r), s.robots[r].kind.as_str(), p.slot_of[r]).map_err(io)?;
+            writeln!(
+                out,
+                "  robot {:>4} ({:<9}) → slot {}",
+                id(r),
+                s.robots[r].kind.as_str(),
+                p.slot_of[r]
+            )
+            .map_err(io)?;
         }
-        writeln!(out, "goal pairs in execution order (MST weight {:.3} m):", p.mst_weight).map_err(io)?;
+        writeln!(
+            out,
+            "goal pairs in execution order (MST weight {:.3} m):",
+            p.mst_weight
+        )
+        .map_err(io)?;
         for (k, g) in p.pairs.iter().enumerate() {
-            writeln!(out, "  {k:>3}: robot {} point {} ↔ robot {} point {}  ({:.3} m)", id(p.robot_of[g.slot_a]), g.point_a, id(p.robot_of[g.slot_b]), g.point_b, g.slot_distance).map_err(io)?;
+            writeln!(
+                out,
+                "  {k:>3}: robot {} point {} ↔ robot {} point {}  ({:.3} m)",
+                id(p.robot_of[g.slot_a]),
+                g.point_a,
+                id(p.robot_of[g.slot_b]),
+                g.point_b,
+                g.slot_distance
+            )
+            .map_err(io)?;
         }
     }
     Ok(0)
 }
 
-fn cmd_simulate(a: &SimulateArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
+fn cmd_simulate(
+    a: &SimulateArgs,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<i32, Failure> {
     let mut s = load_scenario(&a.scenario)?;
     if let Some(seed) = a.seed {
         s.world.seed = seed;
     }
     if let Some(seed) = a.random_starts {
         let starts = puzzle_shared::scenario::random_starts(s.robots.len(), seed, 0.3, 0.2)
-            .ok_or_else(|| Failure::bad_input(format!("--random-starts: {} robots do not fit the 0.6 m start square", s.robots.len())))?;
+            .ok_or_else(|| {
+                Failure::bad_input(format!(
+                    "--random-starts: {} robots do not fit the 0.6 m start square",
+                    s.robots.len()
+                ))
+            })?;
         s = s.with_starts(&starts, a.seed.unwrap_or(seed));
     }
     if let Some(law) = &a.law {
-        s.control.law = if law == "paper" { AlignLaw::Paper } else { AlignLaw::Staged };
+        s.control.law = if law == "paper" {
+            AlignLaw::Paper
+        } else {
+            AlignLaw::Staged
+        };
     }
     if let Some(p) = &a.plot {
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
     let mut sim = Simulation::new(&s).map_err(|e| plan_failure(&scenario_label(&a.scenario), e))?;
     if !a.json {
-        let _ = writeln!(err, "simulating {} ({} robots, law {}, seed {}, limit {} s)", s.name, s.robots.len(), s.control.law.as_str(), s.world.seed, s.world.time_limit_s);
+        let _ = writeln!(
+            err,
+            "simulating {} ({} robots, law {}, seed {}, limit {} s)",
+            s.name,
+            s.robots.len(),
+            s.control.law.as_str(),
+            s.world.seed,
+            s.world.time_limit_s
+        );
     }
     let json = a.json;
     let summary = sim.run(|p: &Progress| {
         if !json && p.tick % ((10.0 * s.world.control_rate_hz) as u64).max(1) == 0 {
-            let _ = writeln!(err, "  t = {:>6.1} s   pairs formed {}/{}", p.sim_time_s, p.pairs_formed, p.pairs_goal);
+            let _ = writeln!(
+                err,
+                "  t = {:>6.1} s   pairs formed {}/{}",
+                p.sim_time_s, p.pairs_formed, p.pairs_goal
+            );
         }
     });
     if let Some(path) = &a.plot {
-        plot::write(path, &s, sim.trajectory(), sim.world().couplings()).map_err(|e| Failure { code: 1, message: format!("{}: cannot write picture: {e}", path.display()) })?;
+        plot::write(path, &s, sim.trajectory(), sim.world().couplings()).map_err(|e| Failure {
+            code: 1,
+            message: format!("{}: cannot write picture: {e}", path.display()),
+        })?;
     }
     if json {
-        writeln!(out, "{}", serde_json::to_string(&summary).expect("summary serialises")).map_err(io)?;
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&summary).expect("summary serialises")
+        )
+        .map_err(io)?;
     } else {
-        writeln!(out, "{}: {} in {:.1} s simulated ({} ticks)", s.name, if summary.formed { "FORMED" } else { "NOT FORMED" }, summary.sim_time_s, summary.ticks).map_err(io)?;
-        writeln!(out, "  pairs formed     {}/{}", summary.pairs_formed, summary.pairs_goal).map_err(io)?;
+        writeln!(
+            out,
+            "{}: {} in {:.1} s simulated ({} ticks)",
+            s.name,
+            if summary.formed {
+                "FORMED"
+            } else {
+                "NOT FORMED"
+            },
+            summary.sim_time_s,
+            summary.ticks
+        )
+        .map_err(io)?;
+        writeln!(
+            out,
+            "  pairs formed     {}/{}",
+            summary.pairs_formed, summary.pairs_goal
+        )
+        .map_err(io)?;
         writeln!(out, "  coupling breaks  {}", summary.coupling_breaks).map_err(io)?;
         writeln!(out, "  collisions       {}", summary.collisions).map_err(io)?;
         writeln!(out, "  final poses (x m, y m, θ rad):").map_err(io)?;
         for (r, p) in summary.final_poses.iter().enumerate() {
-            writeln!(out, "    robot {:>4} ({:<9}) [{:+.4}, {:+.4}, {:+.3}]", s.robots[r].id, s.robots[r].kind.as_str(), p[0], p[1], p[2]).map_err(io)?;
+            writeln!(
+                out,
+                "    robot {:>4} ({:<9}) [{:+.4}, {:+.4}, {:+.3}]",
+                s.robots[r].id,
+                s.robots[r].kind.as_str(),
+                p[0],
+                p[1],
+                p[2]
+            )
+            .map_err(io)?;
         }
         if let Some(path) = &a.plot {
             writeln!(out, "  picture          {}", path.display()).map_err(io)?;
@@ -201,7 +303,12 @@ fn cmd_simulate(a: &SimulateArgs, out: &mut dyn Write, err: &mut dyn Write) -> R
 
 /// Whether `path` names a picture format this build can write.
 pub fn picture_kind(path: &Path) -> Option<&'static str> {
-    match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
         Some("svg") => Some("svg"),
         Some("png") => Some("png"),
         _ => None,

@@ -12,6 +12,10 @@ fn main() {
             std::process::exit(code);
         }
     };
-    let code = run_cli(cli, &mut std::io::stdout().lock(), &mut std::io::stderr().lock());
+    let code = run_cli(
+        cli,
+        &mut std::io::stdout().lock(),
+        &mut std::io::stderr().lock(),
+    );
     std::process::exit(code);
 }

@@ -2,11 +2,28 @@
 //! through the same library functions that the separate processes call.
 
 use puzzle_agent::{Agent, AgentSettings, View, mimic};
-use puzzle_coordinator::qp::{Member, PairConstraint, QpSettings, solve_assembly, QpOutcome};
-use puzzle_coordinator::{Plan, PlanError, Schedule, ScheduleSettings, plan};
+use puzzle_coordinator::qp::{Member, PairConstraint, QpOutcome, QpSettings, solve_assembly};
+use puzzle_coordinator::{Plan, PlanError, PlanOptions, Schedule, ScheduleSettings, plan};
 use puzzle_shared::{Pose, RobotKind, RobotProfile, Scenario, Task};
 use puzzle_world::{Pwm, World, WorldConfig};
 use serde::Serialize;
+
+/// Alg. 2 on a scenario's start poses: the first pilot is the root (it cannot move on its own),
+/// and the goal's reserved pilot slots, if any, take the pilots.
+pub fn plan_scenario(scenario: &Scenario) -> Result<Plan, PlanError> {
+    let starts: Vec<Pose> = scenario.robots.iter().map(|r| r.start).collect();
+    let pilots: Vec<bool> = scenario
+        .robots
+        .iter()
+        .map(|r| r.kind == RobotKind::Pilot)
+        .collect();
+    let options = PlanOptions {
+        root_robot: pilots.iter().position(|p| *p),
+        pilot_slots: scenario.pilot_slots.clone(),
+        pilots,
+    };
+    plan(&scenario.goal, &starts, &scenario.profile(0).body, &options)
+}
 
 /// The summary `puzzle simulate` prints.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -58,13 +75,20 @@ pub struct Simulation {
 impl Simulation {
     /// Plans the scenario (Alg. 2 on the start poses) and builds the world.
     pub fn new(scenario: &Scenario) -> Result<Self, PlanError> {
-        let profiles: Vec<RobotProfile> = (0..scenario.robots.len()).map(|k| scenario.profile(k)).collect();
+        let profiles: Vec<RobotProfile> = (0..scenario.robots.len())
+            .map(|k| scenario.profile(k))
+            .collect();
         let starts: Vec<Pose> = scenario.robots.iter().map(|r| r.start).collect();
         let body = profiles[0].body.clone();
-        let root = scenario.robots.iter().position(|r| r.kind == RobotKind::Pilot);
-        let plan: Plan = plan(&scenario.goal, &starts, &body, root)?;
+        let plan: Plan = plan_scenario(scenario)?;
         let kinds = scenario.robots.iter().map(|r| r.kind).collect();
-        let schedule = Schedule::new(scenario.goal.clone(), plan, kinds, body, ScheduleSettings::default());
+        let schedule = Schedule::new(
+            scenario.goal.clone(),
+            plan,
+            kinds,
+            body,
+            ScheduleSettings::default(),
+        );
         let world_cfg = WorldConfig {
             noise: scenario.world.noise,
             noise_level: scenario.world.noise_level,
@@ -78,9 +102,24 @@ impl Simulation {
             theta_bias: scenario.control.theta_bias,
             ..AgentSettings::default()
         };
-        let agents = profiles.iter().enumerate().map(|(k, p)| Agent::new(k, p.clone(), settings)).collect();
+        let agents = profiles
+            .iter()
+            .enumerate()
+            .map(|(k, p)| Agent::new(k, p.clone(), settings))
+            .collect();
         let sample_every = (scenario.world.control_rate_hz / 10.0).round().max(1.0) as u64;
-        Ok(Self { scenario: scenario.clone(), profiles, world, schedule, agents, qp: QpSettings::default(), tick: 0, trajectory: Trajectory::default(), sample_every, blocked: Vec::new() })
+        Ok(Self {
+            scenario: scenario.clone(),
+            profiles,
+            world,
+            schedule,
+            agents,
+            qp: QpSettings::default(),
+            tick: 0,
+            trajectory: Trajectory::default(),
+            sample_every,
+            blocked: Vec::new(),
+        })
     }
 
     pub fn plan(&self) -> &Plan {
@@ -97,7 +136,9 @@ impl Simulation {
 
     fn record(&mut self) {
         if self.sample_every > 0 && self.tick % self.sample_every == 0 {
-            self.trajectory.times.push(self.tick as f64 * self.scenario.dt());
+            self.trajectory
+                .times
+                .push(self.tick as f64 * self.scenario.dt());
             self.trajectory.poses.push(self.world.poses().to_vec());
         }
     }
@@ -112,8 +153,22 @@ impl Simulation {
             return true;
         }
         if std::env::var("SIM_TRACE").is_ok() && self.tick % 200 == 0 {
-            eprintln!("t={} tasks={:?} asm={:?} exec={:?}", self.tick, directive.tasks, directive.assemblies, self.schedule.executing());
-            eprintln!("   world couplings {:?} poses {:?}", self.world.couplings().iter().map(|c| (c.pair.a, c.pair.b)).collect::<Vec<_>>(), poses);
+            eprintln!(
+                "t={} tasks={:?} asm={:?} exec={:?}",
+                self.tick,
+                directive.tasks,
+                directive.assemblies,
+                self.schedule.executing()
+            );
+            eprintln!(
+                "   world couplings {:?} poses {:?}",
+                self.world
+                    .couplings()
+                    .iter()
+                    .map(|c| (c.pair.a, c.pair.b))
+                    .collect::<Vec<_>>(),
+                poses
+            );
         }
         let solo: Vec<Vec<usize>> = (0..n).map(|r| vec![r]).collect();
         let assembly_of = |r: usize| -> &[usize] {
@@ -125,17 +180,30 @@ impl Simulation {
         // Agents: û from their own task; followers mimic their leader.
         let mut u_hat = vec![[0.0; 2]; n];
         for r in 0..n {
-            let view = View { poses: &poses, profiles: &self.profiles, assembly: assembly_of(r), conn: &directive.conn };
+            let view = View {
+                poses: &poses,
+                profiles: &self.profiles,
+                assembly: assembly_of(r),
+                conn: &directive.conn,
+            };
             u_hat[r] = self.agents[r].target_command(&directive.tasks[r], &view);
         }
-        self.blocked = (0..n).filter(|&r| !self.agents[r].blocked_by().is_empty()).map(|r| (r, self.agents[r].blocked_by().to_vec())).collect();
+        self.blocked = (0..n)
+            .filter(|&r| !self.agents[r].blocked_by().is_empty())
+            .map(|r| (r, self.agents[r].blocked_by().to_vec()))
+            .collect();
         for r in 0..n {
             if let Task::Follow { leader } = directive.tasks[r] {
                 u_hat[r] = mimic(&poses[leader], u_hat[leader], &poses[r]);
             }
         }
         for r in 0..n {
-            let view = View { poses: &poses, profiles: &self.profiles, assembly: assembly_of(r), conn: &directive.conn };
+            let view = View {
+                poses: &poses,
+                profiles: &self.profiles,
+                assembly: assembly_of(r),
+                conn: &directive.conn,
+            };
             u_hat[r] = self.agents[r].blend_bias(u_hat[r], &view);
         }
         // Coordinator: one QP per assembly; free robots project their own û.
@@ -160,27 +228,69 @@ impl Simulation {
         if std::env::var("SIM_TRACE2").is_ok() {
             for r in 0..n {
                 if matches!(directive.tasks[r], Task::Dock { .. }) {
-                    eprintln!("T{} r{} pose={:?} uhat={:?} u={:?} pwm={:?} vel={:?}", self.tick, r, poses[r], u_hat[r], u[r], pwm[r], self.world.velocities()[r]);
+                    eprintln!(
+                        "T{} r{} pose={:?} uhat={:?} u={:?} pwm={:?} vel={:?}",
+                        self.tick,
+                        r,
+                        poses[r],
+                        u_hat[r],
+                        u[r],
+                        pwm[r],
+                        self.world.velocities()[r]
+                    );
                 }
             }
         }
         let events = self.world.step(&pwm, self.scenario.dt());
         if std::env::var("SIM_TRACE").is_ok() && !events.collisions.is_empty() {
-            eprintln!("COLLISION t={} {:?} tasks={:?} phases={:?} poses={:?}", self.tick, events.collisions, directive.tasks, self.agents.iter().map(|a| a.dock_phase()).collect::<Vec<_>>(), poses);
+            eprintln!(
+                "COLLISION t={} {:?} tasks={:?} phases={:?} poses={:?}",
+                self.tick,
+                events.collisions,
+                directive.tasks,
+                self.agents
+                    .iter()
+                    .map(|a| a.dock_phase())
+                    .collect::<Vec<_>>(),
+                poses
+            );
         }
         self.tick += 1;
         false
     }
 
-    fn solve(&self, members: &[usize], poses: &[Pose], u_hat: &[[f64; 2]], conn: &[puzzle_shared::ConnPair]) -> QpOutcome {
+    fn solve(
+        &self,
+        members: &[usize],
+        poses: &[Pose],
+        u_hat: &[[f64; 2]],
+        conn: &[puzzle_shared::ConnPair],
+    ) -> QpOutcome {
         if members.iter().all(|&r| u_hat[r] == [0.0, 0.0]) {
-            return QpOutcome::Solved { u: vec![[0.0; 2]; members.len()], iterations: 0 };
+            return QpOutcome::Solved {
+                u: vec![[0.0; 2]; members.len()],
+                iterations: 0,
+            };
         }
-        let qp_members: Vec<Member<'_>> = members.iter().map(|&r| Member { pose: poses[r], profile: &self.profiles[r], u_hat: u_hat[r] }).collect();
+        let qp_members: Vec<Member<'_>> = members
+            .iter()
+            .map(|&r| Member {
+                pose: poses[r],
+                profile: &self.profiles[r],
+                u_hat: u_hat[r],
+            })
+            .collect();
         let index = |r: usize| members.iter().position(|&m| m == r);
         let pairs: Vec<PairConstraint> = conn
             .iter()
-            .filter_map(|c| Some(PairConstraint { i: index(c.a)?, point_i: c.point_a, j: index(c.b)?, point_j: c.point_b }))
+            .filter_map(|c| {
+                Some(PairConstraint {
+                    i: index(c.a)?,
+                    point_i: c.point_a,
+                    j: index(c.b)?,
+                    point_j: c.point_b,
+                })
+            })
             .collect();
         solve_assembly(&qp_members, &pairs, &self.qp)
     }
@@ -204,7 +314,9 @@ impl Simulation {
     }
 
     fn record_final(&mut self) {
-        self.trajectory.times.push(self.tick as f64 * self.scenario.dt());
+        self.trajectory
+            .times
+            .push(self.tick as f64 * self.scenario.dt());
         self.trajectory.poses.push(self.world.poses().to_vec());
     }
 

@@ -14,7 +14,13 @@ struct Rate {
 
 fn rate(name: &str, law: AlignLaw, trials: u64) -> Rate {
     let base = shipped(name);
-    let mut r = Rate { formed: 0, collisions_in_formed: 0, breaks: 0, trials: trials as usize, failures: Vec::new() };
+    let mut r = Rate {
+        formed: 0,
+        collisions_in_formed: 0,
+        breaks: 0,
+        trials: trials as usize,
+        failures: Vec::new(),
+    };
     for seed in 0..trials {
         let mut s = random_variant(&base, 1000 + seed);
         s.control.law = law;
@@ -43,7 +49,12 @@ fn rate(name: &str, law: AlignLaw, trials: u64) -> Rate {
 
 fn check_default_law(name: &str) {
     let r = rate(name, AlignLaw::Staged, 50);
-    assert!(r.formed * 100 >= 95 * r.trials, "{name}: only {}/{} formed without collision", r.formed, r.trials);
+    assert!(
+        r.formed * 100 >= 95 * r.trials,
+        "{name}: only {}/{} formed without collision",
+        r.formed,
+        r.trials
+    );
     assert_eq!(r.breaks, 0, "{name}: couplings broke");
     // The paper's law is reported for comparison, not required to succeed.
     let paper = rate(name, AlignLaw::Paper, 50);

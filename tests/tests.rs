@@ -1,4 +1,4 @@
 //! Integration tests of the `puzzle` front command and the closed loop.
 
-mod util;
 mod formation;
+mod util;

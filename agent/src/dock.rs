@@ -160,7 +160,12 @@ pub struct CorridorSearch {
 }
 
 /// Checks both corridors into `target`.
-pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> CorridorSearch {
+pub fn corridors(
+    target: &Pose,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+    params: &DockParams,
+) -> CorridorSearch {
     let leader = movers[0].pose;
     // Each mover body's pose relative to the leader stays fixed (a rigid assembly).
     let rel: Vec<Pose> = movers.iter().map(|m| leader.relative(&m.pose)).collect();
@@ -179,7 +184,11 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
         let mut s = 0.003;
         let mut usable = true;
         while s <= params.min_stage + 0.25 {
-            let lp = Pose::new(target.x - dir * s * h.x, target.y - dir * s * h.y, target.theta);
+            let lp = Pose::new(
+                target.x - dir * s * h.x,
+                target.y - dir * s * h.y,
+                target.theta,
+            );
             let mut min_gap = f64::INFINITY;
             let mut blocked = false;
             let mut crowding: Vec<usize> = Vec::new();
@@ -202,7 +211,10 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
                     // Knobs catch wherever a knob meets a hole: a corridor that slides past a
                     // body at a pose where the two would couple would latch there, short of the
                     // goal (for example through the slot of a robot still to come).
-                    if s >= params.catch_free_from && !coincident_points(&m.profile.body, &pose, &o.pose, params.catch_radius).is_empty() {
+                    if s >= params.catch_free_from
+                        && !coincident_points(&m.profile.body, &pose, &o.pose, params.catch_radius)
+                            .is_empty()
+                    {
                         blocked = true;
                         crowding.push(o.index);
                     }
@@ -235,26 +247,48 @@ pub fn corridors(target: &Pose, movers: &[MoverBody<'_>], obstacles: &[Obstacle<
             }
             s += step;
         }
-        let Some(stage) = stage.filter(|_| usable && room >= params.min_room) else { continue };
-        let entry = Vec2::new(target.x, target.y) - h * (dir * (stage + params.entry_extra.min(0.5 * room)));
+        let Some(stage) = stage.filter(|_| usable && room >= params.min_room) else {
+            continue;
+        };
+        let entry = Vec2::new(target.x, target.y)
+            - h * (dir * (stage + params.entry_extra.min(0.5 * room)));
         // Cost: distance to the entry, plus a turn-around penalty when the robot travels the
         // other way now, plus the staging distance itself.
         let travel = leader.heading() * dir;
         let to_entry = entry - leader.position();
-        let facing = if to_entry.norm() > 1e-9 { travel.dot(&to_entry.normalize()) } else { 1.0 };
+        let facing = if to_entry.norm() > 1e-9 {
+            travel.dot(&to_entry.normalize())
+        } else {
+            1.0
+        };
         let cost = to_entry.norm() + stage + 0.05 * (1.0 - facing);
-        out.push(Corridor { dir, stage, room, cost });
+        out.push(Corridor {
+            dir,
+            stage,
+            room,
+            cost,
+        });
     }
     out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     obstructions.sort_unstable();
     obstructions.dedup();
-    CorridorSearch { usable: out, obstructions }
+    CorridorSearch {
+        usable: out,
+        obstructions,
+    }
 }
 
 /// One tick of the staged law for the leader. `target` is the goal pose T; `side_normal` the
 /// world-frame outward normal of the leader's docking point. Returns û = [v, ω] (feasible for the
 /// leader's polygon) and updates `state`.
-pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> [f64; 2] {
+pub fn staged_command(
+    state: &mut DockState,
+    target: &Pose,
+    side_normal: Vec2,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+    params: &DockParams,
+) -> [f64; 2] {
     let me = movers[0].pose;
     let profile = movers[0].profile;
     let dir = state.dir;
@@ -273,8 +307,13 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             continue;
         }
         // The target-frame axis that points away from the neighbour.
-        let away = target.inverse_transform_point(target.position() + (target.position() - o.pose.position()));
-        let axis = if away.x.abs() >= away.y.abs() { Vec2::new(away.x.signum(), 0.0) } else { Vec2::new(0.0, away.y.signum()) };
+        let away = target
+            .inverse_transform_point(target.position() + (target.position() - o.pose.position()));
+        let axis = if away.x.abs() >= away.y.abs() {
+            Vec2::new(away.x.signum(), 0.0)
+        } else {
+            Vec2::new(0.0, away.y.signum())
+        };
         let n = target.rotate(axis);
         if n.dot(&side_normal) > -0.5 {
             aim += n * params.standoff;
@@ -291,7 +330,10 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
     // The entry and the rejoin point sit as far out as the corridor's clear room allows.
     let entry_dist = state.stage + params.entry_extra.min(0.5 * state.room);
     let rejoin_dist = state.stage + (params.entry_extra + params.rejoin_extra).min(state.room);
-    let in_corridor = along >= -(rejoin_dist + 0.03) && along <= 0.03 && lateral.abs() <= 0.02 + 0.1 * (-along).max(0.0) && psi.abs() < 1.2;
+    let in_corridor = along >= -(rejoin_dist + 0.03)
+        && along <= 0.03
+        && lateral.abs() <= 0.02 + 0.1 * (-along).max(0.0)
+        && psi.abs() < 1.2;
 
     // A robot that commands motion but has not moved is pressed against something: the world
     // (like a real body) refuses to interpenetrate. Back straight out of it.
@@ -318,7 +360,12 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
     }
 
     match state.phase {
-        Phase::Approach if in_corridor && lateral.abs() < 0.012 && psi.abs() < 0.9 && along < -(state.stage + 0.01) => {
+        Phase::Approach
+            if in_corridor
+                && lateral.abs() < 0.012
+                && psi.abs() < 0.9
+                && along < -(state.stage + 0.01) =>
+        {
             state.phase = Phase::Final;
             state.best_along = along;
             state.stall_ticks = 0;
@@ -327,7 +374,8 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             // Past the staging pose the alignment must already be good enough to latch: from
             // there on a side-by-side approach slides along its partner.
             let close = along > -state.stage;
-            let misaligned = lateral.abs() > params.max_lateral_error || psi.abs() > params.max_heading_error;
+            let misaligned =
+                lateral.abs() > params.max_lateral_error || psi.abs() > params.max_heading_error;
             if along > state.best_along + 1e-4 {
                 state.best_along = along;
                 state.stall_ticks = 0;
@@ -335,7 +383,11 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
                 state.stall_ticks += 1;
             }
             if !in_corridor || (close && misaligned) || along > 0.015 || state.stall_ticks > 300 {
-                state.phase = if in_corridor { Phase::Backoff } else { Phase::Approach };
+                state.phase = if in_corridor {
+                    Phase::Backoff
+                } else {
+                    Phase::Approach
+                };
                 state.best_along = along;
                 state.stall_ticks = 0;
             }
@@ -347,8 +399,15 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             } else {
                 state.stall_ticks += 1;
             }
-            if along <= -(state.stage + params.backoff_extra) || !in_corridor || state.stall_ticks > 100 {
-                state.phase = if in_corridor && state.stall_ticks <= 100 { Phase::Final } else { Phase::Approach };
+            if along <= -(state.stage + params.backoff_extra)
+                || !in_corridor
+                || state.stall_ticks > 100
+            {
+                state.phase = if in_corridor && state.stall_ticks <= 100 {
+                    Phase::Final
+                } else {
+                    Phase::Approach
+                };
                 state.rejoin = state.phase == Phase::Approach;
                 state.best_along = along;
                 state.stall_ticks = 0;
@@ -361,14 +420,26 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
         Phase::Unstick => {
             // Straight out the way it came if that is free, else straight on, else wait.
             let free = |sign: f64| {
-                let probe = Pose::new(me.x + sign * 0.02 * me.theta.cos(), me.y + sign * 0.02 * me.theta.sin(), me.theta);
+                let probe = Pose::new(
+                    me.x + sign * 0.02 * me.theta.cos(),
+                    me.y + sign * 0.02 * me.theta.sin(),
+                    me.theta,
+                );
                 let outline = profile.body.outline_world(&probe);
                 obstacles.iter().all(|o| {
-                    o.pose.distance(&probe) > 0.1 || penetration(&outline, &o.profile.body.outline_world(&o.pose)).is_none_or(|d| d < 1e-4)
+                    o.pose.distance(&probe) > 0.1
+                        || penetration(&outline, &o.profile.body.outline_world(&o.pose))
+                            .is_none_or(|d| d < 1e-4)
                 })
             };
             let back = -state.last_v_sign;
-            let actual = if free(back) { back } else if free(-back) { -back } else { 0.0 };
+            let actual = if free(back) {
+                back
+            } else if free(-back) {
+                -back
+            } else {
+                0.0
+            };
             // v_travel is multiplied by dir below.
             (actual * dir * profile.a_v, 0.0)
         }
@@ -386,7 +457,8 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
                 // the neighbour it is close to.
                 (-speed, 0.0)
             } else {
-                let w = -2.0 * params.zeta * params.omega_n * psi - params.omega_n * params.omega_n * lateral / speed;
+                let w = -2.0 * params.zeta * params.omega_n * psi
+                    - params.omega_n * params.omega_n * lateral / speed;
                 (speed, w)
             }
         }
@@ -411,7 +483,8 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
                 // Behind the entry with a clear way: a guidance field onto the axis line,
                 // χ = χ_axis − χ∞ (2/π) atan(k e), which converges onto the line from any offset.
                 let chi_axis = travel_axis.y.atan2(travel_axis.x);
-                chi_axis - params.approach_angle * (2.0 / PI) * (lateral / params.approach_width).atan()
+                chi_axis
+                    - params.approach_angle * (2.0 / PI) * (lateral / params.approach_width).atan()
             };
             let err = wrap_angle(heading_wanted - travel_heading);
             // Pursuing a point (rejoin point or detour) the robot may back up to it rather than
@@ -424,13 +497,24 @@ pub fn staged_command(state: &mut DockState, target: &Pose, side_normal: Vec2, m
             } else if state.last_sign < 0.0 && err.abs() < 1.1 {
                 state.last_sign = 1.0;
             }
-            let steer = if state.last_sign > 0.0 { err } else { wrap_angle(err - PI) };
-            let speed = if steer.abs() > 0.3 { profile.a_v } else { params.v_cruise };
+            let steer = if state.last_sign > 0.0 {
+                err
+            } else {
+                wrap_angle(err - PI)
+            };
+            let speed = if steer.abs() > 0.3 {
+                profile.a_v
+            } else {
+                params.v_cruise
+            };
             (state.last_sign * speed, 4.0 * steer)
         }
     };
     if std::env::var("DOCK_TRACE").is_ok() {
-        eprintln!("{:?} rejoin={} along={:.3} lat={:.3} psi={:.2} stage={:.3} dir={} v={:.3} w={:.2}", state.phase, state.rejoin, along, lateral, psi, state.stage, dir, v_travel, omega);
+        eprintln!(
+            "{:?} rejoin={} along={:.3} lat={:.3} psi={:.2} stage={:.3} dir={} v={:.3} w={:.2}",
+            state.phase, state.rejoin, along, lateral, psi, state.stage, dir, v_travel, omega
+        );
     }
     let (v, w) = profile.clamp_keep_speed(v_travel * dir, omega);
     if v != 0.0 && state.phase != Phase::Unstick {
@@ -447,7 +531,14 @@ pub struct GotoState {
 }
 
 /// Drives a free robot to `goal` (position only) around other bodies; zero once within `tol`.
-pub fn goto_command(state: &mut GotoState, me: &MoverBody<'_>, goal: Vec2, obstacles: &[Obstacle<'_>], tol: f64, params: &DockParams) -> [f64; 2] {
+pub fn goto_command(
+    state: &mut GotoState,
+    me: &MoverBody<'_>,
+    goal: Vec2,
+    obstacles: &[Obstacle<'_>],
+    tol: f64,
+    params: &DockParams,
+) -> [f64; 2] {
     let p = me.pose.position();
     if (goal - p).norm() < tol {
         return [0.0, 0.0];
@@ -463,23 +554,44 @@ pub fn goto_command(state: &mut GotoState, me: &MoverBody<'_>, goal: Vec2, obsta
     } else if state.sign < 0.0 && err.abs() < 1.1 {
         state.sign = 1.0;
     }
-    let steer = if state.sign > 0.0 { err } else { wrap_angle(err - PI) };
-    let speed = if steer.abs() > 0.3 { me.profile.a_v } else { params.v_cruise };
+    let steer = if state.sign > 0.0 {
+        err
+    } else {
+        wrap_angle(err - PI)
+    };
+    let speed = if steer.abs() > 0.3 {
+        me.profile.a_v
+    } else {
+        params.v_cruise
+    };
     let (v, om) = me.profile.clamp_keep_speed(state.sign * speed, 4.0 * steer);
     [v, om]
 }
 
 /// The next point to steer at on the way from `from` to `to`: `to` itself if the straight path is
 /// clear of every obstacle's disc, otherwise a detour point beside the first disc in the way.
-fn waypoint(from: Vec2, to: Vec2, movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], params: &DockParams) -> Vec2 {
+fn waypoint(
+    from: Vec2,
+    to: Vec2,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+    params: &DockParams,
+) -> Vec2 {
     let leader = movers[0].pose.position();
-    let reach = movers.iter().map(|m| (m.pose.position() - leader).norm() + m.profile.body.circumradius()).fold(0.0, f64::max);
+    let reach = movers
+        .iter()
+        .map(|m| (m.pose.position() - leader).norm() + m.profile.body.circumradius())
+        .fold(0.0, f64::max);
     let mut first: Option<(f64, Vec2, f64)> = None;
     for o in obstacles {
         let r = reach + o.profile.body.circumradius() + params.avoid_margin;
         let c = o.pose.position();
         let seg = to - from;
-        let t = if seg.norm_squared() > 0.0 { ((c - from).dot(&seg) / seg.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
+        let t = if seg.norm_squared() > 0.0 {
+            ((c - from).dot(&seg) / seg.norm_squared()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let closest = from + seg * t;
         if (closest - c).norm() < r && first.is_none_or(|f| t < f.0) {
             first = Some((t, c, r));
@@ -489,12 +601,20 @@ fn waypoint(from: Vec2, to: Vec2, movers: &[MoverBody<'_>], obstacles: &[Obstacl
     if (from - c).norm() < r {
         // Already inside the disc: leave it radially first.
         let away = from - c;
-        let away = if away.norm() > 1e-9 { away.normalize() } else { Vec2::new(1.0, 0.0) };
+        let away = if away.norm() > 1e-9 {
+            away.normalize()
+        } else {
+            Vec2::new(1.0, 0.0)
+        };
         return c + away * (r + 0.02);
     }
     let seg = (to - from).normalize();
     let perp = Vec2::new(-seg.y, seg.x);
     let cands = [c + perp * (r + 0.02), c - perp * (r + 0.02)];
     let len = |w: &Vec2| (w - from).norm() + (to - w).norm();
-    if len(&cands[0]) <= len(&cands[1]) { cands[0] } else { cands[1] }
+    if len(&cands[0]) <= len(&cands[1]) {
+        cands[0]
+    } else {
+        cands[1]
+    }
 }

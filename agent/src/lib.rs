@@ -34,7 +34,13 @@ pub struct AgentSettings {
 
 impl Default for AgentSettings {
     fn default() -> Self {
-        Self { law: AlignLaw::Staged, k_bias: 0.1, theta_bias: 0.35, bias_gain: 1.0, dock: DockParams::default() }
+        Self {
+            law: AlignLaw::Staged,
+            k_bias: 0.1,
+            theta_bias: 0.35,
+            bias_gain: 1.0,
+            dock: DockParams::default(),
+        }
     }
 }
 
@@ -61,7 +67,14 @@ pub struct Agent {
 
 impl Agent {
     pub fn new(index: usize, profile: RobotProfile, settings: AgentSettings) -> Self {
-        Self { index, profile, settings, dock: None, goto: dock::GotoState::default(), blocked_by: Vec::new() }
+        Self {
+            index,
+            profile,
+            settings,
+            dock: None,
+            goto: dock::GotoState::default(),
+            blocked_by: Vec::new(),
+        }
     }
 
     /// Robots that block both corridors of the current docking task (empty when not blocked).
@@ -83,13 +96,34 @@ impl Agent {
             self.blocked_by.clear();
             let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
                 .filter(|&k| k != self.index)
-                .map(|k| Obstacle { index: k, pose: view.poses[k], profile: &view.profiles[k] })
+                .map(|k| Obstacle {
+                    index: k,
+                    pose: view.poses[k],
+                    profile: &view.profiles[k],
+                })
                 .collect();
-            let body = MoverBody { pose: me, profile: &self.profile };
-            return dock::goto_command(&mut self.goto, &body, Vec2::new(goal[0], goal[1]), &obstacles, 0.02, &self.settings.dock);
+            let body = MoverBody {
+                pose: me,
+                profile: &self.profile,
+            };
+            return dock::goto_command(
+                &mut self.goto,
+                &body,
+                Vec2::new(goal[0], goal[1]),
+                &obstacles,
+                0.02,
+                &self.settings.dock,
+            );
         }
         self.goto = dock::GotoState::default();
-        let Task::Dock { pair, partner, my_point, partner_point, relative } = *task else {
+        let Task::Dock {
+            pair,
+            partner,
+            my_point,
+            partner_point,
+            relative,
+        } = *task
+        else {
             self.dock = None;
             self.blocked_by.clear();
             return [0.0, 0.0];
@@ -99,16 +133,31 @@ impl Agent {
         }
         let partner_pose = view.poses[partner];
         match self.settings.law {
-            AlignLaw::Paper => paper::eq2_command(&me, &self.profile, my_point, &partner_pose, &view.profiles[partner], partner_point, self.settings.theta_bias),
+            AlignLaw::Paper => paper::eq2_command(
+                &me,
+                &self.profile,
+                my_point,
+                &partner_pose,
+                &view.profiles[partner],
+                partner_point,
+                self.settings.theta_bias,
+            ),
             AlignLaw::Staged => {
                 let target = partner_pose.compose(&relative);
                 let movers: Vec<MoverBody<'_>> = std::iter::once(self.index)
                     .chain(view.assembly.iter().copied().filter(|&m| m != self.index))
-                    .map(|m| MoverBody { pose: view.poses[m], profile: &view.profiles[m] })
+                    .map(|m| MoverBody {
+                        pose: view.poses[m],
+                        profile: &view.profiles[m],
+                    })
                     .collect();
                 let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
                     .filter(|k| !view.assembly.contains(k) && *k != self.index)
-                    .map(|k| Obstacle { index: k, pose: view.poses[k], profile: &view.profiles[k] })
+                    .map(|k| Obstacle {
+                        index: k,
+                        pose: view.poses[k],
+                        profile: &view.profiles[k],
+                    })
                     .collect();
                 let params = self.settings.dock;
                 self.blocked_by.clear();
@@ -124,7 +173,22 @@ impl Agent {
                         }
                         return [0.0, 0.0];
                     };
-                    self.dock = Some((pair, DockState { dir: best.dir, stage: best.stage, room: best.room, phase: Phase::Approach, best_along: f64::NEG_INFINITY, stall_ticks: 0, rejoin: false, anchor_pos: [me.x, me.y], still_ticks: 0, last_sign: 1.0, last_v_sign: 1.0 }));
+                    self.dock = Some((
+                        pair,
+                        DockState {
+                            dir: best.dir,
+                            stage: best.stage,
+                            room: best.room,
+                            phase: Phase::Approach,
+                            best_along: f64::NEG_INFINITY,
+                            stall_ticks: 0,
+                            rejoin: false,
+                            anchor_pos: [me.x, me.y],
+                            still_ticks: 0,
+                            last_sign: 1.0,
+                            last_v_sign: 1.0,
+                        },
+                    ));
                 }
                 let (_, state) = self.dock.as_mut().expect("docking state was just set");
                 let normal = me.rotate(self.profile.body.points[my_point].normal());
@@ -140,7 +204,10 @@ impl Agent {
         }
         let b = connection_bias(self.index, &self.profile, view, self.settings.bias_gain);
         let k = self.settings.k_bias;
-        [(1.0 - k) * u_hat[0] + k * b[0], (1.0 - k) * u_hat[1] + k * b[1]]
+        [
+            (1.0 - k) * u_hat[0] + k * b[0],
+            (1.0 - k) * u_hat[1] + k * b[1],
+        ]
     }
 
     /// A free robot makes its own û feasible (no QP round trip for a robot in no assembly).
@@ -151,7 +218,12 @@ impl Agent {
 
     /// Wheel PWM (left, right) for command u by the §V least squares.
     pub fn wheels(&self, u: [f64; 2]) -> (f64, f64) {
-        pwm::map_to_pwm(&self.profile, u[0], u[1], PwmWeights::for_profile(&self.profile))
+        pwm::map_to_pwm(
+            &self.profile,
+            u[0],
+            u[1],
+            PwmWeights::for_profile(&self.profile),
+        )
     }
 }
 
@@ -173,9 +245,13 @@ pub fn connection_bias(me: usize, profile: &RobotProfile, view: &View<'_>, gain:
     let pose = view.poses[me];
     let mut sum = [0.0, 0.0];
     for c in view.conn {
-        let Some((mine, partner, theirs)) = c.from_side(me) else { continue };
+        let Some((mine, partner, theirs)) = c.from_side(me) else {
+            continue;
+        };
         let ci = profile.body.point_world(&pose, mine);
-        let cj = view.profiles[partner].body.point_world(&view.poses[partner], theirs);
+        let cj = view.profiles[partner]
+            .body
+            .point_world(&view.poses[partner], theirs);
         let d = (cj - ci) * gain;
         let u = pinv_apply(pose.theta, nalgebra::Vector3::new(d.x, d.y, 0.0));
         sum[0] += u[0];

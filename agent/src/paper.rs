@@ -16,13 +16,25 @@ use puzzle_shared::{Pose, RobotProfile, wrap_angle};
 use std::f64::consts::PI;
 
 /// Eq. 2 for robot `me` whose point `my_point` should meet `partner_point` of the partner.
-pub fn eq2_command(me: &Pose, profile: &RobotProfile, my_point: usize, partner: &Pose, partner_profile: &RobotProfile, partner_point: usize, theta_bias: f64) -> [f64; 2] {
+pub fn eq2_command(
+    me: &Pose,
+    profile: &RobotProfile,
+    my_point: usize,
+    partner: &Pose,
+    partner_profile: &RobotProfile,
+    partner_point: usize,
+    theta_bias: f64,
+) -> [f64; 2] {
     let ci = profile.body.point_world(me, my_point);
     let cj = partner_profile.body.point_world(partner, partner_point);
     let d = cj - ci;
     let normal = profile.body.points[my_point].normal();
     // A point on the left (normal +y) or right (−y) side: side-by-side alignment.
-    let bias = if normal.x.abs() < 0.5 { theta_bias * normal.y.signum() } else { 0.0 };
+    let bias = if normal.x.abs() < 0.5 {
+        theta_bias * normal.y.signum()
+    } else {
+        0.0
+    };
     let dtheta = wrap_half(d.y.atan2(d.x) - me.theta + bias);
     let u = pinv_apply(me.theta, nalgebra::Vector3::new(d.x, d.y, dtheta));
     let (v, w) = profile.clamp_keep_speed(u[0], u[1]);

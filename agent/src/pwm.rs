@@ -18,7 +18,10 @@ pub struct PwmWeights {
 
 impl PwmWeights {
     pub fn for_profile(p: &RobotProfile) -> Self {
-        Self { mu_v: 1.0 / (p.v_max * p.v_max), mu_omega: 1.0 / (p.omega_max * p.omega_max) }
+        Self {
+            mu_v: 1.0 / (p.v_max * p.v_max),
+            mu_omega: 1.0 / (p.omega_max * p.omega_max),
+        }
     }
 }
 
@@ -47,9 +50,19 @@ pub fn map_to_pwm(p: &RobotProfile, v: f64, omega: f64, w: PwmWeights) -> (f64, 
 }
 
 /// Exact minimiser of the convex quadratic over the box bl × br.
-fn box_minimum(p: &RobotProfile, v: f64, omega: f64, w: PwmWeights, bl: (f64, f64), br: (f64, f64)) -> (f64, f64) {
+fn box_minimum(
+    p: &RobotProfile,
+    v: f64,
+    omega: f64,
+    w: PwmWeights,
+    bl: (f64, f64),
+    br: (f64, f64),
+) -> (f64, f64) {
     // Unconstrained optimum realises (v, ω) exactly.
-    let (l0, r0) = (v / p.k_v - omega / (2.0 * p.k_omega), v / p.k_v + omega / (2.0 * p.k_omega));
+    let (l0, r0) = (
+        v / p.k_v - omega / (2.0 * p.k_omega),
+        v / p.k_v + omega / (2.0 * p.k_omega),
+    );
     if (bl.0..=bl.1).contains(&l0) && (br.0..=br.1).contains(&r0) {
         return (l0, r0);
     }
@@ -71,7 +84,10 @@ fn box_minimum(p: &RobotProfile, v: f64, omega: f64, w: PwmWeights, bl: (f64, f6
         let l = (-(2.0 * qc * r + lin_l) / (2.0 * qa)).clamp(bl.0, bl.1);
         cands.push((l, r));
     }
-    cands.into_iter().min_by(|x, y| cost(x.0, x.1).total_cmp(&cost(y.0, y.1))).unwrap_or((0.0, 0.0))
+    cands
+        .into_iter()
+        .min_by(|x, y| cost(x.0, x.1).total_cmp(&cost(y.0, y.1)))
+        .unwrap_or((0.0, 0.0))
 }
 
 /// (v, ω) that wheel commands produce by eq. 7 (no dead band, no noise).
@@ -89,7 +105,10 @@ mod tests {
         let w = PwmWeights::for_profile(&p);
         let (l, r) = map_to_pwm(&p, 0.06, 0.284, w);
         let (v, om) = pwm_to_velocity(&p, l, r);
-        assert!((v - 0.06).abs() < 1e-9 && (om - 0.284).abs() < 1e-9, "{l} {r}");
+        assert!(
+            (v - 0.06).abs() < 1e-9 && (om - 0.284).abs() < 1e-9,
+            "{l} {r}"
+        );
         assert_eq!(map_to_pwm(&p, 0.0, 0.0, w), (0.0, 0.0));
     }
 

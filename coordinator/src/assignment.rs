@@ -169,20 +169,36 @@ pub fn assign_min_cost(n: usize, cost: &[f64]) -> Result<Vec<usize>, PlanError> 
     Ok(col_of)
 }
 
+/// Options of [`plan`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlanOptions {
+    /// The robot whose slot the execution order grows from (the coordinator passes the first
+    /// pilot, which cannot move on its own).
+    pub root_robot: Option<usize>,
+    /// Goal slots reserved for pilots (empty: any robot may take any slot, as in the paper).
+    pub pilot_slots: Vec<usize>,
+    /// Which robots are pilots (scenario order); used with `pilot_slots`.
+    pub pilots: Vec<bool>,
+}
+
+/// Added to d_ij where a robot's kind does not match a reserved slot, m².
+const RESERVED_PENALTY: f64 = 1e6;
+
 /// Alg. 2: align the goal's centre with the robots', assign robots to slots by the Hungarian
 /// algorithm on d_ij = ‖p′_gi − p_j‖², and order the goal pairs.
 ///
 /// `root_robot` chooses where the execution order grows from: the slot assigned to that robot
 /// (the coordinator passes the first pilot, which cannot move on its own). Without one, the
 /// root is the slot nearest the goal's centre. Pairs are sorted by slot distance as in the paper
-/// (convex assemblies first); equal distances keep the order in which the tree reaches them from
-/// the root, so each new pair touches what is already built.
+/// (convex assemblies first); equal distances go outward from the root, along its heading first,
+/// so each new pair touches what is already built and its approach lane is still open.
 pub fn plan(
     goal: &Goal,
     poses: &[Pose],
     body: &BodyGeometry,
-    root_robot: Option<usize>,
+    options: &PlanOptions,
 ) -> Result<Plan, PlanError> {
+    let root_robot = options.root_robot;
     let n = goal.len();
     if poses.len() != n {
         return Err(PlanError::CountMismatch {
@@ -204,7 +220,21 @@ pub fn plan(
             cost[s * n + r] = (shifted[s].position() - poses[r].position()).norm_squared();
         }
     }
-    let robot_of = assign_min_cost(n, &cost)?;
+    // Slots reserved for pilots take only pilots, the others only non-pilots: a mismatch costs
+    // far more than any distance on a lab floor, so the Hungarian step never picks one while a
+    // matching assignment exists.
+    let mut constrained = cost.clone();
+    if !options.pilot_slots.is_empty() {
+        for s in 0..n {
+            let reserved = options.pilot_slots.contains(&s);
+            for r in 0..n {
+                if reserved != options.pilots.get(r).copied().unwrap_or(false) {
+                    constrained[s * n + r] += RESERVED_PENALTY;
+                }
+            }
+        }
+    }
+    let robot_of = assign_min_cost(n, &constrained)?;
     let mut slot_of = vec![0; n];
     for (s, &r) in robot_of.iter().enumerate() {
         slot_of[r] = s;
@@ -246,12 +276,24 @@ pub fn plan(
             slot_distance: edge.length,
         });
     }
-    // A stable sort keeps the tree order among equal distances; lattice distances that differ
-    // only by rounding compare equal.
+    // Sorted by slot distance as in the paper. Equal distances (every edge of a lattice goal)
+    // are ordered by how far the new slot lies from the root, first along the root's heading,
+    // then across it: the goal then fills column by column outward from the root, and every
+    // robot can still drive into its slot along its own heading axis without sliding past a
+    // slot beside which a knob would catch (filling a row's far end first would wall the lane
+    // off). Lattice distances that differ only by rounding compare equal.
+    let root_pose = goal.poses[root_slot];
+    let key = |slot: usize| {
+        let d = root_pose.relative(&goal.poses[slot]);
+        (
+            (d.x.abs() * 1e6).round() as i64,
+            (d.y.abs() * 1e6).round() as i64,
+        )
+    };
     pairs.sort_by(|x, y| {
         let (a, b) = (x.slot_distance, y.slot_distance);
         if (a - b).abs() <= 1e-9 {
-            std::cmp::Ordering::Equal
+            key(x.slot_b).cmp(&key(y.slot_b))
         } else {
             a.total_cmp(&b)
         }
@@ -281,7 +323,16 @@ mod tests {
             Pose::new(0.0, 0.2, -1.0),
             Pose::new(0.2, 0.2, 2.0),
         ];
-        let plan = plan(&goal, &poses, &body, Some(3)).unwrap();
+        let plan = plan(
+            &goal,
+            &poses,
+            &body,
+            &PlanOptions {
+                root_robot: Some(3),
+                ..PlanOptions::default()
+            },
+        )
+        .unwrap();
         assert_eq!(plan.pairs.len(), 3);
         assert!((plan.mst_weight - 0.15).abs() < 1e-9);
         assert_eq!(plan.pairs[0].slot_a, plan.root_slot);

@@ -13,6 +13,6 @@ pub mod assignment;
 pub mod qp;
 pub mod schedule;
 
-pub use assignment::{GoalPair, Plan, PlanError, plan};
+pub use assignment::{GoalPair, Plan, PlanError, PlanOptions, plan};
 pub use qp::{QpOutcome, QpSettings, solve_assembly};
 pub use schedule::{Directive, Schedule, ScheduleSettings};

@@ -31,7 +31,8 @@ pub struct ScheduleSettings {
     pub max_parallel: usize,
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
-    /// Grow the goal only from the root's assembly, so no second assembly forms that would later
+    /// Grow the goal only from anchored assemblies (the root's, or any holding a pilot, which
+    /// cannot move on its own anyway), so no free-floating second assembly forms that would later
     /// have to move as a whole (assemblies turn poorly: their wheels fight each other).
     pub grow_from_root: bool,
     /// Ticks a robot that was in another's way spends moving aside.
@@ -156,7 +157,12 @@ impl Schedule {
 
     /// One tick of Alg. 3 on the current poses (scenario order). `blocked` lists the movers that
     /// found both corridors of their pair blocked last tick, with the robots in the way.
-    pub fn update(&mut self, poses: &[Pose], tick: u64, blocked: &[(usize, Vec<usize>)]) -> Directive {
+    pub fn update(
+        &mut self,
+        poses: &[Pose],
+        tick: u64,
+        blocked: &[(usize, Vec<usize>)],
+    ) -> Directive {
         let n = poses.len();
         let conn = detect_connections(poses, &self.body, self.settings.epsilon_conn);
         let comp = components(n, &conn);
@@ -164,7 +170,9 @@ impl Schedule {
 
         // A blocked mover gives up its pair for a while; free robots in its way move aside.
         for (mover, blockers) in blocked {
-            let Some(pos) = self.exec.iter().position(|e| e.mover == *mover) else { continue };
+            let Some(pos) = self.exec.iter().position(|e| e.mover == *mover) else {
+                continue;
+            };
             let e = self.exec.remove(pos);
             self.busy[e.mover] = false;
             self.busy[e.anchor] = false;
@@ -172,10 +180,17 @@ impl Schedule {
             self.blocked_until[e.pair] = tick + 300;
             let centre = component_centre(poses, &comp, comp[root]);
             for &b in blockers {
-                let free = comp_size(&comp, comp[b]) == 1 && !self.busy[b] && b != root && self.kinds[b] == RobotKind::NonPilot;
+                let free = comp_size(&comp, comp[b]) == 1
+                    && !self.busy[b]
+                    && b != root
+                    && self.kinds[b] == RobotKind::NonPilot;
                 if free && self.clearing[b].is_none() {
                     let away = poses[b].position() - centre;
-                    let away = if away.norm() > 1e-9 { away.normalize() } else { puzzle_shared::Vec2::new(1.0, 0.0) };
+                    let away = if away.norm() > 1e-9 {
+                        away.normalize()
+                    } else {
+                        puzzle_shared::Vec2::new(1.0, 0.0)
+                    };
                     let goal = poses[b].position() + away * self.settings.clear_distance;
                     self.clearing[b] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
                 }
@@ -204,7 +219,8 @@ impl Schedule {
             let finished = done[e.pair];
             // The mover coupled to something other than its partner on the way: docking cannot
             // finish this pair any more, and driving on would drag the new assembly along.
-            let derailed = comp[e.mover] == comp[e.anchor] || comp_size(&comp, comp[e.mover]) != e.mover_size;
+            let derailed =
+                comp[e.mover] == comp[e.anchor] || comp_size(&comp, comp[e.mover]) != e.mover_size;
             let timed_out = tick.saturating_sub(e.started_tick) > timeout || derailed;
             if timed_out && !finished {
                 retries[e.pair] += 1;
@@ -218,26 +234,43 @@ impl Schedule {
             }
         });
 
-        // Start ready pairs in C_goal order; pairs that timed out go after the others.
-        let mut order: Vec<usize> = (0..self.plan.pairs.len()).collect();
-        order.sort_by_key(|&k| self.retries[k]);
-        for k in order {
+        // Start ready pairs in C_goal order; pairs that timed out go after the others, and a pair
+        // that would move a whole assembly only when no single robot can move.
+        let anchored: Vec<bool> = (0..n)
+            .map(|c| {
+                (0..n).any(|r| comp[r] == c && (r == root || self.kinds[r] == RobotKind::Pilot))
+            })
+            .collect();
+        let mut order: Vec<(usize, bool)> = (0..self.plan.pairs.len())
+            .flat_map(|k| [(k, false), (k, true)])
+            .collect();
+        order.sort_by_key(|&(k, assembly)| (assembly, self.retries[k]));
+        for (k, assembly_ok) in order {
             if self.exec.len() >= self.settings.max_parallel {
                 break;
             }
-            if self.done[k] || self.exec.iter().any(|e| e.pair == k) || tick < self.blocked_until[k] {
+            if self.done[k] || self.exec.iter().any(|e| e.pair == k) || tick < self.blocked_until[k]
+            {
                 continue;
             }
             let (ra, rb) = self.pair_robots(k);
-            if self.busy[ra] || self.busy[rb] || comp[ra] == comp[rb] || self.clearing[ra].is_some() || self.clearing[rb].is_some() {
+            if self.busy[ra]
+                || self.busy[rb]
+                || comp[ra] == comp[rb]
+                || self.clearing[ra].is_some()
+                || self.clearing[rb].is_some()
+            {
                 continue;
             }
-            if self.settings.grow_from_root && comp[ra] != comp[root] && comp[rb] != comp[root] {
+            if self.settings.grow_from_root && !anchored[comp[ra]] && !anchored[comp[rb]] {
                 continue;
             }
             let Some((mover, anchor)) = self.choose_mover(ra, rb, &comp) else {
                 continue;
             };
+            if !assembly_ok && comp_size(&comp, comp[mover]) > 1 {
+                continue;
+            }
             self.exec.push(Exec {
                 pair: k,
                 mover,
@@ -329,7 +362,9 @@ impl Schedule {
 
 fn component_centre(poses: &[Pose], comp: &[usize], c: usize) -> puzzle_shared::Vec2 {
     let members: Vec<_> = (0..poses.len()).filter(|&r| comp[r] == c).collect();
-    members.iter().fold(puzzle_shared::Vec2::zeros(), |a, &r| a + poses[r].position()) / members.len().max(1) as f64
+    members.iter().fold(puzzle_shared::Vec2::zeros(), |a, &r| {
+        a + poses[r].position()
+    }) / members.len().max(1) as f64
 }
 
 fn comp_size(comp: &[usize], c: usize) -> usize {

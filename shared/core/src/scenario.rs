@@ -6,6 +6,7 @@
 //! layout = "mesh"          # "line" (n = …), "mesh" (rows = …, cols = …) or "poses" (poses = [[x, y, θ], …])
 //! rows = 2
 //! cols = 2
+//! pilot_slots = [0]        # optional: slots only pilots may take (slot = row · cols + col)
 //! [world]                  # all optional
 //! seed = 7
 //! time_limit_s = 300.0
@@ -129,6 +130,8 @@ pub struct Scenario {
     pub name: String,
     pub layout: GoalLayout,
     pub goal: Goal,
+    /// Goal slots reserved for pilots (empty: any robot may take any slot).
+    pub pilot_slots: Vec<usize>,
     pub robots: Vec<RobotSpec>,
     pub world: WorldSettings,
     pub control: ControlSettings,
@@ -153,6 +156,7 @@ struct RawGoal {
     rows: Option<i64>,
     cols: Option<i64>,
     poses: Option<Vec<[f64; 3]>>,
+    pilot_slots: Option<Vec<i64>>,
 }
 
 #[derive(Deserialize)]
@@ -391,7 +395,37 @@ impl Scenario {
                 }
             }
         }
+        let pilots = robots.iter().filter(|r| r.kind == RobotKind::Pilot).count();
+        let mut pilot_slots = Vec::new();
+        if let Some(slots) = &raw.goal.pilot_slots {
+            for (k, &slot) in slots.iter().enumerate() {
+                if slot < 0 || slot as usize >= goal.len() {
+                    return Err(invalid(
+                        &format!("goal.pilot_slots[{k}]"),
+                        format!("slot {slot} is not in the goal (0..{})", goal.len()),
+                    ));
+                }
+                if pilot_slots.contains(&(slot as usize)) {
+                    return Err(invalid(
+                        &format!("goal.pilot_slots[{k}]"),
+                        format!("slot {slot} is listed twice"),
+                    ));
+                }
+                pilot_slots.push(slot as usize);
+            }
+            if pilot_slots.len() != pilots {
+                return Err(invalid(
+                    "goal.pilot_slots",
+                    format!(
+                        "{} slots reserved for {} pilots; they must match",
+                        pilot_slots.len(),
+                        pilots
+                    ),
+                ));
+            }
+        }
         Ok(Self {
+            pilot_slots,
             name: raw.name.unwrap_or_else(|| {
                 Path::new(file)
                     .file_stem()
@@ -485,7 +519,12 @@ start = [0.3, 0.0, 1.0]
 /// Seeded random start poses: `n` robots in the square [−half_extent, half_extent]², centres at
 /// least `min_separation` apart, headings uniform. `None` if the square cannot hold them
 /// (rejection sampling gives up after 10 000 tries per robot).
-pub fn random_starts(n: usize, seed: u64, half_extent: f64, min_separation: f64) -> Option<Vec<Pose>> {
+pub fn random_starts(
+    n: usize,
+    seed: u64,
+    half_extent: f64,
+    min_separation: f64,
+) -> Option<Vec<Pose>> {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut out: Vec<Pose> = Vec::with_capacity(n);

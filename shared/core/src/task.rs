@@ -50,6 +50,9 @@ pub enum Task {
 
 impl Task {
     pub fn is_moving(&self) -> bool {
-        matches!(self, Task::Dock { .. } | Task::Follow { .. } | Task::Clear { .. })
+        matches!(
+            self,
+            Task::Dock { .. } | Task::Follow { .. } | Task::Clear { .. }
+        )
     }
 }
