@@ -1,21 +1,24 @@
-//! `puzzle`: parse, run, exit with the command's code.
+//! `puzzle`: parse, start logging, run, exit with the command's code.
 
 use clap::Parser;
 use puzzleswarm::cli::{Cli, run_cli};
+use tracing_subscriber::EnvFilter;
 
 fn main() {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
+            // Usage errors are bad input (2); --help and --version are not errors.
             let code = if e.use_stderr() { 2 } else { 0 };
             let _ = e.print();
             std::process::exit(code);
         }
     };
-    let code = run_cli(
-        cli,
-        &mut std::io::stdout().lock(),
-        &mut std::io::stderr().lock(),
-    );
+    // Diagnostics go to stderr, filtered by PUZZLE_LOG (e.g. PUZZLE_LOG=debug shows collisions).
+    tracing_subscriber::fmt()
+        .with_env_filter(EnvFilter::try_from_env("PUZZLE_LOG").unwrap_or_else(|_| EnvFilter::new("warn")))
+        .with_writer(std::io::stderr)
+        .init();
+    let code = run_cli(cli, &mut std::io::stdout().lock(), &mut std::io::stderr().lock());
     std::process::exit(code);
 }

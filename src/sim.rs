@@ -152,24 +152,6 @@ impl Simulation {
         if self.schedule.is_formed() {
             return true;
         }
-        if std::env::var("SIM_TRACE").is_ok() && self.tick % 200 == 0 {
-            eprintln!(
-                "t={} tasks={:?} asm={:?} exec={:?}",
-                self.tick,
-                directive.tasks,
-                directive.assemblies,
-                self.schedule.executing()
-            );
-            eprintln!(
-                "   world couplings {:?} poses {:?}",
-                self.world
-                    .couplings()
-                    .iter()
-                    .map(|c| (c.pair.a, c.pair.b))
-                    .collect::<Vec<_>>(),
-                poses
-            );
-        }
         let solo: Vec<Vec<usize>> = (0..n).map(|r| vec![r]).collect();
         let assembly_of = |r: usize| -> &[usize] {
             match directive.assembly_of[r] {
@@ -225,35 +207,12 @@ impl Simulation {
                 Pwm { left, right }
             })
             .collect();
-        if std::env::var("SIM_TRACE2").is_ok() {
-            for r in 0..n {
-                if matches!(directive.tasks[r], Task::Dock { .. }) {
-                    eprintln!(
-                        "T{} r{} pose={:?} uhat={:?} u={:?} pwm={:?} vel={:?}",
-                        self.tick,
-                        r,
-                        poses[r],
-                        u_hat[r],
-                        u[r],
-                        pwm[r],
-                        self.world.velocities()[r]
-                    );
-                }
-            }
-        }
         let events = self.world.step(&pwm, self.scenario.dt());
-        if std::env::var("SIM_TRACE").is_ok() && !events.collisions.is_empty() {
-            eprintln!(
-                "COLLISION t={} {:?} tasks={:?} phases={:?} poses={:?}",
-                self.tick,
-                events.collisions,
-                directive.tasks,
-                self.agents
-                    .iter()
-                    .map(|a| a.dock_phase())
-                    .collect::<Vec<_>>(),
-                poses
-            );
+        for (a, b) in &events.collisions {
+            tracing::debug!(tick = self.tick, a = %self.scenario.robots[*a].id, b = %self.scenario.robots[*b].id, "collision");
+        }
+        for c in &events.latched {
+            tracing::trace!(tick = self.tick, a = %self.scenario.robots[c.a].id, b = %self.scenario.robots[c.b].id, "latched");
         }
         self.tick += 1;
         false
@@ -323,7 +282,7 @@ impl Simulation {
     pub fn progress(&self) -> Progress {
         Progress {
             tick: self.tick,
-            sim_time_s: self.tick as f64 * self.scenario.dt(),
+            sim_time_s: (self.tick as f64 * self.scenario.dt() * 1e6).round() / 1e6,
             pairs_formed: self.schedule.pairs_done(),
             pairs_goal: self.schedule.plan().pairs.len(),
         }
@@ -333,7 +292,7 @@ impl Simulation {
         let stats = self.world.stats();
         Summary {
             formed,
-            sim_time_s: self.tick as f64 * self.scenario.dt(),
+            sim_time_s: (self.tick as f64 * self.scenario.dt() * 1e6).round() / 1e6,
             ticks: self.tick,
             pairs_formed: self.schedule.pairs_done(),
             pairs_goal: self.schedule.plan().pairs.len(),

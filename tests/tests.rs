@@ -1,4 +1,6 @@
 //! Integration tests of the `puzzle` front command and the closed loop.
 
+mod cli;
 mod formation;
+mod scenarios;
 mod util;

@@ -1,24 +1,56 @@
 //! Helpers shared by the integration tests.
 
+#![allow(dead_code)]
+
 use puzzle_shared::Scenario;
 use puzzle_shared::scenario::random_starts;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 /// Path of a shipped scenario file.
 pub fn scenario_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("scenarios")
-        .join(format!("{name}.toml"))
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml"))
 }
 
 pub fn shipped(name: &str) -> Scenario {
     Scenario::load(&scenario_path(name)).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Every scenario file shipped in `scenarios/`.
+pub fn shipped_names() -> Vec<String> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .expect("scenarios/ exists")
+        .filter_map(|e| e.ok())
+        .filter_map(|e| e.path().file_stem().map(|s| s.to_string_lossy().into_owned()).filter(|_| e.path().extension().is_some_and(|x| x == "toml")))
+        .collect();
+    names.sort();
+    names
+}
+
 /// A shipped scenario with seeded random non-overlapping, unaligned starts: robots scattered in a
 /// 0.6 m square, at least 0.2 m apart, headings uniform.
 pub fn random_variant(base: &Scenario, seed: u64) -> Scenario {
-    let starts =
-        random_starts(base.robots.len(), seed, 0.3, 0.2).expect("the square holds the robots");
+    let starts = random_starts(base.robots.len(), seed, 0.3, 0.2).expect("the square holds the robots");
     base.with_starts(&starts, seed)
+}
+
+/// Runs the `puzzle` binary with `args` (no stdin) and returns its output.
+pub fn puzzle(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_puzzle")).args(args).stdin(std::process::Stdio::null()).output().expect("puzzle runs")
+}
+
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Writes `text` to `name` in `dir` and returns the path as a string.
+pub fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write temp file");
+    p.display().to_string()
 }

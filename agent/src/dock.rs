@@ -510,12 +510,6 @@ pub fn staged_command(
             (state.last_sign * speed, 4.0 * steer)
         }
     };
-    if std::env::var("DOCK_TRACE").is_ok() {
-        eprintln!(
-            "{:?} rejoin={} along={:.3} lat={:.3} psi={:.2} stage={:.3} dir={} v={:.3} w={:.2}",
-            state.phase, state.rejoin, along, lateral, psi, state.stage, dir, v_travel, omega
-        );
-    }
     let (v, w) = profile.clamp_keep_speed(v_travel * dir, omega);
     if v != 0.0 && state.phase != Phase::Unstick {
         state.last_v_sign = v.signum();

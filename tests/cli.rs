@@ -1,0 +1,122 @@
+//! The `puzzle` command as a user meets it: output contracts, exit codes, bad input.
+
+use crate::util::{puzzle, scenario_path, stderr, stdout, write};
+use serde_json::Value;
+
+fn mesh4_text() -> String {
+    std::fs::read_to_string(scenario_path("mesh4")).unwrap()
+}
+
+#[test]
+fn plan_json_follows_the_contract() {
+    let path = scenario_path("mesh4").display().to_string();
+    let o = puzzle(&["plan", &path, "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+    let assignment = v["assignment"].as_array().unwrap();
+    let mut robots: Vec<u64> = assignment.iter().map(|a| a["robot"].as_u64().unwrap()).collect();
+    let mut slots: Vec<u64> = assignment.iter().map(|a| a["slot"].as_u64().unwrap()).collect();
+    robots.sort();
+    slots.sort();
+    assert_eq!(robots, vec![1, 2, 3, 4], "robot ids as in the scenario");
+    assert_eq!(slots, vec![0, 1, 2, 3], "a permutation of the goal slots");
+    let pairs = v["pairs"].as_array().unwrap();
+    assert_eq!(pairs.len(), 3, "a spanning tree of four slots");
+    for p in pairs {
+        assert!(p["a"]["point"].as_u64().unwrap() < 8 && p["b"]["point"].as_u64().unwrap() < 8);
+        assert!((p["slot_distance"].as_f64().unwrap() - 0.05).abs() < 1e-9);
+    }
+    assert!((v["mst_weight"].as_f64().unwrap() - 0.15).abs() < 1e-9);
+    assert!(v["assignment_cost"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn simulate_json_follows_the_contract_and_exits_zero_when_formed() {
+    let o = puzzle(&["simulate", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+    assert_eq!(v["formed"], Value::Bool(true));
+    assert_eq!(v["pairs_formed"], v["pairs_goal"]);
+    assert_eq!(v["coupling_breaks"].as_u64(), Some(0));
+    assert!(v["ticks"].as_u64().unwrap() > 0 && v["sim_time_s"].as_f64().unwrap() > 0.0);
+    assert!(v["collisions"].as_u64().is_some());
+    let poses = v["final_poses"].as_array().unwrap();
+    assert_eq!(poses.len(), 4);
+    assert!(poses.iter().all(|p| p.as_array().unwrap().len() == 3));
+}
+
+#[test]
+fn simulate_exits_one_when_the_time_runs_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = mesh4_text().replace("time_limit_s = 300.0", "time_limit_s = 2.0");
+    let path = write(dir.path(), "short.toml", &text);
+    let o = puzzle(&["simulate", &path, "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert_eq!(v["formed"], Value::Bool(false));
+}
+
+#[test]
+fn simulate_without_json_shows_progress_and_a_summary_and_writes_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    for ext in ["svg", "png"] {
+        let pic = dir.path().join(format!("run.{ext}"));
+        let o = puzzle(&["simulate", "--plot", pic.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        assert!(stderr(&o).contains("pairs formed"), "progress on stderr");
+        assert!(stdout(&o).contains("FORMED") && stdout(&o).contains("collisions"), "{}", stdout(&o));
+        let bytes = std::fs::read(&pic).unwrap();
+        match ext {
+            "svg" => assert!(String::from_utf8_lossy(&bytes).starts_with("<svg")),
+            _ => assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n"),
+        }
+    }
+}
+
+/// Each bad scenario: exit 2, an error that names the file and the field, no panic.
+#[test]
+fn bad_scenarios_are_refused_with_the_file_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let ok = mesh4_text();
+    let cases: Vec<(&str, String, &str)> = vec![
+        ("malformed.toml", "[goal\nlayout = ".to_string(), "malformed.toml"),
+        ("kind.toml", ok.replacen("kind = \"pilot\"", "kind = \"hovercraft\"", 1), "robot[2].kind"),
+        ("dup.toml", ok.replacen("id = 2", "id = 1", 1), "robot[1].id"),
+        ("count.toml", ok.replacen("cols = 2", "cols = 3", 1), "6 slots"),
+        ("nan.toml", ok.replacen("start = [0.00, 0.20, 0.6]", "start = [nan, 0.20, 0.6]", 1), "robot[0].start"),
+        ("inf.toml", ok.replacen("start = [0.00, 0.20, 0.6]", "start = [0.0, inf, 0.6]", 1), "robot[0].start"),
+        ("overlap.toml", ok.replacen("start = [0.22, 0.24, -2.2]", "start = [0.01, 0.21, -2.2]", 1), "overlapping"),
+        (
+            "isolated.toml",
+            ok.replacen("layout = \"mesh\"\nrows = 2\ncols = 2", "layout = \"poses\"\nposes = [[0.0, 0.0, 0.0], [-0.05, 0.0, 0.0], [-0.1, 0.0, 0.0], [-0.5, 0.0, 0.0]]", 1),
+            "no connection pair",
+        ),
+        ("unknown_field.toml", ok.replacen("[world]", "[world]\ngravity = 9.81", 1), "gravity"),
+        ("bad_rate.toml", ok.replacen("[world]", "[world]\ncontrol_rate_hz = -5.0", 1), "world.control_rate_hz"),
+    ];
+    for (name, text, expect) in cases {
+        assert_ne!(text, ok, "{name}: the mutation must change the file");
+        let path = write(dir.path(), name, &text);
+        for cmd in ["plan", "simulate"] {
+            let o = puzzle(&[cmd, &path, "--json"]);
+            let err = stderr(&o);
+            assert_eq!(o.status.code(), Some(2), "{cmd} {name}: {err}");
+            assert!(err.contains(name), "{cmd} {name}: the error names the file: {err}");
+            assert!(err.contains(expect), "{cmd} {name}: expected {expect:?} in: {err}");
+            assert!(!err.contains("panicked"), "{cmd} {name}: {err}");
+            assert!(stdout(&o).is_empty(), "{cmd} {name}: no partial output");
+        }
+    }
+}
+
+#[test]
+fn missing_file_bad_flag_and_bad_picture_name_exit_two() {
+    let o = puzzle(&["simulate", "/nonexistent/scenario.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/nonexistent/scenario.toml"));
+    let o = puzzle(&["simulate", "--no-such-flag"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = puzzle(&["simulate", "--plot", "picture.gif"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--plot"), "{}", stderr(&o));
+}
