@@ -16,9 +16,15 @@ fn main() {
     };
     // Diagnostics go to stderr, filtered by PUZZLE_LOG (e.g. PUZZLE_LOG=debug shows collisions).
     tracing_subscriber::fmt()
-        .with_env_filter(EnvFilter::try_from_env("PUZZLE_LOG").unwrap_or_else(|_| EnvFilter::new("warn")))
+        .with_env_filter(
+            EnvFilter::try_from_env("PUZZLE_LOG").unwrap_or_else(|_| EnvFilter::new("warn")),
+        )
         .with_writer(std::io::stderr)
         .init();
-    let code = run_cli(cli, &mut std::io::stdout().lock(), &mut std::io::stderr().lock());
+    let code = run_cli(
+        cli,
+        &mut std::io::stdout().lock(),
+        &mut std::io::stderr().lock(),
+    );
     std::process::exit(code);
 }

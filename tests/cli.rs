@@ -14,8 +14,14 @@ fn plan_json_follows_the_contract() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
     let assignment = v["assignment"].as_array().unwrap();
-    let mut robots: Vec<u64> = assignment.iter().map(|a| a["robot"].as_u64().unwrap()).collect();
-    let mut slots: Vec<u64> = assignment.iter().map(|a| a["slot"].as_u64().unwrap()).collect();
+    let mut robots: Vec<u64> = assignment
+        .iter()
+        .map(|a| a["robot"].as_u64().unwrap())
+        .collect();
+    let mut slots: Vec<u64> = assignment
+        .iter()
+        .map(|a| a["slot"].as_u64().unwrap())
+        .collect();
     robots.sort();
     slots.sort();
     assert_eq!(robots, vec![1, 2, 3, 4], "robot ids as in the scenario");
@@ -64,7 +70,11 @@ fn simulate_without_json_shows_progress_and_a_summary_and_writes_pictures() {
         let o = puzzle(&["simulate", "--plot", pic.to_str().unwrap()]);
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
         assert!(stderr(&o).contains("pairs formed"), "progress on stderr");
-        assert!(stdout(&o).contains("FORMED") && stdout(&o).contains("collisions"), "{}", stdout(&o));
+        assert!(
+            stdout(&o).contains("FORMED") && stdout(&o).contains("collisions"),
+            "{}",
+            stdout(&o)
+        );
         let bytes = std::fs::read(&pic).unwrap();
         match ext {
             "svg" => assert!(String::from_utf8_lossy(&bytes).starts_with("<svg")),
@@ -101,8 +111,14 @@ fn bad_scenarios_are_refused_with_the_file_and_field() {
             let o = puzzle(&[cmd, &path, "--json"]);
             let err = stderr(&o);
             assert_eq!(o.status.code(), Some(2), "{cmd} {name}: {err}");
-            assert!(err.contains(name), "{cmd} {name}: the error names the file: {err}");
-            assert!(err.contains(expect), "{cmd} {name}: expected {expect:?} in: {err}");
+            assert!(
+                err.contains(name),
+                "{cmd} {name}: the error names the file: {err}"
+            );
+            assert!(
+                err.contains(expect),
+                "{cmd} {name}: expected {expect:?} in: {err}"
+            );
             assert!(!err.contains("panicked"), "{cmd} {name}: {err}");
             assert!(stdout(&o).is_empty(), "{cmd} {name}: no partial output");
         }

@@ -6,11 +6,17 @@ use puzzleswarm::sim::Simulation;
 #[test]
 fn every_shipped_scenario_forms_without_breaks() {
     let names = shipped_names();
-    assert!(names.len() >= 5, "expected the five shipped scenarios, found {names:?}");
+    assert!(
+        names.len() >= 5,
+        "expected the five shipped scenarios, found {names:?}"
+    );
     for name in names {
         let s = shipped(&name);
         let summary = Simulation::new(&s).expect("plans").run(|_| {});
-        println!("{name}: formed {} in {:.1} s, collisions {}", summary.formed, summary.sim_time_s, summary.collisions);
+        println!(
+            "{name}: formed {} in {:.1} s, collisions {}",
+            summary.formed, summary.sim_time_s, summary.collisions
+        );
         assert!(summary.formed, "{name} did not form: {summary:?}");
         assert_eq!(summary.coupling_breaks, 0, "{name}: couplings broke");
         assert_eq!(summary.pairs_formed, summary.pairs_goal);
@@ -26,5 +32,8 @@ fn same_seed_same_run_and_other_seed_other_run() {
     let mut other = s.clone();
     other.world.seed += 1;
     let c = Simulation::new(&other).unwrap().run(|_| {});
-    assert_ne!(a.final_poses, c.final_poses, "the seed drives the actuation noise");
+    assert_ne!(
+        a.final_poses, c.final_poses,
+        "the seed drives the actuation noise"
+    );
 }

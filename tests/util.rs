@@ -9,7 +9,9 @@ use std::process::{Command, Output};
 
 /// Path of a shipped scenario file.
 pub fn scenario_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(format!("{name}.toml"))
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(format!("{name}.toml"))
 }
 
 pub fn shipped(name: &str) -> Scenario {
@@ -22,7 +24,12 @@ pub fn shipped_names() -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .expect("scenarios/ exists")
         .filter_map(|e| e.ok())
-        .filter_map(|e| e.path().file_stem().map(|s| s.to_string_lossy().into_owned()).filter(|_| e.path().extension().is_some_and(|x| x == "toml")))
+        .filter_map(|e| {
+            e.path()
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .filter(|_| e.path().extension().is_some_and(|x| x == "toml"))
+        })
         .collect();
     names.sort();
     names
@@ -31,13 +38,18 @@ pub fn shipped_names() -> Vec<String> {
 /// A shipped scenario with seeded random non-overlapping, unaligned starts: robots scattered in a
 /// 0.6 m square, at least 0.2 m apart, headings uniform.
 pub fn random_variant(base: &Scenario, seed: u64) -> Scenario {
-    let starts = random_starts(base.robots.len(), seed, 0.3, 0.2).expect("the square holds the robots");
+    let starts =
+        random_starts(base.robots.len(), seed, 0.3, 0.2).expect("the square holds the robots");
     base.with_starts(&starts, seed)
 }
 
 /// Runs the `puzzle` binary with `args` (no stdin) and returns its output.
 pub fn puzzle(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_puzzle")).args(args).stdin(std::process::Stdio::null()).output().expect("puzzle runs")
+    Command::new(env!("CARGO_BIN_EXE_puzzle"))
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("puzzle runs")
 }
 
 pub fn stdout(o: &Output) -> String {

@@ -298,6 +298,36 @@ pub fn plan(
             a.total_cmp(&b)
         }
     });
+    // The sort may list a slot before the slot Prim hung it on (Prim breaks its own ties by
+    // index). Re-hang such a slot on a neighbour already built at the same distance: the tree's
+    // weight is unchanged and the order then really grows from the root.
+    let mut built = vec![false; n];
+    built[root_slot] = true;
+    for pair in pairs.iter_mut() {
+        let child = pair.slot_b;
+        if !built[pair.slot_a] {
+            let same = |p: usize| {
+                ((goal.poses[p].position() - goal.poses[child].position()).norm()
+                    - pair.slot_distance)
+                    .abs()
+                    <= 1e-9
+            };
+            if let Some(parent) = (0..n)
+                .filter(|&p| built[p] && same(p))
+                .find(|&p| min_distance_pair(body, &goal.poses[p], &goal.poses[child]).2 <= 1e-6)
+            {
+                let (pa, pb, _) = min_distance_pair(body, &goal.poses[parent], &goal.poses[child]);
+                *pair = GoalPair {
+                    slot_a: parent,
+                    point_a: pa,
+                    slot_b: child,
+                    point_b: pb,
+                    slot_distance: pair.slot_distance,
+                };
+            }
+        }
+        built[child] = true;
+    }
     Ok(Plan {
         slot_of,
         robot_of,

@@ -22,7 +22,7 @@ fn permutations(n: usize) -> Vec<Vec<usize>> {
         }
         for i in 0..k {
             heap(k - 1, p, out);
-            let j = if k % 2 == 0 { i } else { 0 };
+            let j = if k.is_multiple_of(2) { i } else { 0 };
             p.swap(j, k - 1);
         }
     }
@@ -51,9 +51,12 @@ fn is_spanning_tree(n: usize, edges: &[(usize, usize)]) -> bool {
     let mut parent: Vec<usize> = (0..n).collect();
     edges.len() + 1 == n
         && edges.iter().all(|&(a, b)| {
+            if a >= n || b >= n {
+                return false;
+            }
             let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
             parent[ra] = rb;
-            a < n && b < n && ra != rb
+            ra != rb
         })
 }
 
@@ -158,12 +161,13 @@ fn pose(extent: f64) -> impl Strategy<Value = Pose> {
     (-extent..extent, -extent..extent, -4.0..4.0f64).prop_map(|(x, y, t)| Pose::new(x, y, t))
 }
 
-/// A goal and one random pose per slot.
-fn goal_and_poses() -> impl Strategy<Value = (Goal, Vec<Pose>)> {
+/// A goal, one random pose per slot and, half the time, the robot to grow the plan from.
+fn goal_and_poses() -> impl Strategy<Value = (Goal, Vec<Pose>, Option<usize>)> {
     layout().prop_flat_map(|layout| {
         let goal = Goal::generate(&layout, SIDE);
         let n = goal.len();
-        (Just(goal), prop::collection::vec(pose(0.5), n))
+        let root = prop::option::of(0..n);
+        (Just(goal), prop::collection::vec(pose(0.5), n), root)
     })
 }
 
@@ -194,9 +198,43 @@ fn qp_cost(members: &[Member<'_>], u: &[[f64; 2]]) -> f64 {
         .sum()
 }
 
+/// A probe counts as feasible when it violates no row by more than the solver's own accuracy.
+const FEASIBLE_TOL: f64 = 1e-9;
+
+/// Candidate commands for an assembly: zero, the scaled targets t·û, a straight drive of the
+/// whole line, and random commands at several scales with each member's v on the side of its
+/// target (the QP keeps a member in the polygon half that contains û).
+fn probe_commands(members: &[Member<'_>], rng: &mut SplitMix) -> Vec<Vec<[f64; 2]>> {
+    let n = members.len();
+    let mut probes = vec![vec![[0.0; 2]; n]];
+    for k in 0..=20 {
+        let t = k as f64 / 20.0;
+        probes.push(
+            members
+                .iter()
+                .map(|m| [t * m.u_hat[0], t * m.u_hat[1]])
+                .collect(),
+        );
+        probes.push(vec![[t * members[0].u_hat[0], 0.0]; n]);
+    }
+    for scale in [1.0, 0.1, 0.01, 0.001] {
+        for _ in 0..100 {
+            let probe = members.iter().map(|m| {
+                let (v_max, omega_max) = (m.profile.v_max, m.profile.omega_max);
+                let v = m.u_hat[0].signum() * rng.uniform(0.0, v_max);
+                [scale * v, scale * rng.uniform(-omega_max, omega_max)]
+            });
+            probes.push(probe.collect());
+        }
+    }
+    probes
+}
+
 /// One assembly member as drawn: pilot or not, and its target command û = [v, ω].
 type MemberDraw = (bool, f64, f64);
 
+/// The members of a coupled line, whether it runs side by side, where it is placed, and the
+/// seed of the QP's probe points.
 fn assembly() -> impl Strategy<Value = (Vec<MemberDraw>, bool, Pose, u64)> {
     let member = (any::<bool>(), -0.15..0.15f64, -3.0..3.0f64);
     (
@@ -207,26 +245,77 @@ fn assembly() -> impl Strategy<Value = (Vec<MemberDraw>, bool, Pose, u64)> {
     )
 }
 
+/// A coupled line of `draws.len()` members in the goal frame, moved rigidly to `placed_at`:
+/// front to back (member k's back, point 4, meets member k + 1's front, point 1) or side by
+/// side (member k's left, point 2, meets member k + 1's right, point 7).
+fn coupled_line<'a>(
+    draws: &[MemberDraw],
+    side_by_side: bool,
+    placed_at: &Pose,
+    profiles: [&'a RobotProfile; 2],
+) -> (Vec<Member<'a>>, Vec<PairConstraint>) {
+    let (offset, point_i, point_j) = if side_by_side {
+        (Vec2::new(0.0, SIDE), 2, 7)
+    } else {
+        (Vec2::new(-SIDE, 0.0), 4, 1)
+    };
+    let members = draws
+        .iter()
+        .enumerate()
+        .map(|(k, &(is_pilot, v, omega))| {
+            let at = offset * k as f64;
+            Member {
+                pose: placed_at.compose(&Pose::new(at.x, at.y, 0.0)),
+                profile: profiles[usize::from(is_pilot)],
+                u_hat: [v, omega],
+            }
+        })
+        .collect();
+    let pairs = (1..draws.len())
+        .map(|k| PairConstraint {
+            i: k - 1,
+            point_i,
+            j: k,
+            point_j,
+        })
+        .collect();
+    (members, pairs)
+}
+
+/// λ·a + (1 − λ)·b, member by member.
+fn mix(a: &[[f64; 2]], b: &[[f64; 2]], lambda: f64) -> Vec<[f64; 2]> {
+    let mix = |x: f64, y: f64| lambda * x + (1.0 - lambda) * y;
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| [mix(a[0], b[0]), mix(a[1], b[1])])
+        .collect()
+}
+
+/// n and an n × n row-major cost matrix with entries in [0, 10].
+fn cost_matrix() -> impl Strategy<Value = (usize, Vec<f64>)> {
+    (1usize..=7).prop_flat_map(|n| (Just(n), prop::collection::vec(0.0..10.0f64, n * n)))
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
     #[test]
-    fn assignment_is_optimal(
-        (n, cost) in (1usize..=7).prop_flat_map(|n| (Just(n), prop::collection::vec(0.0..10.0f64, n * n))),
-    ) {
+    fn assignment_is_optimal((n, cost) in cost_matrix()) {
         let col_of = assign_min_cost(n, &cost).expect("a finite square cost matrix");
         prop_assert_eq!(col_of.len(), n);
         prop_assert!(is_permutation(&col_of), "{col_of:?}");
         let total = |p: &[usize]| (0..n).map(|r| cost[r * n + p[r]]).sum::<f64>();
         let best = permutations(n).iter().map(|p| total(p)).fold(f64::INFINITY, f64::min);
-        prop_assert!((total(&col_of) - best).abs() < 1e-9, "{} vs brute force {best}", total(&col_of));
+        let got = total(&col_of);
+        prop_assert!((got - best).abs() < 1e-9, "{col_of:?} costs {got}, brute force {best}");
     }
 
     #[test]
-    fn plan_is_optimal_and_closes_the_goal((goal, poses) in goal_and_poses()) {
+    fn plan_is_optimal_and_closes_the_goal((goal, poses, root_robot) in goal_and_poses()) {
         let n = goal.len();
         let body = BodyGeometry::puzzlebot();
-        let plan = plan(&goal, &poses, &body, &PlanOptions::default()).expect("a valid goal");
+        let options = PlanOptions { root_robot, ..PlanOptions::default() };
+        let plan = plan(&goal, &poses, &body, &options).expect("a valid goal");
 
         prop_assert!(is_permutation(&plan.robot_of) && is_permutation(&plan.slot_of));
         for s in 0..n {
@@ -236,25 +325,42 @@ proptest! {
         let d = |s: usize, r: usize| (shifted[s].position() - poses[r].position()).norm_squared();
         let total = |robot_of: &[usize]| (0..n).map(|s| d(s, robot_of[s])).sum::<f64>();
         let best = permutations(n).iter().map(|p| total(p)).fold(f64::INFINITY, f64::min);
-        prop_assert!((plan.assignment_cost - best).abs() < 1e-9, "{} vs {best}", plan.assignment_cost);
-        prop_assert!((plan.assignment_cost - total(&plan.robot_of)).abs() < 1e-9);
+        let cost = plan.assignment_cost;
+        prop_assert!((cost - best).abs() < 1e-9, "assignment cost {cost}, brute force {best}");
+        prop_assert!((cost - total(&plan.robot_of)).abs() < 1e-9);
 
+        if let Some(r) = root_robot {
+            prop_assert_eq!(plan.root_slot, plan.slot_of[r]);
+        }
         prop_assert_eq!(plan.pairs.len(), n - 1);
-        let mut built = vec![plan.root_slot];
         for pair in &plan.pairs {
             let pa = body.point_world(&goal.poses[pair.slot_a], pair.point_a);
             let pb = body.point_world(&goal.poses[pair.slot_b], pair.point_b);
             prop_assert!((pa - pb).norm() < 1e-9, "{pair:?}: {pa:?} vs {pb:?}");
             prop_assert_ne!(body.points[pair.point_a].gender, body.points[pair.point_b].gender);
-            // Each pair grows what is already built (the plan's documented execution order).
-            prop_assert!(built.contains(&pair.slot_a), "{pair:?} after {built:?}");
-            prop_assert!(!built.contains(&pair.slot_b), "{pair:?} after {built:?}");
-            built.push(pair.slot_b);
+        }
+        // The pairs are a spanning tree of the slots hung from the root: every other slot is
+        // the new end of exactly one pair, and the first pair starts at the root.
+        let edges: Vec<_> = plan.pairs.iter().map(|p| (p.slot_a, p.slot_b)).collect();
+        prop_assert!(is_spanning_tree(n, &edges), "{edges:?}");
+        let mut new_ends: Vec<_> = plan.pairs.iter().map(|p| p.slot_b).collect();
+        new_ends.push(plan.root_slot);
+        new_ends.sort_unstable();
+        prop_assert_eq!(new_ends, (0..n).collect::<Vec<_>>());
+        if let Some(first) = plan.pairs.first() {
+            prop_assert_eq!(first.slot_a, plan.root_slot);
+        }
+        // Execution order grows the tree: each pair hangs its new slot on one already built.
+        let mut built = vec![plan.root_slot];
+        for p in &plan.pairs {
+            prop_assert!(built.contains(&p.slot_a), "{:?} before its parent: {edges:?}", p);
+            built.push(p.slot_b);
         }
         let pair_sum: f64 = plan.pairs.iter().map(|p| p.slot_distance).sum();
         prop_assert!((plan.mst_weight - pair_sum).abs() < 1e-12);
         // Every slot of a lattice goal is one body length from its tree neighbour.
-        prop_assert!((plan.mst_weight - (n - 1) as f64 * SIDE).abs() < 1e-9, "{}", plan.mst_weight);
+        let lattice = (n - 1) as f64 * SIDE;
+        prop_assert!((plan.mst_weight - lattice).abs() < 1e-9, "{} vs {lattice}", plan.mst_weight);
     }
 
     #[test]
@@ -274,32 +380,11 @@ proptest! {
     #[test]
     fn assembly_qp_is_feasible_and_optimal((draws, side_by_side, placed_at, seed) in assembly()) {
         let (np, pilot) = (RobotProfile::non_pilot(), RobotProfile::pilot());
-        // A coupled line in the goal's frame, moved rigidly to `placed_at`: front to back (member
-        // k's back meets member k + 1's front) or side by side (member k's left meets k + 1's right).
-        let (offset, point_i, point_j) = if side_by_side {
-            (Vec2::new(0.0, SIDE), 2, 7)
-        } else {
-            (Vec2::new(-SIDE, 0.0), 4, 1)
-        };
-        let members: Vec<Member<'_>> = draws
-            .iter()
-            .enumerate()
-            .map(|(k, &(is_pilot, v, w))| {
-                let at = offset * k as f64;
-                Member {
-                    pose: placed_at.compose(&Pose::new(at.x, at.y, 0.0)),
-                    profile: if is_pilot { &pilot } else { &np },
-                    u_hat: [v, w],
-                }
-            })
-            .collect();
-        let pairs: Vec<PairConstraint> = (1..members.len())
-            .map(|k| PairConstraint { i: k - 1, point_i, j: k, point_j })
-            .collect();
+        let (members, pairs) = coupled_line(&draws, side_by_side, &placed_at, [&np, &pilot]);
         for pc in &pairs {
             let ci = np.body.point_world(&members[pc.i].pose, pc.point_i);
             let cj = np.body.point_world(&members[pc.j].pose, pc.point_j);
-            prop_assert!((ci - cj).norm() < 1e-9, "the test's assembly is not coupled");
+            prop_assert!((ci - cj).norm() < 1e-9, "the test's assembly is not coupled: {pc:?}");
         }
 
         let settings = QpSettings::default();
@@ -309,41 +394,26 @@ proptest! {
         };
         prop_assert_eq!(u.len(), members.len());
         let rows = constraint_rows(&members, &pairs, &settings);
-        prop_assert!(max_violation(&rows, u) < 1e-6, "u* = {u:?} violates by {}", max_violation(&rows, u));
+        let violation = max_violation(&rows, u);
+        prop_assert!(violation < 1e-6, "u* = {u:?} violates a row by {violation}");
 
-        // Probe points: zero, the scaled targets t·û, straight drives, random commands, and
-        // random small moves away from u*. None that is feasible may cost less than u*.
+        // No feasible probe may cost less than u*. The zero command satisfies every row.
+        let feasible: Vec<_> = probe_commands(&members, &mut SplitMix(seed))
+            .into_iter()
+            .filter(|p| max_violation(&rows, p) <= FEASIBLE_TOL)
+            .collect();
+        prop_assert!(!feasible.is_empty());
+        // Points just off u* towards each feasible probe are feasible too (the set is convex):
+        // they catch a u* from which some feasible direction still descends.
+        let nearby: Vec<_> = feasible
+            .iter()
+            .flat_map(|p| [0.5, 0.9, 0.99, 0.999].map(|lambda| mix(u, p, lambda)))
+            .filter(|p| max_violation(&rows, p) <= FEASIBLE_TOL)
+            .collect();
         let best = qp_cost(&members, u);
-        let u_hat: Vec<[f64; 2]> = members.iter().map(|m| m.u_hat).collect();
-        let mut rng = SplitMix(seed);
-        let mut probes: Vec<Vec<[f64; 2]>> = vec![vec![[0.0; 2]; members.len()]];
-        for k in 0..=20 {
-            let t = k as f64 / 20.0;
-            probes.push(u_hat.iter().map(|&[v, w]| [t * v, t * w]).collect());
-            let v = t * u_hat[0][0];
-            probes.push(vec![[v, 0.0]; members.len()]);
+        for probe in feasible.iter().chain(&nearby) {
+            let c = qp_cost(&members, probe);
+            prop_assert!(c >= best - 1e-6, "{probe:?} is feasible, costs {c} < {best} of {u:?}");
         }
-        for _ in 0..200 {
-            probes.push(u_hat.iter().map(|_| [rng.uniform(-0.15, 0.15), rng.uniform(-3.0, 3.0)]).collect());
-        }
-        for scale in [1e-2, 1e-3, 1e-4] {
-            for _ in 0..200 {
-                probes.push(
-                    u.iter()
-                        .map(|&[v, w]| [v + scale * rng.uniform(-0.1, 0.1), w + scale * rng.uniform(-1.0, 1.0)])
-                        .collect(),
-                );
-            }
-        }
-        let mut feasible = 0;
-        for probe in &probes {
-            if max_violation(&rows, probe) <= 0.0 {
-                feasible += 1;
-                let c = qp_cost(&members, probe);
-                prop_assert!(c >= best - 1e-6, "{probe:?} is feasible and costs {c} < {best} of u* = {u:?}");
-            }
-        }
-        // The zero command always satisfies every row, so at least one probe was compared.
-        prop_assert!(feasible >= 1);
     }
 }
