@@ -238,7 +238,10 @@ fn cmd_simulate(
     }
     let json = a.json;
     let summary = sim.run(|p: &Progress| {
-        if !json && p.tick % ((10.0 * s.world.control_rate_hz) as u64).max(1) == 0 {
+        if !json
+            && p.tick
+                .is_multiple_of(((10.0 * s.world.control_rate_hz) as u64).max(1))
+        {
             let _ = writeln!(
                 err,
                 "  t = {:>6.1} s   pairs formed {}/{}",

@@ -135,7 +135,7 @@ impl Simulation {
     }
 
     fn record(&mut self) {
-        if self.sample_every > 0 && self.tick % self.sample_every == 0 {
+        if self.sample_every > 0 && self.tick.is_multiple_of(self.sample_every) {
             self.trajectory
                 .times
                 .push(self.tick as f64 * self.scenario.dt());
@@ -160,16 +160,15 @@ impl Simulation {
             }
         };
         // Agents: û from their own task; followers mimic their leader.
-        let mut u_hat = vec![[0.0; 2]; n];
-        for r in 0..n {
-            let view = View {
-                poses: &poses,
-                profiles: &self.profiles,
-                assembly: assembly_of(r),
-                conn: &directive.conn,
-            };
-            u_hat[r] = self.agents[r].target_command(&directive.tasks[r], &view);
-        }
+        let view_of = |r: usize| View {
+            poses: &poses,
+            profiles: &self.profiles,
+            assembly: assembly_of(r),
+            conn: &directive.conn,
+        };
+        let mut u_hat: Vec<[f64; 2]> = (0..n)
+            .map(|r| self.agents[r].target_command(&directive.tasks[r], &view_of(r)))
+            .collect();
         self.blocked = (0..n)
             .filter(|&r| !self.agents[r].blocked_by().is_empty())
             .map(|r| (r, self.agents[r].blocked_by().to_vec()))
@@ -179,14 +178,8 @@ impl Simulation {
                 u_hat[r] = mimic(&poses[leader], u_hat[leader], &poses[r]);
             }
         }
-        for r in 0..n {
-            let view = View {
-                poses: &poses,
-                profiles: &self.profiles,
-                assembly: assembly_of(r),
-                conn: &directive.conn,
-            };
-            u_hat[r] = self.agents[r].blend_bias(u_hat[r], &view);
+        for (r, u) in u_hat.iter_mut().enumerate() {
+            *u = self.agents[r].blend_bias(*u, &view_of(r));
         }
         // Coordinator: one QP per assembly; free robots project their own û.
         let mut u = vec![[0.0; 2]; n];
@@ -264,7 +257,7 @@ impl Simulation {
                 formed = true;
                 break;
             }
-            if self.tick % per_second == 0 {
+            if self.tick.is_multiple_of(per_second) {
                 progress(&self.progress());
             }
         }

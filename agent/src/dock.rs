@@ -490,24 +490,17 @@ pub fn staged_command(
             // Pursuing a point (rejoin point or detour) the robot may back up to it rather than
             // turn round in a tight spot, with hysteresis on the choice; on the guidance field
             // it always travels in the corridor's direction.
-            if !pursuing {
+            if pursuing {
+                pursue(&mut state.last_sign, err, profile, params)
+            } else {
                 state.last_sign = 1.0;
-            } else if state.last_sign > 0.0 && err.abs() > 2.0 {
-                state.last_sign = -1.0;
-            } else if state.last_sign < 0.0 && err.abs() < 1.1 {
-                state.last_sign = 1.0;
+                let speed = if err.abs() > 0.3 {
+                    profile.a_v
+                } else {
+                    params.v_cruise
+                };
+                (speed, 4.0 * err)
             }
-            let steer = if state.last_sign > 0.0 {
-                err
-            } else {
-                wrap_angle(err - PI)
-            };
-            let speed = if steer.abs() > 0.3 {
-                profile.a_v
-            } else {
-                params.v_cruise
-            };
-            (state.last_sign * speed, 4.0 * steer)
         }
     };
     let (v, w) = profile.clamp_keep_speed(v_travel * dir, omega);
@@ -515,6 +508,28 @@ pub fn staged_command(
         state.last_v_sign = v.signum();
     }
     [v, w]
+}
+
+/// Steering toward a point `err` radians off the heading: forward, or backing up to it when it
+/// lies behind (hysteresis on `sign`, +1 forward / −1 reverse); slow where the turn is sharp.
+/// Returns (v along the heading, ω).
+fn pursue(sign: &mut f64, err: f64, profile: &RobotProfile, params: &DockParams) -> (f64, f64) {
+    if *sign > 0.0 && err.abs() > 2.0 {
+        *sign = -1.0;
+    } else if *sign < 0.0 && err.abs() < 1.1 {
+        *sign = 1.0;
+    }
+    let steer = if *sign > 0.0 {
+        err
+    } else {
+        wrap_angle(err - PI)
+    };
+    let speed = if steer.abs() > 0.3 {
+        profile.a_v
+    } else {
+        params.v_cruise
+    };
+    (*sign * speed, 4.0 * steer)
 }
 
 /// Memory of a go-to manoeuvre (the `Clear` task: moving out of another robot's way).
@@ -543,22 +558,8 @@ pub fn goto_command(
     let w = waypoint(p, goal, std::slice::from_ref(me), obstacles, params);
     let to = w - p;
     let err = wrap_angle(to.y.atan2(to.x) - me.pose.theta);
-    if state.sign > 0.0 && err.abs() > 2.0 {
-        state.sign = -1.0;
-    } else if state.sign < 0.0 && err.abs() < 1.1 {
-        state.sign = 1.0;
-    }
-    let steer = if state.sign > 0.0 {
-        err
-    } else {
-        wrap_angle(err - PI)
-    };
-    let speed = if steer.abs() > 0.3 {
-        me.profile.a_v
-    } else {
-        params.v_cruise
-    };
-    let (v, om) = me.profile.clamp_keep_speed(state.sign * speed, 4.0 * steer);
+    let (speed, steer) = pursue(&mut state.sign, err, me.profile, params);
+    let (v, om) = me.profile.clamp_keep_speed(speed, steer);
     [v, om]
 }
 

@@ -455,6 +455,51 @@ impl Scenario {
     }
 }
 
+/// Seeded random start poses: `n` robots in the square [−half_extent, half_extent]², centres at
+/// least `min_separation` apart, headings uniform. `None` if the square cannot hold them
+/// (rejection sampling gives up after 10 000 tries per robot).
+pub fn random_starts(
+    n: usize,
+    seed: u64,
+    half_extent: f64,
+    min_separation: f64,
+) -> Option<Vec<Pose>> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out: Vec<Pose> = Vec::with_capacity(n);
+    for _ in 0..n {
+        let mut placed = false;
+        for _ in 0..10_000 {
+            let p = Pose::new(
+                rng.random_range(-half_extent..=half_extent),
+                rng.random_range(-half_extent..=half_extent),
+                rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+            );
+            if out.iter().all(|q| q.distance(&p) >= min_separation) {
+                out.push(p);
+                placed = true;
+                break;
+            }
+        }
+        if !placed {
+            return None;
+        }
+    }
+    Some(out)
+}
+
+impl Scenario {
+    /// The same scenario with other start poses (robot order kept) and another seed.
+    pub fn with_starts(&self, starts: &[Pose], seed: u64) -> Self {
+        let mut s = self.clone();
+        for (r, p) in s.robots.iter_mut().zip(starts) {
+            r.start = *p;
+        }
+        s.world.seed = seed;
+        s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -513,50 +558,5 @@ start = [0.3, 0.0, 1.0]
             "layout = \"poses\"\nposes = [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]]",
         );
         assert!(err(&isolated).contains("goal: slot 0 has no connection pair"));
-    }
-}
-
-/// Seeded random start poses: `n` robots in the square [−half_extent, half_extent]², centres at
-/// least `min_separation` apart, headings uniform. `None` if the square cannot hold them
-/// (rejection sampling gives up after 10 000 tries per robot).
-pub fn random_starts(
-    n: usize,
-    seed: u64,
-    half_extent: f64,
-    min_separation: f64,
-) -> Option<Vec<Pose>> {
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut out: Vec<Pose> = Vec::with_capacity(n);
-    for _ in 0..n {
-        let mut placed = false;
-        for _ in 0..10_000 {
-            let p = Pose::new(
-                rng.random_range(-half_extent..=half_extent),
-                rng.random_range(-half_extent..=half_extent),
-                rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
-            );
-            if out.iter().all(|q| q.distance(&p) >= min_separation) {
-                out.push(p);
-                placed = true;
-                break;
-            }
-        }
-        if !placed {
-            return None;
-        }
-    }
-    Some(out)
-}
-
-impl Scenario {
-    /// The same scenario with other start poses (robot order kept) and another seed.
-    pub fn with_starts(&self, starts: &[Pose], seed: u64) -> Self {
-        let mut s = self.clone();
-        for (r, p) in s.robots.iter_mut().zip(starts) {
-            r.start = *p;
-        }
-        s.world.seed = seed;
-        s
     }
 }

@@ -234,11 +234,11 @@ impl World {
         for k in 0..n {
             members[group[k]].push(k);
         }
-        for g in 0..n {
-            match members[g].len() {
+        for group_members in &members {
+            match group_members.len() {
                 0 => {}
                 1 => {
-                    let k = members[g][0];
+                    let k = group_members[0];
                     next[k] = integrate(
                         &self.poses[k],
                         self.velocities[k][0],
@@ -246,7 +246,7 @@ impl World {
                         dt,
                     );
                 }
-                _ => self.move_rigid(&members[g], dt, &mut next),
+                _ => self.move_rigid(group_members, dt, &mut next),
             }
         }
 
@@ -297,13 +297,13 @@ impl World {
                     if group[a] == group[b] || self.separated_since_break.contains(&(a, b)) {
                         continue;
                     }
-                    if let Some((pa, pb)) = self.capture(a, b, &self.poses) {
-                        if let Some(new) = self.latch(a, pa, b, pb, &group) {
-                            self.stats.latches += new.len() as u64;
-                            events.latched.extend(new);
-                            latched_any = true;
-                            break 'search;
-                        }
+                    if let Some((pa, pb)) = self.capture(a, b, &self.poses)
+                        && let Some(new) = self.latch(a, pa, b, pb, &group)
+                    {
+                        self.stats.latches += new.len() as u64;
+                        events.latched.extend(new);
+                        latched_any = true;
+                        break 'search;
                     }
                 }
             }
