@@ -1,0 +1,249 @@
+//! What each process does in one tick, as plain functions of its inputs. The in-process closed
+//! loop (`sim`) and the separate processes (`runtime`) call exactly these.
+
+use puzzle_agent::{Agent, AgentSettings, View, mimic};
+use puzzle_coordinator::qp::{Member, PairConstraint, QpOutcome, QpSettings, solve_assembly};
+use puzzle_coordinator::{
+    Directive, Plan, PlanError, PlanOptions, Schedule, ScheduleSettings, plan,
+};
+use puzzle_shared::{ConnPair, Pose, RobotKind, RobotProfile, Scenario, Task};
+use puzzle_world::{Pwm, World, WorldConfig};
+
+/// Alg. 2 on a scenario's start poses: the first pilot is the root (it cannot move on its own),
+/// and the goal's reserved pilot slots, if any, take the pilots.
+pub fn plan_scenario(scenario: &Scenario) -> Result<Plan, PlanError> {
+    let starts: Vec<Pose> = scenario.robots.iter().map(|r| r.start).collect();
+    let pilots: Vec<bool> = scenario
+        .robots
+        .iter()
+        .map(|r| r.kind == RobotKind::Pilot)
+        .collect();
+    let options = PlanOptions {
+        root_robot: pilots.iter().position(|p| *p),
+        pilot_slots: scenario.pilot_slots.clone(),
+        pilots,
+    };
+    plan(&scenario.goal, &starts, &scenario.profile(0).body, &options)
+}
+
+/// Every robot's profile, scenario order.
+pub fn profiles(scenario: &Scenario) -> Vec<RobotProfile> {
+    (0..scenario.robots.len())
+        .map(|k| scenario.profile(k))
+        .collect()
+}
+
+/// The members of robot `r`'s assembly (itself alone when free).
+pub fn assembly_members(assemblies: &[Vec<usize>], r: usize) -> Vec<usize> {
+    assemblies
+        .iter()
+        .find(|a| a.contains(&r))
+        .cloned()
+        .unwrap_or_else(|| vec![r])
+}
+
+/// The world process's part: the bodies.
+pub struct WorldRole {
+    pub world: World,
+    dt: f64,
+}
+
+impl WorldRole {
+    pub fn new(scenario: &Scenario) -> Self {
+        let cfg = WorldConfig {
+            noise: scenario.world.noise,
+            noise_level: scenario.world.noise_level,
+            seed: scenario.world.seed,
+            ..WorldConfig::default()
+        };
+        let starts = scenario.robots.iter().map(|r| r.start).collect();
+        Self {
+            world: World::new(starts, profiles(scenario), cfg),
+            dt: scenario.dt(),
+        }
+    }
+
+    pub fn poses(&self) -> Vec<Pose> {
+        self.world.poses().to_vec()
+    }
+
+    /// Advances one tick under the wheel commands (a robot without a command gets zero PWM,
+    /// as its firmware's command watchdog would do).
+    pub fn step(&mut self, pwm: &[Pwm]) -> puzzle_world::StepEvents {
+        self.world.step(pwm, self.dt)
+    }
+}
+
+/// The coordinator process's part: Alg. 3's schedule and one QP per assembly.
+pub struct CoordinatorRole {
+    pub schedule: Schedule,
+    profiles: Vec<RobotProfile>,
+    qp: QpSettings,
+}
+
+impl CoordinatorRole {
+    pub fn new(scenario: &Scenario) -> Result<Self, PlanError> {
+        let plan = plan_scenario(scenario)?;
+        let kinds = scenario.robots.iter().map(|r| r.kind).collect();
+        let schedule = Schedule::new(
+            scenario.goal.clone(),
+            plan,
+            kinds,
+            scenario.profile(0).body,
+            ScheduleSettings::default(),
+        );
+        Ok(Self {
+            schedule,
+            profiles: profiles(scenario),
+            qp: QpSettings::default(),
+        })
+    }
+
+    /// Alg. 3 on this tick's poses; `blocked` is what the agents reported last tick.
+    pub fn directive(
+        &mut self,
+        poses: &[Pose],
+        tick: u64,
+        blocked: &[(usize, Vec<usize>)],
+    ) -> Directive {
+        self.schedule.update(poses, tick, blocked)
+    }
+
+    /// u* of eq. 6 for every member of every assembly, given each robot's û.
+    pub fn solve(
+        &self,
+        assemblies: &[Vec<usize>],
+        conn: &[ConnPair],
+        poses: &[Pose],
+        u_hat: &[[f64; 2]],
+    ) -> Vec<(usize, [f64; 2])> {
+        let mut out = Vec::new();
+        for members in assemblies {
+            let commands = self
+                .solve_one(members, poses, u_hat, conn)
+                .commands(members.len());
+            out.extend(members.iter().copied().zip(commands));
+        }
+        out
+    }
+
+    fn solve_one(
+        &self,
+        members: &[usize],
+        poses: &[Pose],
+        u_hat: &[[f64; 2]],
+        conn: &[ConnPair],
+    ) -> QpOutcome {
+        if members.iter().all(|&r| u_hat[r] == [0.0, 0.0]) {
+            return QpOutcome::Solved {
+                u: vec![[0.0; 2]; members.len()],
+                iterations: 0,
+            };
+        }
+        let qp_members: Vec<Member<'_>> = members
+            .iter()
+            .map(|&r| Member {
+                pose: poses[r],
+                profile: &self.profiles[r],
+                u_hat: u_hat[r],
+            })
+            .collect();
+        let index = |r: usize| members.iter().position(|&m| m == r);
+        let pairs: Vec<PairConstraint> = conn
+            .iter()
+            .filter_map(|c| {
+                Some(PairConstraint {
+                    i: index(c.a)?,
+                    point_i: c.point_a,
+                    j: index(c.b)?,
+                    point_j: c.point_b,
+                })
+            })
+            .collect();
+        solve_assembly(&qp_members, &pairs, &self.qp)
+    }
+}
+
+/// One agent process's part: its robot's target command, mimic, bias and wheel mapping.
+pub struct AgentRole {
+    pub agent: Agent,
+    profiles: Vec<RobotProfile>,
+}
+
+impl AgentRole {
+    pub fn new(scenario: &Scenario, index: usize) -> Self {
+        let settings = AgentSettings {
+            law: scenario.control.law,
+            k_bias: scenario.control.k_bias,
+            theta_bias: scenario.control.theta_bias,
+            ..AgentSettings::default()
+        };
+        Self {
+            agent: Agent::new(index, scenario.profile(index), settings),
+            profiles: profiles(scenario),
+        }
+    }
+
+    fn view<'a>(
+        &'a self,
+        poses: &'a [Pose],
+        members: &'a [usize],
+        conn: &'a [ConnPair],
+    ) -> View<'a> {
+        View {
+            poses,
+            profiles: &self.profiles,
+            assembly: members,
+            conn,
+        }
+    }
+
+    /// û from the robot's own task, before leader mimic and bias.
+    pub fn target(
+        &mut self,
+        task: &Task,
+        poses: &[Pose],
+        assemblies: &[Vec<usize>],
+        conn: &[ConnPair],
+    ) -> [f64; 2] {
+        let members = assembly_members(assemblies, self.agent.index);
+        let profiles = std::mem::take(&mut self.profiles);
+        let view = View {
+            poses,
+            profiles: &profiles,
+            assembly: &members,
+            conn,
+        };
+        let u = self.agent.target_command(task, &view);
+        self.profiles = profiles;
+        u
+    }
+
+    /// The final û: the leader's û transferred to this robot when it follows (Alg. 3's mimic),
+    /// then blended with the connection bias.
+    pub fn finish(
+        &self,
+        task: &Task,
+        own: [f64; 2],
+        leader_target: Option<[f64; 2]>,
+        poses: &[Pose],
+        assemblies: &[Vec<usize>],
+        conn: &[ConnPair],
+    ) -> [f64; 2] {
+        let r = self.agent.index;
+        let u = match (task, leader_target) {
+            (Task::Follow { leader }, Some(lu)) => mimic(&poses[*leader], lu, &poses[r]),
+            _ => own,
+        };
+        let members = assembly_members(assemblies, r);
+        self.agent.blend_bias(u, &self.view(poses, &members, conn))
+    }
+
+    /// Wheel PWM: u* from the coordinator for a member of an assembly, the robot's own projection
+    /// of û when free.
+    pub fn wheels(&self, u_hat: [f64; 2], u_star: Option<[f64; 2]>) -> Pwm {
+        let u = u_star.unwrap_or_else(|| self.agent.free_command(u_hat));
+        let (left, right) = self.agent.wheels(u);
+        Pwm { left, right }
+    }
+}
