@@ -31,6 +31,78 @@ pub enum Command {
     Plan(PlanArgs),
     /// Run the closed loop headless in one process until the goal forms or time runs out.
     Simulate(SimulateArgs),
+    /// Start a whole local swarm: the world, the coordinator and one agent process per robot.
+    Run(RunArgs),
+    /// The world process: bodies, pose stream and the lock-step clock.
+    World(WorldArgs),
+    /// The coordinator process: assignment, pair schedule and the assembly QPs.
+    Coordinator(ProcessArgs),
+    /// One agent process: the control of one robot.
+    Agent(AgentArgs),
+}
+
+/// How a process reaches the others.
+#[derive(Args, Debug, Clone)]
+pub struct TransportArgs {
+    /// iceoryx2 (shared memory, this host) or zenoh (TCP, across hosts).
+    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "zenoh"])]
+    pub transport: String,
+    /// Name of the swarm; processes of different swarms ignore each other.
+    #[arg(long, default_value = "default")]
+    pub swarm: String,
+    /// zenoh: endpoints to listen on, e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// zenoh: endpoints to connect to.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// zenoh: find peers by multicast scouting as well (off: explicit endpoints only).
+    #[arg(long)]
+    pub multicast: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ProcessArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArg,
+    #[command(flatten)]
+    pub transport: TransportArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct WorldArgs {
+    #[command(flatten)]
+    pub process: ProcessArgs,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Write a picture of the trajectories (.svg or .png).
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct AgentArgs {
+    #[command(flatten)]
+    pub process: ProcessArgs,
+    /// The robot this agent drives (its id in the scenario).
+    #[arg(long)]
+    pub id: u32,
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArg,
+    /// iceoryx2 (shared memory) or zenoh (over loopback).
+    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "zenoh"])]
+    pub transport: String,
+    /// Print one JSON object instead of progress and a summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Write a picture of the trajectories (.svg or .png).
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -77,7 +149,7 @@ pub struct Failure {
 }
 
 impl Failure {
-    fn bad_input(message: impl Into<String>) -> Self {
+    pub fn bad_input(message: impl Into<String>) -> Self {
         Self {
             code: 2,
             message: message.into(),
@@ -99,11 +171,11 @@ pub fn load_scenario(arg: &ScenarioArg) -> Result<Scenario, Failure> {
     }
 }
 
-fn plan_failure(file: &str, e: PlanError) -> Failure {
+pub fn plan_failure(file: &str, e: PlanError) -> Failure {
     Failure::bad_input(format!("{file}: goal: cannot plan: {e}"))
 }
 
-fn scenario_label(arg: &ScenarioArg) -> String {
+pub fn scenario_label(arg: &ScenarioArg) -> String {
     arg.scenario
         .as_ref()
         .map(|p| p.display().to_string())
@@ -115,6 +187,10 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
     let result = match cli.command {
         Command::Plan(a) => cmd_plan(&a, out),
         Command::Simulate(a) => cmd_simulate(&a, out, err),
+        Command::Run(a) => crate::procs::cmd_run(&a, out, err),
+        Command::World(a) => crate::procs::cmd_world(&a, out, err),
+        Command::Coordinator(a) => crate::procs::cmd_coordinator(&a, err),
+        Command::Agent(a) => crate::procs::cmd_agent(&a, err),
     };
     match result {
         Ok(code) => code,

@@ -3,5 +3,7 @@
 
 pub mod cli;
 pub mod plot;
+pub mod procs;
 pub mod roles;
+pub mod runtime;
 pub mod sim;

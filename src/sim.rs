@@ -32,7 +32,7 @@ pub struct Progress {
 }
 
 /// One robot's motion, sampled for pictures.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trajectory {
     /// Sample times, seconds.
     pub times: Vec<f64>,

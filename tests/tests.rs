@@ -2,5 +2,7 @@
 
 mod cli;
 mod formation;
+mod processes;
+mod runtime;
 mod scenarios;
 mod util;

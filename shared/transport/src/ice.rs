@@ -1,0 +1,795 @@
+//! iceoryx2 backend: zero-copy shared memory between the processes of one host.
+//!
+//! # Layout
+//!
+//! Every [`IceTransport`] owns one iceoryx2 [`Node`] (named [`TRANSPORT_NODE_NAME`]) through
+//! which it opens one publish-subscribe service per topic; the service name *is* the topic
+//! string (≤ 255 ASCII characters). Ports are created lazily: a publisher on the first
+//! [`Transport::publish`] of a topic, a subscriber on the first [`Transport::subscribe`].
+//! All files live under [`IceConfig::root`] and every shared-memory segment carries a prefix
+//! derived from that root ([`IceConfig::file_prefix`]), so two swarms (or two test runs) with
+//! different roots share nothing — not even the flat `/dev/shm` namespace, which iceoryx2 names by
+//! prefix and service hash only.
+//!
+//! # Payload: a byte slice sized to the message
+//!
+//! Topics carry `[u8]` slices (`publish_subscribe::<[u8]>()`), not a fixed 64 KiB frame: a
+//! publisher's data segment holds a fixed number of sample slots, and with a fixed frame every
+//! slot would be 64 KiB even for a 100-byte command. Instead each publisher's slot (slice
+//! capacity) is its message length rounded up to a power of two, at least
+//! [`MIN_SLICE_CAPACITY`] and at most [`MAX_MESSAGE_BYTES`]. When a longer message comes, the
+//! publisher is replaced by one with the larger capacity (at most six times per topic:
+//! 1 → 2 → … → 64 KiB; in practice a topic keeps one size). The element type is `u8`, whose
+//! iceoryx2 type name is the same in every crate, so no `#[type_name]` is needed.
+//!
+//! The allocation strategy is `Static`. iceoryx2's dynamic strategies would grow the slots by
+//! themselves, but a dynamic publisher keeps per-slot bookkeeping for all 255 possible segments
+//! (255 × samples × 8 bytes of heap: 35 MiB at the worst-case sample count below), and with a
+//! reduced preallocation an exhausted pool would grow the sample count past that bookkeeping
+//! (an index panic in 0.10) instead of failing. `Static` fails cleanly with `OutOfMemory`.
+//!
+//! # Service settings (fixed by whoever creates a service first)
+//!
+//! Every service is opened or created by [`open_topic`] with the same settings: at most
+//! [`MAX_PUBLISHERS`] publishers (room for restarted processes whose dead ports await cleanup),
+//! [`MAX_SUBSCRIBERS`] subscribers and [`MAX_NODES`] nodes (a broadcast topic read by ~300
+//! processes; iceoryx2's default of 20 nodes per service would be the first limit hit), a
+//! subscriber buffer of [`SUBSCRIBER_BUFFER`] with safe overflow (a slow reader loses its oldest
+//! messages, the publisher never blocks) and no history.
+//!
+//! # Shared-memory footprint
+//!
+//! iceoryx2 sizes a publisher for the worst case `max_subscribers × (buffer + borrowed) + loans`
+//! = 512 × 34 + 1 = 17 409 slots: a 1.1 GiB data segment for 64 KiB slots (545 MiB for the
+//! 32 KiB slot of a pose frame), and 18 KiB of queues per publisher-subscriber connection. Pages
+//! are only backed when touched and the slot pool reuses the most recently freed slot first, so
+//! resident memory follows the samples in flight; but the worst case assumes every subscriber
+//! holds a *different* set of samples, while all subscribers of a topic queue the same stream,
+//! safe overflow keeps only the newest [`SUBSCRIBER_BUFFER`] of it, and this transport copies a
+//! sample out and releases it inside [`Transport::recv`]. The samples in flight are the newest 32
+//! plus the few a subscriber is copying at that instant. Each publisher therefore preallocates
+//! [`SAMPLES_PER_PUBLISHER`] = 128 slots (`override_sample_preallocation`), which bounds the
+//! worst case instead of only the usual case. Measured on this machine (apparent size /
+//! resident after the first message):
+//!
+//! | per topic | data segment | service | per connection |
+//! |---|---|---|---|
+//! | 100-byte messages (1 KiB slots) | 135 KiB / 8 KiB | 90 / 28 KiB | 1 / 4 KiB |
+//! | 24 KiB pose frame (32 KiB slots) | 4.0 MiB / 32 KiB | 90 / 28 KiB | 1 / 4 KiB |
+//! | 64 KiB messages | 8.0 MiB / 72 KiB | 90 / 28 KiB | 1 / 4 KiB |
+//!
+//! A reader that stops reading makes a publisher cycle through ~33 slots (about 1 MiB resident
+//! for pose frames). If more than ~95 subscribers were stalled in the middle of a copy at once,
+//! `publish` would fail with a `Backend` error (out of samples) instead of blocking; it succeeds
+//! again once they resume.
+//!
+//! # Receiving: event wake-ups, not a polling loop
+//!
+//! Each topic also has an iceoryx2 *event* service of the same name (services are keyed by name
+//! and messaging pattern, so they do not clash), opened by [`open_topic_events`] with one set of
+//! settings. A publisher notifies it after every send; a subscriber owns a listener on it, and
+//! all listeners of a transport are attached to one `WaitSet` (epoll). [`Transport::recv`] polls
+//! the subscribers round robin, starting after the topic that delivered last so a busy topic
+//! cannot starve the others; when nothing is there it blocks in the `WaitSet` until a
+//! notification, the timeout, or at most [`FALLBACK_POLL`] (a safety net should a notification
+//! ever be lost). A notification sent between the poll and the wait stays pending in the
+//! listener, so it is not lost. Measured here, a polling loop sleeping 500 µs cost 5 % of a core
+//! per idle process (this VM's timer wake-ups) and 157 µs per round over 300 topics; blocking
+//! costs nothing while idle. The price is one notification per publish and subscriber (about a
+//! system call each) and one socket per subscription.
+//!
+//! Order is kept per publisher, except around a capacity growth, where the last messages of the
+//! old publisher may arrive after the first ones of its replacement.
+//!
+//! # Liveness
+//!
+//! [`Transport::declare_alive`] creates an extra node named [`LIVENESS_NODE_PREFIX`] + name (so
+//! names may have up to 128 − 13 = 115 ASCII characters) that lives as long as the transport.
+//! iceoryx2 tells alive from dead nodes by an OS file lock that the kernel drops with the process,
+//! so a process killed by SIGKILL is seen dead at once. Before creating the node, the existing
+//! nodes are listed: an alive holder of the name means [`TransportError::NameTaken`]; a dead one
+//! has its stale resources removed. Two processes racing for the same name could both pass that
+//! check, so the liveness node also *creates* (never opens) an event service named
+//! [`LIVENESS_LOCK_PREFIX`] + name: creation is exclusive, the loser gets `NameTaken`, and the
+//! service disappears with its holder (or with the cleanup of its dead holder).
+//!
+//! [`Transport::alive`] lists the nodes under the root, returns the names of the alive liveness
+//! nodes and removes the stale resources of every dead node it meets (liveness or not), so the
+//! files of a killed process vanish at the next `alive()` or `new()` anywhere in the swarm.
+//! Listing reads every node's details file: its cost grows with the number of processes.
+//!
+//! # Limits
+//!
+//! - Ports of `ipc::Service` are `!Send`: an `IceTransport` stays on the thread that made it.
+//! - Signal handling is disabled (`SignalHandlingMode::Disabled`): the process owns its signals.
+//! - After a clean drop, iceoryx2 still keeps the (empty) `nodes/` and `services/` directories
+//!   under the root and one 16-byte `<prefix>…global_mgmt` segment in `/dev/shm` per prefix.
+//! - All processes of a swarm must use the same iceoryx2 version (0.10.0) and the same user.
+
+use crate::{MAX_MESSAGE_BYTES, Received, Transport, TransportError};
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{
+    AllocationStrategy, BackpressureStrategy, CallbackProgression, Config, FileName, Node,
+    NodeBuilder, NodeName, NodeState, SemanticString, ServiceName, SignalHandlingMode, WaitSet,
+    WaitSetBuilder, WaitSetGuard, ipc,
+};
+use iceoryx2::service::builder::event::EventCreateError;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use std::collections::{HashMap, VecDeque};
+use std::path::PathBuf;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+const BACKEND: &str = "iceoryx2";
+
+/// Most publishers of one topic (restarted processes leave dead ports until they are cleaned).
+pub const MAX_PUBLISHERS: usize = 8;
+/// Most subscribers of one topic (a broadcast topic is read by every process of a swarm).
+pub const MAX_SUBSCRIBERS: usize = 512;
+/// Most nodes (processes) that may open one topic.
+pub const MAX_NODES: usize = 512;
+/// Messages a subscriber queues per publisher; on overflow the oldest is dropped.
+pub const SUBSCRIBER_BUFFER: usize = 32;
+/// Samples a subscriber may hold at once (this transport holds one, only while copying it).
+pub const SUBSCRIBER_MAX_BORROWED: usize = 2;
+/// Samples preallocated per publisher (see the module documentation).
+pub const SAMPLES_PER_PUBLISHER: usize = 4 * SUBSCRIBER_BUFFER;
+/// Smallest slice capacity of a publisher, bytes.
+pub const MIN_SLICE_CAPACITY: usize = 1024;
+/// Longest blocking wait of [`Transport::recv`] between two polls of its subscribers.
+pub const FALLBACK_POLL: Duration = Duration::from_millis(100);
+/// Node-name prefix that marks a liveness node; the rest of the node name is the liveness name.
+pub const LIVENESS_NODE_PREFIX: &str = "puzzle-alive:";
+/// Name of the node every transport uses for its topics.
+pub const TRANSPORT_NODE_NAME: &str = "puzzle-transport";
+/// Service-name prefix of the event service that makes a liveness name exclusive.
+pub const LIVENESS_LOCK_PREFIX: &str = "puzzle-liveness-lock/";
+/// Default parent directory of the per-swarm roots.
+pub const DEFAULT_BASE: &str = "/tmp/puzzleswarm-iox2";
+/// How long `declare_alive` waits for another cleaner of a dead holder of the same name.
+const STALE_CLEANUP_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// Where a swarm's iceoryx2 files live.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IceConfig {
+    /// The iceoryx2 root path (an absolute directory; a trailing '/' is added if missing).
+    pub root: PathBuf,
+}
+
+impl IceConfig {
+    /// The default root of `swarm`: `/tmp/puzzleswarm-iox2/<swarm>/`.
+    pub fn for_swarm(swarm: &str) -> IceConfig {
+        IceConfig {
+            root: PathBuf::from(format!("{DEFAULT_BASE}/{swarm}/")),
+        }
+    }
+
+    /// The root as iceoryx2 sees it: absolute, UTF-8, ending with '/'.
+    pub fn root_string(&self) -> Result<String, TransportError> {
+        let absolute = std::path::absolute(&self.root)
+            .map_err(|e| backend(format!("root path {:?}: {e}", self.root)))?;
+        let mut root = absolute
+            .to_str()
+            .ok_or_else(|| backend(format!("root path {:?} is not UTF-8", self.root)))?
+            .to_string();
+        if !root.ends_with('/') {
+            root.push('/');
+        }
+        Ok(root)
+    }
+
+    /// The prefix of every file and shared-memory segment of this root: `pz` + a 64-bit FNV-1a
+    /// hash of [`IceConfig::root_string`] in hex + `_`. Stable across builds and processes.
+    pub fn file_prefix(&self) -> Result<String, TransportError> {
+        let root = self.root_string()?;
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        for byte in root.bytes() {
+            hash ^= u64::from(byte);
+            hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        Ok(format!("pz{hash:016x}_"))
+    }
+
+    /// The iceoryx2 configuration: defaults with this root and prefix.
+    fn iceoryx2(&self) -> Result<Config, TransportError> {
+        let root = self.root_string()?;
+        std::fs::create_dir_all(&root).map_err(|e| backend(format!("create {root}: {e}")))?;
+        let mut config = Config::default();
+        let path = iceoryx2::prelude::Path::new(root.as_bytes())
+            .map_err(|e| backend(format!("root path {root:?}: {e:?}")))?;
+        config.global.set_root_path(&path);
+        let prefix = self.file_prefix()?;
+        config.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|e| backend(format!("file prefix {prefix:?}: {e:?}")))?;
+        // A node lists every node of the root to clean the dead ones when it is created (kept:
+        // that is how `new` cleans up after killed processes) and again when it is dropped
+        // (turned off: with hundreds of nodes that made every exit cost tens of milliseconds, and
+        // `alive`, `declare_alive` and `new` clean up anyway).
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        Ok(config)
+    }
+}
+
+type Service = ipc::Service;
+type TopicService = publish_subscribe::PortFactory<Service, [u8], ()>;
+type TopicPublisher = Publisher<Service, [u8], ()>;
+type TopicSubscriber = Subscriber<Service, [u8], ()>;
+type TopicEvents = event::PortFactory<Service>;
+
+/// One opened topic. Fields drop in order: ports before their services.
+struct Topic {
+    subscriber: Option<TopicSubscriber>,
+    /// The publisher, its slice capacity (bytes), and the notifier that wakes the subscribers.
+    publisher: Option<(TopicPublisher, usize, Notifier<Service>)>,
+    events: TopicEvents,
+    service: TopicService,
+}
+
+/// One listener per subscribed topic (in subscription order), all attached to one `WaitSet`.
+struct Wakeups {
+    /// SAFETY: the guards borrow `waitset` and `listeners` with a lifetime extended to
+    /// `'static`. This is sound because (1) both live in `Rc` allocations that never move and
+    /// are never mutated through the `Rc`s, (2) a guard never leaves this struct, and (3) the
+    /// guards are dropped before the `Rc`s they borrow from: `clear` and `Drop` drop them first,
+    /// and they are declared first, so field drop order agrees.
+    guards: Vec<WaitSetGuard<'static, 'static, Service>>,
+    listeners: Vec<Rc<Listener<Service>>>,
+    waitset: Rc<WaitSet<Service>>,
+}
+
+impl Wakeups {
+    fn new() -> Result<Self, TransportError> {
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Service>()
+            .map_err(|e| backend(format!("create wait set: {e:?}")))?;
+        Ok(Wakeups {
+            guards: Vec::new(),
+            listeners: Vec::new(),
+            waitset: Rc::new(waitset),
+        })
+    }
+
+    fn attach(&mut self, listener: Listener<Service>, topic: &str) -> Result<(), TransportError> {
+        let listener = Rc::new(listener);
+        let waitset = Rc::clone(&self.waitset);
+        let guard = waitset
+            .attach_notification(listener.as_ref())
+            .map_err(|e| backend(format!("wait for {topic:?}: {e:?}")))?;
+        // SAFETY: see `guards`; the referents stay alive in `self.waitset` and `self.listeners`.
+        let guard = unsafe {
+            std::mem::transmute::<
+                WaitSetGuard<'_, '_, Service>,
+                WaitSetGuard<'static, 'static, Service>,
+            >(guard)
+        };
+        self.guards.push(guard);
+        self.listeners.push(listener);
+        Ok(())
+    }
+
+    /// Blocks until a listener is notified or `timeout` passes (zero: does not block), consumes
+    /// the pending notifications of the listeners that fired, so the next wait blocks again, and
+    /// returns their indices.
+    fn wait(&self, timeout: Duration) -> Result<Vec<usize>, TransportError> {
+        let mut fired = Vec::new();
+        if self.guards.is_empty() {
+            std::thread::sleep(timeout);
+            return Ok(fired);
+        }
+        self.waitset
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    if let Some(index) = self.guards.iter().position(|g| id.has_event_from(g)) {
+                        fired.push(index);
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| backend(format!("wait: {e:?}")))?;
+        for &index in &fired {
+            if let Some(listener) = self.listeners.get(index) {
+                listener
+                    .try_wait(|_| {})
+                    .map_err(|e| backend(format!("consume notifications: {e:?}")))?;
+            }
+        }
+        Ok(fired)
+    }
+
+    fn clear(&mut self) {
+        self.guards.clear();
+        self.listeners.clear();
+    }
+}
+
+impl Drop for Wakeups {
+    fn drop(&mut self) {
+        self.clear();
+    }
+}
+
+/// A held liveness name. Fields drop in order: the lock service before its node.
+struct Liveness {
+    _lock: event::PortFactory<Service>,
+    _node: Node<Service>,
+}
+
+/// The iceoryx2 transport of one process (see the module documentation).
+pub struct IceTransport {
+    wakeups: Wakeups,
+    topics: HashMap<String, Topic>,
+    /// Subscribed topics in subscription order; topic `i` owns listener `i` of `wakeups`.
+    subscribed: Vec<String>,
+    /// Subscribed topics that may hold messages (notified, or not yet found empty), in polling
+    /// order; `queued[i]` tells whether topic `i` is in it.
+    ready: VecDeque<usize>,
+    queued: Vec<bool>,
+    /// When every subscriber is polled again, notified or not (the safety net).
+    full_poll_at: Instant,
+    liveness: HashMap<String, Liveness>,
+    node: Node<Service>,
+    config: Config,
+}
+
+fn backend(message: String) -> TransportError {
+    TransportError::Backend {
+        backend: BACKEND,
+        message,
+    }
+}
+
+fn invalid(name: &str, reason: impl Into<String>) -> TransportError {
+    TransportError::InvalidName {
+        name: name.to_string(),
+        reason: reason.into(),
+    }
+}
+
+/// Checks what iceoryx2 accepts in names: non-empty, printable ASCII, at most `max` bytes.
+fn check_name(name: &str, what: &str, max: usize) -> Result<(), TransportError> {
+    if name.is_empty() {
+        return Err(invalid(name, format!("empty {what}")));
+    }
+    if !name.bytes().all(|b| b.is_ascii_graphic() || b == b' ') {
+        return Err(invalid(name, format!("{what} must be printable ASCII")));
+    }
+    if name.len() > max {
+        return Err(invalid(name, format!("{what} longer than {max} bytes")));
+    }
+    Ok(())
+}
+
+/// The liveness name a node carries, if it is a liveness node.
+fn liveness_name(view: &impl NodeView) -> Option<&str> {
+    view.details()
+        .as_ref()?
+        .name()
+        .as_str()
+        .strip_prefix(LIVENESS_NODE_PREFIX)
+}
+
+fn create_node(config: &Config, name: &str) -> Result<Node<Service>, TransportError> {
+    let node_name =
+        NodeName::new(name).map_err(|e| invalid(name, format!("not a node name: {e:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Service>()
+        .map_err(|e| backend(format!("create node {name:?}: {e:?}")))
+}
+
+/// Opens or creates the service of `topic`. The only place that builds a topic service, so all
+/// of them have the same settings whoever creates them first.
+fn open_topic(node: &Node<Service>, topic: &str) -> Result<TopicService, TransportError> {
+    check_name(topic, "topic", ServiceName::max_len())?;
+    let name = ServiceName::new(topic)
+        .map_err(|e| invalid(topic, format!("not a service name: {e:?}")))?;
+    node.service_builder(&name)
+        .publish_subscribe::<[u8]>()
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+        .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| backend(format!("open topic {topic:?}: {e:?}")))
+}
+
+/// Opens or creates the event service of `topic` that wakes its subscribers. The only place
+/// that builds one.
+fn open_topic_events(node: &Node<Service>, topic: &str) -> Result<TopicEvents, TransportError> {
+    let name = ServiceName::new(topic)
+        .map_err(|e| invalid(topic, format!("not a service name: {e:?}")))?;
+    node.service_builder(&name)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| backend(format!("open events of topic {topic:?}: {e:?}")))
+}
+
+/// The slice capacity of a publisher that must carry `len` bytes.
+fn capacity_for(len: usize) -> usize {
+    len.max(MIN_SLICE_CAPACITY)
+        .next_power_of_two()
+        .min(MAX_MESSAGE_BYTES)
+}
+
+fn create_publisher(
+    service: &TopicService,
+    topic: &str,
+    capacity: usize,
+) -> Result<TopicPublisher, TransportError> {
+    service
+        .publisher_builder()
+        .initial_max_slice_len(capacity)
+        .allocation_strategy(AllocationStrategy::Static)
+        .max_loaned_samples(1)
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .override_sample_preallocation(|worst_case| worst_case.min(SAMPLES_PER_PUBLISHER))
+        .create()
+        .map_err(|e| backend(format!("create publisher on {topic:?}: {e:?}")))
+}
+
+impl IceTransport {
+    /// Opens the transport of this process under `config.root` (created if missing). Creating
+    /// its node removes the stale resources of dead processes found there.
+    pub fn new(config: &IceConfig) -> Result<Self, TransportError> {
+        let config = config.iceoryx2()?;
+        let node = create_node(&config, TRANSPORT_NODE_NAME)?;
+        Ok(IceTransport {
+            wakeups: Wakeups::new()?,
+            topics: HashMap::new(),
+            subscribed: Vec::new(),
+            ready: VecDeque::new(),
+            queued: Vec::new(),
+            full_poll_at: Instant::now(),
+            liveness: HashMap::new(),
+            node,
+            config,
+        })
+    }
+
+    /// The topic entry, opening its service on first use.
+    fn topic(&mut self, topic: &str) -> Result<&mut Topic, TransportError> {
+        if !self.topics.contains_key(topic) {
+            let service = open_topic(&self.node, topic)?;
+            let events = open_topic_events(&self.node, topic)?;
+            self.topics.insert(
+                topic.to_string(),
+                Topic {
+                    subscriber: None,
+                    publisher: None,
+                    events,
+                    service,
+                },
+            );
+        }
+        self.topics
+            .get_mut(topic)
+            .ok_or_else(|| backend(format!("topic {topic:?} vanished")))
+    }
+
+    /// Lists the nodes under the root: returns the liveness names of the alive ones and removes
+    /// the stale resources of the dead ones. Dead holders of `waiting_for` are cleaned blocking
+    /// (bounded), so that name can be taken right after.
+    fn scan(&self, waiting_for: Option<&str>) -> Result<Vec<String>, TransportError> {
+        let mut names = Vec::new();
+        Node::<Service>::list(&self.config, |state| {
+            match state {
+                NodeState::Alive(view) => {
+                    if let Some(name) = liveness_name(&view) {
+                        names.push(name.to_string());
+                    }
+                }
+                NodeState::Dead(view) => {
+                    let holds_wanted = waiting_for.is_some() && liveness_name(&view) == waiting_for;
+                    // Failures are ignored: another process may be cleaning the same node, and
+                    // the next scan tries again.
+                    let _ = if holds_wanted {
+                        view.blocking_remove_stale_resources(STALE_CLEANUP_TIMEOUT)
+                    } else {
+                        view.try_remove_stale_resources()
+                    };
+                }
+                NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|e| backend(format!("list nodes: {e:?}")))?;
+        names.sort();
+        names.dedup();
+        Ok(names)
+    }
+
+    /// Marks subscribed topic `index` as possibly holding messages.
+    fn mark_ready(&mut self, index: usize) {
+        if let Some(queued) = self.queued.get_mut(index)
+            && !*queued
+        {
+            *queued = true;
+            self.ready.push_back(index);
+        }
+    }
+
+    /// Receives from the ready topics in turn: a topic that delivers goes to the back of the
+    /// queue (round robin), one found empty leaves it. A receive failure is reported only when
+    /// no ready topic had a message.
+    fn poll_ready(&mut self) -> Result<Option<Received>, TransportError> {
+        let mut failure = None;
+        while let Some(index) = self.ready.pop_front() {
+            let topic = &self.subscribed[index];
+            let received = match self.topics.get(topic).and_then(|t| t.subscriber.as_ref()) {
+                Some(subscriber) => subscriber.receive(),
+                None => Ok(None),
+            };
+            match received {
+                Ok(Some(sample)) => {
+                    let bytes = sample.payload().to_vec();
+                    drop(sample); // give the sample back to its publisher at once
+                    self.ready.push_back(index);
+                    return Ok(Some(Received {
+                        topic: topic.clone(),
+                        bytes,
+                    }));
+                }
+                Ok(None) => self.queued[index] = false,
+                Err(e) => {
+                    self.queued[index] = false;
+                    failure.get_or_insert_with(|| backend(format!("receive on {topic:?}: {e:?}")));
+                }
+            }
+        }
+        match failure {
+            Some(e) => Err(e),
+            None => Ok(None),
+        }
+    }
+
+    /// Collects the notifications that arrive within `timeout` (zero: those already pending).
+    fn collect(&mut self, timeout: Duration) -> Result<(), TransportError> {
+        for index in self.wakeups.wait(timeout)? {
+            self.mark_ready(index);
+        }
+        Ok(())
+    }
+}
+
+impl Transport for IceTransport {
+    fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError> {
+        if bytes.len() > MAX_MESSAGE_BYTES {
+            return Err(TransportError::TooLarge {
+                len: bytes.len(),
+                max: MAX_MESSAGE_BYTES,
+            });
+        }
+        let entry = self.topic(topic)?;
+        let fits = matches!(&entry.publisher, Some((_, capacity, _)) if *capacity >= bytes.len());
+        if !fits {
+            let capacity = capacity_for(bytes.len());
+            match entry.publisher.take() {
+                // Keep the notifier; free the smaller publisher's slot first.
+                Some((old, _, notifier)) => {
+                    drop(old);
+                    let publisher = create_publisher(&entry.service, topic, capacity)?;
+                    entry.publisher = Some((publisher, capacity, notifier));
+                }
+                None => {
+                    let notifier = entry
+                        .events
+                        .notifier_builder()
+                        .create()
+                        .map_err(|e| backend(format!("create notifier on {topic:?}: {e:?}")))?;
+                    let publisher = create_publisher(&entry.service, topic, capacity)?;
+                    entry.publisher = Some((publisher, capacity, notifier));
+                }
+            }
+        }
+        let Some((publisher, _, notifier)) = &entry.publisher else {
+            return Err(backend(format!("no publisher on {topic:?}")));
+        };
+        let sample = publisher
+            .loan_slice_uninit(bytes.len())
+            .map_err(|e| backend(format!("loan {} bytes on {topic:?}: {e:?}", bytes.len())))?;
+        sample
+            .write_from_slice(bytes)
+            .send()
+            .map_err(|e| backend(format!("send on {topic:?}: {e:?}")))?;
+        // The message is out; a failed wake-up only delays a subscriber by up to FALLBACK_POLL.
+        let _ = notifier.notify();
+        Ok(())
+    }
+
+    fn subscribe(&mut self, topic: &str) -> Result<(), TransportError> {
+        let entry = self.topic(topic)?;
+        if entry.subscriber.is_some() {
+            return Ok(());
+        }
+        // The listener first: a message sent after the subscriber exists must find it.
+        let listener = entry
+            .events
+            .listener_builder()
+            .create()
+            .map_err(|e| backend(format!("create listener on {topic:?}: {e:?}")))?;
+        let subscriber = entry
+            .service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| backend(format!("create subscriber on {topic:?}: {e:?}")))?;
+        entry.subscriber = Some(subscriber);
+        if let Err(e) = self.wakeups.attach(listener, topic) {
+            if let Some(entry) = self.topics.get_mut(topic) {
+                entry.subscriber = None;
+            }
+            return Err(e);
+        }
+        self.subscribed.push(topic.to_string());
+        self.queued.push(false);
+        self.mark_ready(self.subscribed.len() - 1);
+        Ok(())
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Received>, TransportError> {
+        let start = Instant::now();
+        self.collect(Duration::ZERO)?;
+        loop {
+            if let Some(message) = self.poll_ready()? {
+                return Ok(Some(message));
+            }
+            let now = Instant::now();
+            if now >= self.full_poll_at {
+                self.full_poll_at = now + FALLBACK_POLL;
+                for index in 0..self.subscribed.len() {
+                    self.mark_ready(index);
+                }
+                if let Some(message) = self.poll_ready()? {
+                    return Ok(Some(message));
+                }
+            }
+            let elapsed = start.elapsed();
+            if elapsed >= timeout {
+                return Ok(None);
+            }
+            let until_full_poll = self.full_poll_at.saturating_duration_since(Instant::now());
+            self.collect((timeout - elapsed).min(until_full_poll))?;
+        }
+    }
+
+    fn declare_alive(&mut self, name: &str) -> Result<(), TransportError> {
+        if self.liveness.contains_key(name) {
+            return Ok(());
+        }
+        check_name(
+            name,
+            "liveness name",
+            NodeName::max_len() - LIVENESS_NODE_PREFIX.len(),
+        )?;
+        if self.scan(Some(name))?.iter().any(|n| n == name) {
+            return Err(TransportError::NameTaken {
+                name: name.to_string(),
+            });
+        }
+        // The scan just cleaned the dead nodes: the liveness node need not list them again.
+        let mut config = self.config.clone();
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        let node = create_node(&config, &format!("{LIVENESS_NODE_PREFIX}{name}"))?;
+        let lock_name = format!("{LIVENESS_LOCK_PREFIX}{name}");
+        let service_name = ServiceName::new(&lock_name)
+            .map_err(|e| invalid(name, format!("not a service name: {e:?}")))?;
+        let lock = match node.service_builder(&service_name).event().create() {
+            Ok(lock) => lock,
+            Err(
+                EventCreateError::AlreadyExists | EventCreateError::IsBeingCreatedByAnotherInstance,
+            ) => {
+                return Err(TransportError::NameTaken {
+                    name: name.to_string(),
+                });
+            }
+            Err(e) => {
+                return Err(backend(format!(
+                    "create liveness lock {lock_name:?}: {e:?}"
+                )));
+            }
+        };
+        self.liveness.insert(
+            name.to_string(),
+            Liveness {
+                _lock: lock,
+                _node: node,
+            },
+        );
+        Ok(())
+    }
+
+    fn alive(&mut self) -> Result<Vec<String>, TransportError> {
+        self.scan(None)
+    }
+}
+
+impl Drop for IceTransport {
+    fn drop(&mut self) {
+        // Wake-ups and ports before their services, then the liveness nodes; the transport node
+        // drops last.
+        self.wakeups.clear();
+        self.ready.clear();
+        self.subscribed.clear();
+        self.topics.clear();
+        self.liveness.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn capacities_are_powers_of_two_within_limits() {
+        assert_eq!(capacity_for(0), MIN_SLICE_CAPACITY);
+        assert_eq!(capacity_for(1025), 2048);
+        assert_eq!(capacity_for(24 * 1024), 32 * 1024);
+        assert_eq!(capacity_for(MAX_MESSAGE_BYTES), MAX_MESSAGE_BYTES);
+    }
+
+    #[test]
+    fn roots_get_distinct_stable_prefixes() {
+        let a = IceConfig::for_swarm("a");
+        let b = IceConfig {
+            root: PathBuf::from("/tmp/puzzleswarm-iox2/b"),
+        };
+        assert_eq!(a.root_string().unwrap(), "/tmp/puzzleswarm-iox2/a/");
+        assert_eq!(b.root_string().unwrap(), "/tmp/puzzleswarm-iox2/b/");
+        assert_ne!(a.file_prefix().unwrap(), b.file_prefix().unwrap());
+        assert_eq!(
+            a.file_prefix().unwrap(),
+            IceConfig::for_swarm("a").file_prefix().unwrap()
+        );
+    }
+
+    /// The lock service alone makes a name taken: the case of two processes that both passed the
+    /// node-list check.
+    #[test]
+    fn the_liveness_lock_decides_a_race() {
+        let root = std::env::temp_dir().join(format!("puzzle-ice-unit-{}", std::process::id()));
+        let config = IceConfig { root: root.clone() };
+        let prefix = config.file_prefix().unwrap();
+        {
+            let mut t = IceTransport::new(&config).unwrap();
+            let name = "puzzle/test/alive/raced";
+            let rival = create_node(&t.config, "rival").unwrap();
+            let lock = ServiceName::new(&format!("{LIVENESS_LOCK_PREFIX}{name}")).unwrap();
+            let held = rival.service_builder(&lock).event().create().unwrap();
+            assert!(matches!(
+                t.declare_alive(name),
+                Err(TransportError::NameTaken { .. })
+            ));
+            assert!(
+                t.alive().unwrap().is_empty(),
+                "the loser's node must be gone"
+            );
+            drop(held);
+            drop(rival);
+            t.declare_alive(name).unwrap();
+            assert_eq!(t.alive().unwrap(), vec![name.to_string()]);
+        }
+        let _ = std::fs::remove_dir_all(&root);
+        for entry in std::fs::read_dir("/dev/shm")
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+    }
+}

@@ -1,0 +1,71 @@
+//! How PuzzleSwarm processes talk.
+//!
+//! - [`names`] builds every topic and liveness name; no other module spells one.
+//! - [`codec`] is the versioned binary encoding of every [`codec::Message`]: one `encode`, one
+//!   `decode`, and a decoder that rejects garbage (bad magic, unknown version or kind, truncation,
+//!   trailing bytes, non-finite numbers) with an error instead of a crash.
+//! - [`Transport`] is the one small trait the runtime loops use: publish bytes on a topic,
+//!   subscribe, receive with a timeout, declare liveness and list who is alive.
+//! - Backends: [`memory`] (in one process, for tests), [`ice`] (iceoryx2 shared memory, one host)
+//!   and [`zenoh_backend`] (zenoh sessions, across hosts).
+//!
+//! The control core never sees this crate: it stays free of iceoryx2, zenoh and any I/O.
+
+pub mod codec;
+pub mod conformance;
+pub mod ice;
+pub mod memory;
+pub mod names;
+pub mod zenoh_backend;
+
+use std::time::Duration;
+
+/// Largest encoded message a transport must carry, bytes (a pose frame of 1024 robots is 24 KiB).
+pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
+
+/// A message received on a subscribed topic.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Received {
+    pub topic: String,
+    pub bytes: Vec<u8>,
+}
+
+/// Why a transport operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// The message is larger than [`MAX_MESSAGE_BYTES`].
+    #[error("message of {len} bytes exceeds the {max}-byte limit")]
+    TooLarge { len: usize, max: usize },
+    /// A topic or liveness name the backend cannot use.
+    #[error("invalid name {name:?}: {reason}")]
+    InvalidName { name: String, reason: String },
+    /// Another process already holds this liveness name.
+    #[error("{name} is already alive in another process")]
+    NameTaken { name: String },
+    /// The backend failed (setup, I/O, peer).
+    #[error("{backend}: {message}")]
+    Backend {
+        backend: &'static str,
+        message: String,
+    },
+}
+
+/// The transport the runtime loops use. One instance per process; not shared between threads.
+pub trait Transport {
+    /// Publishes `bytes` on `topic`. Delivery is best effort: subscribers that are not there yet
+    /// miss it.
+    fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError>;
+
+    /// Starts receiving `topic` (idempotent).
+    fn subscribe(&mut self, topic: &str) -> Result<(), TransportError>;
+
+    /// The next message on any subscribed topic, waiting up to `timeout` (zero: just poll).
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Received>, TransportError>;
+
+    /// Declares this process alive under `name` until it is dropped or dies. Fails with
+    /// [`TransportError::NameTaken`] if a live process already holds the name.
+    fn declare_alive(&mut self, name: &str) -> Result<(), TransportError>;
+
+    /// Every liveness name currently held by a live process (this one included), sorted.
+    fn alive(&mut self) -> Result<Vec<String>, TransportError>;
+}

@@ -1,0 +1,71 @@
+//! Every topic and liveness name, built in one place. A swarm name separates swarms that share a
+//! host or a network; robot ids are the scenario's.
+
+/// Characters allowed in a swarm name (they appear in iceoryx2 service names and zenoh keys).
+pub fn valid_swarm(swarm: &str) -> bool {
+    !swarm.is_empty()
+        && swarm.len() <= 64
+        && swarm
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+/// World → everyone: the pose frame of a tick.
+pub fn world_poses(swarm: &str) -> String {
+    format!("puzzle/{swarm}/world/poses")
+}
+
+/// Coordinator → agents: tasks, assemblies and C_conn of a tick.
+pub fn coordinator_directive(swarm: &str) -> String {
+    format!("puzzle/{swarm}/coordinator/directive")
+}
+
+/// Coordinator → agents: the assembly QP's u* of a tick.
+pub fn coordinator_ustar(swarm: &str) -> String {
+    format!("puzzle/{swarm}/coordinator/ustar")
+}
+
+/// Agent → coordinator and followers: the agent's û of a tick.
+pub fn agent_uhat(swarm: &str, robot: u32) -> String {
+    format!("puzzle/{swarm}/agent/{robot}/uhat")
+}
+
+/// Agent → world: the robot's wheel command of a tick.
+pub fn agent_command(swarm: &str, robot: u32) -> String {
+    format!("puzzle/{swarm}/agent/{robot}/command")
+}
+
+/// Liveness name of the world process.
+pub fn alive_world(swarm: &str) -> String {
+    format!("puzzle/{swarm}/alive/world")
+}
+
+/// Liveness name of the coordinator process.
+pub fn alive_coordinator(swarm: &str) -> String {
+    format!("puzzle/{swarm}/alive/coordinator")
+}
+
+/// Liveness name of the agent of `robot`.
+pub fn alive_agent(swarm: &str, robot: u32) -> String {
+    format!("puzzle/{swarm}/alive/agent/{robot}")
+}
+
+/// The robot id in an agent liveness name of `swarm`, if it is one.
+pub fn agent_of_alive(swarm: &str, name: &str) -> Option<u32> {
+    name.strip_prefix(&format!("puzzle/{swarm}/alive/agent/"))?
+        .parse()
+        .ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_validate() {
+        assert_eq!(agent_of_alive("lab", &alive_agent("lab", 42)), Some(42));
+        assert_eq!(agent_of_alive("lab", &alive_agent("other", 42)), None);
+        assert!(valid_swarm("lab-1_a"));
+        assert!(!valid_swarm("a/b") && !valid_swarm(""));
+    }
+}

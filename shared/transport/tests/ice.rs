@@ -1,0 +1,405 @@
+//! The iceoryx2 backend: the conformance suite, and liveness across a real killed process.
+//!
+//! Every test uses its own root directory (and so its own shared-memory prefix) and removes it,
+//! together with its `/dev/shm` segments, when it ends.
+
+use puzzle_transport::conformance::run_all;
+use puzzle_transport::ice::{IceConfig, IceTransport, SUBSCRIBER_BUFFER};
+use puzzle_transport::{MAX_MESSAGE_BYTES, Transport, TransportError};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+/// Env var that turns [`child_process_helper`] into a liveness holder: the root directory.
+const CHILD_ROOT: &str = "PUZZLE_ICE_CHILD_ROOT";
+/// Env var with the liveness name the child declares.
+const CHILD_NAME: &str = "PUZZLE_ICE_CHILD_NAME";
+/// Topic the child publishes on, so that it leaves a publisher and a service behind when killed.
+const CHILD_TOPIC: &str = "puzzle/test/child/heartbeat";
+/// Bound on every wait of these tests.
+const PATIENCE: Duration = Duration::from_secs(20);
+
+/// A fresh root directory; removes it and its shared-memory segments on drop.
+struct Root {
+    config: IceConfig,
+}
+
+impl Root {
+    fn new(tag: &str) -> Root {
+        static COUNTER: AtomicUsize = AtomicUsize::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("puzzle-ice-{}-{tag}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        Root {
+            config: IceConfig { root: dir },
+        }
+    }
+
+    /// Regular files under the root (iceoryx2's directories do not count).
+    fn files(&self) -> Vec<PathBuf> {
+        fn walk(dir: &std::path::Path, out: &mut Vec<PathBuf>) {
+            let Ok(entries) = std::fs::read_dir(dir) else {
+                return;
+            };
+            for entry in entries.flatten() {
+                let path = entry.path();
+                if path.is_dir() {
+                    walk(&path, out);
+                } else {
+                    out.push(path);
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk(&self.config.root, &mut out);
+        out.sort();
+        out
+    }
+
+    /// Nodes (alive or dead) with files under the root: one monitor token each.
+    fn node_count(&self) -> usize {
+        self.files()
+            .iter()
+            .filter(|p| p.extension().is_some_and(|e| e == "node_monitor"))
+            .count()
+    }
+
+    /// Bytes of shared memory this root's segments occupy.
+    fn shm_bytes(&self) -> u64 {
+        use std::os::unix::fs::MetadataExt;
+        self.shm_segments()
+            .iter()
+            .filter_map(|s| std::fs::metadata(format!("/dev/shm/{s}")).ok())
+            .map(|m| m.blocks() * 512)
+            .sum()
+    }
+
+    /// This root's segments in `/dev/shm`.
+    fn shm_segments(&self) -> Vec<String> {
+        let prefix = self.config.file_prefix().expect("prefix");
+        let mut out: Vec<String> = std::fs::read_dir("/dev/shm")
+            .map(|entries| {
+                entries
+                    .flatten()
+                    .filter_map(|e| e.file_name().into_string().ok())
+                    .filter(|name| name.starts_with(&prefix))
+                    .collect()
+            })
+            .unwrap_or_default();
+        out.sort();
+        out
+    }
+}
+
+impl Drop for Root {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.config.root);
+        for segment in self.shm_segments() {
+            let _ = std::fs::remove_file(format!("/dev/shm/{segment}"));
+        }
+    }
+}
+
+/// A spawned child process: killed and reaped on drop, whatever happened.
+struct ChildGuard(Child);
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn transport(root: &Root) -> Box<dyn Transport> {
+    Box::new(IceTransport::new(&root.config).expect("IceTransport::new"))
+}
+
+#[test]
+fn ice_backend_conforms() {
+    // Each check calls make(0), make(1), ...: a new root per check keeps the checks apart; the
+    // previous check's endpoints are gone by then, so its root can be removed.
+    let mut root: Option<Root> = None;
+    let mut make = |k: usize| -> Box<dyn Transport> {
+        if k == 0 || root.is_none() {
+            root = None;
+            root = Some(Root::new("conform"));
+        }
+        transport(root.as_ref().expect("root"))
+    };
+    let start = Instant::now();
+    run_all(&mut make);
+    eprintln!("ice conformance: {:?}", start.elapsed());
+}
+
+#[test]
+fn dropped_transports_leave_no_files_and_messages_may_grow() {
+    let root = Root::new("drop");
+    {
+        let mut a = IceTransport::new(&root.config).expect("new a");
+        let mut b = IceTransport::new(&root.config).expect("new b");
+        a.declare_alive("puzzle/test/alive/a").expect("declare a");
+        a.subscribe("puzzle/test/grow").expect("subscribe");
+        // Growing messages make the publisher grow its capacity; every size must get through.
+        for len in [1usize, 1000, 1025, 5000, 40_000, 65_536, 3] {
+            let bytes: Vec<u8> = (0..len).map(|i| (i % 251) as u8).collect();
+            let deadline = Instant::now() + PATIENCE;
+            let got = loop {
+                assert!(Instant::now() < deadline, "no message of {len} bytes");
+                b.publish("puzzle/test/grow", &bytes).expect("publish");
+                if let Some(m) = a.recv(Duration::from_millis(20)).expect("recv")
+                    && m.bytes.len() == len
+                {
+                    break m;
+                }
+            };
+            assert_eq!(got.bytes, bytes);
+            while a.recv(Duration::from_millis(20)).expect("recv").is_some() {}
+        }
+        // An empty message is a message.
+        b.publish("puzzle/test/grow", b"").expect("publish empty");
+        let m = a
+            .recv(Duration::from_secs(2))
+            .expect("recv")
+            .expect("empty message");
+        assert!(m.bytes.is_empty());
+        // Names iceoryx2 cannot carry are refused, not panicked on.
+        assert!(matches!(
+            a.publish("", b"x"),
+            Err(TransportError::InvalidName { .. })
+        ));
+        assert!(matches!(
+            a.declare_alive(&"x".repeat(200)),
+            Err(TransportError::InvalidName { .. })
+        ));
+        assert!(matches!(
+            a.subscribe("puzzle/ünïcode"),
+            Err(TransportError::InvalidName { .. })
+        ));
+        assert_eq!(
+            b.alive().expect("alive"),
+            vec!["puzzle/test/alive/a".to_string()]
+        );
+        assert!(!root.files().is_empty());
+    }
+    let left = root.files();
+    assert!(left.is_empty(), "files left after drop: {left:?}");
+    let shm = root.shm_segments();
+    assert!(
+        shm.iter().all(|s| s.ends_with(".global_mgmt")),
+        "shared memory left after drop: {shm:?}"
+    );
+}
+
+#[test]
+fn shared_memory_stays_small() {
+    let root = Root::new("shm");
+    let mut a = IceTransport::new(&root.config).expect("new a");
+    let mut b = IceTransport::new(&root.config).expect("new b");
+    let base = root.shm_bytes();
+    let mut step = |topic: &str, len: usize| -> u64 {
+        b.subscribe(topic).expect("subscribe");
+        let before = root.shm_bytes();
+        let bytes = vec![5u8; len];
+        wait_for("delivery", || {
+            a.publish(topic, &bytes).expect("publish");
+            b.recv(Duration::from_millis(20)).expect("recv").is_some()
+        });
+        let used = root.shm_bytes() - before;
+        eprintln!(
+            "{len}-byte messages on {topic}: {} KiB of shared memory",
+            used / 1024
+        );
+        used
+    };
+    let small = step("puzzle/test/small", 100);
+    let poses = step("puzzle/test/poses", 24 * 1024);
+    let max = step("puzzle/test/max", MAX_MESSAGE_BYTES);
+    eprintln!("two idle transports: {} KiB", base / 1024);
+    assert!(small < 1 << 20, "a small topic takes {small} bytes");
+    assert!(poses < 6 << 20, "a pose topic takes {poses} bytes");
+    assert!(max < 12 << 20, "a 64 KiB topic takes {max} bytes");
+
+    // A reader that stalls: the publisher never blocks nor fails, the reader keeps the newest
+    // SUBSCRIBER_BUFFER messages in order, and memory stays bounded by what is in flight.
+    let topic = "puzzle/test/stalled";
+    b.subscribe(topic).expect("subscribe");
+    wait_for("delivery", || {
+        a.publish(topic, &[0xff; 24 * 1024]).expect("publish");
+        b.recv(Duration::from_millis(20)).expect("recv").is_some()
+    });
+    while b.recv(Duration::from_millis(20)).expect("recv").is_some() {}
+    let before = root.shm_bytes();
+    let frame = |k: u32| -> Vec<u8> {
+        let mut bytes = vec![0u8; 24 * 1024];
+        bytes[..4].copy_from_slice(&k.to_le_bytes());
+        bytes
+    };
+    for k in 0..1000u32 {
+        a.publish(topic, &frame(k))
+            .expect("publish to a stalled reader");
+    }
+    let grown = root.shm_bytes() - before;
+    eprintln!(
+        "1000 frames to a stalled reader: +{} KiB of shared memory",
+        grown / 1024
+    );
+    assert!(
+        grown < 3 << 20,
+        "a stalled reader made memory grow by {grown} bytes"
+    );
+    let mut got = Vec::new();
+    while let Some(m) = b.recv(Duration::from_millis(50)).expect("recv") {
+        got.push(u32::from_le_bytes([
+            m.bytes[0], m.bytes[1], m.bytes[2], m.bytes[3],
+        ]));
+    }
+    let newest: Vec<u32> = (1000 - SUBSCRIBER_BUFFER as u32..1000).collect();
+    assert_eq!(
+        got, newest,
+        "a stalled reader keeps the newest messages, in order"
+    );
+}
+
+/// Not a test on its own: with [`CHILD_ROOT`] and [`CHILD_NAME`] set, this is the child process
+/// of [`killed_process_is_seen_dead_and_its_name_can_be_reused`]. It declares the name, publishes
+/// a heartbeat and sleeps until it is killed (at most [`PATIENCE`] × 3).
+#[test]
+fn child_process_helper() {
+    let (Ok(root), Ok(name)) = (std::env::var(CHILD_ROOT), std::env::var(CHILD_NAME)) else {
+        return;
+    };
+    let mut t = IceTransport::new(&IceConfig { root: root.into() }).expect("child: new");
+    t.declare_alive(&name).expect("child: declare_alive");
+    t.subscribe(CHILD_TOPIC).expect("child: subscribe");
+    let start = Instant::now();
+    while start.elapsed() < PATIENCE * 3 {
+        t.publish(CHILD_TOPIC, b"beat").expect("child: publish");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("child: was not killed within {:?}", PATIENCE * 3);
+}
+
+fn wait_for(what: &str, mut done: impl FnMut() -> bool) -> Duration {
+    let start = Instant::now();
+    while !done() {
+        assert!(
+            start.elapsed() < PATIENCE,
+            "{what}: not within {PATIENCE:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    start.elapsed()
+}
+
+#[test]
+fn killed_process_is_seen_dead_and_its_name_can_be_reused() {
+    let root = Root::new("killed");
+    let name = "puzzle/test/alive/agent/17";
+    let mut parent = IceTransport::new(&root.config).expect("new");
+    parent.subscribe(CHILD_TOPIC).expect("subscribe");
+
+    let exe = std::env::current_exe().expect("current_exe");
+    let child = Command::new(exe)
+        .args([
+            "--exact",
+            "child_process_helper",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(CHILD_ROOT, &root.config.root)
+        .env(CHILD_NAME, name)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn child");
+    let mut child = ChildGuard(child);
+
+    let took = wait_for("child alive", || {
+        if let Ok(Some(status)) = child.0.try_wait() {
+            panic!("child exited early: {status}");
+        }
+        parent.alive().expect("alive").iter().any(|n| n == name)
+    });
+    eprintln!("child seen alive after {took:?}");
+    wait_for("child heartbeat", || {
+        parent
+            .recv(Duration::from_millis(50))
+            .expect("recv")
+            .is_some()
+    });
+    assert!(
+        matches!(
+            parent.declare_alive(name),
+            Err(TransportError::NameTaken { .. })
+        ),
+        "a live child's name must be refused"
+    );
+    assert_eq!(
+        root.node_count(),
+        3,
+        "one parent node, two child nodes: {:#?}",
+        root.files()
+    );
+
+    child.0.kill().expect("kill child");
+    let status = child.0.wait().expect("reap child");
+    assert!(!status.success(), "child was killed: {status}");
+    let killed = Instant::now();
+
+    let took = wait_for("child dead", || {
+        !parent.alive().expect("alive").iter().any(|n| n == name)
+    });
+    eprintln!("killed child seen dead after {took:?}");
+    parent
+        .declare_alive(name)
+        .expect("the dead child's name is free again");
+    assert_eq!(parent.alive().expect("alive"), vec![name.to_string()]);
+    eprintln!("name taken over {:?} after the kill", killed.elapsed());
+
+    // The child's node files are gone: only the parent's two nodes are left.
+    assert_eq!(root.node_count(), 2, "nodes left: {:#?}", root.files());
+    // The child's publisher is gone too, and a new one reaches the parent's subscriber.
+    while parent.recv(Duration::ZERO).expect("recv").is_some() {}
+    let mut other = IceTransport::new(&root.config).expect("new other");
+    wait_for("new publisher", || {
+        other.publish(CHILD_TOPIC, b"again").expect("publish");
+        parent
+            .recv(Duration::from_millis(20))
+            .expect("recv")
+            .is_some()
+    });
+}
+
+#[test]
+fn scratch_measure() {
+    use iceoryx2::prelude::*;
+    let fds = || std::fs::read_dir("/proc/self/fd").unwrap().count();
+    let mut cfg = Config::default();
+    cfg.global.set_root_path(&Path::new(b"/tmp/puzzle-fd-scratch/").unwrap());
+    cfg.global.prefix = FileName::new(b"fdscratch_").unwrap();
+    let node = NodeBuilder::new().config(&cfg).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
+    let f0 = fds();
+    let mut keep_ps = Vec::new();
+    for k in 0..10 { keep_ps.push(node.service_builder(&format!("ps/{k}").as_str().try_into().unwrap()).publish_subscribe::<[u8]>().open_or_create().unwrap()); }
+    let f1 = fds();
+    let subs: Vec<_> = keep_ps.iter().map(|s| s.subscriber_builder().create().unwrap()).collect();
+    let f2 = fds();
+    let mut keep_ev = Vec::new();
+    for k in 0..10 { keep_ev.push(node.service_builder(&format!("ps/{k}").as_str().try_into().unwrap()).event().open_or_create().unwrap()); }
+    let f3 = fds();
+    let ls: Vec<_> = keep_ev.iter().map(|s| s.listener_builder().create().unwrap()).collect();
+    let f4 = fds();
+    let pubs: Vec<_> = keep_ps.iter().map(|s| s.publisher_builder().initial_max_slice_len(8).create().unwrap()).collect();
+    let f5 = fds();
+    let ns: Vec<_> = keep_ev.iter().map(|s| s.notifier_builder().create().unwrap()).collect();
+    let f6 = fds();
+    for n in &ns { n.notify().unwrap(); }
+    for p in &pubs { p.loan_slice_uninit(1).unwrap().write_from_slice(&[1u8]).send().unwrap(); }
+    for s in &subs { let _ = s.receive().unwrap(); }
+    let f7 = fds();
+    eprintln!("per item fds: ps service {} subscriber {} event service {} listener {} publisher {} notifier {} after traffic {}",
+        (f1-f0) as f64/10.0, (f2-f1) as f64/10.0, (f3-f2) as f64/10.0, (f4-f3) as f64/10.0, (f5-f4) as f64/10.0, (f6-f5) as f64/10.0, (f7-f6) as f64/10.0);
+    drop((subs, ls, pubs, ns, keep_ps, keep_ev, node));
+    let _ = std::fs::remove_dir_all("/tmp/puzzle-fd-scratch");
+    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() { if e.file_name().to_string_lossy().starts_with("fdscratch_") { let _ = std::fs::remove_file(e.path()); } }
+}

@@ -1,0 +1,73 @@
+//! The swarm as separate OS processes: `puzzle run` over iceoryx2 and over zenoh (loopback).
+
+use crate::util::{puzzle, puzzle_bounded, scenario_path, stderr, stdout};
+use serde_json::Value;
+use std::time::Duration;
+
+const LIMIT: Duration = Duration::from_secs(300);
+
+fn simulate_final_poses() -> Value {
+    let o = puzzle(&["simulate", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    serde_json::from_str::<Value>(stdout(&o).trim()).unwrap()["final_poses"].clone()
+}
+
+fn check_run(transport: &str) {
+    let (o, pid) = puzzle_bounded(&["run", "--transport", transport, "--json"], LIMIT);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+    assert_eq!(v["formed"], Value::Bool(true));
+    assert_eq!(
+        v["processes"].as_u64(),
+        Some(6),
+        "world, coordinator and four agents"
+    );
+    assert_eq!(v["coupling_breaks"].as_u64(), Some(0));
+    assert_eq!(
+        v["missed_commands"].as_u64(),
+        Some(0),
+        "lock-step: every agent answered every tick"
+    );
+    // Lock-step processes compute exactly what the in-process closed loop computes.
+    assert_eq!(v["final_poses"], simulate_final_poses());
+    // Nothing is left behind: no process of this swarm, no shared-memory root.
+    let swarm = format!("run{pid}");
+    let leftovers = std::process::Command::new("pgrep")
+        .args(["-f", &format!("--swarm {swarm}")])
+        .output();
+    if let Ok(p) = leftovers {
+        assert!(
+            String::from_utf8_lossy(&p.stdout).trim().is_empty(),
+            "processes of {swarm} still running"
+        );
+    }
+    assert!(
+        !std::path::Path::new(&format!("/tmp/puzzleswarm-iox2/{swarm}")).exists(),
+        "stale iceoryx2 files of {swarm}"
+    );
+}
+
+#[test]
+fn run_forms_mesh4_over_iceoryx2() {
+    check_run("iceoryx2");
+}
+
+#[test]
+fn run_forms_mesh4_over_zenoh_on_loopback() {
+    check_run("zenoh");
+}
+
+#[test]
+fn an_agent_for_a_robot_the_scenario_lacks_is_refused() {
+    let path = scenario_path("mesh4").display().to_string();
+    let (o, _) = puzzle_bounded(
+        &["agent", &path, "--id", "99", "--swarm", "refuse"],
+        Duration::from_secs(60),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("--id") && stderr(&o).contains("99"),
+        "{}",
+        stderr(&o)
+    );
+}
