@@ -402,10 +402,17 @@ pub fn run_coordinator(
         let mut reported: Vec<(usize, Vec<usize>)> = Vec::new();
         let started = Instant::now();
         let mut last_send = Instant::now();
-        while u_hat.iter().any(|u| u.is_none()) && started.elapsed() < cfg.tick_timeout {
+        // Wait only for live agents: a dead agent's robot holds (û = 0) instead of stalling every tick.
+        let mut live = live_agents(&mut *ep.t, &cfg.swarm, &ids)?;
+        let mut live_checked = Instant::now();
+        while (0..n).any(|k| live[k] && u_hat[k].is_none()) && started.elapsed() < cfg.tick_timeout {
             if last_send.elapsed() > cfg.resend_every {
                 ep.send(&directive_topic, tick, &msg)?;
                 last_send = Instant::now();
+            }
+            if live_checked.elapsed() > Duration::from_millis(100) {
+                live = live_agents(&mut *ep.t, &cfg.swarm, &ids)?;
+                live_checked = Instant::now();
             }
             let Some((_, h, m)) = ep.next(Duration::from_millis(10))? else {
                 continue;
