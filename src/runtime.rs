@@ -405,7 +405,8 @@ pub fn run_coordinator(
         // Wait only for live agents: a dead agent's robot holds (û = 0) instead of stalling every tick.
         let mut live = live_agents(&mut *ep.t, &cfg.swarm, &ids)?;
         let mut live_checked = Instant::now();
-        while (0..n).any(|k| live[k] && u_hat[k].is_none()) && started.elapsed() < cfg.tick_timeout {
+        while (0..n).any(|k| live[k] && u_hat[k].is_none()) && started.elapsed() < cfg.tick_timeout
+        {
             if last_send.elapsed() > cfg.resend_every {
                 ep.send(&directive_topic, tick, &msg)?;
                 last_send = Instant::now();
