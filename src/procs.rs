@@ -284,7 +284,9 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
     drop(children);
     let _ = std::fs::remove_dir_all(&dir);
     if a.transport == "iceoryx2" {
-        let _ = std::fs::remove_dir_all(IceConfig::for_swarm(&swarm).root);
+        // The root directory and the swarm's shared-memory segments, including those of a
+        // process that had to be killed.
+        let _ = IceConfig::for_swarm(&swarm).remove_all();
     }
     let mut report: serde_json::Value =
         serde_json::from_str(report_text.trim()).map_err(|_| Failure {

@@ -294,16 +294,26 @@ pub fn run_world(
 }
 
 /// Waits for the pose frame of a tick after `after` (or a re-sent frame of `after` itself, which
-/// asks for the last message again). Returns None when the world stays silent for `patience`.
+/// asks for the last message again). Returns None when the world stays silent for `patience`, or
+/// soon after a world that was running stops being alive.
 fn next_frame(
     ep: &mut Endpoint<'_>,
+    world_name: &str,
     hash: u64,
     after: Option<u64>,
     patience: Duration,
     mut other: impl FnMut(&mut Endpoint<'_>, Header, Message),
 ) -> Result<Option<(u64, Vec<Pose>)>, TransportError> {
     let deadline = Instant::now() + patience;
+    let mut checked = Instant::now();
     while Instant::now() < deadline {
+        // A world that was running and is no longer alive will not send another frame.
+        if after.is_some() && checked.elapsed() > Duration::from_millis(200) {
+            checked = Instant::now();
+            if !ep.t.alive()?.iter().any(|n| n == world_name) {
+                return Ok(None);
+            }
+        }
         let Some((_, h, m)) = ep.next(Duration::from_millis(20))? else {
             continue;
         };
@@ -358,6 +368,7 @@ pub fn run_coordinator(
         };
         let Some((tick, poses)) = next_frame(
             &mut ep,
+            &names::alive_world(&cfg.swarm),
             hash,
             last.as_ref().map(|l| l.0),
             wait,
@@ -492,6 +503,7 @@ pub fn run_agent(
         };
         let Some((tick, poses)) = next_frame(
             &mut ep,
+            &names::alive_world(&cfg.swarm),
             hash,
             last.as_ref().map(|l| l.0),
             wait,

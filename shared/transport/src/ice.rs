@@ -23,14 +23,15 @@
 //! iceoryx2 type name is the same in every crate, so no `#[type_name]` is needed.
 //!
 //! The allocation strategy is `Static`. iceoryx2's dynamic strategies would grow the slots by
-//! themselves, but a dynamic publisher keeps per-slot bookkeeping for all 255 possible segments
-//! (255 × samples × 8 bytes of heap: 35 MiB at the worst-case sample count below), and with a
-//! reduced preallocation an exhausted pool would grow the sample count past that bookkeeping
-//! (an index panic in 0.10) instead of failing. `Static` fails cleanly with `OutOfMemory`.
+//! themselves, but (reading the 0.10 source) a dynamic publisher allocates per-slot reference
+//! counters for all 255 possible segments up front (255 × samples × 8 bytes of heap: 35 MiB at
+//! the worst-case sample count below), and with a reduced preallocation an exhausted pool grows
+//! the *number* of slots past those counters (an index out of bounds) instead of failing.
+//! `Static` fails cleanly with `OutOfMemory`.
 //!
 //! # Service settings (fixed by whoever creates a service first)
 //!
-//! Every service is opened or created by [`open_topic`] with the same settings: at most
+//! Every service is opened or created by `open_topic` with the same settings: at most
 //! [`MAX_PUBLISHERS`] publishers (room for restarted processes whose dead ports await cleanup),
 //! [`MAX_SUBSCRIBERS`] subscribers and [`MAX_NODES`] nodes (a broadcast topic read by ~300
 //! processes; iceoryx2's default of 20 nodes per service would be the first limit hit), a
@@ -66,17 +67,23 @@
 //! # Receiving: event wake-ups, not a polling loop
 //!
 //! Each topic also has an iceoryx2 *event* service of the same name (services are keyed by name
-//! and messaging pattern, so they do not clash), opened by [`open_topic_events`] with one set of
+//! and messaging pattern, so they do not clash), opened by `open_topic_events` with one set of
 //! settings. A publisher notifies it after every send; a subscriber owns a listener on it, and
-//! all listeners of a transport are attached to one `WaitSet` (epoll). [`Transport::recv`] polls
-//! the subscribers round robin, starting after the topic that delivered last so a busy topic
-//! cannot starve the others; when nothing is there it blocks in the `WaitSet` until a
-//! notification, the timeout, or at most [`FALLBACK_POLL`] (a safety net should a notification
-//! ever be lost). A notification sent between the poll and the wait stays pending in the
-//! listener, so it is not lost. Measured here, a polling loop sleeping 500 µs cost 5 % of a core
-//! per idle process (this VM's timer wake-ups) and 157 µs per round over 300 topics; blocking
-//! costs nothing while idle. The price is one notification per publish and subscriber (about a
-//! system call each) and one socket per subscription.
+//! all listeners of a transport are attached to one `WaitSet` (epoll). [`Transport::recv`] keeps
+//! a queue of the topics that were notified and polls those round robin (a topic that delivered
+//! goes to the back, so a busy topic cannot starve the others; one found empty leaves the
+//! queue). When the queue is empty it blocks in the `WaitSet` until a notification or the
+//! timeout. Every [`FALLBACK_POLL`] it also polls all subscribed topics, a safety net should a
+//! notification ever be lost. A notification sent between a poll and the wait stays pending in
+//! the listener, so it is not lost; a zero timeout collects pending notifications and polls once.
+//!
+//! Why not sleep-and-poll: measured here, a loop sleeping 500 µs cost 5 % of a core per idle
+//! process (this VM's timer wake-ups alone), and a poll round over 300 subscribed topics costs
+//! 150 µs warm and about 1 ms cold. With events an idle process with 3 topics uses no measurable
+//! CPU (≤ 0.25 %), one with 300 topics ~1.5 % (the fallback rounds), and a ping-pong between two
+//! threads (the ponger subscribed to 300 topics) has a round trip of 140–200 µs p50, 0.3–0.5 ms
+//! p99. The price: one notification per publish and subscriber (publish + notify to 300
+//! subscribers took 52 µs) and more file descriptors (see Limits).
 //!
 //! Order is kept per publisher, except around a capacity growth, where the last messages of the
 //! old publisher may arrive after the first ones of its replacement.
@@ -95,8 +102,18 @@
 //!
 //! [`Transport::alive`] lists the nodes under the root, returns the names of the alive liveness
 //! nodes and removes the stale resources of every dead node it meets (liveness or not), so the
-//! files of a killed process vanish at the next `alive()` or `new()` anywhere in the swarm.
-//! Listing reads every node's details file: its cost grows with the number of processes.
+//! files of a killed process vanish at the next `alive()` or `new()` anywhere in the swarm
+//! (creating the transport's node lists and cleans too). In the test, a SIGKILLed child was
+//! reported dead by the first listing after the kill and its name could be taken again at once.
+//!
+//! Listing reads and parses every node's details file, so it costs O(processes): about 100 µs
+//! per node here; with 300 transports that each hold a name (600 nodes) a listing took
+//! 55–70 ms, and `new` + `declare_alive` ~150 ms (two listings). The runtime loops call `alive()`
+//! every tick, so `alive()` reuses its last listing for max([`ALIVE_CACHE_MIN`],
+//! [`ALIVE_CACHE_FACTOR`] × the listing's duration): a name appears or disappears at most that
+//! late (100 ms in a small swarm, ~0.7 s with 600 nodes), and listing never takes more than
+//! about a tenth of the caller's time. `declare_alive` always lists afresh, and the caller's
+//! own new name shows at once.
 //!
 //! # Limits
 //!
@@ -105,6 +122,13 @@
 //! - After a clean drop, iceoryx2 still keeps the (empty) `nodes/` and `services/` directories
 //!   under the root and one 16-byte `<prefix>…global_mgmt` segment in `/dev/shm` per prefix.
 //! - All processes of a swarm must use the same iceoryx2 version (0.10.0) and the same user.
+//! - A killed process's files and segments stay until a transport of the same root calls `new`,
+//!   `alive` or `declare_alive`. Deleting only the root directory after killing a swarm orphans
+//!   its `/dev/shm` segments for good: use [`IceConfig::remove_all`] once no process is left.
+//! - File descriptors: iceoryx2 keeps one per mapping. Measured: 8 per subscribed topic, 10 per
+//!   publishing topic (half of each for the wake-up events), 2 more per connected peer. A world
+//!   that subscribes to 300 command topics needs ~3 000, above the common soft limit of 1 024:
+//!   raise `ulimit -n` for such processes (it is 20 000 on this machine).
 
 use crate::{MAX_MESSAGE_BYTES, Received, Transport, TransportError};
 use iceoryx2::node::NodeView;
@@ -150,6 +174,12 @@ pub const TRANSPORT_NODE_NAME: &str = "puzzle-transport";
 pub const LIVENESS_LOCK_PREFIX: &str = "puzzle-liveness-lock/";
 /// Default parent directory of the per-swarm roots.
 pub const DEFAULT_BASE: &str = "/tmp/puzzleswarm-iox2";
+/// Shortest time [`Transport::alive`] reuses its last node scan (see [`IceTransport`]).
+pub const ALIVE_CACHE_MIN: Duration = Duration::from_millis(100);
+/// [`Transport::alive`] reuses its last scan for at least this many times the scan's duration.
+pub const ALIVE_CACHE_FACTOR: u32 = 10;
+/// Where POSIX shared memory appears as files (Linux).
+const SHM_DIR: &str = "/dev/shm";
 /// How long `declare_alive` waits for another cleaner of a dead holder of the same name.
 const STALE_CLEANUP_TIMEOUT: Duration = Duration::from_millis(500);
 
@@ -192,6 +222,36 @@ impl IceConfig {
             hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
         }
         Ok(format!("pz{hash:016x}_"))
+    }
+
+    /// Removes the root directory and every `/dev/shm` segment carrying this root's prefix:
+    /// what a swarm leaves behind when its processes were killed and nobody cleaned up after
+    /// them (removing only the directory would orphan the segments, since the cleanup of dead
+    /// nodes needs their files). Call it only when no process uses the root any more.
+    pub fn remove_all(&self) -> Result<(), TransportError> {
+        let root = self.root_string()?;
+        let prefix = self.file_prefix()?;
+        match std::fs::remove_dir_all(&root) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(backend(format!("remove {root}: {e}"))),
+        }
+        let entries = match std::fs::read_dir(SHM_DIR) {
+            Ok(entries) => entries,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(backend(format!("list {SHM_DIR}: {e}"))),
+        };
+        for entry in entries.flatten() {
+            if entry
+                .file_name()
+                .to_str()
+                .is_some_and(|n| n.starts_with(&prefix))
+            {
+                std::fs::remove_file(entry.path())
+                    .map_err(|e| backend(format!("remove {:?}: {e}", entry.path())))?;
+            }
+        }
+        Ok(())
     }
 
     /// The iceoryx2 configuration: defaults with this root and prefix.
@@ -320,7 +380,8 @@ struct Liveness {
     _node: Node<Service>,
 }
 
-/// The iceoryx2 transport of one process (see the module documentation).
+/// The iceoryx2 transport of one process (see the module documentation). `alive()` answers
+/// from a listing at most max([`ALIVE_CACHE_MIN`], [`ALIVE_CACHE_FACTOR`] × its duration) old.
 pub struct IceTransport {
     wakeups: Wakeups,
     topics: HashMap<String, Topic>,
@@ -333,6 +394,8 @@ pub struct IceTransport {
     /// When every subscriber is polled again, notified or not (the safety net).
     full_poll_at: Instant,
     liveness: HashMap<String, Liveness>,
+    /// The last node scan of `alive`: when it ended, how long it took, what it found.
+    alive_cache: Option<(Instant, Duration, Vec<String>)>,
     node: Node<Service>,
     config: Config,
 }
@@ -455,6 +518,7 @@ impl IceTransport {
             queued: Vec::new(),
             full_poll_at: Instant::now(),
             liveness: HashMap::new(),
+            alive_cache: None,
             node,
             config,
         })
@@ -701,6 +765,7 @@ impl Transport for IceTransport {
                 )));
             }
         };
+        self.alive_cache = None; // the next `alive` must include this name
         self.liveness.insert(
             name.to_string(),
             Liveness {
@@ -712,7 +777,15 @@ impl Transport for IceTransport {
     }
 
     fn alive(&mut self) -> Result<Vec<String>, TransportError> {
-        self.scan(None)
+        if let Some((at, took, names)) = &self.alive_cache
+            && at.elapsed() < ALIVE_CACHE_MIN.max(*took * ALIVE_CACHE_FACTOR)
+        {
+            return Ok(names.clone());
+        }
+        let start = Instant::now();
+        let names = self.scan(None)?;
+        self.alive_cache = Some((Instant::now(), start.elapsed(), names.clone()));
+        Ok(names)
     }
 }
 
@@ -781,15 +854,13 @@ mod tests {
             t.declare_alive(name).unwrap();
             assert_eq!(t.alive().unwrap(), vec![name.to_string()]);
         }
-        let _ = std::fs::remove_dir_all(&root);
-        for entry in std::fs::read_dir("/dev/shm")
-            .into_iter()
+        config.remove_all().unwrap();
+        let left = std::fs::read_dir(SHM_DIR)
+            .unwrap()
             .flatten()
-            .flatten()
-        {
-            if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                let _ = std::fs::remove_file(entry.path());
-            }
-        }
+            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+            .count();
+        assert_eq!(left, 0, "remove_all leaves no segment");
+        assert!(!root.exists());
     }
 }

@@ -94,10 +94,7 @@ impl Root {
 
 impl Drop for Root {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.config.root);
-        for segment in self.shm_segments() {
-            let _ = std::fs::remove_file(format!("/dev/shm/{segment}"));
-        }
+        let _ = self.config.remove_all();
     }
 }
 
@@ -261,6 +258,60 @@ fn shared_memory_stays_small() {
     );
 }
 
+#[test]
+fn a_blocked_recv_wakes_when_another_thread_publishes() {
+    // Without wake-ups a blocked recv would only notice at its fallback poll (100 ms).
+    const STOP: u8 = 0xff;
+    let root = Root::new("wake");
+    let config = root.config.clone();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let ponger = std::thread::spawn(move || {
+        let mut t = IceTransport::new(&config).expect("ponger: new");
+        t.subscribe("puzzle/test/ping").expect("ponger: subscribe");
+        ready_tx.send(()).expect("ponger: ready");
+        let start = Instant::now();
+        while start.elapsed() < PATIENCE {
+            if let Some(m) = t.recv(Duration::from_secs(1)).expect("ponger: recv") {
+                if m.bytes == [STOP] {
+                    return;
+                }
+                t.publish("puzzle/test/pong", &m.bytes)
+                    .expect("ponger: publish");
+            }
+        }
+    });
+    let mut t = IceTransport::new(&root.config).expect("new");
+    t.subscribe("puzzle/test/pong").expect("subscribe");
+    ready_rx.recv_timeout(PATIENCE).expect("ponger ready");
+    // Discovery: ping until the first pong comes back.
+    wait_for("first pong", || {
+        t.publish("puzzle/test/ping", &[0]).expect("publish");
+        t.recv(Duration::from_millis(200)).expect("recv").is_some()
+    });
+    while t.recv(Duration::from_millis(50)).expect("recv").is_some() {}
+    let mut rtts = Vec::new();
+    for k in 1..40u8 {
+        let start = Instant::now();
+        t.publish("puzzle/test/ping", &[k]).expect("publish");
+        let m = t.recv(Duration::from_secs(2)).expect("recv").expect("pong");
+        assert_eq!(m.bytes, [k]);
+        rtts.push(start.elapsed());
+    }
+    t.publish("puzzle/test/ping", &[STOP])
+        .expect("publish stop");
+    ponger.join().expect("ponger");
+    rtts.sort();
+    let median = rtts[rtts.len() / 2];
+    eprintln!(
+        "ping-pong round trip: median {median:?}, max {:?}",
+        rtts[rtts.len() - 1]
+    );
+    assert!(
+        median < Duration::from_millis(20),
+        "median round trip {median:?}"
+    );
+}
+
 /// Not a test on its own: with [`CHILD_ROOT`] and [`CHILD_NAME`] set, this is the child process
 /// of [`killed_process_is_seen_dead_and_its_name_can_be_reused`]. It declares the name, publishes
 /// a heartbeat and sleeps until it is killed (at most [`PATIENCE`] × 3).
@@ -358,7 +409,7 @@ fn killed_process_is_seen_dead_and_its_name_can_be_reused() {
 
     // The child's node files are gone: only the parent's two nodes are left.
     assert_eq!(root.node_count(), 2, "nodes left: {:#?}", root.files());
-    // The child's publisher is gone too, and a new one reaches the parent's subscriber.
+    // A new publisher on the dead child's topic (a restarted child, say) reaches the parent.
     while parent.recv(Duration::ZERO).expect("recv").is_some() {}
     let mut other = IceTransport::new(&root.config).expect("new other");
     wait_for("new publisher", || {
@@ -368,38 +419,4 @@ fn killed_process_is_seen_dead_and_its_name_can_be_reused() {
             .expect("recv")
             .is_some()
     });
-}
-
-#[test]
-fn scratch_measure() {
-    use iceoryx2::prelude::*;
-    let fds = || std::fs::read_dir("/proc/self/fd").unwrap().count();
-    let mut cfg = Config::default();
-    cfg.global.set_root_path(&Path::new(b"/tmp/puzzle-fd-scratch/").unwrap());
-    cfg.global.prefix = FileName::new(b"fdscratch_").unwrap();
-    let node = NodeBuilder::new().config(&cfg).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
-    let f0 = fds();
-    let mut keep_ps = Vec::new();
-    for k in 0..10 { keep_ps.push(node.service_builder(&format!("ps/{k}").as_str().try_into().unwrap()).publish_subscribe::<[u8]>().open_or_create().unwrap()); }
-    let f1 = fds();
-    let subs: Vec<_> = keep_ps.iter().map(|s| s.subscriber_builder().create().unwrap()).collect();
-    let f2 = fds();
-    let mut keep_ev = Vec::new();
-    for k in 0..10 { keep_ev.push(node.service_builder(&format!("ps/{k}").as_str().try_into().unwrap()).event().open_or_create().unwrap()); }
-    let f3 = fds();
-    let ls: Vec<_> = keep_ev.iter().map(|s| s.listener_builder().create().unwrap()).collect();
-    let f4 = fds();
-    let pubs: Vec<_> = keep_ps.iter().map(|s| s.publisher_builder().initial_max_slice_len(8).create().unwrap()).collect();
-    let f5 = fds();
-    let ns: Vec<_> = keep_ev.iter().map(|s| s.notifier_builder().create().unwrap()).collect();
-    let f6 = fds();
-    for n in &ns { n.notify().unwrap(); }
-    for p in &pubs { p.loan_slice_uninit(1).unwrap().write_from_slice(&[1u8]).send().unwrap(); }
-    for s in &subs { let _ = s.receive().unwrap(); }
-    let f7 = fds();
-    eprintln!("per item fds: ps service {} subscriber {} event service {} listener {} publisher {} notifier {} after traffic {}",
-        (f1-f0) as f64/10.0, (f2-f1) as f64/10.0, (f3-f2) as f64/10.0, (f4-f3) as f64/10.0, (f5-f4) as f64/10.0, (f6-f5) as f64/10.0, (f7-f6) as f64/10.0);
-    drop((subs, ls, pubs, ns, keep_ps, keep_ev, node));
-    let _ = std::fs::remove_dir_all("/tmp/puzzle-fd-scratch");
-    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() { if e.file_name().to_string_lossy().starts_with("fdscratch_") { let _ = std::fs::remove_file(e.path()); } }
 }
