@@ -194,7 +194,7 @@ pub fn run_world(
     let mut silent_since: Option<Instant> = None;
     let sample_every = (s.world.control_rate_hz / 10.0).round().max(1.0) as u64;
     while tick <= max_ticks {
-        if tick % sample_every == 0 {
+        if tick.is_multiple_of(sample_every) {
             trajectory.times.push(tick as f64 * s.dt());
             trajectory.poses.push(world.poses());
         }
@@ -268,7 +268,7 @@ pub fn run_world(
         let pwm: Vec<Pwm> = pwm.into_iter().map(|p| p.unwrap_or_default()).collect();
         world.step(&pwm);
         tick += 1;
-        if tick % (s.world.control_rate_hz.round().max(1.0) as u64) == 0 {
+        if tick.is_multiple_of(s.world.control_rate_hz.round().max(1.0) as u64) {
             progress(tick, pairs.0, pairs.1);
         }
     }
@@ -377,8 +377,8 @@ pub fn run_coordinator(
         else {
             return Ok(ep.dropped); // the world is gone
         };
-        if let Some((lt, d, u)) = &last {
-            if *lt == tick {
+        if let Some((lt, d, u)) = &last
+            && *lt == tick {
                 // The world asks again: re-send what this tick produced.
                 let (d, u) = (d.clone(), u.clone());
                 ep.send(&directive_topic, tick, &d)?;
@@ -387,7 +387,6 @@ pub fn run_coordinator(
                 }
                 continue;
             }
-        }
         let d = role.directive(&poses, tick, &blocked);
         let formed = role.schedule.is_formed();
         let msg = Message::Directive {
@@ -512,14 +511,13 @@ pub fn run_agent(
         else {
             return Ok((AgentExit::Silent, ep.dropped));
         };
-        if let Some((lt, sent)) = &last {
-            if *lt == tick {
+        if let Some((lt, sent)) = &last
+            && *lt == tick {
                 for (topic, m) in sent.clone() {
                     ep.send(&topic, tick, &m)?;
                 }
                 continue;
             }
-        }
         inbox.retain(|(h, _)| h.tick == tick);
         // The directive of this tick.
         let Some(Message::Directive {
