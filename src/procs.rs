@@ -70,13 +70,14 @@ pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Res
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
     let mut t = make_transport(&a.process.transport)?;
-    let json = a.json;
+    // Progress goes to stderr (the report, JSON or not, to stdout), every 10 s simulated.
+    let every = (10.0 * s.world.control_rate_hz).round().max(1.0) as u64;
     let report = run_world(
         &s,
         t.as_mut(),
         &settings(&a.process.transport),
         |tick, done, goal| {
-            if !json {
+            if tick % every == 0 {
                 let _ = writeln!(
                     err,
                     "  t = {:>6.1} s   pairs formed {done}/{goal}",
@@ -92,7 +93,23 @@ pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Res
             message: format!("{}: cannot write picture: {e}", p.display()),
         })?;
     }
-    let line = serde_json::to_string(&report).expect("report serialises");
+    let line = if a.json {
+        serde_json::to_string(&report).expect("report serialises")
+    } else {
+        let m = &report.summary;
+        format!(
+            "{}: {} in {:.1} s simulated ({} ticks), pairs {}/{}, breaks {}, collisions {}, missed commands {}",
+            s.name,
+            if m.formed { "FORMED" } else { "NOT FORMED" },
+            m.sim_time_s,
+            m.ticks,
+            m.pairs_formed,
+            m.pairs_goal,
+            m.coupling_breaks,
+            m.collisions,
+            report.missed_commands
+        )
+    };
     writeln!(out, "{line}").map_err(|e| Failure {
         code: 1,
         message: e.to_string(),

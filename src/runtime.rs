@@ -378,15 +378,16 @@ pub fn run_coordinator(
             return Ok(ep.dropped); // the world is gone
         };
         if let Some((lt, d, u)) = &last
-            && *lt == tick {
-                // The world asks again: re-send what this tick produced.
-                let (d, u) = (d.clone(), u.clone());
-                ep.send(&directive_topic, tick, &d)?;
-                if let Some(u) = u {
-                    ep.send(&ustar_topic, tick, &u)?;
-                }
-                continue;
+            && *lt == tick
+        {
+            // The world asks again: re-send what this tick produced.
+            let (d, u) = (d.clone(), u.clone());
+            ep.send(&directive_topic, tick, &d)?;
+            if let Some(u) = u {
+                ep.send(&ustar_topic, tick, &u)?;
             }
+            continue;
+        }
         let d = role.directive(&poses, tick, &blocked);
         let formed = role.schedule.is_formed();
         let msg = Message::Directive {
@@ -512,12 +513,13 @@ pub fn run_agent(
             return Ok((AgentExit::Silent, ep.dropped));
         };
         if let Some((lt, sent)) = &last
-            && *lt == tick {
-                for (topic, m) in sent.clone() {
-                    ep.send(&topic, tick, &m)?;
-                }
-                continue;
+            && *lt == tick
+        {
+            for (topic, m) in sent.clone() {
+                ep.send(&topic, tick, &m)?;
             }
+            continue;
+        }
         inbox.retain(|(h, _)| h.tick == tick);
         // The directive of this tick.
         let Some(Message::Directive {
