@@ -201,7 +201,8 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
     }
 }
 
-fn io(e: std::io::Error) -> Failure {
+/// An output that could not be written ends the command with 1.
+pub fn io(e: std::io::Error) -> Failure {
     Failure {
         code: 1,
         message: format!("cannot write output: {e}"),

@@ -2,7 +2,7 @@
 //! local swarm of them and collects the world's summary.
 
 use crate::cli::{
-    AgentArgs, Failure, ProcessArgs, RunArgs, TransportArgs, WorldArgs, load_scenario,
+    AgentArgs, Failure, ProcessArgs, RunArgs, TransportArgs, WorldArgs, io, load_scenario,
     plan_failure, scenario_label,
 };
 use crate::plot;
@@ -110,10 +110,7 @@ pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Res
             report.missed_commands
         )
     };
-    writeln!(out, "{line}").map_err(|e| Failure {
-        code: 1,
-        message: e.to_string(),
-    })?;
+    writeln!(out, "{line}").map_err(io)?;
     Ok(if report.summary.formed { 0 } else { 1 })
 }
 
@@ -322,10 +319,7 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
         let mut v = summary.clone();
         v["processes"] = serde_json::json!(processes);
         v["missed_commands"] = report["missed_commands"].clone();
-        writeln!(out, "{v}").map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })?;
+        writeln!(out, "{v}").map_err(io)?;
     } else {
         writeln!(
             out,
@@ -336,33 +330,21 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
             summary["sim_time_s"],
             summary["ticks"]
         )
-        .map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })?;
+        .map_err(io)?;
         writeln!(
             out,
             "  pairs formed     {}/{}",
             summary["pairs_formed"], summary["pairs_goal"]
         )
-        .map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })?;
+        .map_err(io)?;
         writeln!(
             out,
             "  coupling breaks  {}\n  collisions       {}\n  missed commands  {}",
             summary["coupling_breaks"], summary["collisions"], report["missed_commands"]
         )
-        .map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })?;
+        .map_err(io)?;
         if let Some(p) = &a.plot {
-            writeln!(out, "  picture          {}", p.display()).map_err(|e| Failure {
-                code: 1,
-                message: e.to_string(),
-            })?;
+            writeln!(out, "  picture          {}", p.display()).map_err(io)?;
         }
     }
     Ok(if formed { 0 } else { 1 })
