@@ -1,5 +1,7 @@
-//! The `puzzle` front command's library: the in-process closed loop ([`sim`]), pictures
-//! ([`plot`]) and the subcommands ([`cli`]). Integration tests drive the same functions.
+//! The `puzzle` front command's library: the per-process tick functions ([`roles`]), the
+//! in-process closed loop over them ([`sim`]), the process loops over a transport ([`runtime`]),
+//! the process subcommands and the local swarm launcher ([`procs`]), pictures ([`plot`]) and
+//! argument parsing ([`cli`]). Integration tests drive the same functions.
 
 pub mod cli;
 pub mod plot;

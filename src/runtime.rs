@@ -143,6 +143,42 @@ fn live_agents(
         .collect())
 }
 
+/// Which robots have a live agent, re-read from the transport at most every 100 ms while a
+/// lock-step wait lasts.
+struct LiveAgents {
+    live: Vec<bool>,
+    read: Instant,
+}
+
+impl LiveAgents {
+    fn new(t: &mut dyn Transport, swarm: &str, ids: &[u32]) -> Result<Self, TransportError> {
+        Ok(Self {
+            live: live_agents(t, swarm, ids)?,
+            read: Instant::now(),
+        })
+    }
+
+    fn refresh(
+        &mut self,
+        t: &mut dyn Transport,
+        swarm: &str,
+        ids: &[u32],
+    ) -> Result<(), TransportError> {
+        if self.read.elapsed() > Duration::from_millis(100) {
+            self.live = live_agents(t, swarm, ids)?;
+            self.read = Instant::now();
+        }
+        Ok(())
+    }
+}
+
+impl std::ops::Index<usize> for LiveAgents {
+    type Output = bool;
+    fn index(&self, k: usize) -> &bool {
+        &self.live[k]
+    }
+}
+
 /// What the world process reports when it stops.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WorldReport {
@@ -207,17 +243,13 @@ pub fn run_world(
         let started = Instant::now();
         let mut last_send = Instant::now();
         // Wait only for robots whose agent is alive: a dead agent's robot gets zero PWM at once.
-        let mut live = live_agents(ep.t, &cfg.swarm, &ids)?;
-        let mut live_checked = Instant::now();
+        let mut live = LiveAgents::new(&mut *ep.t, &cfg.swarm, &ids)?;
         while (0..n).any(|k| live[k] && pwm[k].is_none()) && !formed {
             if started.elapsed() > cfg.tick_timeout {
                 missed += (0..n).filter(|&k| live[k] && pwm[k].is_none()).count() as u64;
                 break;
             }
-            if live_checked.elapsed() > Duration::from_millis(100) {
-                live = live_agents(ep.t, &cfg.swarm, &ids)?;
-                live_checked = Instant::now();
-            }
+            live.refresh(&mut *ep.t, &cfg.swarm, &ids)?;
             if last_send.elapsed() > cfg.resend_every {
                 ep.send(&frames, tick, &frame)?;
                 last_send = Instant::now();
@@ -257,7 +289,7 @@ pub fn run_world(
         if formed {
             break;
         }
-        if live.iter().all(|l| !l) {
+        if live.live.iter().all(|l| !l) {
             silent_since.get_or_insert_with(Instant::now);
         } else {
             silent_since = None;
@@ -414,18 +446,14 @@ pub fn run_coordinator(
         let started = Instant::now();
         let mut last_send = Instant::now();
         // Wait only for live agents: a dead agent's robot holds (û = 0) instead of stalling every tick.
-        let mut live = live_agents(&mut *ep.t, &cfg.swarm, &ids)?;
-        let mut live_checked = Instant::now();
+        let mut live = LiveAgents::new(&mut *ep.t, &cfg.swarm, &ids)?;
         while (0..n).any(|k| live[k] && u_hat[k].is_none()) && started.elapsed() < cfg.tick_timeout
         {
             if last_send.elapsed() > cfg.resend_every {
                 ep.send(&directive_topic, tick, &msg)?;
                 last_send = Instant::now();
             }
-            if live_checked.elapsed() > Duration::from_millis(100) {
-                live = live_agents(&mut *ep.t, &cfg.swarm, &ids)?;
-                live_checked = Instant::now();
-            }
+            live.refresh(&mut *ep.t, &cfg.swarm, &ids)?;
             let Some((_, h, m)) = ep.next(Duration::from_millis(10))? else {
                 continue;
             };

@@ -631,12 +631,7 @@ impl IceTransport {
 
 impl Transport for IceTransport {
     fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError> {
-        if bytes.len() > MAX_MESSAGE_BYTES {
-            return Err(TransportError::TooLarge {
-                len: bytes.len(),
-                max: MAX_MESSAGE_BYTES,
-            });
-        }
+        crate::check_size(bytes)?;
         let entry = self.topic(topic)?;
         let fits = matches!(&entry.publisher, Some((_, capacity, _)) if *capacity >= bytes.len());
         if !fits {

@@ -50,6 +50,17 @@ pub enum TransportError {
     },
 }
 
+/// Refuses a message larger than [`MAX_MESSAGE_BYTES`]; every backend's `publish` starts here.
+pub fn check_size(bytes: &[u8]) -> Result<(), TransportError> {
+    if bytes.len() > MAX_MESSAGE_BYTES {
+        return Err(TransportError::TooLarge {
+            len: bytes.len(),
+            max: MAX_MESSAGE_BYTES,
+        });
+    }
+    Ok(())
+}
+
 /// The transport the runtime loops use. One instance per process; not shared between threads.
 pub trait Transport {
     /// Publishes `bytes` on `topic`. Delivery is best effort: subscribers that are not there yet

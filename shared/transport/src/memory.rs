@@ -1,6 +1,6 @@
 //! In-process backend: a bus shared by endpoints in one process (threads), for tests.
 
-use crate::{MAX_MESSAGE_BYTES, Received, Transport, TransportError};
+use crate::{Received, Transport, TransportError};
 use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -45,12 +45,7 @@ pub struct MemoryTransport {
 
 impl Transport for MemoryTransport {
     fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError> {
-        if bytes.len() > MAX_MESSAGE_BYTES {
-            return Err(TransportError::TooLarge {
-                len: bytes.len(),
-                max: MAX_MESSAGE_BYTES,
-            });
-        }
+        crate::check_size(bytes)?;
         let (lock, cv) = &*self.bus.inner;
         let mut g = lock.lock().expect("memory bus poisoned");
         for (subs, inbox) in g.endpoints.values_mut() {

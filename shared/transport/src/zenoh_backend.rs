@@ -76,7 +76,7 @@
 //! - Delivery is best effort, as the trait says: subscribers that appear later miss earlier
 //!   messages, and a receiver whose inbox is full loses new ones.
 
-use crate::{MAX_MESSAGE_BYTES, Received, Transport, TransportError};
+use crate::{Received, Transport, TransportError};
 use std::collections::{BTreeSet, HashMap};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TryRecvError, TrySendError};
@@ -297,12 +297,7 @@ impl ZenohTransport {
 
 impl Transport for ZenohTransport {
     fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError> {
-        if bytes.len() > MAX_MESSAGE_BYTES {
-            return Err(TransportError::TooLarge {
-                len: bytes.len(),
-                max: MAX_MESSAGE_BYTES,
-            });
-        }
+        crate::check_size(bytes)?;
         if !self.publishers.contains_key(topic) {
             let key = plain_key(topic)?;
             let publisher = self
