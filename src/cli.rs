@@ -39,6 +39,8 @@ pub enum Command {
     Coordinator(ProcessArgs),
     /// One agent process: the control of one robot.
     Agent(AgentArgs),
+    /// Ask a running swarm how it is doing (read off the bus from its coordinator).
+    Status(StatusArgs),
 }
 
 /// How a process reaches the others.
@@ -79,6 +81,22 @@ pub struct WorldArgs {
     /// Write a picture of the trajectories (.svg or .png).
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Step only when every live agent has answered (deterministic, faster than real time)
+    /// instead of on the wall clock at the scenario's control rate.
+    #[arg(long)]
+    pub lockstep: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct StatusArgs {
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// How long to wait for the coordinator's status, seconds.
+    #[arg(long, default_value_t = 3.0)]
+    pub wait: f64,
 }
 
 #[derive(Args, Debug)]
@@ -100,9 +118,19 @@ pub struct RunArgs {
     /// Print one JSON object instead of progress and a summary.
     #[arg(long)]
     pub json: bool,
-    /// Write a picture of the trajectories (.svg or .png).
+    /// Write the picture of the trajectories here (.svg or .png; default puzzle-run.svg).
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Do not write a picture.
+    #[arg(long, conflicts_with = "plot")]
+    pub no_plot: bool,
+    /// Lock-step instead of real time: deterministic (the same result as `simulate`) and
+    /// faster than real time.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Name of the swarm (default: run<pid>).
+    #[arg(long)]
+    pub swarm: Option<String>,
 }
 
 #[derive(Args, Debug)]
@@ -191,6 +219,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::World(a) => crate::procs::cmd_world(&a, out, err),
         Command::Coordinator(a) => crate::procs::cmd_coordinator(&a, err),
         Command::Agent(a) => crate::procs::cmd_agent(&a, err),
+        Command::Status(a) => crate::procs::cmd_status(&a, out),
     };
     match result {
         Ok(code) => code,

@@ -14,10 +14,11 @@ fn main() {
             std::process::exit(code);
         }
     };
-    // Diagnostics go to stderr, filtered by PUZZLE_LOG (e.g. PUZZLE_LOG=debug shows collisions).
+    // Diagnostics go to stderr, filtered by PUZZLE_LOG (default: warnings, and what the process loops report; PUZZLE_LOG=debug shows collisions).
     tracing_subscriber::fmt()
         .with_env_filter(
-            EnvFilter::try_from_env("PUZZLE_LOG").unwrap_or_else(|_| EnvFilter::new("warn")),
+            EnvFilter::try_from_env("PUZZLE_LOG")
+                .unwrap_or_else(|_| EnvFilter::new("warn,puzzleswarm=info")),
         )
         .with_writer(std::io::stderr)
         .init();

@@ -2,11 +2,14 @@
 //! local swarm of them and collects the world's summary.
 
 use crate::cli::{
-    AgentArgs, Failure, ProcessArgs, RunArgs, TransportArgs, WorldArgs, io, load_scenario,
-    plan_failure, scenario_label,
+    AgentArgs, Failure, ProcessArgs, RunArgs, StatusArgs, TransportArgs, WorldArgs, io,
+    load_scenario, plan_failure, scenario_label,
 };
 use crate::plot;
-use crate::runtime::{AgentExit, LoopSettings, run_agent, run_coordinator, run_world};
+use crate::runtime::{
+    AgentExit, Clock, LoopError, LoopSettings, run_agent, run_coordinator, run_world,
+};
+use puzzle_transport::codec::{Message, decode};
 use puzzle_transport::ice::{IceConfig, IceTransport};
 use puzzle_transport::zenoh_backend::{ZenohConfig, ZenohTransport};
 use puzzle_transport::{Transport, TransportError, names};
@@ -24,6 +27,14 @@ fn transport_failure(e: TransportError) -> Failure {
             code: 1,
             message: format!("transport: {e}"),
         },
+    }
+}
+
+fn loop_failure(e: LoopError) -> Failure {
+    match e {
+        LoopError::Transport(e) => transport_failure(e),
+        e @ LoopError::ForeignScenario { .. } => Failure::bad_input(e.to_string()),
+        LoopError::Plan(m) => Failure::bad_input(m),
     }
 }
 
@@ -58,6 +69,13 @@ fn settings(a: &TransportArgs) -> LoopSettings {
     }
 }
 
+fn clock_name(c: Clock) -> &'static str {
+    match c {
+        Clock::LockStep => "lock-step",
+        Clock::RealTime => "real time",
+    }
+}
+
 fn scenario_of(p: &ProcessArgs) -> Result<puzzle_shared::Scenario, Failure> {
     let s = load_scenario(&p.scenario)?;
     crate::roles::plan_scenario(&s).map_err(|e| plan_failure(&scenario_label(&p.scenario), e))?;
@@ -70,23 +88,34 @@ pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Res
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
     let mut t = make_transport(&a.process.transport)?;
-    // Progress goes to stderr (the report, JSON or not, to stdout), every 10 s simulated.
-    let every = (10.0 * s.world.control_rate_hz).round().max(1.0) as u64;
-    let report = run_world(
-        &s,
-        t.as_mut(),
-        &settings(&a.process.transport),
-        |tick, done, goal| {
-            if tick % every == 0 {
-                let _ = writeln!(
-                    err,
-                    "  t = {:>6.1} s   pairs formed {done}/{goal}",
-                    tick as f64 * s.dt()
-                );
-            }
+    let cfg = LoopSettings {
+        clock: if a.lockstep {
+            Clock::LockStep
+        } else {
+            Clock::RealTime
         },
-    )
-    .map_err(transport_failure)?;
+        ..settings(&a.process.transport)
+    };
+    let _ = writeln!(
+        err,
+        "world for {} ({} robots, {}) on swarm {}: waiting for the coordinator and every agent",
+        s.name,
+        s.robots.len(),
+        clock_name(cfg.clock),
+        cfg.swarm
+    );
+    // Progress goes to stderr (the report, JSON or not, to stdout), every 5 s simulated.
+    let every = (5.0 * s.world.control_rate_hz).round().max(1.0) as u64;
+    let report = run_world(&s, t.as_mut(), &cfg, |tick, done, goal| {
+        if tick % every == 0 {
+            let _ = writeln!(
+                err,
+                "  t = {:>6.1} s   pairs formed {done}/{goal}",
+                tick as f64 * s.dt()
+            );
+        }
+    })
+    .map_err(loop_failure)?;
     if let Some(p) = &a.plot {
         plot::write(p, &s, &report.trajectory, &[]).map_err(|e| Failure {
             code: 1,
@@ -98,20 +127,44 @@ pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Res
     } else {
         let m = &report.summary;
         format!(
-            "{}: {} in {:.1} s simulated ({} ticks), pairs {}/{}, breaks {}, collisions {}, missed commands {}",
+            "{}: {} in {:.1} s simulated ({} ticks, {}), pairs {}/{}, breaks {}, collisions {}, missed commands {}, latency p50 {} µs p99 {} µs{}",
             s.name,
-            if m.formed { "FORMED" } else { "NOT FORMED" },
+            formed_word(m.formed, report.formed_without_left_out, &report.left_out),
             m.sim_time_s,
             m.ticks,
+            clock_name(report.clock),
             m.pairs_formed,
             m.pairs_goal,
             m.coupling_breaks,
             m.collisions,
-            report.missed_commands
+            report.missed_commands,
+            report.latency_us.p50,
+            report.latency_us.p99,
+            left_out_note(&report.left_out),
         )
     };
     writeln!(out, "{line}").map_err(io)?;
     Ok(if report.summary.formed { 0 } else { 1 })
+}
+
+/// "FORMED", "FORMED WITHOUT …" or "NOT FORMED".
+fn formed_word(formed: bool, without: bool, left_out: &[u32]) -> String {
+    if formed {
+        "FORMED".into()
+    } else if without && !left_out.is_empty() {
+        "FORMED WITHOUT THE LOST ROBOTS".into()
+    } else {
+        "NOT FORMED".into()
+    }
+}
+
+fn left_out_note(left_out: &[u32]) -> String {
+    if left_out.is_empty() {
+        String::new()
+    } else {
+        let ids: Vec<String> = left_out.iter().map(|r| r.to_string()).collect();
+        format!(", left out (agent lost): robots {}", ids.join(", "))
+    }
 }
 
 pub fn cmd_coordinator(a: &ProcessArgs, err: &mut dyn Write) -> Result<i32, Failure> {
@@ -124,8 +177,7 @@ pub fn cmd_coordinator(a: &ProcessArgs, err: &mut dyn Write) -> Result<i32, Fail
         s.robots.len(),
         a.transport.swarm
     );
-    let dropped =
-        run_coordinator(&s, t.as_mut(), &settings(&a.transport)).map_err(transport_failure)?;
+    let dropped = run_coordinator(&s, t.as_mut(), &settings(&a.transport)).map_err(loop_failure)?;
     let _ = writeln!(
         err,
         "coordinator: the world has stopped; dropped {dropped:?}"
@@ -150,8 +202,18 @@ pub fn cmd_agent(a: &AgentArgs, err: &mut dyn Write) -> Result<i32, Failure> {
         "agent {} waiting for the world and coordinator on swarm {}",
         a.id, a.process.transport.swarm
     );
-    let (exit, _) = run_agent(&s, index, t.as_mut(), &settings(&a.process.transport))
-        .map_err(transport_failure)?;
+    let (exit, dropped) =
+        run_agent(&s, index, t.as_mut(), &settings(&a.process.transport)).map_err(loop_failure)?;
+    let _ = writeln!(
+        err,
+        "agent {}: {}; dropped {dropped:?}",
+        a.id,
+        if exit == AgentExit::Formed {
+            "the goal formed"
+        } else {
+            "the world has stopped"
+        }
+    );
     Ok(if exit == AgentExit::Formed { 0 } else { 1 })
 }
 
@@ -170,14 +232,31 @@ impl Drop for Children {
 pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
     let s = load_scenario(&a.scenario)?;
     crate::roles::plan_scenario(&s).map_err(|e| plan_failure(&scenario_label(&a.scenario), e))?;
-    if let Some(p) = &a.plot {
+    let picture = if a.no_plot {
+        None
+    } else {
+        Some(
+            a.plot
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(DEFAULT_PICTURE)),
+        )
+    };
+    if let Some(p) = &picture {
         plot::check_path(p).map_err(Failure::bad_input)?;
+    }
+    let swarm = a
+        .swarm
+        .clone()
+        .unwrap_or_else(|| format!("run{}", std::process::id()));
+    if !names::valid_swarm(&swarm) {
+        return Err(Failure::bad_input(format!(
+            "--swarm: {swarm:?} is not a valid swarm name (letters, digits, - and _, at most 64)"
+        )));
     }
     let exe = std::env::current_exe().map_err(|e| Failure {
         code: 1,
         message: format!("cannot find the puzzle binary: {e}"),
     })?;
-    let swarm = format!("run{}", std::process::id());
     // The children read the same scenario: write it out if it is the built-in one.
     let dir = std::env::temp_dir().join(format!("puzzleswarm-{swarm}"));
     std::fs::create_dir_all(&dir).map_err(|e| Failure {
@@ -195,14 +274,18 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
             p
         }
     };
-    let mut common: Vec<String> = vec![
-        scenario_file.display().to_string(),
-        "--transport".into(),
-        a.transport.clone(),
-        "--swarm".into(),
-        swarm.clone(),
-    ];
-    let mut world_extra: Vec<String> = Vec::new();
+    // Every child: its role, the scenario, the transport and the swarm; zenoh endpoints after.
+    let args_for = |role: &str| -> Vec<String> {
+        vec![
+            role.to_string(),
+            scenario_file.display().to_string(),
+            "--transport".into(),
+            a.transport.clone(),
+            "--swarm".into(),
+            swarm.clone(),
+        ]
+    };
+    let (mut world_endpoints, mut peer_endpoints) = (Vec::new(), Vec::new());
     if a.transport == "zenoh" {
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .and_then(|l| l.local_addr())
@@ -211,72 +294,72 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
                 message: format!("no free loopback port: {e}"),
             })?
             .port();
-        world_extra = vec!["--listen".into(), format!("tcp/127.0.0.1:{port}")];
+        world_endpoints = vec!["--listen".to_string(), format!("tcp/127.0.0.1:{port}")];
         // Every process also listens on a port of its own: zenoh peers that only connect to a
         // hub do not route to each other, peers that listen form a full mesh through it.
-        common.extend([
+        peer_endpoints = vec![
             "--connect".to_string(),
             format!("tcp/127.0.0.1:{port}"),
             "--listen".to_string(),
             "tcp/127.0.0.1:0".to_string(),
-        ]);
+        ];
     }
-    let spawn = |args: Vec<String>, stdout: Stdio| -> Result<Child, Failure> {
+    let spawn = |args: Vec<String>, stdout: Stdio, stderr: Stdio| -> Result<Child, Failure> {
         Command::new(&exe)
             .args(&args)
             .stdin(Stdio::null())
             .stdout(stdout)
-            .stderr(Stdio::null())
+            .stderr(stderr)
             .spawn()
             .map_err(|e| Failure {
                 code: 1,
-                message: format!("cannot start {args:?}: {e}"),
+                message: format!("cannot start {}: {e}", args.join(" ")),
             })
     };
-    let mut children = Children(Vec::new());
+    let clock = if a.lockstep { "lock-step" } else { "real time" };
     if !a.json {
         let _ = writeln!(
             err,
-            "running {} with {} processes over {} (swarm {swarm})",
+            "running {} with {} processes over {} ({clock}; swarm {swarm}: `puzzle status --swarm {swarm}` shows it)",
             s.name,
             s.robots.len() + 2,
             a.transport
         );
     }
-    let mut world_args: Vec<String> = vec!["world".into()];
-    world_args.extend(common.iter().take(5).cloned());
-    world_args.extend(world_extra);
+    let mut children = Children(Vec::new());
+    let mut world_args = args_for("world");
+    world_args.extend(world_endpoints);
     world_args.push("--json".into());
-    if let Some(p) = &a.plot {
+    if a.lockstep {
+        world_args.push("--lockstep".into());
+    }
+    if let Some(p) = &picture {
         world_args.extend(["--plot".to_string(), p.display().to_string()]);
     }
-    let world = Command::new(&exe)
-        .args(&world_args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(if a.json {
-            Stdio::null()
-        } else {
-            Stdio::inherit()
-        })
-        .spawn()
-        .map_err(|e| Failure {
-            code: 1,
-            message: format!("cannot start the world: {e}"),
-        })?;
-    children.0.push(("world".into(), world));
-    let mut coord = vec!["coordinator".to_string()];
-    coord.extend(common.iter().cloned());
-    children
-        .0
-        .push(("coordinator".into(), spawn(coord, Stdio::null())?));
+    // The world's progress lines are the run's progress.
+    let world_err = if a.json {
+        Stdio::null()
+    } else {
+        Stdio::inherit()
+    };
+    children.0.push((
+        "world".into(),
+        spawn(world_args, Stdio::piped(), world_err)?,
+    ));
+    let mut coordinator = args_for("coordinator");
+    coordinator.extend(peer_endpoints.iter().cloned());
+    children.0.push((
+        "coordinator".into(),
+        spawn(coordinator, Stdio::null(), Stdio::null())?,
+    ));
     for r in &s.robots {
-        let mut args = vec!["agent".to_string()];
-        args.extend(common.iter().cloned());
-        args.extend(["--id".to_string(), r.id.to_string()]);
-        children
-            .0
-            .push((format!("agent {}", r.id), spawn(args, Stdio::null())?));
+        let mut agent = args_for("agent");
+        agent.extend(peer_endpoints.iter().cloned());
+        agent.extend(["--id".to_string(), r.id.to_string()]);
+        children.0.push((
+            format!("agent {}", r.id),
+            spawn(agent, Stdio::null(), Stdio::null())?,
+        ));
     }
     let processes = children.0.len();
     // The world ends the run; its stdout carries the report.
@@ -299,8 +382,12 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
     let _ = std::fs::remove_dir_all(&dir);
     if a.transport == "iceoryx2" {
         // The root directory and the swarm's shared-memory segments, including those of a
-        // process that had to be killed.
-        let _ = IceConfig::for_swarm(&swarm).remove_all();
+        // process that had to be killed; left alone while someone else (an observer, a
+        // `puzzle status`) still has a node there.
+        let ice = IceConfig::for_swarm(&swarm);
+        if !ice.in_use().unwrap_or(true) {
+            let _ = ice.remove_all();
+        }
     }
     let mut report: serde_json::Value =
         serde_json::from_str(report_text.trim()).map_err(|_| Failure {
@@ -318,14 +405,34 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
     if a.json {
         let mut v = summary.clone();
         v["processes"] = serde_json::json!(processes);
-        v["missed_commands"] = report["missed_commands"].clone();
+        for key in [
+            "clock",
+            "missed_commands",
+            "overruns",
+            "latency_us",
+            "left_out",
+            "formed_without_left_out",
+            "dropped",
+        ] {
+            v[key] = report[key].clone();
+        }
         writeln!(out, "{v}").map_err(io)?;
     } else {
+        let left_out: Vec<u32> = report["left_out"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_u64())
+                    .map(|x| x as u32)
+                    .collect()
+            })
+            .unwrap_or_default();
+        let without = report["formed_without_left_out"].as_bool().unwrap_or(false);
         writeln!(
             out,
-            "{}: {} with {processes} processes over {} in {} s simulated ({} ticks)",
+            "{}: {} with {processes} processes over {} ({clock}) in {} s simulated ({} ticks)",
             s.name,
-            if formed { "FORMED" } else { "NOT FORMED" },
+            formed_word(formed, without, &left_out),
             a.transport,
             summary["sim_time_s"],
             summary["ticks"]
@@ -333,8 +440,10 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
         .map_err(io)?;
         writeln!(
             out,
-            "  pairs formed     {}/{}",
-            summary["pairs_formed"], summary["pairs_goal"]
+            "  pairs formed     {}/{}{}",
+            summary["pairs_formed"],
+            summary["pairs_goal"],
+            left_out_note(&left_out)
         )
         .map_err(io)?;
         writeln!(
@@ -343,9 +452,116 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
             summary["coupling_breaks"], summary["collisions"], report["missed_commands"]
         )
         .map_err(io)?;
-        if let Some(p) = &a.plot {
+        writeln!(
+            out,
+            "  pose → command   p50 {} µs, p99 {} µs",
+            report["latency_us"]["p50"], report["latency_us"]["p99"]
+        )
+        .map_err(io)?;
+        if let Some(p) = &picture {
             writeln!(out, "  picture          {}", p.display()).map_err(io)?;
         }
     }
     Ok(if formed { 0 } else { 1 })
+}
+
+/// Where `run` draws the trajectories unless told otherwise.
+pub const DEFAULT_PICTURE: &str = "puzzle-run.svg";
+
+/// `puzzle status`: the swarm as its coordinator sees it, read off the bus.
+pub fn cmd_status(a: &StatusArgs, out: &mut dyn Write) -> Result<i32, Failure> {
+    let mut t = make_transport(&a.transport)?;
+    let topic = names::coordinator_status(&a.transport.swarm);
+    t.subscribe(&topic).map_err(transport_failure)?;
+    let deadline = Instant::now() + Duration::from_secs_f64(a.wait.max(0.0));
+    let mut garbage = 0;
+    let status = loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            break None;
+        }
+        match t.recv(left).map_err(transport_failure)? {
+            Some(r) => match decode(&r.bytes) {
+                Ok((h, m @ Message::Status { .. })) => break Some((h.tick, m)),
+                Ok(_) => {}
+                Err(_) => garbage += 1,
+            },
+            None => break None,
+        }
+    };
+    let Some((
+        tick,
+        Message::Status {
+            formed,
+            pairs_done,
+            pairs_goal,
+            left_out,
+            robots,
+        },
+    )) = status
+    else {
+        return Err(Failure {
+            code: 1,
+            message: format!(
+                "no coordinator answered on swarm {} ({}) within {} s{}",
+                a.transport.swarm,
+                a.transport.transport,
+                a.wait,
+                if garbage > 0 {
+                    format!("; {garbage} undecodable messages")
+                } else {
+                    String::new()
+                }
+            ),
+        });
+    };
+    if a.json {
+        let v = serde_json::json!({
+            "robots": robots.iter().map(|r| serde_json::json!({
+                "id": r.id,
+                "kind": if r.pilot { "pilot" } else { "non-pilot" },
+                "alive": r.alive,
+                "busy": r.busy,
+                "assembly": r.assembly,
+                "pairs": r.pairs,
+            })).collect::<Vec<_>>(),
+            "formed": formed && left_out.is_empty(),
+            "formed_without_left_out": formed,
+            "left_out": left_out,
+            "pairs_formed": pairs_done,
+            "pairs_goal": pairs_goal,
+            "tick": tick,
+        });
+        writeln!(out, "{v}").map_err(io)?;
+    } else {
+        writeln!(
+            out,
+            "swarm {} at tick {tick}: {}, pairs formed {pairs_done}/{pairs_goal}{}",
+            a.transport.swarm,
+            if formed {
+                formed_word(left_out.is_empty(), true, &left_out)
+            } else {
+                "forming".into()
+            },
+            left_out_note(&left_out)
+        )
+        .map_err(io)?;
+        writeln!(out, "  robot  kind       alive  busy  assembly  pairs").map_err(io)?;
+        for r in &robots {
+            writeln!(
+                out,
+                "  {:>5}  {:<9}  {:<5}  {:<4}  {:>8}  {:>5}",
+                r.id,
+                if r.pilot { "pilot" } else { "non-pilot" },
+                if r.alive { "yes" } else { "NO" },
+                if r.busy { "yes" } else { "no" },
+                r.assembly
+                    .map(|a| a.to_string())
+                    .unwrap_or_else(|| "-".into()),
+                r.pairs
+            )
+            .map_err(io)?;
+        }
+    }
+    Ok(0)
 }

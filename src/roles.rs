@@ -99,14 +99,16 @@ impl CoordinatorRole {
         })
     }
 
-    /// Alg. 3 on this tick's poses; `blocked` is what the agents reported last tick.
+    /// Alg. 3 on this tick's poses; `blocked` is what the agents reported last tick, `live`
+    /// which robots have a live agent.
     pub fn directive(
         &mut self,
         poses: &[Pose],
         tick: u64,
         blocked: &[(usize, Vec<usize>)],
+        live: &[bool],
     ) -> Directive {
-        self.schedule.update(poses, tick, blocked)
+        self.schedule.update(poses, tick, blocked, live)
     }
 
     /// u* of eq. 6 for every member of every assembly, given each robot's û.

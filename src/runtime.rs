@@ -2,24 +2,33 @@
 //! [`Transport`]. Each loop is the only code of its process that touches the transport and the
 //! clock; the tick's work is done by [`crate::roles`], exactly as in the in-process closed loop.
 //!
-//! Lock-step protocol, tick k:
-//! 1. world → all: `PoseFrame(k)`;
-//! 2. coordinator → agents: `Directive(k)` (tasks, assemblies, C_conn, formed);
+//! Protocol, tick k:
+//! 1. world → all: `PoseFrame(k)` (poses, which agents are alive, and the mode of time);
+//! 2. coordinator → agents: `Directive(k)` (tasks, assemblies, C_conn, formed, robots left out);
 //! 3. each agent → coordinator and followers: `UHat(k)` (a follower first waits for its leader's);
 //! 4. coordinator → agents: `UStar(k)` (u* of every assembly's QP);
-//! 5. each agent → world: `Command(k)` (wheel PWM); the world steps once it has every command
-//!    (a missing one within the timeout counts as a miss and drives zero PWM, as a robot's
-//!    firmware watchdog would).
+//! 5. each agent → world: `Command(k)` (wheel PWM).
 //!
-//! Everyone re-sends its last message of the current tick when it sees the tick's frame again,
-//! so a message lost while subscriptions were still being discovered costs a retry, not a
-//! deadlock. Messages of other ticks, from another scenario (hash) or undecodable are dropped and
-//! counted.
+//! Modes of time (the world chooses; the frame says which):
+//! - **lock-step**: the world steps once it has the command of every live agent (one missing
+//!   after the timeout counts as a miss and drives zero PWM) and holds its clock while no
+//!   coordinator is alive. Deterministic: the same scenario gives `simulate`'s result bit for bit.
+//!   Everyone re-sends its last message of the current tick when it sees the tick's frame again,
+//!   so a message lost while subscriptions were still being discovered costs a retry, not a
+//!   deadlock.
+//! - **real-time**: the world steps every control period on the wall clock with the commands that
+//!   came for the tick. A robot whose newest command is older than `stale_after` gets zero PWM
+//!   (the firmware's command watchdog), and an agent that has had no directive for `stale_after`
+//!   stops its robot itself (the coordinator is gone). A newer frame pre-empts whatever an agent
+//!   or the coordinator was still waiting for.
+//!
+//! Messages of other ticks or undecodable are dropped and counted; a frame or directive of
+//! another scenario (hash) stops the process with [`LoopError::ForeignScenario`].
 
 use crate::roles::{AgentRole, CoordinatorRole, WorldRole, assembly_members};
 use crate::sim::Summary;
-use puzzle_shared::{Pose, Scenario, Task};
-use puzzle_transport::codec::{Header, Message, decode, encode};
+use puzzle_shared::{Pose, RobotKind, Scenario, Task};
+use puzzle_transport::codec::{Header, Message, RobotStatus, decode, encode};
 use puzzle_transport::{Transport, TransportError, names};
 use puzzle_world::Pwm;
 use std::time::{Duration, Instant};
@@ -33,55 +42,119 @@ pub fn scenario_hash(s: &Scenario) -> u64 {
     })
 }
 
+/// Why a process loop stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError {
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// Another process of the swarm runs a different scenario.
+    #[error(
+        "the swarm runs another scenario (its hash {theirs:016x}, this process's {ours:016x}): \
+         start every process of a swarm on the same scenario file"
+    )]
+    ForeignScenario { ours: u64, theirs: u64 },
+    /// The scenario cannot be planned.
+    #[error("{0}")]
+    Plan(String),
+}
+
 /// Counters of what a loop dropped.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Dropped {
-    /// Undecodable bytes.
+    /// Undecodable bytes (including non-finite numbers).
     pub garbage: u64,
     /// Messages of another tick (late duplicates, or stale after a restart).
     pub stale: u64,
-    /// Messages of another scenario.
+    /// Messages about a robot the scenario lacks.
     pub foreign: u64,
+}
+
+/// How the world's clock runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Clock {
+    /// Tick k → k+1 once every live agent has answered tick k.
+    LockStep,
+    /// One tick per control period on the wall clock.
+    RealTime,
 }
 
 /// Settings shared by the loops.
 #[derive(Debug, Clone)]
 pub struct LoopSettings {
     pub swarm: String,
+    /// The world's mode of time (the other processes follow the frames).
+    pub clock: Clock,
     /// How long a lock-step wait lasts before it counts as a miss.
     pub tick_timeout: Duration,
-    /// How often a waiting process re-sends its last message.
+    /// How often a waiting lock-step process re-sends its last message.
     pub resend_every: Duration,
-    /// How long an agent or coordinator waits for the first pose frame (the world may start later).
+    /// How long a process waits for the others to appear (and the world for a coordinator).
     pub startup_patience: Duration,
+    /// Real time: a command or directive older than this no longer drives a robot.
+    pub stale_after: Duration,
+    /// How often the coordinator publishes the swarm's status.
+    pub status_every: Duration,
 }
 
 impl Default for LoopSettings {
     fn default() -> Self {
         Self {
             swarm: "default".into(),
+            clock: Clock::LockStep,
             tick_timeout: Duration::from_secs(2),
             resend_every: Duration::from_millis(100),
             startup_patience: Duration::from_secs(120),
+            stale_after: Duration::from_millis(100),
+            status_every: Duration::from_millis(200),
         }
     }
 }
 
-/// A transport with the process's identity: sequence numbers, decoding, drop counters.
+/// A pose frame as received.
+#[derive(Debug, Clone)]
+struct Frame {
+    tick: u64,
+    lockstep: bool,
+    poses: Vec<Pose>,
+    live: Vec<bool>,
+    at: Instant,
+}
+
+/// What a wait ended with.
+enum Waited {
+    Got(Message),
+    /// A newer frame came first (kept in [`Endpoint::pending`]).
+    Preempted,
+    TimedOut,
+}
+
+/// One received item.
+enum Event {
+    Frame(Frame),
+    Msg(Header, Message),
+}
+
+/// A transport with the process's identity: sequence numbers, decoding, the scenario check,
+/// drop counters and a frame that arrived while something else was awaited.
 struct Endpoint<'t> {
     t: &'t mut dyn Transport,
     sender: u32,
     seq: u64,
+    hash: u64,
     dropped: Dropped,
+    pending: Option<Frame>,
 }
 
 impl<'t> Endpoint<'t> {
-    fn new(t: &'t mut dyn Transport, sender: u32) -> Self {
+    fn new(t: &'t mut dyn Transport, sender: u32, hash: u64) -> Self {
         Self {
             t,
             sender,
             seq: 0,
+            hash,
             dropped: Dropped::default(),
+            pending: None,
         }
     }
 
@@ -100,24 +173,55 @@ impl<'t> Endpoint<'t> {
         )
     }
 
-    /// The next decodable message within `timeout`.
-    fn next(
-        &mut self,
-        timeout: Duration,
-    ) -> Result<Option<(String, Header, Message)>, TransportError> {
-        let deadline = Instant::now() + timeout;
+    /// The next decodable message before `deadline` (None when it passes).
+    fn next(&mut self, deadline: Instant) -> Result<Option<Event>, LoopError> {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             let Some(r) = self.t.recv(left)? else {
                 return Ok(None);
             };
+            let at = Instant::now();
             match decode(&r.bytes) {
-                Ok((h, m)) => return Ok(Some((r.topic, h, m))),
+                Ok((
+                    h,
+                    Message::PoseFrame {
+                        scenario_hash,
+                        lockstep,
+                        poses,
+                        live,
+                    },
+                )) => {
+                    self.check(scenario_hash)?;
+                    return Ok(Some(Event::Frame(Frame {
+                        tick: h.tick,
+                        lockstep,
+                        poses,
+                        live,
+                        at,
+                    })));
+                }
+                Ok((h, m)) => {
+                    if let Message::Directive { scenario_hash, .. } = &m {
+                        self.check(*scenario_hash)?;
+                    }
+                    return Ok(Some(Event::Msg(h, m)));
+                }
                 Err(_) => self.dropped.garbage += 1,
             }
             if Instant::now() >= deadline {
                 return Ok(None);
             }
+        }
+    }
+
+    fn check(&self, theirs: u64) -> Result<(), LoopError> {
+        if theirs == self.hash {
+            Ok(())
+        } else {
+            Err(LoopError::ForeignScenario {
+                ours: self.hash,
+                theirs,
+            })
         }
     }
 }
@@ -126,34 +230,41 @@ fn robot_ids(s: &Scenario) -> Vec<u32> {
     s.robots.iter().map(|r| r.id.0).collect()
 }
 
-/// Which robots (scenario order) have a live agent.
+/// Which robots (scenario order) have a live agent, and whether a coordinator is alive.
 fn live_agents(
     t: &mut dyn Transport,
     swarm: &str,
     ids: &[u32],
-) -> Result<Vec<bool>, TransportError> {
+) -> Result<(Vec<bool>, bool), TransportError> {
     let alive = t.alive()?;
-    Ok(ids
-        .iter()
-        .map(|&id| {
-            alive
-                .iter()
-                .any(|a| names::agent_of_alive(swarm, a) == Some(id))
-        })
-        .collect())
+    let coordinator = names::alive_coordinator(swarm);
+    let mut live = vec![false; ids.len()];
+    let mut has_coordinator = false;
+    for name in &alive {
+        if let Some(id) = names::agent_of_alive(swarm, name)
+            && let Some(k) = ids.iter().position(|&i| i == id)
+        {
+            live[k] = true;
+        }
+        has_coordinator |= *name == coordinator;
+    }
+    Ok((live, has_coordinator))
 }
 
-/// Which robots have a live agent, re-read from the transport at most every 100 ms while a
-/// lock-step wait lasts.
+/// Which robots have a live agent (and whether the coordinator is alive), re-read from the
+/// transport at most every 100 ms while a wait lasts.
 struct LiveAgents {
     live: Vec<bool>,
+    coordinator: bool,
     read: Instant,
 }
 
 impl LiveAgents {
     fn new(t: &mut dyn Transport, swarm: &str, ids: &[u32]) -> Result<Self, TransportError> {
+        let (live, coordinator) = live_agents(t, swarm, ids)?;
         Ok(Self {
-            live: live_agents(t, swarm, ids)?,
+            live,
+            coordinator,
             read: Instant::now(),
         })
     }
@@ -165,7 +276,7 @@ impl LiveAgents {
         ids: &[u32],
     ) -> Result<(), TransportError> {
         if self.read.elapsed() > Duration::from_millis(100) {
-            self.live = live_agents(t, swarm, ids)?;
+            (self.live, self.coordinator) = live_agents(t, swarm, ids)?;
             self.read = Instant::now();
         }
         Ok(())
@@ -179,6 +290,31 @@ impl std::ops::Index<usize> for LiveAgents {
     }
 }
 
+/// Percentiles of a set of durations, microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Latency {
+    pub p50: u64,
+    pub p99: u64,
+    pub max: u64,
+    pub samples: u64,
+}
+
+impl Latency {
+    pub fn of(mut us: Vec<u64>) -> Self {
+        if us.is_empty() {
+            return Self::default();
+        }
+        us.sort_unstable();
+        let at = |q: f64| us[((us.len() - 1) as f64 * q).round() as usize];
+        Self {
+            p50: at(0.5),
+            p99: at(0.99),
+            max: us[us.len() - 1],
+            samples: us.len() as u64,
+        }
+    }
+}
+
 /// What the world process reports when it stops.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WorldReport {
@@ -186,18 +322,42 @@ pub struct WorldReport {
     /// Poses sampled at 10 Hz, for pictures.
     #[serde(skip)]
     pub trajectory: crate::sim::Trajectory,
-    /// Lock-step waits for a command that timed out.
+    pub clock: Clock,
+    /// Commands of a live agent that did not come in time for their tick (lock-step: within the
+    /// timeout; real time: before the tick's step).
     pub missed_commands: u64,
+    /// Real time: ticks the world itself started more than one period late.
+    pub overruns: u64,
+    /// From a pose frame's publication to the world's receipt of a robot's command for it.
+    pub latency_us: Latency,
+    /// Robots (ids) the goal was formed without at the end: their agent was lost.
+    pub left_out: Vec<u32>,
+    /// The goal formed without the robots in `left_out` (the whole goal when it is empty).
+    pub formed_without_left_out: bool,
     pub dropped: Dropped,
 }
 
-/// The world process: owns the bodies and the clock of a lock-step run.
+/// What the world knows of the coordinator's latest directive.
+#[derive(Debug, Clone, Default)]
+struct Progress {
+    formed: bool,
+    pairs: (u32, u32),
+    left_out: Vec<u32>,
+}
+
+impl Progress {
+    fn complete(&self) -> bool {
+        self.formed && self.left_out.is_empty()
+    }
+}
+
+/// The world process: owns the bodies and the clock.
 pub fn run_world(
     s: &Scenario,
     t: &mut dyn Transport,
     cfg: &LoopSettings,
     mut progress: impl FnMut(u64, u32, u32),
-) -> Result<WorldReport, TransportError> {
+) -> Result<WorldReport, LoopError> {
     let hash = scenario_hash(s);
     let ids = robot_ids(s);
     let n = ids.len();
@@ -206,88 +366,154 @@ pub fn run_world(
         t.subscribe(&names::agent_command(&cfg.swarm, id))?;
     }
     t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
-    let mut ep = Endpoint::new(t, u32::MAX);
+    let mut ep = Endpoint::new(t, u32::MAX, hash);
     let mut world = WorldRole::new(s);
     let frames = names::world_poses(&cfg.swarm);
     let max_ticks = s.max_ticks();
-    let mut missed = 0;
-    let (mut formed, mut pairs) = (false, (0, 0));
-    let mut tick = 0u64;
-    // A lock-step run starts when every agent and the coordinator are there (or the patience
-    // runs out; then it starts with whoever came).
-    let coordinator = names::alive_coordinator(&cfg.swarm);
+    let lockstep = cfg.clock == Clock::LockStep;
+    let period = Duration::from_secs_f64(s.dt());
+    let stale_ticks = (cfg.stale_after.as_secs_f64() / s.dt()).floor() as u64;
+    let (mut missed, mut overruns) = (0u64, 0u64);
+    let mut latency: Vec<u64> = Vec::new();
+    let mut seen = Progress::default();
+    // A run starts when every agent and the coordinator are there (or the patience runs out;
+    // then it starts with whoever came).
     let start_wait = Instant::now();
+    let mut said = Instant::now() - Duration::from_secs(60);
     while start_wait.elapsed() < cfg.startup_patience {
-        let all_agents = live_agents(&mut *ep.t, &cfg.swarm, &ids)?
-            .iter()
-            .all(|l| *l);
-        if all_agents && ep.t.alive()?.contains(&coordinator) {
+        let (live, has_coordinator) = live_agents(&mut *ep.t, &cfg.swarm, &ids)?;
+        if live.iter().all(|l| *l) && has_coordinator {
             break;
+        }
+        if said.elapsed() > Duration::from_secs(5) {
+            let missing: Vec<String> = (0..n)
+                .filter(|&k| !live[k])
+                .map(|k| ids[k].to_string())
+                .collect();
+            tracing::info!(
+                swarm = %cfg.swarm,
+                agents = %missing.join(" "),
+                coordinator = !has_coordinator,
+                "world waiting for processes"
+            );
+            said = Instant::now();
         }
         std::thread::sleep(Duration::from_millis(20));
     }
     let mut trajectory = crate::sim::Trajectory::default();
     let mut silent_since: Option<Instant> = None;
     let sample_every = (s.world.control_rate_hz / 10.0).round().max(1.0) as u64;
+    // The newest command of each robot and its tick (real time reuses it while it is fresh).
+    let mut newest: Vec<Option<(u64, Pwm)>> = vec![None; n];
+    let mut t0 = Instant::now();
+    let mut coordinator_gone: Option<Instant> = None;
+    let mut tick = 0u64;
     while tick <= max_ticks {
         if tick.is_multiple_of(sample_every) {
             trajectory.times.push(tick as f64 * s.dt());
             trajectory.poses.push(world.poses());
         }
+        let mut live = LiveAgents::new(&mut *ep.t, &cfg.swarm, &ids)?;
         let frame = Message::PoseFrame {
             scenario_hash: hash,
+            lockstep,
             poses: world.poses(),
+            live: live.live.clone(),
         };
         ep.send(&frames, tick, &frame)?;
+        let sent = Instant::now();
         let mut pwm: Vec<Option<Pwm>> = vec![None; n];
-        let started = Instant::now();
+        let mut started = Instant::now();
         let mut last_send = Instant::now();
-        // Wait only for robots whose agent is alive: a dead agent's robot gets zero PWM at once.
-        let mut live = LiveAgents::new(&mut *ep.t, &cfg.swarm, &ids)?;
-        while (0..n).any(|k| live[k] && pwm[k].is_none()) && !formed {
-            if started.elapsed() > cfg.tick_timeout {
-                missed += (0..n).filter(|&k| live[k] && pwm[k].is_none()).count() as u64;
-                break;
-            }
-            live.refresh(&mut *ep.t, &cfg.swarm, &ids)?;
-            if last_send.elapsed() > cfg.resend_every {
-                ep.send(&frames, tick, &frame)?;
-                last_send = Instant::now();
-            }
-            let Some((_, h, m)) = ep.next(Duration::from_millis(10))? else {
-                continue;
-            };
-            match m {
-                Message::Command { robot, pwm: p } if h.tick == tick => {
-                    match ids.iter().position(|&i| i == robot) {
-                        Some(k) => {
-                            pwm[k] = Some(Pwm {
-                                left: p[0],
-                                right: p[1],
-                            })
-                        }
-                        None => ep.dropped.foreign += 1,
+        let step_at = t0 + period.mul_f64((tick + 1) as f64);
+        loop {
+            if lockstep {
+                let waiting = (0..n).any(|k| live[k] && pwm[k].is_none());
+                if !waiting || seen.complete() {
+                    break;
+                }
+                // The clock holds while no coordinator is alive: a new one takes over the tick.
+                if live.coordinator {
+                    coordinator_gone = None;
+                } else {
+                    started = Instant::now();
+                    let since = *coordinator_gone.get_or_insert_with(Instant::now);
+                    if since.elapsed() > cfg.startup_patience {
+                        break;
                     }
                 }
-                Message::Directive {
-                    scenario_hash,
-                    formed: f,
-                    pairs_done,
-                    pairs_goal,
-                    ..
-                } if h.tick == tick => {
-                    if scenario_hash != hash {
+                if started.elapsed() > cfg.tick_timeout {
+                    missed += (0..n).filter(|&k| live[k] && pwm[k].is_none()).count() as u64;
+                    break;
+                }
+                live.refresh(&mut *ep.t, &cfg.swarm, &ids)?;
+                if last_send.elapsed() > cfg.resend_every {
+                    ep.send(&frames, tick, &frame)?;
+                    last_send = Instant::now();
+                }
+            } else if Instant::now() >= step_at {
+                break;
+            }
+            let deadline = if lockstep {
+                Instant::now() + Duration::from_millis(10)
+            } else {
+                step_at
+            };
+            let Some(ev) = ep.next(deadline)? else {
+                continue;
+            };
+            match ev {
+                Event::Msg(h, Message::Command { robot, pwm: p }) => {
+                    let Some(k) = ids.iter().position(|&i| i == robot) else {
                         ep.dropped.foreign += 1;
                         continue;
+                    };
+                    let p = Pwm {
+                        left: p[0],
+                        right: p[1],
+                    };
+                    if h.tick == tick {
+                        if pwm[k].is_none() {
+                            latency.push(sent.elapsed().as_micros() as u64);
+                        }
+                        pwm[k] = Some(p);
+                    } else {
+                        ep.dropped.stale += 1;
                     }
-                    pairs = (pairs_done, pairs_goal);
-                    formed = f;
+                    if h.tick <= tick && newest[k].is_none_or(|(t, _)| h.tick >= t) {
+                        newest[k] = Some((h.tick, p));
+                    }
+                }
+                Event::Msg(
+                    h,
+                    Message::Directive {
+                        formed,
+                        pairs_done,
+                        pairs_goal,
+                        left_out,
+                        ..
+                    },
+                ) if h.tick == tick => {
+                    seen = Progress {
+                        formed,
+                        pairs: (pairs_done, pairs_goal),
+                        left_out,
+                    };
                 }
                 _ => ep.dropped.stale += 1,
             }
         }
-        if formed {
+        if seen.complete() || coordinator_gone.is_some_and(|t| t.elapsed() > cfg.startup_patience) {
             break;
+        }
+        if !lockstep {
+            missed += (0..n).filter(|&k| live[k] && pwm[k].is_none()).count() as u64;
+            if Instant::now() > step_at + period {
+                // Fell behind by more than a period: start the clock again from now rather
+                // than step the missed ticks back to back.
+                overruns += 1;
+                t0 = Instant::now() - period.mul_f64((tick + 1) as f64);
+            }
         }
         if live.live.iter().all(|l| !l) {
             silent_since.get_or_insert_with(Instant::now);
@@ -297,22 +523,30 @@ pub fn run_world(
         if silent_since.is_some_and(|t| t.elapsed() > cfg.startup_patience) {
             break; // nobody to drive: give up rather than tick through the time limit
         }
-        let pwm: Vec<Pwm> = pwm.into_iter().map(|p| p.unwrap_or_default()).collect();
+        // A robot without this tick's command keeps a fresh one (real time), else stops.
+        let pwm: Vec<Pwm> = (0..n)
+            .map(|k| {
+                pwm[k].unwrap_or_else(|| match newest[k] {
+                    Some((t, p)) if !lockstep && tick.saturating_sub(t) <= stale_ticks => p,
+                    _ => Pwm::default(),
+                })
+            })
+            .collect();
         world.step(&pwm);
         tick += 1;
         if tick.is_multiple_of(s.world.control_rate_hz.round().max(1.0) as u64) {
-            progress(tick, pairs.0, pairs.1);
+            progress(tick, seen.pairs.0, seen.pairs.1);
         }
     }
     trajectory.times.push(tick as f64 * s.dt());
     trajectory.poses.push(world.poses());
     let stats = world.world.stats();
     let summary = Summary {
-        formed,
+        formed: seen.complete(),
         sim_time_s: (tick as f64 * s.dt() * 1e6).round() / 1e6,
         ticks: tick,
-        pairs_formed: pairs.0 as usize,
-        pairs_goal: pairs.1 as usize,
+        pairs_formed: seen.pairs.0 as usize,
+        pairs_goal: seen.pairs.1 as usize,
         coupling_breaks: stats.breaks,
         collisions: stats.collisions,
         final_poses: world.poses().iter().map(|p| p.to_array()).collect(),
@@ -320,24 +554,37 @@ pub fn run_world(
     Ok(WorldReport {
         summary,
         trajectory,
+        clock: cfg.clock,
         missed_commands: missed,
+        overruns,
+        latency_us: Latency::of(latency),
+        formed_without_left_out: seen.formed,
+        left_out: seen.left_out,
         dropped: ep.dropped,
     })
 }
 
-/// Waits for the pose frame of a tick after `after` (or a re-sent frame of `after` itself, which
-/// asks for the last message again). Returns None when the world stays silent for `patience`, or
-/// soon after a world that was running stops being alive.
+/// Waits for the pose frame of a tick after `after` (or, in lock-step, a re-sent frame of `after`
+/// itself, which asks for the last message again). Returns None when the world stays silent for
+/// `patience`, or soon after a world that was running stops being alive. `waiting` is called
+/// every few seconds while nothing comes.
 fn next_frame(
     ep: &mut Endpoint<'_>,
     world_name: &str,
-    hash: u64,
     after: Option<u64>,
     patience: Duration,
+    mut waiting: impl FnMut(Duration),
     mut other: impl FnMut(&mut Endpoint<'_>, Header, Message),
-) -> Result<Option<(u64, Vec<Pose>)>, TransportError> {
-    let deadline = Instant::now() + patience;
+) -> Result<Option<Frame>, LoopError> {
+    if let Some(f) = ep.pending.take()
+        && after.is_none_or(|a| f.tick > a)
+    {
+        return Ok(Some(f));
+    }
+    let begun = Instant::now();
+    let deadline = begun + patience;
     let mut checked = Instant::now();
+    let mut said = Instant::now();
     while Instant::now() < deadline {
         // A world that was running and is no longer alive will not send another frame.
         if after.is_some() && checked.elapsed() > Duration::from_millis(200) {
@@ -346,26 +593,70 @@ fn next_frame(
                 return Ok(None);
             }
         }
-        let Some((_, h, m)) = ep.next(Duration::from_millis(20))? else {
+        if said.elapsed() > Duration::from_secs(5) {
+            waiting(begun.elapsed());
+            said = Instant::now();
+        }
+        let Some(ev) = ep.next(Instant::now() + Duration::from_millis(20))? else {
             continue;
         };
-        match m {
-            Message::PoseFrame {
-                scenario_hash,
-                poses,
-            } => {
-                if scenario_hash != hash {
-                    ep.dropped.foreign += 1;
-                } else if after.is_none_or(|a| h.tick >= a) {
-                    return Ok(Some((h.tick, poses)));
+        match ev {
+            Event::Frame(f) => {
+                if after.is_none_or(|a| f.tick >= a) {
+                    return Ok(Some(f));
+                }
+                ep.dropped.stale += 1;
+            }
+            Event::Msg(h, m) => other(ep, h, m),
+        }
+    }
+    Ok(None)
+}
+
+/// Waits until `deadline` for a message of `tick` that `want` accepts, keeping other messages of
+/// the tick (or later) in `inbox`. A newer frame ends the wait ([`Waited::Preempted`]).
+fn wait_for(
+    ep: &mut Endpoint<'_>,
+    inbox: &mut Vec<(Header, Message)>,
+    tick: u64,
+    deadline: Instant,
+    want: impl Fn(&Message) -> bool,
+) -> Result<Waited, LoopError> {
+    if let Some(k) = inbox.iter().position(|(h, m)| h.tick == tick && want(m)) {
+        return Ok(Waited::Got(inbox.remove(k).1));
+    }
+    loop {
+        let Some(ev) = ep.next(deadline)? else {
+            return Ok(Waited::TimedOut);
+        };
+        match ev {
+            Event::Frame(f) if f.tick > tick => {
+                ep.pending = Some(f);
+                return Ok(Waited::Preempted);
+            }
+            Event::Frame(_) => {} // the same tick's frame again: nothing new
+            Event::Msg(h, m) => {
+                if h.tick == tick && want(&m) {
+                    return Ok(Waited::Got(m));
+                }
+                if h.tick >= tick {
+                    inbox.push((h, m));
                 } else {
                     ep.dropped.stale += 1;
                 }
             }
-            m => other(ep, h, m),
         }
     }
-    Ok(None)
+}
+
+/// How long a process waits within a tick: the lock-step timeout, or the rest of the control
+/// period in real time.
+fn tick_deadline(frame: &Frame, cfg: &LoopSettings, period: Duration) -> Instant {
+    if frame.lockstep {
+        Instant::now() + cfg.tick_timeout
+    } else {
+        frame.at + period
+    }
 }
 
 /// The coordinator process: Alg. 3 and one QP per assembly per tick.
@@ -373,7 +664,7 @@ pub fn run_coordinator(
     s: &Scenario,
     t: &mut dyn Transport,
     cfg: &LoopSettings,
-) -> Result<Dropped, TransportError> {
+) -> Result<Dropped, LoopError> {
     let hash = scenario_hash(s);
     let ids = robot_ids(s);
     let n = ids.len();
@@ -382,33 +673,37 @@ pub fn run_coordinator(
     for &id in &ids {
         t.subscribe(&names::agent_uhat(&cfg.swarm, id))?;
     }
-    let mut ep = Endpoint::new(t, u32::MAX - 1);
-    let mut role = CoordinatorRole::new(s).map_err(|e| TransportError::Backend {
-        backend: "coordinator",
-        message: e.to_string(),
-    })?;
+    let mut ep = Endpoint::new(t, u32::MAX - 1, hash);
+    // The plan is a function of the scenario (Alg. 2 on its start poses), so a restarted
+    // coordinator makes the same assignment; C_conn, and so every pair already done, comes from
+    // the poses of each frame (Alg. 1), never from memory.
+    let mut role = CoordinatorRole::new(s).map_err(|e| LoopError::Plan(e.to_string()))?;
     let directive_topic = names::coordinator_directive(&cfg.swarm);
     let ustar_topic = names::coordinator_ustar(&cfg.swarm);
+    let status_topic = names::coordinator_status(&cfg.swarm);
+    let period = Duration::from_secs_f64(s.dt());
     let mut blocked: Vec<(usize, Vec<usize>)> = Vec::new();
     let mut last: Option<(u64, Message, Option<Message>)> = None;
-    let patience = cfg.tick_timeout * 5;
+    let mut last_status = Instant::now() - cfg.status_every;
+    let mut live_before: Option<Vec<bool>> = None;
     loop {
         let wait = if last.is_none() {
             cfg.startup_patience
         } else {
-            patience
+            cfg.tick_timeout * 5
         };
-        let Some((tick, poses)) = next_frame(
+        let Some(frame) = next_frame(
             &mut ep,
             &names::alive_world(&cfg.swarm),
-            hash,
             last.as_ref().map(|l| l.0),
             wait,
+            |for_| tracing::info!(swarm = %cfg.swarm, waited_s = for_.as_secs(), "coordinator waiting for the world"),
             |ep, _, _| ep.dropped.stale += 1,
         )?
         else {
             return Ok(ep.dropped); // the world is gone
         };
+        let tick = frame.tick;
         if let Some((lt, d, u)) = &last
             && *lt == tick
         {
@@ -420,13 +715,36 @@ pub fn run_coordinator(
             }
             continue;
         }
-        let d = role.directive(&poses, tick, &blocked);
-        let formed = role.schedule.is_formed();
+        if frame.poses.len() != n || frame.live.len() != n {
+            ep.dropped.foreign += 1;
+            continue;
+        }
+        if live_before.as_ref() != Some(&frame.live) {
+            for k in 0..n {
+                let was = live_before.as_ref().is_none_or(|l| l[k]);
+                if was != frame.live[k] {
+                    tracing::info!(
+                        robot = ids[k],
+                        alive = frame.live[k],
+                        tick,
+                        "agent {}; re-planning",
+                        if frame.live[k] { "back" } else { "lost" }
+                    );
+                }
+            }
+            live_before = Some(frame.live.clone());
+        }
+        let poses = &frame.poses;
+        let d = role.directive(poses, tick, &blocked, &frame.live);
+        let schedule = &role.schedule;
+        let formed = schedule.is_formed();
+        let left_out: Vec<u32> = schedule.left_out().iter().map(|&r| ids[r]).collect();
+        let complete = formed && left_out.is_empty();
         let msg = Message::Directive {
             scenario_hash: hash,
             formed,
-            pairs_done: role.schedule.pairs_done() as u32,
-            pairs_goal: role.schedule.plan().pairs.len() as u32,
+            pairs_done: schedule.pairs_done() as u32,
+            pairs_goal: schedule.plan().pairs.len() as u32,
             tasks: d.tasks.clone(),
             assemblies: d
                 .assemblies
@@ -434,51 +752,95 @@ pub fn run_coordinator(
                 .map(|a| a.iter().map(|&r| r as u32).collect())
                 .collect(),
             conn: d.conn.clone(),
+            left_out,
         };
         ep.send(&directive_topic, tick, &msg)?;
-        if formed {
+        if last_status.elapsed() >= cfg.status_every || complete {
+            let robots = (0..n)
+                .map(|r| RobotStatus {
+                    id: ids[r],
+                    pilot: s.robots[r].kind == RobotKind::Pilot,
+                    alive: frame.live[r],
+                    busy: schedule.busy()[r],
+                    assembly: d.assembly_of[r].map(|a| a as u32),
+                    pairs: d.conn.iter().filter(|c| c.a == r || c.b == r).count() as u32,
+                })
+                .collect();
+            let status = Message::Status {
+                formed,
+                pairs_done: schedule.pairs_done() as u32,
+                pairs_goal: schedule.plan().pairs.len() as u32,
+                left_out: schedule.left_out().iter().map(|&r| ids[r]).collect(),
+                robots,
+            };
+            ep.send(&status_topic, tick, &status)?;
+            last_status = Instant::now();
+        }
+        if complete {
             last = Some((tick, msg, None));
             continue;
         }
-        // Collect every agent's û of this tick.
+        // Collect every live agent's û of this tick (a robot without one holds: û = 0).
         let mut u_hat: Vec<Option<[f64; 2]>> = vec![None; n];
         let mut reported: Vec<(usize, Vec<usize>)> = Vec::new();
-        let started = Instant::now();
         let mut last_send = Instant::now();
-        // Wait only for live agents: a dead agent's robot holds (û = 0) instead of stalling every tick.
+        let deadline = if frame.lockstep {
+            Instant::now() + cfg.tick_timeout
+        } else {
+            // Leave the agents of assemblies half a period to act on u*.
+            frame.at + period / 2
+        };
         let mut live = LiveAgents::new(&mut *ep.t, &cfg.swarm, &ids)?;
-        while (0..n).any(|k| live[k] && u_hat[k].is_none()) && started.elapsed() < cfg.tick_timeout
+        let mut preempted = false;
+        while (0..n).any(|k| frame.live[k] && live[k] && u_hat[k].is_none())
+            && Instant::now() < deadline
         {
-            if last_send.elapsed() > cfg.resend_every {
+            if frame.lockstep && last_send.elapsed() > cfg.resend_every {
                 ep.send(&directive_topic, tick, &msg)?;
                 last_send = Instant::now();
             }
             live.refresh(&mut *ep.t, &cfg.swarm, &ids)?;
-            let Some((_, h, m)) = ep.next(Duration::from_millis(10))? else {
+            let Some(ev) = ep.next(deadline.min(Instant::now() + Duration::from_millis(10)))?
+            else {
                 continue;
             };
-            match m {
-                Message::UHat {
-                    robot,
-                    u,
-                    blocked_by,
-                    ..
-                } if h.tick == tick => {
+            match ev {
+                Event::Frame(f) if f.tick > tick => {
+                    ep.pending = Some(f);
+                    preempted = true;
+                    break;
+                }
+                Event::Msg(
+                    h,
+                    Message::UHat {
+                        robot,
+                        u,
+                        blocked_by,
+                        ..
+                    },
+                ) if h.tick == tick => {
                     if let Some(k) = ids.iter().position(|&i| i == robot) {
                         u_hat[k] = Some(u);
                         if !blocked_by.is_empty() {
                             reported.push((k, blocked_by.iter().map(|&b| b as usize).collect()));
                         }
+                    } else {
+                        ep.dropped.foreign += 1;
                     }
                 }
+                Event::Frame(_) => {}
                 _ => ep.dropped.stale += 1,
             }
         }
         reported.sort_by_key(|r| r.0);
         blocked = reported;
+        if preempted {
+            last = Some((tick, msg, None));
+            continue;
+        }
         let u_hat: Vec<[f64; 2]> = u_hat.into_iter().map(|u| u.unwrap_or([0.0; 2])).collect();
         let commands = role
-            .solve(&d.assemblies, &d.conn, &poses, &u_hat)
+            .solve(&d.assemblies, &d.conn, poses, &u_hat)
             .into_iter()
             .map(|(r, u)| (r as u32, u))
             .collect();
@@ -493,7 +855,7 @@ pub fn run_coordinator(
 pub enum AgentExit {
     /// The goal formed.
     Formed,
-    /// The world and coordinator went silent.
+    /// The world went silent or away.
     Silent,
 }
 
@@ -503,7 +865,7 @@ pub fn run_agent(
     index: usize,
     t: &mut dyn Transport,
     cfg: &LoopSettings,
-) -> Result<(AgentExit, Dropped), TransportError> {
+) -> Result<(AgentExit, Dropped), LoopError> {
     let hash = scenario_hash(s);
     let ids = robot_ids(s);
     let id = ids[index];
@@ -516,30 +878,38 @@ pub fn run_agent(
             t.subscribe(&names::agent_uhat(&cfg.swarm, other))?;
         }
     }
-    let mut ep = Endpoint::new(t, id);
+    let mut ep = Endpoint::new(t, id, hash);
     let mut role = AgentRole::new(s, index);
     let uhat_topic = names::agent_uhat(&cfg.swarm, id);
     let command_topic = names::agent_command(&cfg.swarm, id);
+    let period = Duration::from_secs_f64(s.dt());
+    let stop = Message::Command {
+        robot: id,
+        pwm: [0.0, 0.0],
+    };
     let mut last: Option<(u64, Vec<(String, Message)>)> = None;
     // Messages that arrive early (for the tick being worked on) are kept here.
     let mut inbox: Vec<(Header, Message)> = Vec::new();
+    let mut last_directive = Instant::now();
+    let mut stopped = false;
     loop {
         let wait = if last.is_none() {
             cfg.startup_patience
         } else {
             cfg.tick_timeout * 5
         };
-        let Some((tick, poses)) = next_frame(
+        let Some(frame) = next_frame(
             &mut ep,
             &names::alive_world(&cfg.swarm),
-            hash,
             last.as_ref().map(|l| l.0),
             wait,
+            |for_| tracing::info!(robot = id, swarm = %cfg.swarm, waited_s = for_.as_secs(), "agent waiting for the world"),
             |_, h, m| inbox.push((h, m)),
         )?
         else {
             return Ok((AgentExit::Silent, ep.dropped));
         };
+        let tick = frame.tick;
         if let Some((lt, sent)) = &last
             && *lt == tick
         {
@@ -548,50 +918,79 @@ pub fn run_agent(
             }
             continue;
         }
+        if last.is_none() {
+            last_directive = Instant::now();
+        }
         inbox.retain(|(h, _)| h.tick == tick);
-        // The directive of this tick.
-        let Some(Message::Directive {
+        let poses = &frame.poses;
+        // The directive of this tick. In real time a coordinator silent for `stale_after` is
+        // gone: the robot stops at once instead of driving on an old task.
+        let deadline = if frame.lockstep {
+            Instant::now() + cfg.tick_timeout
+        } else {
+            (last_directive + cfg.stale_after).min(frame.at + period)
+        };
+        let directive = match wait_for(&mut ep, &mut inbox, tick, deadline, |m| {
+            matches!(m, Message::Directive { .. })
+        })? {
+            Waited::Got(d) => d,
+            Waited::Preempted => continue,
+            Waited::TimedOut => {
+                if !frame.lockstep && last_directive.elapsed() >= cfg.stale_after {
+                    if !stopped {
+                        tracing::info!(robot = id, tick, "no directive: robot stopped");
+                        stopped = true;
+                    }
+                    ep.send(&command_topic, tick, &stop)?;
+                    last = Some((tick, vec![(command_topic.clone(), stop.clone())]));
+                }
+                continue; // lock-step: wait for the frame again
+            }
+        };
+        let Message::Directive {
             formed,
             tasks,
             assemblies,
             conn,
+            left_out,
             ..
-        }) = wait_for(
-            &mut ep,
-            &mut inbox,
-            tick,
-            cfg,
-            |m| matches!(m, Message::Directive { scenario_hash, .. } if *scenario_hash == hash),
-        )?
+        } = directive
         else {
-            continue; // the coordinator did not answer: wait for the next frame
+            continue;
         };
-        if formed {
+        last_directive = Instant::now();
+        stopped = false;
+        if formed && left_out.is_empty() {
             return Ok((AgentExit::Formed, ep.dropped));
+        }
+        if poses.len() != ids.len() {
+            ep.dropped.foreign += 1;
+            continue;
         }
         let assemblies: Vec<Vec<usize>> = assemblies
             .iter()
             .map(|a| a.iter().map(|&r| r as usize).collect())
             .collect();
         let task = tasks.get(index).copied().unwrap_or(Task::Idle);
-        let target = role.target(&task, &poses, &assemblies, &conn);
+        let target = role.target(&task, poses, &assemblies, &conn);
         let leader_target = match task {
-            Task::Follow { leader } => {
+            Task::Follow { leader } if leader < ids.len() => {
                 let lid = ids[leader];
                 match wait_for(
                     &mut ep,
                     &mut inbox,
                     tick,
-                    cfg,
+                    tick_deadline(&frame, cfg, period),
                     |m| matches!(m, Message::UHat { robot, .. } if *robot == lid),
                 )? {
-                    Some(Message::UHat { target, .. }) => Some(target),
+                    Waited::Got(Message::UHat { target, .. }) => Some(target),
+                    Waited::Preempted => continue,
                     _ => None,
                 }
             }
             _ => None,
         };
-        let u = role.finish(&task, target, leader_target, &poses, &assemblies, &conn);
+        let u = role.finish(&task, target, leader_target, poses, &assemblies, &conn);
         let blocked_by = role.agent.blocked_by().iter().map(|&b| b as u32).collect();
         let uhat = Message::UHat {
             robot: id,
@@ -602,12 +1001,17 @@ pub fn run_agent(
         ep.send(&uhat_topic, tick, &uhat)?;
         let mut sent = vec![(uhat_topic.clone(), uhat)];
         let u_star = if assembly_members(&assemblies, index).len() > 1 {
-            match wait_for(&mut ep, &mut inbox, tick, cfg, |m| {
-                matches!(m, Message::UStar { .. })
-            })? {
-                Some(Message::UStar { commands }) => {
+            match wait_for(
+                &mut ep,
+                &mut inbox,
+                tick,
+                tick_deadline(&frame, cfg, period),
+                |m| matches!(m, Message::UStar { .. }),
+            )? {
+                Waited::Got(Message::UStar { commands }) => {
                     commands.iter().find(|c| c.0 as usize == index).map(|c| c.1)
                 }
+                Waited::Preempted => continue,
                 // No u*: a member of an assembly stops rather than act alone.
                 _ => Some([0.0, 0.0]),
             }
@@ -623,32 +1027,4 @@ pub fn run_agent(
         sent.push((command_topic.clone(), cmd));
         last = Some((tick, sent));
     }
-}
-
-/// Waits for a message of `tick` that `want` accepts, keeping other messages of the tick.
-fn wait_for(
-    ep: &mut Endpoint<'_>,
-    inbox: &mut Vec<(Header, Message)>,
-    tick: u64,
-    cfg: &LoopSettings,
-    want: impl Fn(&Message) -> bool,
-) -> Result<Option<Message>, TransportError> {
-    if let Some(k) = inbox.iter().position(|(h, m)| h.tick == tick && want(m)) {
-        return Ok(Some(inbox.remove(k).1));
-    }
-    let started = Instant::now();
-    while started.elapsed() < cfg.tick_timeout {
-        let Some((_, h, m)) = ep.next(Duration::from_millis(10))? else {
-            continue;
-        };
-        if h.tick == tick && want(&m) {
-            return Ok(Some(m));
-        }
-        if h.tick >= tick {
-            inbox.push((h, m));
-        } else {
-            ep.dropped.stale += 1;
-        }
-    }
-    Ok(None)
 }

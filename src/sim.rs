@@ -100,7 +100,9 @@ impl Simulation {
         self.record();
         let poses = self.world.poses();
         let n = poses.len();
-        let d = self.coordinator.directive(&poses, self.tick, &self.blocked);
+        let d =
+            self.coordinator
+                .directive(&poses, self.tick, &self.blocked, &vec![true; poses.len()]);
         if self.coordinator.schedule.is_formed() {
             return true;
         }

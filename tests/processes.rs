@@ -13,7 +13,17 @@ fn simulate_final_poses() -> Value {
 }
 
 fn check_run(transport: &str) {
-    let (o, pid) = puzzle_bounded(&["run", "--transport", transport, "--json"], LIMIT);
+    let (o, pid) = puzzle_bounded(
+        &[
+            "run",
+            "--lockstep",
+            "--no-plot",
+            "--transport",
+            transport,
+            "--json",
+        ],
+        LIMIT,
+    );
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
     assert_eq!(v["formed"], Value::Bool(true));
@@ -69,5 +79,29 @@ fn an_agent_for_a_robot_the_scenario_lacks_is_refused() {
         stderr(&o).contains("--id") && stderr(&o).contains("99"),
         "{}",
         stderr(&o)
+    );
+}
+
+#[test]
+fn run_in_real_time_forms_mesh4_and_draws_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let picture = dir.path().join("run.svg").display().to_string();
+    let (o, _) = puzzle_bounded(&["run", "--json", "--plot", &picture], LIMIT);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+    assert_eq!(v["formed"], Value::Bool(true));
+    assert_eq!(v["clock"], Value::String("real-time".into()));
+    assert_eq!(v["processes"].as_u64(), Some(6));
+    // Every tick's commands were timed from the frame to the world's receipt.
+    let latency = &v["latency_us"];
+    assert!(latency["samples"].as_u64() > Some(1000), "{latency}");
+    assert!(
+        latency["p50"].as_u64() <= latency["p99"].as_u64(),
+        "{latency}"
+    );
+    let svg = std::fs::read_to_string(&picture).expect("the picture is written");
+    assert!(
+        svg.starts_with("<svg") || svg.starts_with("<?xml"),
+        "an SVG picture"
     );
 }

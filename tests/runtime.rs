@@ -4,7 +4,9 @@
 use crate::util::shipped;
 use puzzle_transport::memory::MemoryBus;
 use puzzle_transport::{Transport, TransportError};
-use puzzleswarm::runtime::{AgentExit, LoopSettings, run_agent, run_coordinator, run_world};
+use puzzleswarm::runtime::{
+    AgentExit, LoopError, LoopSettings, run_agent, run_coordinator, run_world,
+};
 use puzzleswarm::sim::Simulation;
 use std::time::Duration;
 
@@ -63,7 +65,10 @@ fn a_second_agent_for_the_same_robot_is_refused() {
         .unwrap();
     let mut second = bus.endpoint();
     let err = run_agent(&s, 0, &mut second, &cfg).unwrap_err();
-    assert!(matches!(err, TransportError::NameTaken { .. }), "{err}");
+    assert!(
+        matches!(err, LoopError::Transport(TransportError::NameTaken { .. })),
+        "{err}"
+    );
     // The first keeps its robot.
     assert!(
         second

@@ -3,6 +3,7 @@
 mod cli;
 mod formation;
 mod processes;
+mod recovery;
 mod runtime;
 mod scenarios;
 mod util;

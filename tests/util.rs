@@ -70,8 +70,7 @@ pub fn write(dir: &Path, name: &str, text: &str) -> String {
 /// Runs `puzzle` with `args` and a watchdog: a run that outlives `limit` is killed, reaped and
 /// fails the test. Returns the output and the child's pid.
 pub fn puzzle_bounded(args: &[&str], limit: std::time::Duration) -> (Output, u32) {
-    use std::io::Read;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_puzzle"))
+    let child = Command::new(env!("CARGO_BIN_EXE_puzzle"))
         .args(args)
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::piped())
@@ -79,38 +78,51 @@ pub fn puzzle_bounded(args: &[&str], limit: std::time::Duration) -> (Output, u32
         .spawn()
         .expect("puzzle starts");
     let pid = child.id();
-    let start = std::time::Instant::now();
-    let mut out = child.stdout.take().expect("stdout");
-    let mut err = child.stderr.take().expect("stderr");
+    (
+        bounded_output(child, &format!("puzzle {args:?}"), limit),
+        pid,
+    )
+}
+
+/// A child's output once it exits; a child that outlives `limit` is killed, reaped and fails
+/// the test.
+pub fn bounded_output(
+    mut c: std::process::Child,
+    label: &str,
+    limit: std::time::Duration,
+) -> Output {
+    use std::io::Read;
+    let mut out = c.stdout.take();
+    let mut err = c.stderr.take();
     let reader = std::thread::spawn(move || {
         let mut o = Vec::new();
-        let _ = out.read_to_end(&mut o);
+        if let Some(s) = out.as_mut() {
+            let _ = s.read_to_end(&mut o);
+        }
         o
     });
     let err_reader = std::thread::spawn(move || {
         let mut e = Vec::new();
-        let _ = err.read_to_end(&mut e);
+        if let Some(s) = err.as_mut() {
+            let _ = s.read_to_end(&mut e);
+        }
         e
     });
+    let start = std::time::Instant::now();
     let status = loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
+        if let Some(s) = c.try_wait().expect("try_wait") {
             break s;
         }
         if start.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("puzzle {args:?} still running after {limit:?}: killed");
+            let _ = c.kill();
+            let _ = c.wait();
+            panic!("{label} still running after {limit:?}: killed");
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
     };
-    let stdout = reader.join().expect("stdout reader");
-    let stderr = err_reader.join().expect("stderr reader");
-    (
-        Output {
-            status,
-            stdout,
-            stderr,
-        },
-        pid,
-    )
+    Output {
+        status,
+        stdout: reader.join().expect("stdout reader"),
+        stderr: err_reader.join().expect("stderr reader"),
+    }
 }

@@ -258,6 +258,99 @@ pub fn plan(
                 .unwrap_or(0)
         }
     };
+    let (pairs, mst_weight) = order_pairs(goal, body, root_slot)?;
+    Ok(Plan {
+        slot_of,
+        robot_of,
+        assignment_cost,
+        pairs,
+        mst_weight,
+        root_slot,
+    })
+}
+
+impl Plan {
+    /// The same assignment for a goal without the slots of the `lost` robots (scenario order):
+    /// the goal pairs re-grown from the slot of `root_robot` over the slots still reachable from
+    /// it through touching neighbours. Returns the plan and the slots it keeps; a robot whose
+    /// slot is not kept (lost, or cut off from the root by a lost slot) is left out of the goal.
+    ///
+    /// The robots keep their slots, so pairs already coupled stay done: only the tree (Alg. 2's
+    /// MST and order) is rebuilt over what is left.
+    pub fn without(
+        &self,
+        goal: &Goal,
+        body: &BodyGeometry,
+        lost: &[bool],
+        root_robot: usize,
+    ) -> Result<(Plan, Vec<usize>), PlanError> {
+        let n = self.robot_of.len();
+        let kept_slot = |s: usize| !lost.get(self.robot_of[s]).copied().unwrap_or(false);
+        let root = self.slot_of[root_robot];
+        // The slots reachable from the root through touching neighbours.
+        let mut reached = vec![false; n];
+        let mut stack = vec![root];
+        reached[root] = kept_slot(root);
+        while let Some(s) = stack.pop() {
+            if !reached[s] {
+                continue;
+            }
+            let next: Vec<usize> = (0..n)
+                .filter(|&t| {
+                    !reached[t]
+                        && kept_slot(t)
+                        && min_distance_pair(body, &goal.poses[s], &goal.poses[t]).2 <= 1e-6
+                })
+                .collect();
+            for t in next {
+                reached[t] = true;
+                stack.push(t);
+            }
+        }
+        let kept: Vec<usize> = (0..n).filter(|&s| reached[s]).collect();
+        let sub = Goal {
+            poses: kept.iter().map(|&s| goal.poses[s]).collect(),
+        };
+        let sub_root = kept.iter().position(|&s| s == root).unwrap_or(0);
+        let (pairs, mst_weight) = if kept.is_empty() {
+            (Vec::new(), 0.0)
+        } else {
+            order_pairs(&sub, body, sub_root).map_err(|e| match e {
+                PlanError::NoContact { a, b } => PlanError::NoContact {
+                    a: kept[a],
+                    b: kept[b],
+                },
+                e => e,
+            })?
+        };
+        let pairs = pairs
+            .into_iter()
+            .map(|p| GoalPair {
+                slot_a: kept[p.slot_a],
+                slot_b: kept[p.slot_b],
+                ..p
+            })
+            .collect();
+        Ok((
+            Plan {
+                pairs,
+                mst_weight,
+                root_slot: root,
+                ..self.clone()
+            },
+            kept,
+        ))
+    }
+}
+
+/// The goal pairs of Alg. 2 in execution order, grown from `root_slot`, and the spanning tree's
+/// weight.
+fn order_pairs(
+    goal: &Goal,
+    body: &BodyGeometry,
+    root_slot: usize,
+) -> Result<(Vec<GoalPair>, f64), PlanError> {
+    let n = goal.len();
     let mut pairs = Vec::with_capacity(n.saturating_sub(1));
     let mut mst_weight = 0.0;
     for (edge, (pa, pb, d)) in find_exist_pairs(&goal.poses, body, root_slot) {
@@ -328,14 +421,7 @@ pub fn plan(
         }
         built[child] = true;
     }
-    Ok(Plan {
-        slot_of,
-        robot_of,
-        assignment_cost,
-        pairs,
-        mst_weight,
-        root_slot,
-    })
+    Ok((pairs, mst_weight))
 }
 
 #[cfg(test)]

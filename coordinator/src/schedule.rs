@@ -82,7 +82,17 @@ pub struct Directive {
 #[derive(Debug, Clone)]
 pub struct Schedule {
     goal: Goal,
+    /// Alg. 2's plan for every robot.
+    full_plan: Plan,
+    /// The plan being executed: the full plan, or the full plan without the slots of robots
+    /// whose agent is not alive (re-grown over what is left).
     plan: Plan,
+    /// Which robots have a live agent (the last set `update` was given).
+    live: Vec<bool>,
+    /// Which robots' slots the executed plan keeps.
+    in_goal: Vec<bool>,
+    /// Why the last re-plan could not keep every live robot, if it could not.
+    replan_note: Option<String>,
     kinds: Vec<RobotKind>,
     body: BodyGeometry,
     settings: ScheduleSettings,
@@ -109,7 +119,11 @@ impl Schedule {
         let p = plan.pairs.len();
         Self {
             goal,
+            full_plan: plan.clone(),
             plan,
+            live: vec![true; n],
+            in_goal: vec![true; n],
+            replan_note: None,
             kinds,
             body,
             settings,
@@ -139,9 +153,99 @@ impl Schedule {
         self.done.iter().filter(|d| **d).count()
     }
 
-    /// Every goal pair is connected: the goal configuration is formed.
+    /// Every pair of the executed plan is connected: the goal is formed, or the goal without
+    /// the robots in [`Schedule::left_out`].
     pub fn is_formed(&self) -> bool {
         self.done.iter().all(|d| *d)
+    }
+
+    /// The whole goal is formed, with every robot.
+    pub fn is_complete(&self) -> bool {
+        self.is_formed() && self.in_goal.iter().all(|k| *k)
+    }
+
+    /// Robots the executed plan leaves out: their agent is lost, or their slot is cut off from
+    /// the root by a lost robot's slot.
+    pub fn left_out(&self) -> Vec<usize> {
+        (0..self.in_goal.len())
+            .filter(|&r| !self.in_goal[r])
+            .collect()
+    }
+
+    /// Why the last re-plan left out more than the lost robots, if it did.
+    pub fn replan_note(&self) -> Option<&str> {
+        self.replan_note.as_deref()
+    }
+
+    /// The robot whose slot a plan without the lost robots grows from: the full plan's root if
+    /// it is alive; else a live pilot (it cannot move on its own); else the live robot of the
+    /// largest assembly.
+    fn reduced_root(&self, comp: &[usize]) -> Option<usize> {
+        let n = self.live.len();
+        let full_root = self.full_plan.robot_of[self.full_plan.root_slot];
+        if self.live[full_root] {
+            return Some(full_root);
+        }
+        let live = (0..n).filter(|&r| self.live[r]);
+        live.clone()
+            .find(|&r| self.kinds[r] == RobotKind::Pilot)
+            .or_else(|| live.max_by_key(|&r| (comp_size(comp, comp[r]), std::cmp::Reverse(r))))
+    }
+
+    /// Re-plans for the current live set: pairs executing stop (their robots are free again)
+    /// and the goal pairs are re-grown over the slots that remain.
+    fn replan(&mut self, comp: &[usize]) {
+        let n = self.live.len();
+        self.exec.clear();
+        self.busy = vec![false; n];
+        self.replan_note = None;
+        let lost: Vec<bool> = self.live.iter().map(|l| !l).collect();
+        if !lost.iter().any(|l| *l) {
+            self.plan = self.full_plan.clone();
+            self.in_goal = vec![true; n];
+        } else {
+            let reduced = self.reduced_root(comp).map(|root| {
+                self.full_plan
+                    .without(&self.goal, &self.body, &lost, root)
+                    .map_err(|e| e.to_string())
+            });
+            match reduced {
+                Some(Ok((plan, kept))) => {
+                    self.in_goal = vec![false; n];
+                    for s in kept {
+                        self.in_goal[plan.robot_of[s]] = true;
+                    }
+                    if (0..n).any(|r| self.live[r] && !self.in_goal[r]) {
+                        self.replan_note = Some(
+                            "a lost robot's slot cuts the rest of the goal in two; the part \
+                             holding the root forms"
+                                .into(),
+                        );
+                    }
+                    self.plan = plan;
+                }
+                Some(Err(e)) => {
+                    self.replan_note = Some(format!("no goal without the lost robots: {e}"));
+                    self.in_goal = vec![false; n];
+                    self.plan = Plan {
+                        pairs: Vec::new(),
+                        ..self.full_plan.clone()
+                    };
+                }
+                None => {
+                    self.replan_note = Some("no robot is alive".into());
+                    self.in_goal = vec![false; n];
+                    self.plan = Plan {
+                        pairs: Vec::new(),
+                        ..self.full_plan.clone()
+                    };
+                }
+            }
+        }
+        let p = self.plan.pairs.len();
+        self.done = vec![false; p];
+        self.retries = vec![0; p];
+        self.blocked_until = vec![0; p];
     }
 
     /// The robots of goal pair `k` as (robot at slot_a, robot at slot_b).
@@ -156,16 +260,23 @@ impl Schedule {
     }
 
     /// One tick of Alg. 3 on the current poses (scenario order). `blocked` lists the movers that
-    /// found both corridors of their pair blocked last tick, with the robots in the way.
+    /// found both corridors of their pair blocked last tick, with the robots in the way; `live`
+    /// says which robots have a live agent (a change re-plans the goal without the lost ones,
+    /// or with the ones that came back).
     pub fn update(
         &mut self,
         poses: &[Pose],
         tick: u64,
         blocked: &[(usize, Vec<usize>)],
+        live: &[bool],
     ) -> Directive {
         let n = poses.len();
         let conn = detect_connections(poses, &self.body, self.settings.epsilon_conn);
         let comp = components(n, &conn);
+        if live.len() == n && live != self.live.as_slice() {
+            self.live = live.to_vec();
+            self.replan(&comp);
+        }
         let root = self.root_robot();
 
         // A blocked mover gives up its pair for a while; free robots in its way move aside.
@@ -181,6 +292,7 @@ impl Schedule {
             let centre = component_centre(poses, &comp, comp[root]);
             for &b in blockers {
                 let free = comp_size(&comp, comp[b]) == 1
+                    && self.live[b]
                     && !self.busy[b]
                     && b != root
                     && self.kinds[b] == RobotKind::NonPilot;
@@ -196,8 +308,8 @@ impl Schedule {
                 }
             }
         }
-        for c in &mut self.clearing {
-            if c.is_some_and(|(_, until)| tick >= until) {
+        for (r, c) in self.clearing.iter_mut().enumerate() {
+            if c.is_some_and(|(_, until)| tick >= until) || !self.live[r] {
                 *c = None;
             }
         }
@@ -236,9 +348,14 @@ impl Schedule {
 
         // Start ready pairs in C_goal order; pairs that timed out go after the others, and a pair
         // that would move a whole assembly only when no single robot can move.
+        // Anchored: holding the root, a pilot, or a robot without a live agent (none of which
+        // moves).
         let anchored: Vec<bool> = (0..n)
             .map(|c| {
-                (0..n).any(|r| comp[r] == c && (r == root || self.kinds[r] == RobotKind::Pilot))
+                (0..n).any(|r| {
+                    comp[r] == c
+                        && (r == root || self.kinds[r] == RobotKind::Pilot || !self.live[r])
+                })
             })
             .collect();
         let mut order: Vec<(usize, bool)> = (0..self.plan.pairs.len())
@@ -297,12 +414,10 @@ impl Schedule {
             }
         }
         let mut tasks: Vec<Task> = (0..n)
-            .map(|r| {
-                if assembly_of[r].is_some() {
-                    Task::Hold
-                } else {
-                    Task::Idle
-                }
+            .map(|r| match (assembly_of[r], self.clearing[r]) {
+                (Some(_), _) => Task::Hold,
+                (None, Some((goal, _))) if !self.busy[r] => Task::Clear { goal },
+                (None, _) => Task::Idle,
             })
             .collect();
         for e in &self.exec {
@@ -337,12 +452,14 @@ impl Schedule {
         }
     }
 
-    /// Which side of a pair moves: the side that contains a non-pilot; a single robot before an
-    /// assembly; the smaller assembly before the larger; the robot farther from the root last.
+    /// Which side of a pair moves: the side that contains a non-pilot and no robot without a
+    /// live agent (its wheels would not follow); a single robot before an assembly; the smaller
+    /// assembly before the larger; the robot farther from the root last.
     fn choose_mover(&self, ra: usize, rb: usize, comp: &[usize]) -> Option<(usize, usize)> {
+        let n = self.kinds.len();
         let movable = |r: usize| {
-            (0..self.kinds.len())
-                .any(|m| comp[m] == comp[r] && self.kinds[m] == RobotKind::NonPilot)
+            (0..n).any(|m| comp[m] == comp[r] && self.kinds[m] == RobotKind::NonPilot)
+                && (0..n).all(|m| comp[m] != comp[r] || self.live[m])
         };
         let size = |r: usize| comp_size(comp, comp[r]);
         match (movable(ra), movable(rb)) {

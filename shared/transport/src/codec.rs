@@ -8,7 +8,7 @@
 use puzzle_shared::{ConnPair, Pose, Task};
 
 /// Encoding version; a decoder refuses any other.
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
 const MAGIC: [u8; 2] = *b"PZ";
 const HEADER: usize = 24;
 
@@ -25,12 +25,19 @@ pub struct Header {
 pub enum Message {
     /// World → all: every robot's pose (scenario order) at `tick`, and the scenario's hash so
     /// that processes started on different scenario files refuse each other.
+    /// `live[k]`: robot k's agent is alive as the world sees it (the one liveness view the
+    /// coordinator's schedule uses, so every process agrees tick by tick). `lockstep`: the world
+    /// waits for every live agent before it steps (else it steps on the wall clock).
     PoseFrame {
         scenario_hash: u64,
+        lockstep: bool,
         poses: Vec<Pose>,
+        live: Vec<bool>,
     },
     /// Coordinator → agents: each robot's task, its assembly (index into `assemblies`) and C_conn.
-    /// `formed`: every goal pair is connected (the run is over); `pairs_done` of `pairs_goal`.
+    /// `formed`: every pair of the executed goal is connected; that goal is the whole goal when
+    /// `left_out` (robot ids, lost or cut off) is empty, and the run is then over;
+    /// `pairs_done` of `pairs_goal`.
     Directive {
         scenario_hash: u64,
         formed: bool,
@@ -39,6 +46,7 @@ pub enum Message {
         tasks: Vec<Task>,
         assemblies: Vec<Vec<u32>>,
         conn: Vec<ConnPair>,
+        left_out: Vec<u32>,
     },
     /// Agent → coordinator and followers: û after mimic and bias (for the QP), its own target
     /// before them (for followers to mimic), and who blocks its corridors (robot indices).
@@ -52,6 +60,28 @@ pub enum Message {
     UStar { commands: Vec<(u32, [f64; 2])> },
     /// Agent → world: wheel PWM (left, right) of one robot.
     Command { robot: u32, pwm: [f64; 2] },
+    /// Coordinator → anyone asking (`puzzle status`): the swarm as the coordinator sees it.
+    /// `formed` as in [`Message::Directive`]: of the goal without the robots in `left_out`.
+    Status {
+        formed: bool,
+        pairs_done: u32,
+        pairs_goal: u32,
+        left_out: Vec<u32>,
+        robots: Vec<RobotStatus>,
+    },
+}
+
+/// One robot in a [`Message::Status`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RobotStatus {
+    pub id: u32,
+    pub pilot: bool,
+    pub alive: bool,
+    pub busy: bool,
+    /// Index of its assembly, `None` when free.
+    pub assembly: Option<u32>,
+    /// Connection pairs it takes part in (C_conn).
+    pub pairs: u32,
 }
 
 impl Message {
@@ -62,6 +92,7 @@ impl Message {
             Message::UHat { .. } => 3,
             Message::UStar { .. } => 4,
             Message::Command { .. } => 5,
+            Message::Status { .. } => 6,
         }
     }
 }
@@ -97,12 +128,19 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
     match msg {
         Message::PoseFrame {
             scenario_hash,
+            lockstep,
             poses,
+            live,
         } => {
             w.u64(*scenario_hash);
+            w.u8(*lockstep as u8);
             w.u32(poses.len() as u32);
             for p in poses {
                 w.pose(p);
+            }
+            w.u32(live.len() as u32);
+            for &l in live {
+                w.u8(l as u8);
             }
         }
         Message::Directive {
@@ -113,6 +151,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             tasks,
             assemblies,
             conn,
+            left_out,
         } => {
             w.u64(*scenario_hash);
             w.u8(*formed as u8);
@@ -124,10 +163,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             }
             w.u32(assemblies.len() as u32);
             for a in assemblies {
-                w.u32(a.len() as u32);
-                for &m in a {
-                    w.u32(m);
-                }
+                w.u32s(a);
             }
             w.u32(conn.len() as u32);
             for c in conn {
@@ -136,6 +172,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
                 w.u32(c.b as u32);
                 w.u8(c.point_b as u8);
             }
+            w.u32s(left_out);
         }
         Message::UHat {
             robot,
@@ -148,10 +185,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             w.f64(u[1]);
             w.f64(target[0]);
             w.f64(target[1]);
-            w.u32(blocked_by.len() as u32);
-            for &b in blocked_by {
-                w.u32(b);
-            }
+            w.u32s(blocked_by);
         }
         Message::UStar { commands } => {
             w.u32(commands.len() as u32);
@@ -165,6 +199,27 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             w.u32(*robot);
             w.f64(pwm[0]);
             w.f64(pwm[1]);
+        }
+        Message::Status {
+            formed,
+            pairs_done,
+            pairs_goal,
+            left_out,
+            robots,
+        } => {
+            w.u8(*formed as u8);
+            w.u32(*pairs_done);
+            w.u32(*pairs_goal);
+            w.u32s(left_out);
+            w.u32(robots.len() as u32);
+            for r in robots {
+                w.u32(r.id);
+                w.u8(r.pilot as u8);
+                w.u8(r.alive as u8);
+                w.u8(r.busy as u8);
+                w.u32(r.assembly.unwrap_or(u32::MAX));
+                w.u32(r.pairs);
+            }
         }
     }
     w.0
@@ -191,22 +246,25 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
     let msg = match kind {
         1 => {
             let scenario_hash = r.u64()?;
+            let lockstep = r.flag("pose frame")?;
             let n = r.count(24)?;
             let poses = (0..n)
                 .map(|_| r.pose("pose frame"))
                 .collect::<Result<_, _>>()?;
+            let nl = r.count(1)?;
+            let live = (0..nl)
+                .map(|_| r.flag("pose frame"))
+                .collect::<Result<_, _>>()?;
             Message::PoseFrame {
                 scenario_hash,
+                lockstep,
                 poses,
+                live,
             }
         }
         2 => {
             let scenario_hash = r.u64()?;
-            let formed = match r.u8()? {
-                0 => false,
-                1 => true,
-                _ => return Err(DecodeError::Invalid("directive")),
-            };
+            let formed = r.flag("directive")?;
             let pairs_done = r.u32()?;
             let pairs_goal = r.u32()?;
             let n = r.count(1)?;
@@ -214,8 +272,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
             let na = r.count(4)?;
             let mut assemblies = Vec::with_capacity(na);
             for _ in 0..na {
-                let m = r.count(4)?;
-                assemblies.push((0..m).map(|_| r.u32()).collect::<Result<_, _>>()?);
+                assemblies.push(r.u32s()?);
             }
             let nc = r.count(10)?;
             let mut conn = Vec::with_capacity(nc);
@@ -227,6 +284,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
                     point_b: r.u8()? as usize,
                 });
             }
+            let left_out = r.u32s()?;
             Message::Directive {
                 scenario_hash,
                 formed,
@@ -235,14 +293,14 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
                 tasks,
                 assemblies,
                 conn,
+                left_out,
             }
         }
         3 => {
             let robot = r.u32()?;
             let u = [r.finite("û")?, r.finite("û")?];
             let target = [r.finite("û")?, r.finite("û")?];
-            let n = r.count(4)?;
-            let blocked_by = (0..n).map(|_| r.u32()).collect::<Result<_, _>>()?;
+            let blocked_by = r.u32s()?;
             Message::UHat {
                 robot,
                 u,
@@ -262,6 +320,31 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
             robot: r.u32()?,
             pwm: [r.finite("PWM")?, r.finite("PWM")?],
         },
+        6 => {
+            let formed = r.flag("status")?;
+            let pairs_done = r.u32()?;
+            let pairs_goal = r.u32()?;
+            let left_out = r.u32s()?;
+            let n = r.count(15)?;
+            let mut robots = Vec::with_capacity(n);
+            for _ in 0..n {
+                robots.push(RobotStatus {
+                    id: r.u32()?,
+                    pilot: r.flag("status")?,
+                    alive: r.flag("status")?,
+                    busy: r.flag("status")?,
+                    assembly: Some(r.u32()?).filter(|&a| a != u32::MAX),
+                    pairs: r.u32()?,
+                });
+            }
+            Message::Status {
+                formed,
+                pairs_done,
+                pairs_goal,
+                left_out,
+                robots,
+            }
+        }
         k => return Err(DecodeError::UnknownKind(k)),
     };
     if r.at != bytes.len() {
@@ -281,6 +364,13 @@ impl Writer {
     }
     fn u64(&mut self, v: u64) {
         self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    /// A counted list of u32.
+    fn u32s(&mut self, v: &[u32]) {
+        self.u32(v.len() as u32);
+        for &x in v {
+            self.u32(x);
+        }
     }
     fn f64(&mut self, v: f64) {
         self.0.extend_from_slice(&v.to_le_bytes());
@@ -356,6 +446,18 @@ impl Reader<'_> {
             self.take(8)?.try_into().expect("8 bytes"),
         ))
     }
+    /// A counted list of u32.
+    fn u32s(&mut self) -> Result<Vec<u32>, DecodeError> {
+        let n = self.count(4)?;
+        (0..n).map(|_| self.u32()).collect()
+    }
+    fn flag(&mut self, what: &'static str) -> Result<bool, DecodeError> {
+        match self.u8()? {
+            0 => Ok(false),
+            1 => Ok(true),
+            _ => Err(DecodeError::Invalid(what)),
+        }
+    }
     fn finite(&mut self, what: &'static str) -> Result<f64, DecodeError> {
         let v = self.f64()?;
         if v.is_finite() {
@@ -414,7 +516,9 @@ mod tests {
         vec![
             Message::PoseFrame {
                 scenario_hash: 7,
+                lockstep: true,
                 poses: vec![Pose::new(0.1, -0.2, 3.0), Pose::new(0.0, 0.0, 0.0)],
+                live: vec![true, false],
             },
             Message::Directive {
                 scenario_hash: 9,
@@ -441,6 +545,7 @@ mod tests {
                     b: 1,
                     point_b: 7,
                 }],
+                left_out: vec![3],
             },
             Message::UHat {
                 robot: 3,
@@ -454,6 +559,30 @@ mod tests {
             Message::Command {
                 robot: 4,
                 pwm: [-61.0, 180.0],
+            },
+            Message::Status {
+                formed: false,
+                pairs_done: 2,
+                pairs_goal: 3,
+                left_out: vec![2],
+                robots: vec![
+                    RobotStatus {
+                        id: 1,
+                        pilot: true,
+                        alive: true,
+                        busy: false,
+                        assembly: Some(0),
+                        pairs: 2,
+                    },
+                    RobotStatus {
+                        id: 2,
+                        pilot: false,
+                        alive: false,
+                        busy: true,
+                        assembly: None,
+                        pairs: 0,
+                    },
+                ],
             },
         ]
     }

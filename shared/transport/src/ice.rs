@@ -254,6 +254,26 @@ impl IceConfig {
         Ok(())
     }
 
+    /// Whether a live process still has a node under this root (an observer, a `puzzle status`,
+    /// a process of the swarm that has not exited yet): then [`IceConfig::remove_all`] must wait.
+    pub fn in_use(&self) -> Result<bool, TransportError> {
+        if !std::path::Path::new(&self.root_string()?).exists() {
+            return Ok(false);
+        }
+        let config = self.iceoryx2()?;
+        let mut alive = false;
+        Node::<Service>::list(&config, |state| {
+            alive |= matches!(state, NodeState::Alive(_));
+            if alive {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        })
+        .map_err(|e| backend(format!("list nodes: {e:?}")))?;
+        Ok(alive)
+    }
+
     /// The iceoryx2 configuration: defaults with this root and prefix.
     fn iceoryx2(&self) -> Result<Config, TransportError> {
         let root = self.root_string()?;

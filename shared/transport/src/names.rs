@@ -25,6 +25,11 @@ pub fn coordinator_ustar(swarm: &str) -> String {
     format!("puzzle/{swarm}/coordinator/ustar")
 }
 
+/// Coordinator → `puzzle status`: the swarm as the coordinator sees it, a few times a second.
+pub fn coordinator_status(swarm: &str) -> String {
+    format!("puzzle/{swarm}/coordinator/status")
+}
+
 /// Agent → coordinator and followers: the agent's û of a tick.
 pub fn agent_uhat(swarm: &str, robot: u32) -> String {
     format!("puzzle/{swarm}/agent/{robot}/uhat")

@@ -1,0 +1,381 @@
+//! Processes started one by one over iceoryx2, killed with SIGKILL and started again: an agent's
+//! loss re-plans the goal without its robot and its return completes the goal; a coordinator's
+//! loss holds the world's clock and a new coordinator finishes from the poses; a process on
+//! another scenario is refused; garbage and stale messages on the bus change nothing.
+
+use crate::util::{puzzle, scenario_path, stderr, stdout};
+use puzzle_transport::Transport;
+use puzzle_transport::codec::{Header, Message, decode, encode};
+use puzzle_transport::ice::{IceConfig, IceTransport};
+use puzzle_transport::names;
+use serde_json::Value;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Every wait of these tests ends here at the latest; a test that needs longer has hung.
+const PATIENCE: Duration = Duration::from_secs(240);
+
+/// The processes of one swarm: killed and reaped, and the swarm's shared memory removed,
+/// however the test ends.
+struct Swarm {
+    name: String,
+    scenario: String,
+    world: Option<Child>,
+    others: Vec<(String, Child)>,
+}
+
+impl Swarm {
+    fn new(name: &str, scenario: &str) -> Self {
+        let _ = IceConfig::for_swarm(name).remove_all();
+        Self {
+            name: name.into(),
+            scenario: scenario_path(scenario).display().to_string(),
+            world: None,
+            others: Vec::new(),
+        }
+    }
+
+    fn args(&self, role: &str, scenario: &str) -> Vec<String> {
+        vec![
+            role.into(),
+            scenario.into(),
+            "--swarm".into(),
+            self.name.clone(),
+        ]
+    }
+
+    fn spawn(args: &[String], stdout: Stdio) -> Child {
+        Command::new(env!("CARGO_BIN_EXE_puzzle"))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("puzzle starts")
+    }
+
+    fn start_world(&mut self) {
+        let mut args = self.args("world", &self.scenario);
+        args.extend(["--lockstep".into(), "--json".into()]);
+        self.world = Some(Self::spawn(&args, Stdio::piped()));
+    }
+
+    fn start(&mut self, label: &str, role: &str, extra: &[&str]) {
+        self.start_on(label, role, &self.scenario.clone(), extra);
+    }
+
+    fn start_on(&mut self, label: &str, role: &str, scenario: &str, extra: &[&str]) {
+        let mut args = self.args(role, scenario);
+        args.extend(extra.iter().map(|s| s.to_string()));
+        self.others
+            .push((label.into(), Self::spawn(&args, Stdio::null())));
+    }
+
+    fn start_all(&mut self, robots: &[u32]) {
+        self.start_world();
+        self.start("coordinator", "coordinator", &[]);
+        for id in robots {
+            self.start(&format!("agent {id}"), "agent", &["--id", &id.to_string()]);
+        }
+    }
+
+    /// SIGKILL, no goodbye; the child is reaped.
+    fn kill(&mut self, label: &str) {
+        let k = self
+            .others
+            .iter()
+            .position(|(l, _)| l == label)
+            .unwrap_or_else(|| panic!("no process {label}"));
+        let (_, mut c) = self.others.remove(k);
+        c.kill().expect("kill");
+        c.wait().expect("reap");
+    }
+
+    /// Waits for a process to exit by itself and returns its output.
+    fn wait_exit(&mut self, label: &str) -> Output {
+        let k = self
+            .others
+            .iter()
+            .position(|(l, _)| l == label)
+            .unwrap_or_else(|| panic!("no process {label}"));
+        let (_, c) = self.others.remove(k);
+        bounded_output(c, label)
+    }
+
+    /// Waits for the world to end and returns its JSON report.
+    fn world_report(&mut self) -> Value {
+        let c = self.world.take().expect("a world was started");
+        let o = bounded_output(c, "world");
+        assert_eq!(o.status.code(), Some(0), "world: {}", stderr(&o));
+        serde_json::from_str(stdout(&o).trim()).expect("the world prints one JSON object")
+    }
+
+    /// `puzzle status --json` for this swarm, until `want` holds.
+    fn status_until(&self, what: &str, want: impl Fn(&Value) -> bool) -> Value {
+        let start = Instant::now();
+        let mut last = Value::Null;
+        while start.elapsed() < PATIENCE {
+            let o = puzzle(&["status", "--json", "--swarm", &self.name, "--wait", "2"]);
+            if o.status.code() == Some(0) {
+                last = serde_json::from_str(stdout(&o).trim()).expect("status prints JSON");
+                if want(&last) {
+                    return last;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        panic!(
+            "swarm {}: {what} did not happen; last status {last}",
+            self.name
+        );
+    }
+}
+
+impl Drop for Swarm {
+    fn drop(&mut self) {
+        for c in self
+            .world
+            .iter_mut()
+            .chain(self.others.iter_mut().map(|o| &mut o.1))
+        {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        let _ = IceConfig::for_swarm(&self.name).remove_all();
+    }
+}
+
+fn bounded_output(c: Child, label: &str) -> Output {
+    crate::util::bounded_output(c, label, PATIENCE)
+}
+
+fn mesh4_ids() -> Vec<u32> {
+    crate::util::shipped("mesh4")
+        .robots
+        .iter()
+        .map(|r| r.id.0)
+        .collect()
+}
+
+/// The robot that closes the last goal pair of mesh4's plan (it is still free early on).
+fn last_mover() -> u32 {
+    let o = puzzle(&[
+        "plan",
+        "--json",
+        &scenario_path("mesh4").display().to_string(),
+    ]);
+    let v: Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let pairs = v["pairs"].as_array().unwrap();
+    pairs[pairs.len() - 1]["b"]["robot"].as_u64().unwrap() as u32
+}
+
+fn robot(status: &Value, id: u32) -> &Value {
+    status["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["id"].as_u64() == Some(id as u64))
+        .unwrap_or_else(|| panic!("robot {id} in {status}"))
+}
+
+#[test]
+fn a_killed_agent_is_planned_around_and_rejoins_when_restarted() {
+    let ids = mesh4_ids();
+    let lost = last_mover();
+    let mut swarm = Swarm::new("recover-agent", "mesh4");
+    swarm.start_all(&ids);
+    swarm.status_until("the run starting", |s| s["tick"].as_u64() > Some(50));
+    swarm.kill(&format!("agent {lost}"));
+
+    // The coordinator drops the robot, re-plans without it, and the rest couple.
+    let reduced = swarm.status_until("the goal without the lost robot forming", |s| {
+        s["formed_without_left_out"] == Value::Bool(true)
+    });
+    assert_eq!(robot(&reduced, lost)["alive"], Value::Bool(false));
+    assert_eq!(reduced["left_out"], serde_json::json!([lost]));
+    assert_eq!(reduced["formed"], Value::Bool(false), "not the whole goal");
+    assert_eq!(
+        (
+            reduced["pairs_formed"].as_u64(),
+            reduced["pairs_goal"].as_u64()
+        ),
+        (Some(2), Some(2)),
+        "an L of three: two pairs"
+    );
+    let rest: Vec<u32> = ids.iter().copied().filter(|&id| id != lost).collect();
+    for &id in &rest {
+        assert!(robot(&reduced, id)["assembly"].is_u64(), "{reduced}");
+        assert_eq!(
+            robot(&reduced, id)["assembly"],
+            robot(&reduced, rest[0])["assembly"],
+            "the other three are one assembly: {reduced}"
+        );
+    }
+
+    // The same id again: it rejoins and the whole goal forms.
+    swarm.start(
+        &format!("agent {lost}"),
+        "agent",
+        &["--id", &lost.to_string()],
+    );
+    let report = swarm.world_report();
+    let summary = &report["summary"];
+    assert_eq!(summary["formed"], Value::Bool(true), "{report}");
+    assert_eq!(summary["pairs_formed"].as_u64(), Some(3));
+    assert_eq!(report["left_out"], serde_json::json!([]));
+    assert_eq!(summary["coupling_breaks"].as_u64(), Some(0));
+}
+
+#[test]
+fn a_killed_coordinator_holds_the_clock_and_a_new_one_finishes() {
+    let ids = mesh4_ids();
+    let mut swarm = Swarm::new("recover-coordinator", "mesh4");
+    swarm.start_all(&ids);
+    swarm.status_until("a first pair", |s| s["pairs_formed"].as_u64() >= Some(1));
+    swarm.kill("coordinator");
+
+    // Every robot stops: the lock-step world holds its clock. At most the tick whose commands
+    // were already made (free robots act on the last directive; members of an assembly send
+    // zero once u* does not come) is stepped; after it the world re-sends one frame.
+    let mut t = IceTransport::new(&IceConfig::for_swarm(&swarm.name)).expect("observer");
+    t.subscribe(&names::world_poses(&swarm.name)).unwrap();
+    let mut frames: Vec<(u64, Vec<[f64; 3]>)> = Vec::new();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(6) {
+        if let Some(r) = t.recv(Duration::from_millis(100)).unwrap()
+            && let Ok((h, Message::PoseFrame { poses, .. })) = decode(&r.bytes)
+        {
+            frames.push((h.tick, poses.iter().map(|p| p.to_array()).collect()));
+        }
+    }
+    let mut ticks: Vec<u64> = frames.iter().map(|f| f.0).collect();
+    ticks.dedup();
+    assert!(
+        frames.len() >= 10,
+        "the world keeps asking: {} frames",
+        frames.len()
+    );
+    assert!(
+        ticks.len() <= 2,
+        "no robot moves while no coordinator is alive: ticks {ticks:?}"
+    );
+    let held = frames.iter().filter(|f| f.0 == ticks[ticks.len() - 1]);
+    assert!(held.clone().all(|f| f.1 == frames[frames.len() - 1].1));
+    drop(t);
+
+    // A new coordinator rebuilds C_conn from the poses and finishes the formation.
+    swarm.start("coordinator 2", "coordinator", &[]);
+    let report = swarm.world_report();
+    assert_eq!(report["summary"]["formed"], Value::Bool(true), "{report}");
+    assert_eq!(report["summary"]["pairs_formed"].as_u64(), Some(3));
+    assert_eq!(report["summary"]["coupling_breaks"].as_u64(), Some(0));
+}
+
+#[test]
+fn a_process_on_another_scenario_is_refused() {
+    let ids = mesh4_ids();
+    let mut swarm = Swarm::new("foreign-scenario", "mesh4");
+    swarm.start_world();
+    for id in &ids {
+        swarm.start(&format!("agent {id}"), "agent", &["--id", &id.to_string()]);
+    }
+    // A coordinator started on another file: it refuses the world's frames and says why.
+    let line4 = scenario_path("line4").display().to_string();
+    swarm.start_on("coordinator", "coordinator", &line4, &[]);
+    let o = swarm.wait_exit("coordinator");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("another scenario"), "{}", stderr(&o));
+}
+
+#[test]
+fn garbage_and_stale_messages_on_the_bus_change_nothing() {
+    let swarm_name = "garbage-bus";
+    let _ = IceConfig::for_swarm(swarm_name).remove_all();
+    let scenario = crate::util::shipped("mesh4");
+    let hash = puzzleswarm::runtime::scenario_hash(&scenario);
+    let expected: Value = {
+        let o = puzzle(&["simulate", "--json"]);
+        serde_json::from_str::<Value>(stdout(&o).trim()).unwrap()["final_poses"].clone()
+    };
+    let run = std::thread::spawn(move || {
+        crate::util::puzzle_bounded(
+            &[
+                "run",
+                "--lockstep",
+                "--no-plot",
+                "--json",
+                "--swarm",
+                swarm_name,
+            ],
+            PATIENCE,
+        )
+        .0
+    });
+    // Meanwhile: bytes that are no message, a pose frame with a NaN, and well-formed messages
+    // of a tick long gone, on the topics the world, the coordinator and the agents read.
+    let mut t = IceTransport::new(&IceConfig::for_swarm(swarm_name)).expect("injector");
+    let old = Header {
+        sender: 7,
+        seq: 1,
+        tick: 0,
+    };
+    let mut nan_poses: Vec<_> = scenario.robots.iter().map(|r| r.start).collect();
+    nan_poses[1].x = f64::NAN;
+    let nan_frame = encode(
+        &Header { tick: 5, ..old },
+        &Message::PoseFrame {
+            scenario_hash: hash,
+            lockstep: true,
+            poses: nan_poses,
+            live: vec![true; 4],
+        },
+    );
+    let command_topic = names::agent_command(swarm_name, scenario.robots[0].id.0);
+    // Stale: full PWM for the tick before the newest frame, which the world has finished.
+    t.subscribe(&names::world_poses(swarm_name)).unwrap();
+    let mut newest_tick = 0;
+    let (mut sent, mut stale_sent) = (0, 0);
+    while !run.is_finished() {
+        while let Ok(Some(r)) = t.recv(Duration::ZERO) {
+            if let Ok((h, Message::PoseFrame { .. })) = decode(&r.bytes) {
+                newest_tick = newest_tick.max(h.tick);
+            }
+        }
+        let _ = t.publish(&command_topic, b"\x00garbage\xff");
+        let _ = t.publish(&names::world_poses(swarm_name), &nan_frame);
+        let _ = t.publish(&names::coordinator_directive(swarm_name), b"PZ");
+        sent += 3;
+        if newest_tick >= 2 {
+            let stale = Message::Command {
+                robot: scenario.robots[0].id.0,
+                pwm: [255.0, 255.0],
+            };
+            let h = Header {
+                tick: newest_tick - 1,
+                ..old
+            };
+            let _ = t.publish(&command_topic, &encode(&h, &stale));
+            stale_sent += 1;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    drop(t);
+    let o = run.join().expect("run thread");
+    let _ = IceConfig::for_swarm(swarm_name).remove_all();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+    assert!(
+        sent > 100 && stale_sent > 10,
+        "the injector ran during the run ({sent} garbage, {stale_sent} stale messages)"
+    );
+    assert_eq!(v["formed"], Value::Bool(true));
+    assert!(
+        v["dropped"]["garbage"].as_u64() > Some(0) && v["dropped"]["stale"].as_u64() > Some(0),
+        "the world counted what it dropped: {}",
+        v["dropped"]
+    );
+    assert_eq!(
+        v["final_poses"], expected,
+        "nothing injected reached a motor: the run equals simulate bit for bit"
+    );
+}
