@@ -33,6 +33,8 @@ struct Formed {
     body: BodyGeometry,
     schedule: Schedule,
     u_hat: Vec<[f64; 2]>,
+    /// Every agent alive.
+    live: Vec<bool>,
 }
 
 impl Formed {
@@ -74,10 +76,11 @@ impl Formed {
             body,
             schedule,
             u_hat: vec![U_HAT; n],
+            live: vec![true; n],
         };
         // The input is what it claims to be: one assembly of all n robots, every goal pair latched.
         let mut check = formed.schedule.clone();
-        let d = check.update(&formed.poses, 1, &[]);
+        let d = check.update(&formed.poses, 1, &[], &formed.live);
         assert_eq!(d.assemblies.len(), 1);
         assert_eq!(d.assemblies[0].len(), n);
         assert!(check.is_formed());
@@ -136,7 +139,14 @@ fn schedule_update(bencher: Bencher, n: usize) {
     let f = Formed::new(n);
     bencher
         .with_inputs(|| f.schedule.clone())
-        .bench_local_refs(|s| s.update(black_box(&f.poses), black_box(2), black_box(&[])));
+        .bench_local_refs(|s| {
+            s.update(
+                black_box(&f.poses),
+                black_box(2),
+                black_box(&[]),
+                black_box(&f.live),
+            )
+        });
 }
 
 #[divan::bench(args = SIZES)]
@@ -173,7 +183,7 @@ fn tick(bencher: Bencher, n: usize) {
             let poses = black_box(&f.poses);
             let Directive {
                 assemblies, conn, ..
-            } = s.update(poses, black_box(2), black_box(&[]));
+            } = s.update(poses, black_box(2), black_box(&[]), black_box(&f.live));
             assemblies
                 .iter()
                 .map(|members| {
