@@ -20,28 +20,72 @@ const PATIENCE: Duration = Duration::from_secs(240);
 struct Swarm {
     name: String,
     scenario: String,
+    /// `--lockstep` for the world, or nothing (real time).
+    clock: Vec<String>,
+    /// Transport flags of the world, and of every other process (zenoh: endpoints on loopback).
+    world_transport: Vec<String>,
+    transport: Vec<String>,
     world: Option<Child>,
     others: Vec<(String, Child)>,
 }
 
 impl Swarm {
+    /// A lock-step swarm over iceoryx2.
     fn new(name: &str, scenario: &str) -> Self {
         let _ = IceConfig::for_swarm(name).remove_all();
+        let flags = vec!["--transport".to_string(), "iceoryx2".into()];
         Self {
             name: name.into(),
             scenario: scenario_path(scenario).display().to_string(),
+            clock: vec!["--lockstep".into()],
+            world_transport: flags.clone(),
+            transport: flags,
             world: None,
             others: Vec::new(),
         }
     }
 
+    /// A lock-step swarm over zenoh on loopback: the world listens on a free port, every other
+    /// process connects to it and listens on a port of its own.
+    fn over_zenoh(name: &str, scenario: &str) -> Self {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free loopback port")
+            .port();
+        let zenoh = |more: &[String]| {
+            let mut v = vec!["--transport".to_string(), "zenoh".into()];
+            v.extend(more.iter().cloned());
+            v
+        };
+        let mut swarm = Self::new(name, scenario);
+        swarm.world_transport = zenoh(&["--listen".into(), format!("tcp/127.0.0.1:{port}")]);
+        swarm.transport = zenoh(&[
+            "--connect".into(),
+            format!("tcp/127.0.0.1:{port}"),
+            "--listen".into(),
+            "tcp/127.0.0.1:0".into(),
+        ]);
+        swarm
+    }
+
+    fn in_real_time(mut self) -> Self {
+        self.clock.clear();
+        self
+    }
+
     fn args(&self, role: &str, scenario: &str) -> Vec<String> {
-        vec![
+        let mut v = vec![
             role.into(),
             scenario.into(),
             "--swarm".into(),
             self.name.clone(),
-        ]
+        ];
+        v.extend(if role == "world" {
+            self.world_transport.clone()
+        } else {
+            self.transport.clone()
+        });
+        v
     }
 
     fn spawn(args: &[String], stdout: Stdio) -> Child {
@@ -56,7 +100,8 @@ impl Swarm {
 
     fn start_world(&mut self) {
         let mut args = self.args("world", &self.scenario);
-        args.extend(["--lockstep".into(), "--json".into()]);
+        args.extend(self.clock.iter().cloned());
+        args.push("--json".into());
         self.world = Some(Self::spawn(&args, Stdio::piped()));
     }
 
@@ -115,7 +160,9 @@ impl Swarm {
         let start = Instant::now();
         let mut last = Value::Null;
         while start.elapsed() < PATIENCE {
-            let o = puzzle(&["status", "--json", "--swarm", &self.name, "--wait", "2"]);
+            let mut args = vec!["status", "--json", "--swarm", &self.name, "--wait", "2"];
+            args.extend(self.transport.iter().map(|s| s.as_str()));
+            let o = puzzle(&args);
             if o.status.code() == Some(0) {
                 last = serde_json::from_str(stdout(&o).trim()).expect("status prints JSON");
                 if want(&last) {
@@ -180,9 +227,17 @@ fn robot(status: &Value, id: u32) -> &Value {
 
 #[test]
 fn a_killed_agent_is_planned_around_and_rejoins_when_restarted() {
+    kill_and_restart_an_agent(Swarm::new("recover-agent", "mesh4"));
+}
+
+#[test]
+fn a_killed_agent_rejoins_over_zenoh() {
+    kill_and_restart_an_agent(Swarm::over_zenoh("recover-agent-zenoh", "mesh4"));
+}
+
+fn kill_and_restart_an_agent(mut swarm: Swarm) {
     let ids = mesh4_ids();
     let lost = last_mover();
-    let mut swarm = Swarm::new("recover-agent", "mesh4");
     swarm.start_all(&ids);
     swarm.status_until("the run starting", |s| s["tick"].as_u64() > Some(50));
     swarm.kill(&format!("agent {lost}"));
@@ -378,4 +433,48 @@ fn garbage_and_stale_messages_on_the_bus_change_nothing() {
         v["final_poses"], expected,
         "nothing injected reached a motor: the run equals simulate bit for bit"
     );
+}
+
+#[test]
+fn in_real_time_robots_stop_when_the_coordinator_dies_and_resume_with_a_new_one() {
+    let ids = mesh4_ids();
+    let mut swarm = Swarm::new("recover-realtime", "mesh4").in_real_time();
+    swarm.start_all(&ids);
+    swarm.status_until("a robot docking", |s| {
+        s["robots"]
+            .as_array()
+            .is_some_and(|r| r.iter().any(|r| r["busy"] == Value::Bool(true)))
+            && s["tick"].as_u64() > Some(100)
+    });
+    let mut t = IceTransport::new(&IceConfig::for_swarm(&swarm.name)).expect("observer");
+    t.subscribe(&names::world_poses(&swarm.name)).unwrap();
+    swarm.kill("coordinator");
+    // The world's clock runs on; measured in its ticks (10 ms each), every robot has stopped
+    // 200 ms after the kill: the agents stop their robots after 100 ms without a directive.
+    let mut frames: Vec<(u64, Vec<[f64; 3]>)> = Vec::new();
+    let start = Instant::now();
+    while frames.last().is_none_or(|f| f.0 < frames[0].0 + 60) && start.elapsed() < PATIENCE {
+        if let Some(r) = t.recv(Duration::from_millis(100)).unwrap()
+            && let Ok((h, Message::PoseFrame { poses, .. })) = decode(&r.bytes)
+        {
+            frames.push((h.tick, poses.iter().map(|p| p.to_array()).collect()));
+        }
+    }
+    drop(t);
+    let first = frames[0].0;
+    let after: Vec<_> = frames.iter().filter(|f| f.0 >= first + 20).collect();
+    assert!(
+        after.len() >= 10,
+        "the world kept its clock: {} frames",
+        frames.len()
+    );
+    assert!(
+        after.iter().all(|f| f.1 == after[0].1),
+        "every robot still 200 ms after the coordinator died"
+    );
+
+    swarm.start("coordinator 2", "coordinator", &[]);
+    let report = swarm.world_report();
+    assert_eq!(report["summary"]["formed"], Value::Bool(true), "{report}");
+    assert_eq!(report["clock"], Value::String("real-time".into()));
 }
