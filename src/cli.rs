@@ -41,6 +41,33 @@ pub enum Command {
     Agent(AgentArgs),
     /// Ask a running swarm how it is doing (read off the bus from its coordinator).
     Status(StatusArgs),
+    /// Print a scenario file: a line or mesh goal and seeded random starts (for scale runs).
+    Generate(GenerateArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct GenerateArgs {
+    /// Goal layout.
+    #[arg(long, default_value = "mesh", value_parser = ["mesh", "line"])]
+    pub layout: String,
+    /// Mesh rows (across the heading).
+    #[arg(long, default_value_t = 2)]
+    pub rows: usize,
+    /// Mesh columns (along the heading); for a line, its length.
+    #[arg(long, default_value_t = 2)]
+    pub cols: usize,
+    /// How many of the robots are pilots (the first ones).
+    #[arg(long, default_value_t = 1)]
+    pub pilots: usize,
+    /// Seed of the start poses and of the actuation noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Simulated seconds before the run gives up (default: 60 s per robot, at least 300 s).
+    #[arg(long)]
+    pub time_limit: Option<f64>,
+    /// Control rate, Hz.
+    #[arg(long, default_value_t = 100.0)]
+    pub rate: f64,
 }
 
 /// How a process reaches the others.
@@ -131,6 +158,9 @@ pub struct RunArgs {
     /// Name of the swarm (default: run<pid>).
     #[arg(long)]
     pub swarm: Option<String>,
+    /// Replace the start poses with seeded random ones, as `simulate --random-starts` does.
+    #[arg(long, value_name = "SEED")]
+    pub random_starts: Option<u64>,
 }
 
 #[derive(Args, Debug)]
@@ -220,6 +250,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Coordinator(a) => crate::procs::cmd_coordinator(&a, err),
         Command::Agent(a) => crate::procs::cmd_agent(&a, err),
         Command::Status(a) => crate::procs::cmd_status(&a, out),
+        Command::Generate(a) => cmd_generate(&a, out),
     };
     match result {
         Ok(code) => code,
@@ -311,14 +342,10 @@ fn cmd_simulate(
         s.world.seed = seed;
     }
     if let Some(seed) = a.random_starts {
-        let starts = puzzle_shared::scenario::random_starts(s.robots.len(), seed, 0.3, 0.2)
-            .ok_or_else(|| {
-                Failure::bad_input(format!(
-                    "--random-starts: {} robots do not fit the 0.6 m start square",
-                    s.robots.len()
-                ))
-            })?;
-        s = s.with_starts(&starts, a.seed.unwrap_or(seed));
+        s = with_random_starts(&s, seed)?;
+        if let Some(noise) = a.seed {
+            s.world.seed = noise;
+        }
     }
     if let Some(law) = &a.law {
         s.control.law = if law == "paper" {
@@ -408,6 +435,75 @@ fn cmd_simulate(
         }
     }
     Ok(if summary.formed { 0 } else { 1 })
+}
+
+/// `s` with seeded random starts in the 0.6 m square (at least 0.2 m apart, any heading); the
+/// seed also becomes the noise seed.
+pub fn with_random_starts(s: &Scenario, seed: u64) -> Result<Scenario, Failure> {
+    let starts = puzzle_shared::scenario::random_starts(s.robots.len(), seed, 0.3, 0.2)
+        .ok_or_else(|| {
+            Failure::bad_input(format!(
+                "--random-starts: {} robots do not fit the 0.6 m start square",
+                s.robots.len()
+            ))
+        })?;
+    Ok(s.with_starts(&starts, seed))
+}
+
+fn cmd_generate(a: &GenerateArgs, out: &mut dyn Write) -> Result<i32, Failure> {
+    let n = if a.layout == "line" {
+        a.cols
+    } else {
+        a.rows * a.cols
+    };
+    if n == 0 || n > 4096 {
+        return Err(Failure::bad_input(format!(
+            "--rows/--cols: {n} robots; between 1 and 4096, please"
+        )));
+    }
+    if a.pilots > n {
+        return Err(Failure::bad_input(format!(
+            "--pilots: {} pilots for {n} robots",
+            a.pilots
+        )));
+    }
+    if !(a.rate.is_finite() && a.rate > 0.0) {
+        return Err(Failure::bad_input(format!(
+            "--rate: {} Hz is not a control rate",
+            a.rate
+        )));
+    }
+    let (goal, rows_cols) = if a.layout == "line" {
+        (format!("layout = \"line\"\nn = {n}"), format!("line{n}"))
+    } else {
+        (
+            format!("layout = \"mesh\"\nrows = {}\ncols = {}", a.rows, a.cols),
+            format!("mesh{}x{}", a.rows, a.cols),
+        )
+    };
+    // The start square grows with √N so the robots are as crowded as in the 2×2 default.
+    let half = 0.3 * (n as f64 / 4.0).sqrt().max(1.0);
+    let starts = puzzle_shared::scenario::random_starts(n, a.seed, half, 0.2)
+        .ok_or_else(|| Failure::bad_input(format!("{n} robots do not fit the start square")))?;
+    let limit = a.time_limit.unwrap_or((60.0 * n as f64).max(300.0));
+    let mut text = format!(
+        "name = \"{rows_cols}-seed{}\"\n\n[goal]\n{goal}\n\n[world]\nseed = {}\ntime_limit_s = {limit:?}\ncontrol_rate_hz = {:?}\n",
+        a.seed, a.seed, a.rate
+    );
+    for (k, p) in starts.iter().enumerate() {
+        let kind = if k < a.pilots { "pilot" } else { "non-pilot" };
+        text.push_str(&format!(
+            "\n[[robot]]\nid = {}\nkind = \"{kind}\"\nstart = [{:?}, {:?}, {:?}]\n",
+            k + 1,
+            p.x,
+            p.y,
+            p.theta
+        ));
+    }
+    // What is printed must load: the same validation as any scenario file.
+    Scenario::from_toml(&text, "generated")?;
+    write!(out, "{text}").map_err(io)?;
+    Ok(0)
 }
 
 /// Whether `path` names a picture format this build can write.

@@ -230,7 +230,10 @@ impl Drop for Children {
 }
 
 pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
-    let s = load_scenario(&a.scenario)?;
+    let mut s = load_scenario(&a.scenario)?;
+    if let Some(seed) = a.random_starts {
+        s = crate::cli::with_random_starts(&s, seed)?;
+    }
     crate::roles::plan_scenario(&s).map_err(|e| plan_failure(&scenario_label(&a.scenario), e))?;
     let picture = if a.no_plot {
         None
@@ -257,17 +260,17 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
         code: 1,
         message: format!("cannot find the puzzle binary: {e}"),
     })?;
-    // The children read the same scenario: write it out if it is the built-in one.
+    // The children read the same scenario: write it out unless it is a file as it stands.
     let dir = std::env::temp_dir().join(format!("puzzleswarm-{swarm}"));
     std::fs::create_dir_all(&dir).map_err(|e| Failure {
         code: 1,
         message: format!("{}: {e}", dir.display()),
     })?;
     let scenario_file: PathBuf = match &a.scenario.scenario {
-        Some(p) => p.clone(),
-        None => {
+        Some(p) if a.random_starts.is_none() => p.clone(),
+        _ => {
             let p = dir.join("scenario.toml");
-            std::fs::write(&p, crate::cli::DEFAULT_SCENARIO).map_err(|e| Failure {
+            std::fs::write(&p, s.to_toml()).map_err(|e| Failure {
                 code: 1,
                 message: format!("{}: {e}", p.display()),
             })?;

@@ -136,3 +136,43 @@ fn missing_file_bad_flag_and_bad_picture_name_exit_two() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--plot"), "{}", stderr(&o));
 }
+
+#[test]
+fn generate_prints_a_scenario_that_plans() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = puzzle(&[
+        "generate", "--rows", "3", "--cols", "4", "--pilots", "2", "--seed", "9",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let path = write(dir.path(), "m12.toml", &stdout(&o));
+    let plan = puzzle(&["plan", &path, "--json"]);
+    assert_eq!(plan.status.code(), Some(0), "{}", stderr(&plan));
+    let v: Value = serde_json::from_str(stdout(&plan).trim()).unwrap();
+    assert_eq!(v["assignment"].as_array().unwrap().len(), 12);
+    assert_eq!(v["pairs"].as_array().unwrap().len(), 11);
+    let again = puzzle(&[
+        "generate", "--rows", "3", "--cols", "4", "--pilots", "2", "--seed", "9",
+    ]);
+    assert_eq!(stdout(&again), stdout(&o), "the same seed, the same file");
+    for bad in [
+        vec!["generate", "--pilots", "5"],
+        vec!["generate", "--rows", "0"],
+        vec!["generate", "--rate", "0"],
+    ] {
+        let o = puzzle(&bad);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        assert!(stderr(&o).contains(bad[1]), "{bad:?}: {}", stderr(&o));
+    }
+}
+
+#[test]
+fn status_without_a_swarm_says_so() {
+    let o = puzzle(&["status", "--swarm", "nobody-here", "--wait", "0.3"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("no coordinator answered on swarm nobody-here"),
+        "{}",
+        stderr(&o)
+    );
+    let _ = puzzle_transport::ice::IceConfig::for_swarm("nobody-here").remove_all();
+}

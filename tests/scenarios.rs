@@ -37,3 +37,12 @@ fn same_seed_same_run_and_other_seed_other_run() {
         "the seed drives the actuation noise"
     );
 }
+
+#[test]
+fn every_shipped_scenario_written_out_reads_back_the_same() {
+    for name in shipped_names() {
+        let s = shipped(&name);
+        let again = puzzle_shared::Scenario::from_toml(&s.to_toml(), &name).expect("reads back");
+        assert_eq!(again, s, "{name}");
+    }
+}

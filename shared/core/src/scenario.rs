@@ -489,6 +489,60 @@ pub fn random_starts(
 }
 
 impl Scenario {
+    /// The scenario as a file that [`Scenario::from_toml`] reads back to the same scenario
+    /// (numbers are written in their shortest exact form).
+    pub fn to_toml(&self) -> String {
+        use std::fmt::Write;
+        let f = |x: f64| format!("{x:?}");
+        let pose = |p: &Pose| format!("[{}, {}, {}]", f(p.x), f(p.y), f(p.theta));
+        let mut t = String::new();
+        let _ = writeln!(t, "name = {:?}\n\n[goal]", self.name);
+        match &self.layout {
+            GoalLayout::Line { n } => {
+                let _ = writeln!(t, "layout = \"line\"\nn = {n}");
+            }
+            GoalLayout::Mesh { rows, cols } => {
+                let _ = writeln!(t, "layout = \"mesh\"\nrows = {rows}\ncols = {cols}");
+            }
+            GoalLayout::Poses(poses) => {
+                let list: Vec<String> = poses.iter().map(pose).collect();
+                let _ = writeln!(t, "layout = \"poses\"\nposes = [{}]", list.join(", "));
+            }
+        }
+        if !self.pilot_slots.is_empty() {
+            let slots: Vec<String> = self.pilot_slots.iter().map(|s| s.to_string()).collect();
+            let _ = writeln!(t, "pilot_slots = [{}]", slots.join(", "));
+        }
+        let w = &self.world;
+        let _ = writeln!(
+            t,
+            "\n[world]\nseed = {}\ntime_limit_s = {}\ncontrol_rate_hz = {}\nnoise = {}\nnoise_level = {}",
+            w.seed,
+            f(w.time_limit_s),
+            f(w.control_rate_hz),
+            w.noise,
+            f(w.noise_level)
+        );
+        let c = &self.control;
+        let _ = writeln!(
+            t,
+            "\n[control]\nlaw = \"{}\"\nk_bias = {}\ntheta_bias = {}",
+            c.law.as_str(),
+            f(c.k_bias),
+            f(c.theta_bias)
+        );
+        for r in &self.robots {
+            let _ = writeln!(
+                t,
+                "\n[[robot]]\nid = {}\nkind = \"{}\"\nstart = {}",
+                r.id.0,
+                r.kind.as_str(),
+                pose(&r.start)
+            );
+        }
+        t
+    }
+
     /// The same scenario with other start poses (robot order kept) and another seed.
     pub fn with_starts(&self, starts: &[Pose], seed: u64) -> Self {
         let mut s = self.clone();
@@ -503,6 +557,16 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_scenario_written_out_reads_back_the_same() {
+        let s = Scenario::from_toml(OK, "ok.toml").unwrap();
+        let starts = random_starts(s.robots.len(), 3, 0.3, 0.2).unwrap();
+        for s in [s.clone(), s.with_starts(&starts, 11)] {
+            let text = s.to_toml();
+            assert_eq!(Scenario::from_toml(&text, "again.toml"), Ok(s), "{text}");
+        }
+    }
 
     const OK: &str = r#"
 [goal]
