@@ -43,6 +43,31 @@ pub enum Command {
     Status(StatusArgs),
     /// Print a scenario file: a line or mesh goal and seeded random starts (for scale runs).
     Generate(GenerateArgs),
+    /// Measure the pose → û → u* → PWM round trip of one tick over each transport.
+    Bench(BenchArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// all, memory (two threads), iceoryx2 or zenoh (two processes on loopback).
+    #[arg(long, default_value = "all", value_parser = ["all", "memory", "iceoryx2", "zenoh"])]
+    pub transport: String,
+    /// Robots in the pose frame (its size).
+    #[arg(long, default_value_t = 4)]
+    pub robots: usize,
+    /// Timed round trips per transport.
+    #[arg(long, default_value_t = 10_000)]
+    pub round_trips: u64,
+    /// Print one JSON array instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Be the agent side of the benchmark (the benchmark starts it itself).
+    #[arg(long, hide = true)]
+    pub agent_side: bool,
+    #[arg(long, hide = true, default_value = "bench")]
+    pub swarm: String,
+    #[arg(long, hide = true)]
+    pub connect: Vec<String>,
 }
 
 #[derive(Args, Debug)]
@@ -251,6 +276,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Agent(a) => crate::procs::cmd_agent(&a, err),
         Command::Status(a) => crate::procs::cmd_status(&a, out),
         Command::Generate(a) => cmd_generate(&a, out),
+        Command::Bench(a) => crate::bench::cmd_bench(&a, out, err),
     };
     match result {
         Ok(code) => code,

@@ -1,8 +1,9 @@
 //! The `puzzle` front command's library: the per-process tick functions ([`roles`]), the
 //! in-process closed loop over them ([`sim`]), the process loops over a transport ([`runtime`]),
-//! the process subcommands and the local swarm launcher ([`procs`]), pictures ([`plot`]) and
-//! argument parsing ([`cli`]). Integration tests drive the same functions.
+//! the process subcommands and the local swarm launcher ([`procs`]), pictures ([`plot`]), the
+//! transport benchmark ([`bench`]) and argument parsing ([`cli`]). Integration tests drive the same functions.
 
+pub mod bench;
 pub mod cli;
 pub mod plot;
 pub mod procs;

@@ -176,3 +176,31 @@ fn status_without_a_swarm_says_so() {
     );
     let _ = puzzle_transport::ice::IceConfig::for_swarm("nobody-here").remove_all();
 }
+
+#[test]
+fn bench_transport_completes_every_round_trip_on_each_backend() {
+    let (o, _) = crate::util::puzzle_bounded(
+        &["bench", "--round-trips", "50", "--robots", "9", "--json"],
+        std::time::Duration::from_secs(120),
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON array");
+    let names: Vec<&str> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["transport"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["memory", "iceoryx2", "zenoh"]);
+    for r in v.as_array().unwrap() {
+        assert_eq!(r["lost"].as_u64(), Some(0), "{r}");
+        assert_eq!(r["round_trip_us"]["samples"].as_u64(), Some(50), "{r}");
+        assert!(r["messages_per_s"].as_f64() > Some(0.0), "{r}");
+        // A pose frame of nine robots: header, hash, flag, 9 poses, 9 liveness bytes.
+        assert_eq!(
+            r["frame_bytes"].as_u64(),
+            Some(24 + 8 + 1 + 4 + 9 * 24 + 4 + 9),
+            "{r}"
+        );
+    }
+}

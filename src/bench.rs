@@ -1,0 +1,333 @@
+//! `puzzle bench transport`: the pose → û → u* → PWM round trip of one tick between an agent and
+//! the world + coordinator side, over the in-memory bus (two threads), iceoryx2 and zenoh on
+//! loopback (two processes: this one and an agent side it starts). The messages are the real
+//! encodings of one tick of an N-robot swarm.
+
+use crate::runtime::Latency;
+use puzzle_shared::Pose;
+use puzzle_transport::codec::{Header, Message, decode, encode};
+use puzzle_transport::memory::MemoryBus;
+use puzzle_transport::{Transport, TransportError, names};
+use std::time::{Duration, Instant};
+
+/// The last tick: tells the agent side to leave.
+const STOP: u64 = u64::MAX;
+/// The robot the agent side plays.
+const ROBOT: u32 = 1;
+
+/// What one transport measured.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TransportResult {
+    pub transport: String,
+    pub robots: usize,
+    pub round_trips: u64,
+    /// Round trips that did not complete within a second.
+    pub lost: u64,
+    /// One round trip: frame sent → command received, microseconds.
+    pub round_trip_us: Latency,
+    /// Messages (four per round trip) per second of the whole run.
+    pub messages_per_s: f64,
+    /// Bytes of the pose frame.
+    pub frame_bytes: usize,
+}
+
+fn header(tick: u64, sender: u32) -> Header {
+    Header {
+        sender,
+        seq: tick,
+        tick,
+    }
+}
+
+fn frame(tick: u64, robots: usize) -> Vec<u8> {
+    let poses = (0..robots)
+        .map(|k| Pose::new(0.05 * k as f64, 0.01 * k as f64, 0.001 * k as f64))
+        .collect();
+    encode(
+        &header(tick, u32::MAX),
+        &Message::PoseFrame {
+            scenario_hash: 1,
+            lockstep: true,
+            poses,
+            live: vec![true; robots],
+        },
+    )
+}
+
+/// Waits for a message of `tick` on `topic`; None after `timeout`.
+fn wait(
+    t: &mut dyn Transport,
+    topic: &str,
+    tick: u64,
+    timeout: Duration,
+) -> Result<Option<Message>, TransportError> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Ok(None);
+        }
+        if let Some(r) = t.recv(left)?
+            && r.topic == topic
+            && let Ok((h, m)) = decode(&r.bytes)
+            && h.tick == tick
+        {
+            return Ok(Some(m));
+        }
+    }
+}
+
+/// The agent side: answers every frame with û and every u* with a command, until told to stop
+/// or nothing comes for `idle`.
+pub fn agent_side(
+    t: &mut dyn Transport,
+    swarm: &str,
+    idle: Duration,
+) -> Result<(), TransportError> {
+    let (poses, ustar) = (names::world_poses(swarm), names::coordinator_ustar(swarm));
+    let (uhat, command) = (
+        names::agent_uhat(swarm, ROBOT),
+        names::agent_command(swarm, ROBOT),
+    );
+    t.subscribe(&poses)?;
+    t.subscribe(&ustar)?;
+    t.declare_alive(&names::alive_agent(swarm, ROBOT))?;
+    loop {
+        let Some(r) = t.recv(idle)? else {
+            return Ok(());
+        };
+        let Ok((h, _)) = decode(&r.bytes) else {
+            continue;
+        };
+        if h.tick == STOP {
+            return Ok(());
+        }
+        if r.topic == poses {
+            let m = Message::UHat {
+                robot: ROBOT,
+                u: [0.05, 0.1],
+                target: [0.05, 0.1],
+                blocked_by: Vec::new(),
+            };
+            t.publish(&uhat, &encode(&header(h.tick, ROBOT), &m))?;
+        } else if r.topic == ustar {
+            let m = Message::Command {
+                robot: ROBOT,
+                pwm: [120.0, 140.0],
+            };
+            t.publish(&command, &encode(&header(h.tick, ROBOT), &m))?;
+        }
+    }
+}
+
+/// The world + coordinator side: `round_trips` timed round trips after the agent side answers.
+pub fn measure(
+    t: &mut dyn Transport,
+    swarm: &str,
+    transport: &str,
+    robots: usize,
+    round_trips: u64,
+) -> Result<TransportResult, TransportError> {
+    let (poses, ustar) = (names::world_poses(swarm), names::coordinator_ustar(swarm));
+    let (uhat, command) = (
+        names::agent_uhat(swarm, ROBOT),
+        names::agent_command(swarm, ROBOT),
+    );
+    t.subscribe(&uhat)?;
+    t.subscribe(&command)?;
+    t.declare_alive(&names::alive_world(swarm))?;
+    // Until the agent side answers: its subscriptions may take a while to be discovered.
+    let warmup = Instant::now();
+    loop {
+        t.publish(&poses, &frame(0, robots))?;
+        if wait(t, &uhat, 0, Duration::from_millis(100))?.is_some() {
+            break;
+        }
+        if warmup.elapsed() > Duration::from_secs(30) {
+            return Err(TransportError::Backend {
+                backend: "bench",
+                message: "the agent side did not answer within 30 s".into(),
+            });
+        }
+    }
+    let ustar_msg = Message::UStar {
+        commands: vec![(0, [0.05, 0.1])],
+    };
+    let frames: Vec<Vec<u8>> = (1..=round_trips).map(|k| frame(k, robots)).collect();
+    let frame_bytes = frames.first().map(|f| f.len()).unwrap_or(0);
+    let mut times = Vec::with_capacity(round_trips as usize);
+    let mut lost = 0;
+    let started = Instant::now();
+    for (k, bytes) in (1..=round_trips).zip(&frames) {
+        let t0 = Instant::now();
+        t.publish(&poses, bytes)?;
+        if wait(t, &uhat, k, Duration::from_secs(1))?.is_none() {
+            lost += 1;
+            continue;
+        }
+        t.publish(&ustar, &encode(&header(k, u32::MAX - 1), &ustar_msg))?;
+        if wait(t, &command, k, Duration::from_secs(1))?.is_none() {
+            lost += 1;
+            continue;
+        }
+        times.push(t0.elapsed().as_micros() as u64);
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let done = times.len() as f64;
+    for _ in 0..3 {
+        t.publish(&poses, &frame(STOP, 1))?;
+    }
+    Ok(TransportResult {
+        transport: transport.into(),
+        robots,
+        round_trips,
+        lost,
+        round_trip_us: Latency::of(times),
+        messages_per_s: 4.0 * done / elapsed.max(1e-9),
+        frame_bytes,
+    })
+}
+
+/// Both sides over the in-memory bus, on two threads.
+pub fn memory(robots: usize, round_trips: u64) -> Result<TransportResult, TransportError> {
+    let bus = MemoryBus::new();
+    let mut agent = bus.endpoint();
+    let mut world = bus.endpoint();
+    std::thread::scope(|s| {
+        let a = s.spawn(move || agent_side(&mut agent, "bench", Duration::from_secs(5)));
+        let r = measure(&mut world, "bench", "memory", robots, round_trips);
+        let _ = a.join();
+        r
+    })
+}
+
+/// `puzzle bench transport`.
+pub fn cmd_bench(
+    a: &crate::cli::BenchArgs,
+    out: &mut dyn std::io::Write,
+    err: &mut dyn std::io::Write,
+) -> Result<i32, crate::cli::Failure> {
+    use crate::cli::{Failure, TransportArgs, io};
+    use crate::procs::make_transport;
+    let failure = |e: TransportError| Failure {
+        code: 1,
+        message: format!("bench: {e}"),
+    };
+    if a.robots == 0 || a.robots > 2000 {
+        return Err(Failure::bad_input(format!(
+            "--robots: {} robots; between 1 and 2000 (a pose frame must fit in 64 KiB)",
+            a.robots
+        )));
+    }
+    if a.agent_side {
+        let mut t = make_transport(&TransportArgs {
+            transport: a.transport.clone(),
+            swarm: a.swarm.clone(),
+            listen: vec!["tcp/127.0.0.1:0".into()],
+            connect: a.connect.clone(),
+            multicast: false,
+        })?;
+        agent_side(t.as_mut(), &a.swarm, Duration::from_secs(10)).map_err(failure)?;
+        return Ok(0);
+    }
+    let which: Vec<&str> = match a.transport.as_str() {
+        "all" => vec!["memory", "iceoryx2", "zenoh"],
+        t => vec![t],
+    };
+    let exe = std::env::current_exe().map_err(|e| Failure {
+        code: 1,
+        message: format!("cannot find the puzzle binary: {e}"),
+    })?;
+    let mut results = Vec::new();
+    for transport in which {
+        if !a.json {
+            let _ = writeln!(
+                err,
+                "{transport}: {} round trips of a {}-robot tick…",
+                a.round_trips, a.robots
+            );
+        }
+        let r = if transport == "memory" {
+            memory(a.robots, a.round_trips).map_err(failure)?
+        } else {
+            let swarm = format!("bench{}{transport}", std::process::id());
+            let mut listen = Vec::new();
+            let mut child_args: Vec<String> = vec![
+                "bench".into(),
+                "--agent-side".into(),
+                "--transport".into(),
+                transport.into(),
+                "--swarm".into(),
+                swarm.clone(),
+            ];
+            if transport == "zenoh" {
+                let port = std::net::TcpListener::bind("127.0.0.1:0")
+                    .and_then(|l| l.local_addr())
+                    .map_err(|e| Failure {
+                        code: 1,
+                        message: format!("no free loopback port: {e}"),
+                    })?
+                    .port();
+                listen.push(format!("tcp/127.0.0.1:{port}"));
+                child_args.extend(["--connect".into(), format!("tcp/127.0.0.1:{port}")]);
+            }
+            let mut t = make_transport(&TransportArgs {
+                transport: transport.into(),
+                swarm: swarm.clone(),
+                listen,
+                connect: Vec::new(),
+                multicast: false,
+            })?;
+            let mut child = std::process::Command::new(&exe)
+                .args(&child_args)
+                .stdin(std::process::Stdio::null())
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .map_err(|e| Failure {
+                    code: 1,
+                    message: format!("cannot start the agent side: {e}"),
+                })?;
+            let r = measure(t.as_mut(), &swarm, transport, a.robots, a.round_trips);
+            let _ = child.kill();
+            let _ = child.wait();
+            drop(t);
+            if transport == "iceoryx2" {
+                let _ = puzzle_transport::ice::IceConfig::for_swarm(&swarm).remove_all();
+            }
+            r.map_err(failure)?
+        };
+        results.push(r);
+    }
+    if a.json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&results).expect("results serialise")
+        )
+        .map_err(io)?;
+    } else {
+        writeln!(
+            out,
+            "transport   robots  frame B  round trips  lost   p50 µs   p99 µs   max µs   messages/s"
+        )
+        .map_err(io)?;
+        for r in &results {
+            writeln!(
+                out,
+                "{:<10}  {:>6}  {:>7}  {:>11}  {:>4}  {:>7}  {:>7}  {:>7}  {:>11.0}",
+                r.transport,
+                r.robots,
+                r.frame_bytes,
+                r.round_trips,
+                r.lost,
+                r.round_trip_us.p50,
+                r.round_trip_us.p99,
+                r.round_trip_us.max,
+                r.messages_per_s
+            )
+            .map_err(io)?;
+        }
+    }
+    Ok(0)
+}
