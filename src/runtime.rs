@@ -873,11 +873,9 @@ pub fn run_agent(
     t.subscribe(&names::world_poses(&cfg.swarm))?;
     t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
     t.subscribe(&names::coordinator_ustar(&cfg.swarm))?;
-    for &other in &ids {
-        if other != id {
-            t.subscribe(&names::agent_uhat(&cfg.swarm, other))?;
-        }
-    }
+    // The û of another agent is read only while following it: subscribed when a Follow task
+    // first names it (lock-step re-sends cover the tick that subscription may miss), so N agents
+    // hold O(N) subscriptions, not N².
     let mut ep = Endpoint::new(t, id, hash);
     let mut role = AgentRole::new(s, index);
     let uhat_topic = names::agent_uhat(&cfg.swarm, id);
@@ -976,6 +974,7 @@ pub fn run_agent(
         let leader_target = match task {
             Task::Follow { leader } if leader < ids.len() => {
                 let lid = ids[leader];
+                ep.t.subscribe(&names::agent_uhat(&cfg.swarm, lid))?;
                 match wait_for(
                     &mut ep,
                     &mut inbox,

@@ -1,0 +1,113 @@
+#!/usr/bin/env bash
+# Scale runs of `puzzle run`: N agent processes on this host over iceoryx2, on generated meshes
+# with seeded random starts. One line per run:
+#   N, clock, rate, formed, sim s, ticks, wall s, ticks/s, missed fraction, overruns,
+#   latency p50/p99 µs, resident MiB per agent (mean, max), coordinator and world MiB,
+#   CPU s per agent per wall second.
+#
+# usage: benches/scale.sh [N …]            (default: 16 64 256; each N a square: 16, 64, 256, …)
+# env:   PUZZLE=path/to/puzzle              (default: target/release/puzzle, built if missing)
+#        LOCKSTEP_LIMIT=seconds simulated    (lock-step runs; default: 60 per robot → formation)
+#        REALTIME_LIMIT=seconds              (real-time runs; default 20)
+#        RATES="100 30"                      (real-time rates to run; empty: none)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+sizes=("$@")
+[ ${#sizes[@]} -eq 0 ] && sizes=(16 64 256)
+if [ -z "${PUZZLE:-}" ]; then
+  cargo build --release --quiet
+  PUZZLE="${CARGO_TARGET_DIR:-target}/release/puzzle"
+fi
+rates="${RATES-100 30}"
+realtime_limit="${REALTIME_LIMIT:-20}"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+
+# Samples the resident memory and CPU time of the run's children (world, coordinator, agents)
+# once a second until the run ends, as "pid rss_kib cpu_s role" lines.
+sample() {
+  local run_pid=$1 out=$2
+  : >"$out"
+  local tck
+  tck=$(getconf CLK_TCK)
+  while kill -0 "$run_pid" 2>/dev/null; do
+    # pid, RSS KiB, CPU seconds (user + system, from /proc), role.
+    for pid in $(ps -o pid= --ppid "$run_pid" 2>/dev/null); do
+      [ -r "/proc/$pid/stat" ] || continue
+      rss=$(awk '/^VmRSS:/ { print $2 }' "/proc/$pid/status" 2>/dev/null || echo 0)
+      cpu=$(awk -v t="$tck" '{ sub(/^.*\) /, ""); printf "%.2f", ($12 + $13) / t }' "/proc/$pid/stat" 2>/dev/null || echo 0)
+      role=$(tr '\0' ' ' <"/proc/$pid/cmdline" 2>/dev/null | awk '{ print $2 }')
+      echo "$pid ${rss:-0} ${cpu:-0} $role" >>"$out"
+    done
+    sleep 1
+  done
+}
+
+summarise_ps() {
+  # pid rss cpu role: max rss and last cpu per pid, then per role.
+  awk '{
+      pid = $1; rss[pid] = ($2 > rss[pid] ? $2 : rss[pid]); cpu[pid] = $3; role[pid] = $4
+    }
+    END {
+      for (p in role) {
+        r = role[p]
+        if (r == "agent") { n++; sum += rss[p]; if (rss[p] > max) max = rss[p]; cpus += cpu[p] }
+        else if (r == "coordinator") c = rss[p]
+        else if (r == "world") w = rss[p]
+      }
+      printf "%.1f %.1f %.1f %.1f %.2f %d", (n ? sum / n / 1024 : 0), max / 1024, c / 1024, w / 1024, (n ? cpus / n : 0), n
+    }' "$1"
+}
+
+run_one() {
+  local n=$1 clock=$2 rate=$3 limit=$4
+  local side
+  side=$(awk -v n="$n" 'BEGIN { printf "%d", sqrt(n) + 0.5 }')
+  local scenario="$work/mesh$n-$rate.toml"
+  "$PUZZLE" generate --rows "$side" --cols "$side" --seed 1 --rate "$rate" --time-limit "$limit" >"$scenario"
+  local flags=(--json --no-plot --swarm "scale$n$clock$rate")
+  [ "$clock" = lockstep ] && flags+=(--lockstep)
+  local start end
+  start=$(date +%s.%N)
+  "$PUZZLE" run "$scenario" "${flags[@]}" >"$work/out.json" 2>"$work/err.txt" &
+  local pid=$!
+  sample "$pid" "$work/ps.txt" &
+  local sampler=$!
+  local status=0
+  wait "$pid" || status=$?
+  end=$(date +%s.%N)
+  wait "$sampler" || true
+  local wall
+  wall=$(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }')
+  local mem
+  mem=$(summarise_ps "$work/ps.txt")
+  python3 - "$work/out.json" "$n" "$clock" "$rate" "$wall" "$status" $mem <<'EOF'
+import json, sys
+path, n, clock, rate, wall, status = sys.argv[1:7]
+agent_mean, agent_max, coord, world, cpu, agents = sys.argv[7:13]
+try:
+    v = json.load(open(path))
+except Exception:
+    print(f"| {n} | {clock} | {rate} | run failed (exit {status}) | | | | | | | | | | | |")
+    sys.exit(0)
+n, wall = int(n), float(wall)
+ticks = v["ticks"]
+missed = v["missed_commands"] / max(1, ticks * n)
+lat = v["latency_us"]
+cpu_per_wall = float(cpu) / wall if wall > 0 else 0.0
+print(f"| {n} | {clock} | {rate} | {'yes' if v['formed'] else 'no'} ({v['pairs_formed']}/{v['pairs_goal']}) "
+      f"| {v['sim_time_s']:.1f} | {ticks} | {wall:.1f} | {ticks / wall:.0f} | {100 * missed:.2f} % "
+      f"| {v['overruns']} | {lat['p50']} / {lat['p99']} | {agent_mean} / {agent_max} | {coord} | {world} "
+      f"| {cpu_per_wall:.3f} |")
+EOF
+}
+
+echo "| N | clock | rate Hz | formed (pairs) | sim s | ticks | wall s | ticks/s | missed | overruns | latency p50 / p99 µs | agent MiB mean / max | coordinator MiB | world MiB | CPU s per agent per wall s |"
+echo "| ---: | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | ---: | ---: |"
+for n in "${sizes[@]}"; do
+  run_one "$n" lockstep 100 "${LOCKSTEP_LIMIT:-$((60 * n))}"
+  for rate in $rates; do
+    run_one "$n" realtime "$rate" "$realtime_limit"
+  done
+done
