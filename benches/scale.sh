@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Scale runs of `puzzle run`: N agent processes on this host over iceoryx2, on generated meshes
 # with seeded random starts. One line per run:
-#   N, clock, rate, formed, sim s, ticks, wall s, ticks/s, missed fraction, overruns,
+#   N, clock, rate, formed, sim s, ticks, wall s, startup s (the world waiting for every process),
+#   ticks per second after startup, missed fraction, overruns,
 #   latency p50/p99 µs, resident MiB per agent (mean, max), coordinator and world MiB,
 #   CPU s per agent per wall second.
 #
@@ -89,7 +90,7 @@ agent_mean, agent_max, coord, world, cpu, agents = sys.argv[7:13]
 try:
     v = json.load(open(path))
 except Exception:
-    print(f"| {n} | {clock} | {rate} | run failed (exit {status}) | | | | | | | | | | | |")
+    print(f"| {n} | {clock} | {rate} | run failed (exit {status}) | | | | | | | | | | | | |")
     sys.exit(0)
 n, wall = int(n), float(wall)
 ticks = v["ticks"]
@@ -97,14 +98,14 @@ missed = v["missed_commands"] / max(1, ticks * n)
 lat = v["latency_us"]
 cpu_per_wall = float(cpu) / wall if wall > 0 else 0.0
 print(f"| {n} | {clock} | {rate} | {'yes' if v['formed'] else 'no'} ({v['pairs_formed']}/{v['pairs_goal']}) "
-      f"| {v['sim_time_s']:.1f} | {ticks} | {wall:.1f} | {ticks / wall:.0f} | {100 * missed:.2f} % "
+      f"| {v['sim_time_s']:.1f} | {ticks} | {wall:.1f} | {v['startup_s']:.1f} | {ticks / max(1e-9, wall - v['startup_s']):.0f} | {100 * missed:.2f} % "
       f"| {v['overruns']} | {lat['p50']} / {lat['p99']} | {agent_mean} / {agent_max} | {coord} | {world} "
       f"| {cpu_per_wall:.3f} |")
 EOF
 }
 
-echo "| N | clock | rate Hz | formed (pairs) | sim s | ticks | wall s | ticks/s | missed | overruns | latency p50 / p99 µs | agent MiB mean / max | coordinator MiB | world MiB | CPU s per agent per wall s |"
-echo "| ---: | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | ---: | ---: |"
+echo "| N | clock | rate Hz | formed (pairs) | sim s | ticks | wall s | startup s | ticks/s after startup | missed | overruns | latency p50 / p99 µs | agent MiB mean / max | coordinator MiB | world MiB | CPU s per agent per wall s |"
+echo "| ---: | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | ---: | ---: |"
 for n in "${sizes[@]}"; do
   run_one "$n" lockstep 100 "${LOCKSTEP_LIMIT:-$((60 * n))}"
   for rate in $rates; do

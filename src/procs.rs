@@ -76,14 +76,19 @@ fn clock_name(c: Clock) -> &'static str {
     }
 }
 
-fn scenario_of(p: &ProcessArgs) -> Result<puzzle_shared::Scenario, Failure> {
+/// The scenario of a process; the coordinator (the only process that plans) also checks that
+/// it can be planned, so a bad goal is reported before anything waits.
+fn scenario_of(p: &ProcessArgs, plans: bool) -> Result<puzzle_shared::Scenario, Failure> {
     let s = load_scenario(&p.scenario)?;
-    crate::roles::plan_scenario(&s).map_err(|e| plan_failure(&scenario_label(&p.scenario), e))?;
+    if plans {
+        crate::roles::plan_scenario(&s)
+            .map_err(|e| plan_failure(&scenario_label(&p.scenario), e))?;
+    }
     Ok(s)
 }
 
 pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
-    let s = scenario_of(&a.process)?;
+    let s = scenario_of(&a.process, false)?;
     if let Some(p) = &a.plot {
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
@@ -168,7 +173,7 @@ fn left_out_note(left_out: &[u32]) -> String {
 }
 
 pub fn cmd_coordinator(a: &ProcessArgs, err: &mut dyn Write) -> Result<i32, Failure> {
-    let s = scenario_of(a)?;
+    let s = scenario_of(a, true)?;
     let mut t = make_transport(&a.transport)?;
     let _ = writeln!(
         err,
@@ -186,7 +191,7 @@ pub fn cmd_coordinator(a: &ProcessArgs, err: &mut dyn Write) -> Result<i32, Fail
 }
 
 pub fn cmd_agent(a: &AgentArgs, err: &mut dyn Write) -> Result<i32, Failure> {
-    let s = scenario_of(&a.process)?;
+    let s = scenario_of(&a.process, false)?;
     let Some(index) = s.robots.iter().position(|r| r.id.0 == a.id) else {
         let ids: Vec<String> = s.robots.iter().map(|r| r.id.to_string()).collect();
         return Err(Failure::bad_input(format!(
@@ -412,6 +417,7 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
             "clock",
             "missed_commands",
             "overruns",
+            "startup_s",
             "latency_us",
             "left_out",
             "formed_without_left_out",

@@ -89,8 +89,12 @@ pub struct LoopSettings {
     pub tick_timeout: Duration,
     /// How often a waiting lock-step process re-sends its last message.
     pub resend_every: Duration,
-    /// How long a process waits for the others to appear (and the world for a coordinator).
+    /// How long an agent or the coordinator waits for the world's first frame, and the world
+    /// for a coordinator when none is alive.
     pub startup_patience: Duration,
+    /// How long the world waits at the start for the missing processes while none of them
+    /// appears (every arrival restarts the wait): then it starts with whoever came.
+    pub quorum_patience: Duration,
     /// Real time: a command or directive older than this no longer drives a robot.
     pub stale_after: Duration,
     /// How often the coordinator publishes the swarm's status.
@@ -104,7 +108,8 @@ impl Default for LoopSettings {
             clock: Clock::LockStep,
             tick_timeout: Duration::from_secs(2),
             resend_every: Duration::from_millis(100),
-            startup_patience: Duration::from_secs(120),
+            startup_patience: Duration::from_secs(600),
+            quorum_patience: Duration::from_secs(60),
             stale_after: Duration::from_millis(100),
             status_every: Duration::from_millis(200),
         }
@@ -328,6 +333,9 @@ pub struct WorldReport {
     pub missed_commands: u64,
     /// Real time: ticks the world itself started more than one period late.
     pub overruns: u64,
+    /// Seconds from the world's start to its first tick: its own set-up, then waiting for the
+    /// other processes to be ready.
+    pub startup_s: f64,
     /// From a pose frame's publication to the world's receipt of a robot's command for it.
     pub latency_us: Latency,
     /// Robots (ids) the goal was formed without at the end: their agent was lost.
@@ -358,6 +366,7 @@ pub fn run_world(
     cfg: &LoopSettings,
     mut progress: impl FnMut(u64, u32, u32),
 ) -> Result<WorldReport, LoopError> {
+    let started_at = Instant::now();
     let hash = scenario_hash(s);
     let ids = robot_ids(s);
     let n = ids.len();
@@ -376,13 +385,19 @@ pub fn run_world(
     let (mut missed, mut overruns) = (0u64, 0u64);
     let mut latency: Vec<u64> = Vec::new();
     let mut seen = Progress::default();
-    // A run starts when every agent and the coordinator are there (or the patience runs out;
-    // then it starts with whoever came).
-    let start_wait = Instant::now();
+    // A run starts when every agent and the coordinator are there, or when none of the missing
+    // has appeared for `quorum_patience` (then it starts with whoever came).
+    let mut arrived = Instant::now();
+    let mut present = 0;
     let mut said = Instant::now() - Duration::from_secs(60);
-    while start_wait.elapsed() < cfg.startup_patience {
+    while arrived.elapsed() < cfg.quorum_patience {
         let (live, has_coordinator) = live_agents(&mut *ep.t, &cfg.swarm, &ids)?;
-        if live.iter().all(|l| *l) && has_coordinator {
+        let now_present = live.iter().filter(|l| **l).count() + has_coordinator as usize;
+        if now_present > present {
+            present = now_present;
+            arrived = Instant::now();
+        }
+        if present == n + 1 {
             break;
         }
         if said.elapsed() > Duration::from_secs(5) {
@@ -400,6 +415,7 @@ pub fn run_world(
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+    let startup = started_at.elapsed();
     let mut trajectory = crate::sim::Trajectory::default();
     let mut silent_since: Option<Instant> = None;
     let sample_every = (s.world.control_rate_hz / 10.0).round().max(1.0) as u64;
@@ -557,6 +573,7 @@ pub fn run_world(
         clock: cfg.clock,
         missed_commands: missed,
         overruns,
+        startup_s: (startup.as_secs_f64() * 1e3).round() / 1e3,
         latency_us: Latency::of(latency),
         formed_without_left_out: seen.formed,
         left_out: seen.left_out,
@@ -668,11 +685,12 @@ pub fn run_coordinator(
     let hash = scenario_hash(s);
     let ids = robot_ids(s);
     let n = ids.len();
-    t.declare_alive(&names::alive_coordinator(&cfg.swarm))?;
+    // Alive means ready: subscriptions first, so the world's start waits for them.
     t.subscribe(&names::world_poses(&cfg.swarm))?;
     for &id in &ids {
         t.subscribe(&names::agent_uhat(&cfg.swarm, id))?;
     }
+    t.declare_alive(&names::alive_coordinator(&cfg.swarm))?;
     let mut ep = Endpoint::new(t, u32::MAX - 1, hash);
     // The plan is a function of the scenario (Alg. 2 on its start poses), so a restarted
     // coordinator makes the same assignment; C_conn, and so every pair already done, comes from
@@ -869,10 +887,11 @@ pub fn run_agent(
     let hash = scenario_hash(s);
     let ids = robot_ids(s);
     let id = ids[index];
-    t.declare_alive(&names::alive_agent(&cfg.swarm, id))?;
+    // Alive means ready: subscriptions first, so the world's start waits for them.
     t.subscribe(&names::world_poses(&cfg.swarm))?;
     t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
     t.subscribe(&names::coordinator_ustar(&cfg.swarm))?;
+    t.declare_alive(&names::alive_agent(&cfg.swarm, id))?;
     // The û of another agent is read only while following it: subscribed when a Follow task
     // first names it (lock-step re-sends cover the tick that subscription may miss), so N agents
     // hold O(N) subscriptions, not N².

@@ -156,12 +156,14 @@ fn detect(bencher: Bencher, n: usize) {
     bencher.bench(|| detect_connections(black_box(&f.poses), black_box(&f.body), black_box(eps)));
 }
 
-#[divan::bench(args = SIZES)]
-fn assembly_qp(bencher: Bencher, n: usize) {
+/// The whole assembly's eq. 6 QP with every member's û `u_hat` (members and pairs built outside
+/// the timed loop).
+fn bench_assembly_qp(bencher: Bencher, n: usize, u_hat: Option<[f64; 2]>) {
     let f = Formed::new(n);
     let members: Vec<usize> = (0..n).collect();
     let conn = f.conn();
-    let (qp_members, pairs) = qp_input(&members, &conn, &f.poses, &f.profiles, &f.u_hat);
+    let targets = u_hat.map(|u| vec![u; n]).unwrap_or_else(|| f.u_hat.clone());
+    let (qp_members, pairs) = qp_input(&members, &conn, &f.poses, &f.profiles, &targets);
     let settings = QpSettings::default();
     bencher.bench(|| {
         solved(solve_assembly(
@@ -170,6 +172,18 @@ fn assembly_qp(bencher: Bencher, n: usize) {
             black_box(&settings),
         ))
     });
+}
+
+#[divan::bench(args = SIZES)]
+fn assembly_qp(bencher: Bencher, n: usize) {
+    bench_assembly_qp(bencher, n, None);
+}
+
+/// The same QP when û is not feasible (every member asked for 0.2 m/s, beyond a non-pilot's
+/// 0.11 m/s), so the interior-point solve runs instead of the feasible-û shortcut.
+#[divan::bench(args = SIZES)]
+fn assembly_qp_solve(bencher: Bencher, n: usize) {
+    bench_assembly_qp(bencher, n, Some([0.2, 0.0]));
 }
 
 /// Alg. 3 then one eq. 6 QP per assembly (here: one), from the same poses.

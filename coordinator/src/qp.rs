@@ -153,6 +153,16 @@ pub fn solve_assembly(
         };
     }
     let rows = constraint_rows(members, pairs, settings);
+    // û is the unconstrained minimiser of eq. 6's ‖u − û‖²: when it already satisfies every row
+    // (an assembly asked to move rigidly within every member's polygon) it is u* exactly, and one
+    // pass over the rows replaces the interior-point solve.
+    let u_hat: Vec<[f64; 2]> = members.iter().map(|m| m.u_hat).collect();
+    if max_violation(&rows, &u_hat) <= 0.0 {
+        return QpOutcome::Solved {
+            u: u_hat,
+            iterations: 0,
+        };
+    }
     let p = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), vec![2.0; n]);
     let q: Vec<f64> = members
         .iter()

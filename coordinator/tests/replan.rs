@@ -1,5 +1,5 @@
-//! Re-planning for lost robots: `Plan::without` keeps every robot's slot and re-grows a tree over
-//! the slots reachable from the root; the schedule drops a lost robot's pairs, never moves an
+//! Re-planning for lost robots: `Plan::without` keeps every robot's slot and re-grows a spanning
+//! tree over the slots reachable from the root; the schedule drops a lost robot's pairs, never moves an
 //! assembly holding it, and returns to the full plan when it comes back.
 
 use proptest::prelude::*;
@@ -32,14 +32,24 @@ fn schedule_for(goal: &Goal, starts: &[Pose], kinds: Vec<RobotKind>) -> Schedule
     Schedule::new(goal.clone(), p, kinds, body(), ScheduleSettings::default())
 }
 
-/// Slots joined by the pairs, as a set reachable from the root through them.
+/// The pairs form a spanning tree of exactly `slots` (order aside: the schedule starts a pair only
+/// once it touches what is built, so a pair listed early simply waits).
 fn tree_reaches(pairs: &[(usize, usize)], root: usize, slots: &[usize]) -> bool {
+    if pairs.len() + 1 != slots.len().max(1) || !slots.contains(&root) && !slots.is_empty() {
+        return false;
+    }
     let mut reached = vec![root];
-    for &(a, b) in pairs {
-        if !reached.contains(&a) {
-            return false; // every pair grows what is already built
+    let mut grew = true;
+    while grew {
+        grew = false;
+        for &(a, b) in pairs {
+            for (x, y) in [(a, b), (b, a)] {
+                if reached.contains(&x) && !reached.contains(&y) {
+                    reached.push(y);
+                    grew = true;
+                }
+            }
         }
-        reached.push(b);
     }
     reached.sort();
     let mut want = slots.to_vec();

@@ -79,10 +79,8 @@ impl Goal {
     /// Every coincident contact of the goal, each pair of slots once (a < b).
     pub fn all_contacts(&self, body: &BodyGeometry) -> Vec<GoalContact> {
         let mut out = Vec::new();
-        for a in 0..self.len() {
-            for b in a + 1..self.len() {
-                out.extend(self.contacts_between(body, a, b));
-            }
+        for (a, b) in near_pairs(&self.poses, body) {
+            out.extend(self.contacts_between(body, a, b));
         }
         out
     }
@@ -95,8 +93,8 @@ impl Goal {
             .filter(|&s| self.len() > 1 && !contacts.iter().any(|c| c.a == s || c.b == s))
             .collect();
         let mut overlapping = Vec::new();
-        for a in 0..self.len() {
-            for b in a + 1..self.len() {
+        for (a, b) in near_pairs(&self.poses, body) {
+            {
                 let pa = body.outline_world(&self.poses[a]);
                 let pb = body.outline_world(&self.poses[b]);
                 if penetration(&pa, &pb).is_some_and(|d| d > 1e-6) {
@@ -116,6 +114,22 @@ impl Goal {
 pub struct GoalDefects {
     pub isolated: Vec<usize>,
     pub overlapping: Vec<(usize, usize)>,
+}
+
+/// Every pair (a < b, in order) of bodies at `poses` whose centres are close enough for them to
+/// touch or overlap (within two circumradii and a millimetre): the others can do neither, so
+/// O(N²) geometry becomes O(N²) subtractions plus the geometry of neighbours.
+pub fn near_pairs(poses: &[Pose], body: &BodyGeometry) -> Vec<(usize, usize)> {
+    let reach = 2.0 * body.circumradius() + 1e-3;
+    let mut out = Vec::new();
+    for a in 0..poses.len() {
+        for b in a + 1..poses.len() {
+            if poses[a].distance(&poses[b]) <= reach {
+                out.push((a, b));
+            }
+        }
+    }
+    out
 }
 
 /// Point pairs (index on `a`, index on `b`, distance) of two bodies at `pa`, `pb` that are within

@@ -380,8 +380,9 @@ impl Scenario {
         if let Some((a, b)) = defects.overlapping.first() {
             return Err(invalid("goal", format!("slots {a} and {b} overlap")));
         }
-        for a in 0..robots.len() {
-            for b in a + 1..robots.len() {
+        let starts: Vec<Pose> = robots.iter().map(|r| r.start).collect();
+        for (a, b) in crate::goal::near_pairs(&starts, &body) {
+            {
                 let pa = body.outline_world(&robots[a].start);
                 let pb = body.outline_world(&robots[b].start);
                 if penetration(&pa, &pb).is_some_and(|d| d > 1e-9) {
