@@ -84,7 +84,7 @@ pub fn agent_side(
     swarm: &str,
     idle: Duration,
 ) -> Result<(), TransportError> {
-    let (poses, ustar) = (names::world_poses(swarm), names::coordinator_ustar(swarm));
+    let (poses, ustar) = (names::world_poses(swarm), names::agent_ustar(swarm, ROBOT));
     let (uhat, command) = (
         names::agent_uhat(swarm, ROBOT),
         names::agent_command(swarm, ROBOT),
@@ -128,7 +128,7 @@ pub fn measure(
     robots: usize,
     round_trips: u64,
 ) -> Result<TransportResult, TransportError> {
-    let (poses, ustar) = (names::world_poses(swarm), names::coordinator_ustar(swarm));
+    let (poses, ustar) = (names::world_poses(swarm), names::agent_ustar(swarm, ROBOT));
     let (uhat, command) = (
         names::agent_uhat(swarm, ROBOT),
         names::agent_command(swarm, ROBOT),

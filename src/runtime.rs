@@ -3,24 +3,26 @@
 //! clock; the tick's work is done by [`crate::roles`], exactly as in the in-process closed loop.
 //!
 //! Protocol, tick k:
-//! 1. world → all: `PoseFrame(k)` (poses, which agents are alive, and the mode of time);
-//! 2. coordinator → agents: `Directive(k)` (tasks, assemblies, C_conn, formed, robots left out);
+//! 1. world → coordinator: `PoseFrame(k)` (poses, which agents are alive, the mode of time);
+//! 2. coordinator → agents and world: `Directive(k)` (the frame's poses and mode of time, tasks,
+//!    assemblies, C_conn, formed, robots left out) — an agent needs nothing else to act;
 //! 3. each agent → coordinator and followers: `UHat(k)` (a follower first waits for its leader's);
-//! 4. coordinator → agents: `UStar(k)` (u* of every assembly's QP);
+//! 4. coordinator → each member of an assembly: `UStar(k)` (its u* of the assembly's QP);
 //! 5. each agent → world: `Command(k)` (wheel PWM).
 //!
-//! Modes of time (the world chooses; the frame says which):
+//! Modes of time (the world chooses; frames and directives say which):
 //! - **lock-step**: the world steps once it has the command of every live agent (one missing
 //!   after the timeout counts as a miss and drives zero PWM) and holds its clock while no
 //!   coordinator is alive. Deterministic: the same scenario gives `simulate`'s result bit for bit.
-//!   Everyone re-sends its last message of the current tick when it sees the tick's frame again,
-//!   so a message lost while subscriptions were still being discovered costs a retry, not a
-//!   deadlock.
+//!   The world re-sends the tick's frame while it waits and the coordinator re-sends the tick's
+//!   directive (then, and while û are missing); whoever sees its tick's message again re-sends
+//!   its own, so a message lost while subscriptions were still being discovered costs a retry,
+//!   not a deadlock.
 //! - **real-time**: the world steps every control period on the wall clock with the commands that
 //!   came for the tick. A robot whose newest command is older than `stale_after` gets zero PWM
-//!   (the firmware's command watchdog), and an agent that has had no directive for `stale_after`
-//!   stops its robot itself (the coordinator is gone). A newer frame pre-empts whatever an agent
-//!   or the coordinator was still waiting for.
+//!   (the firmware's command watchdog): with the coordinator gone, agents get no directive and
+//!   send nothing, so every robot stops. A newer frame (coordinator) or directive (agent)
+//!   pre-empts whatever was still awaited.
 //!
 //! Messages of other ticks or undecodable are dropped and counted; a frame or directive of
 //! another scenario (hash) stops the process with [`LoopError::ForeignScenario`].
@@ -95,7 +97,7 @@ pub struct LoopSettings {
     /// How long the world waits at the start for the missing processes while none of them
     /// appears (every arrival restarts the wait): then it starts with whoever came.
     pub quorum_patience: Duration,
-    /// Real time: a command or directive older than this no longer drives a robot.
+    /// Real time: a command older than this no longer drives its robot (the world stops it).
     pub stale_after: Duration,
     /// How often the coordinator publishes the swarm's status.
     pub status_every: Duration,
@@ -631,7 +633,8 @@ fn next_frame(
 }
 
 /// Waits until `deadline` for a message of `tick` that `want` accepts, keeping other messages of
-/// the tick (or later) in `inbox`. A newer frame ends the wait ([`Waited::Preempted`]).
+/// the tick (or later) in `inbox`. A newer frame or directive ends the wait
+/// ([`Waited::Preempted`]).
 fn wait_for(
     ep: &mut Endpoint<'_>,
     inbox: &mut Vec<(Header, Message)>,
@@ -656,6 +659,11 @@ fn wait_for(
                 if h.tick == tick && want(&m) {
                     return Ok(Waited::Got(m));
                 }
+                if h.tick > tick && matches!(m, Message::Directive { .. }) {
+                    // The coordinator has moved on to a later tick: so has the world.
+                    inbox.push((h, m));
+                    return Ok(Waited::Preempted);
+                }
                 if h.tick >= tick {
                     inbox.push((h, m));
                 } else {
@@ -663,16 +671,6 @@ fn wait_for(
                 }
             }
         }
-    }
-}
-
-/// How long a process waits within a tick: the lock-step timeout, or the rest of the control
-/// period in real time.
-fn tick_deadline(frame: &Frame, cfg: &LoopSettings, period: Duration) -> Instant {
-    if frame.lockstep {
-        Instant::now() + cfg.tick_timeout
-    } else {
-        frame.at + period
     }
 }
 
@@ -697,11 +695,11 @@ pub fn run_coordinator(
     // the poses of each frame (Alg. 1), never from memory.
     let mut role = CoordinatorRole::new(s).map_err(|e| LoopError::Plan(e.to_string()))?;
     let directive_topic = names::coordinator_directive(&cfg.swarm);
-    let ustar_topic = names::coordinator_ustar(&cfg.swarm);
     let status_topic = names::coordinator_status(&cfg.swarm);
     let period = Duration::from_secs_f64(s.dt());
     let mut blocked: Vec<(usize, Vec<usize>)> = Vec::new();
-    let mut last: Option<(u64, Message, Option<Message>)> = None;
+    // The last tick's directive and the u* messages sent for it (topic, message).
+    let mut last: Option<(u64, Message, Vec<(String, Message)>)> = None;
     let mut last_status = Instant::now() - cfg.status_every;
     let mut live_before: Option<Vec<bool>> = None;
     loop {
@@ -728,8 +726,8 @@ pub fn run_coordinator(
             // The world asks again: re-send what this tick produced.
             let (d, u) = (d.clone(), u.clone());
             ep.send(&directive_topic, tick, &d)?;
-            if let Some(u) = u {
-                ep.send(&ustar_topic, tick, &u)?;
+            for (topic, m) in u {
+                ep.send(&topic, tick, &m)?;
             }
             continue;
         }
@@ -760,6 +758,8 @@ pub fn run_coordinator(
         let complete = formed && left_out.is_empty();
         let msg = Message::Directive {
             scenario_hash: hash,
+            lockstep: frame.lockstep,
+            poses: frame.poses.clone(),
             formed,
             pairs_done: schedule.pairs_done() as u32,
             pairs_goal: schedule.plan().pairs.len() as u32,
@@ -795,7 +795,7 @@ pub fn run_coordinator(
             last_status = Instant::now();
         }
         if complete {
-            last = Some((tick, msg, None));
+            last = Some((tick, msg, Vec::new()));
             continue;
         }
         // Collect every live agent's û of this tick (a robot without one holds: û = 0).
@@ -853,18 +853,21 @@ pub fn run_coordinator(
         reported.sort_by_key(|r| r.0);
         blocked = reported;
         if preempted {
-            last = Some((tick, msg, None));
+            last = Some((tick, msg, Vec::new()));
             continue;
         }
         let u_hat: Vec<[f64; 2]> = u_hat.into_iter().map(|u| u.unwrap_or([0.0; 2])).collect();
-        let commands = role
-            .solve(&d.assemblies, &d.conn, poses, &u_hat)
-            .into_iter()
-            .map(|(r, u)| (r as u32, u))
-            .collect();
-        let ustar = Message::UStar { commands };
-        ep.send(&ustar_topic, tick, &ustar)?;
-        last = Some((tick, msg, Some(ustar)));
+        // Each member's u* on its own topic: only members of assemblies wake for it.
+        let mut sent = Vec::new();
+        for (r, u) in role.solve(&d.assemblies, &d.conn, poses, &u_hat) {
+            let topic = names::agent_ustar(&cfg.swarm, ids[r]);
+            let ustar = Message::UStar {
+                commands: vec![(r as u32, u)],
+            };
+            ep.send(&topic, tick, &ustar)?;
+            sent.push((topic, ustar));
+        }
+        last = Some((tick, msg, sent));
     }
 }
 
@@ -877,7 +880,10 @@ pub enum AgentExit {
     Silent,
 }
 
-/// One agent process: its robot's control, tick by tick.
+/// One agent process: its robot's control, tick by tick. An agent reads only the coordinator's
+/// directives (which carry the tick's poses), u* while it is a member of an assembly, and the û
+/// of a leader it follows: one wake-up per tick for a free robot. A robot whose agent stops
+/// commanding is stopped by the world's command watchdog.
 pub fn run_agent(
     s: &Scenario,
     index: usize,
@@ -888,9 +894,8 @@ pub fn run_agent(
     let ids = robot_ids(s);
     let id = ids[index];
     // Alive means ready: subscriptions first, so the world's start waits for them.
-    t.subscribe(&names::world_poses(&cfg.swarm))?;
     t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
-    t.subscribe(&names::coordinator_ustar(&cfg.swarm))?;
+    t.subscribe(&names::agent_ustar(&cfg.swarm, id))?;
     t.declare_alive(&names::alive_agent(&cfg.swarm, id))?;
     // The û of another agent is read only while following it: subscribed when a Follow task
     // first names it (lock-step re-sends cover the tick that subscription may miss), so N agents
@@ -899,72 +904,39 @@ pub fn run_agent(
     let mut role = AgentRole::new(s, index);
     let uhat_topic = names::agent_uhat(&cfg.swarm, id);
     let command_topic = names::agent_command(&cfg.swarm, id);
+    let world_name = names::alive_world(&cfg.swarm);
     let period = Duration::from_secs_f64(s.dt());
-    let stop = Message::Command {
-        robot: id,
-        pwm: [0.0, 0.0],
-    };
     let mut last: Option<(u64, Vec<(String, Message)>)> = None;
     // Messages that arrive early (for the tick being worked on) are kept here.
     let mut inbox: Vec<(Header, Message)> = Vec::new();
-    let mut last_directive = Instant::now();
-    let mut stopped = false;
     loop {
-        let wait = if last.is_none() {
-            cfg.startup_patience
-        } else {
-            cfg.tick_timeout * 5
-        };
-        let Some(frame) = next_frame(
+        // The world's liveness is checked while waiting, so a long patience only means that a
+        // coordinator may be restarted at leisure.
+        let patience = cfg.startup_patience;
+        let Some((tick, at, directive)) = next_directive(
             &mut ep,
-            &names::alive_world(&cfg.swarm),
+            &world_name,
             last.as_ref().map(|l| l.0),
-            wait,
-            |for_| tracing::info!(robot = id, swarm = %cfg.swarm, waited_s = for_.as_secs(), "agent waiting for the world"),
-            |_, h, m| inbox.push((h, m)),
+            patience,
+            &mut inbox,
+            |for_| tracing::info!(robot = id, swarm = %cfg.swarm, waited_s = for_.as_secs(), "agent waiting for the world and the coordinator"),
         )?
         else {
             return Ok((AgentExit::Silent, ep.dropped));
         };
-        let tick = frame.tick;
         if let Some((lt, sent)) = &last
             && *lt == tick
         {
+            // The same tick's directive again: the world or the coordinator asks again.
             for (topic, m) in sent.clone() {
                 ep.send(&topic, tick, &m)?;
             }
             continue;
         }
-        if last.is_none() {
-            last_directive = Instant::now();
-        }
-        inbox.retain(|(h, _)| h.tick == tick);
-        let poses = &frame.poses;
-        // The directive of this tick. In real time a coordinator silent for `stale_after` is
-        // gone: the robot stops at once instead of driving on an old task.
-        let deadline = if frame.lockstep {
-            Instant::now() + cfg.tick_timeout
-        } else {
-            (last_directive + cfg.stale_after).min(frame.at + period)
-        };
-        let directive = match wait_for(&mut ep, &mut inbox, tick, deadline, |m| {
-            matches!(m, Message::Directive { .. })
-        })? {
-            Waited::Got(d) => d,
-            Waited::Preempted => continue,
-            Waited::TimedOut => {
-                if !frame.lockstep && last_directive.elapsed() >= cfg.stale_after {
-                    if !stopped {
-                        tracing::info!(robot = id, tick, "no directive: robot stopped");
-                        stopped = true;
-                    }
-                    ep.send(&command_topic, tick, &stop)?;
-                    last = Some((tick, vec![(command_topic.clone(), stop.clone())]));
-                }
-                continue; // lock-step: wait for the frame again
-            }
-        };
+        inbox.retain(|(h, _)| h.tick >= tick);
         let Message::Directive {
+            lockstep,
+            poses,
             formed,
             tasks,
             assemblies,
@@ -975,8 +947,6 @@ pub fn run_agent(
         else {
             continue;
         };
-        last_directive = Instant::now();
-        stopped = false;
         if formed && left_out.is_empty() {
             return Ok((AgentExit::Formed, ep.dropped));
         }
@@ -984,12 +954,17 @@ pub fn run_agent(
             ep.dropped.foreign += 1;
             continue;
         }
+        let deadline = if lockstep {
+            Instant::now() + cfg.tick_timeout
+        } else {
+            at + period
+        };
         let assemblies: Vec<Vec<usize>> = assemblies
             .iter()
             .map(|a| a.iter().map(|&r| r as usize).collect())
             .collect();
         let task = tasks.get(index).copied().unwrap_or(Task::Idle);
-        let target = role.target(&task, poses, &assemblies, &conn);
+        let target = role.target(&task, &poses, &assemblies, &conn);
         let leader_target = match task {
             Task::Follow { leader } if leader < ids.len() => {
                 let lid = ids[leader];
@@ -998,7 +973,7 @@ pub fn run_agent(
                     &mut ep,
                     &mut inbox,
                     tick,
-                    tick_deadline(&frame, cfg, period),
+                    deadline,
                     |m| matches!(m, Message::UHat { robot, .. } if *robot == lid),
                 )? {
                     Waited::Got(Message::UHat { target, .. }) => Some(target),
@@ -1008,7 +983,7 @@ pub fn run_agent(
             }
             _ => None,
         };
-        let u = role.finish(&task, target, leader_target, poses, &assemblies, &conn);
+        let u = role.finish(&task, target, leader_target, &poses, &assemblies, &conn);
         let blocked_by = role.agent.blocked_by().iter().map(|&b| b as u32).collect();
         let uhat = Message::UHat {
             robot: id,
@@ -1019,13 +994,9 @@ pub fn run_agent(
         ep.send(&uhat_topic, tick, &uhat)?;
         let mut sent = vec![(uhat_topic.clone(), uhat)];
         let u_star = if assembly_members(&assemblies, index).len() > 1 {
-            match wait_for(
-                &mut ep,
-                &mut inbox,
-                tick,
-                tick_deadline(&frame, cfg, period),
-                |m| matches!(m, Message::UStar { .. }),
-            )? {
+            match wait_for(&mut ep, &mut inbox, tick, deadline, |m| {
+                matches!(m, Message::UStar { .. })
+            })? {
                 Waited::Got(Message::UStar { commands }) => {
                     commands.iter().find(|c| c.0 as usize == index).map(|c| c.1)
                 }
@@ -1045,4 +1016,61 @@ pub fn run_agent(
         sent.push((command_topic.clone(), cmd));
         last = Some((tick, sent));
     }
+}
+
+/// Waits for the directive of a tick after `after` (or a re-sent one of `after` itself, which
+/// asks for the last messages again), with when it came. None when nothing comes for `patience`,
+/// or soon after a world that was running stops being alive. Other messages go to `inbox`.
+fn next_directive(
+    ep: &mut Endpoint<'_>,
+    world_name: &str,
+    after: Option<u64>,
+    patience: Duration,
+    inbox: &mut Vec<(Header, Message)>,
+    mut waiting: impl FnMut(Duration),
+) -> Result<Option<(u64, Instant, Message)>, LoopError> {
+    let newer = |h: &Header| after.is_none_or(|a| h.tick >= a);
+    if let Some(k) = inbox.iter().position(|(h, m)| {
+        matches!(m, Message::Directive { .. }) && after.is_none_or(|a| h.tick > a)
+    }) {
+        let (h, m) = inbox.remove(k);
+        return Ok(Some((h.tick, Instant::now(), m)));
+    }
+    let begun = Instant::now();
+    let deadline = begun + patience;
+    let mut checked = Instant::now();
+    let mut said = Instant::now();
+    while Instant::now() < deadline {
+        // A world that was running and is no longer alive will not ask for another tick.
+        if after.is_some() && checked.elapsed() > Duration::from_millis(200) {
+            checked = Instant::now();
+            if !ep.t.alive()?.iter().any(|n| n == world_name) {
+                return Ok(None);
+            }
+        }
+        if said.elapsed() > Duration::from_secs(5) {
+            waiting(begun.elapsed());
+            said = Instant::now();
+        }
+        let Some(ev) = ep.next(Instant::now() + Duration::from_millis(20))? else {
+            continue;
+        };
+        match ev {
+            Event::Msg(h, m @ Message::Directive { .. }) => {
+                if newer(&h) {
+                    return Ok(Some((h.tick, Instant::now(), m)));
+                }
+                ep.dropped.stale += 1;
+            }
+            Event::Msg(h, m) => {
+                if newer(&h) {
+                    inbox.push((h, m));
+                } else {
+                    ep.dropped.stale += 1;
+                }
+            }
+            Event::Frame(_) => ep.dropped.stale += 1,
+        }
+    }
+    Ok(None)
 }

@@ -37,9 +37,12 @@ pub enum Message {
     /// Coordinator → agents: each robot's task, its assembly (index into `assemblies`) and C_conn.
     /// `formed`: every pair of the executed goal is connected; that goal is the whole goal when
     /// `left_out` (robot ids, lost or cut off) is empty, and the run is then over;
-    /// `pairs_done` of `pairs_goal`.
+    /// `pairs_done` of `pairs_goal`. It carries the tick's poses and the world's mode of time on
+    /// from the frame it answers, so an agent needs no other message to act on the tick.
     Directive {
         scenario_hash: u64,
+        lockstep: bool,
+        poses: Vec<Pose>,
         formed: bool,
         pairs_done: u32,
         pairs_goal: u32,
@@ -152,8 +155,15 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             assemblies,
             conn,
             left_out,
+            lockstep,
+            poses,
         } => {
             w.u64(*scenario_hash);
+            w.u8(*lockstep as u8);
+            w.u32(poses.len() as u32);
+            for p in poses {
+                w.pose(p);
+            }
             w.u8(*formed as u8);
             w.u32(*pairs_done);
             w.u32(*pairs_goal);
@@ -264,6 +274,11 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
         }
         2 => {
             let scenario_hash = r.u64()?;
+            let lockstep = r.flag("directive")?;
+            let np = r.count(24)?;
+            let poses = (0..np)
+                .map(|_| r.pose("directive"))
+                .collect::<Result<_, _>>()?;
             let formed = r.flag("directive")?;
             let pairs_done = r.u32()?;
             let pairs_goal = r.u32()?;
@@ -287,6 +302,8 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
             let left_out = r.u32s()?;
             Message::Directive {
                 scenario_hash,
+                lockstep,
+                poses,
                 formed,
                 pairs_done,
                 pairs_goal,
@@ -522,6 +539,8 @@ mod tests {
             },
             Message::Directive {
                 scenario_hash: 9,
+                lockstep: false,
+                poses: vec![Pose::new(0.2, 0.1, -1.0)],
                 formed: false,
                 pairs_done: 1,
                 pairs_goal: 3,

@@ -20,9 +20,10 @@ pub fn coordinator_directive(swarm: &str) -> String {
     format!("puzzle/{swarm}/coordinator/directive")
 }
 
-/// Coordinator → agents: the assembly QP's u* of a tick.
-pub fn coordinator_ustar(swarm: &str) -> String {
-    format!("puzzle/{swarm}/coordinator/ustar")
+/// Coordinator → the agent of `robot` while it is a member of an assembly: its u* of a tick (one
+/// topic per robot, so free robots are not woken by other robots' u*).
+pub fn agent_ustar(swarm: &str, robot: u32) -> String {
+    format!("puzzle/{swarm}/agent/{robot}/ustar")
 }
 
 /// Coordinator → `puzzle status`: the swarm as the coordinator sees it, a few times a second.
