@@ -674,6 +674,9 @@ fn wait_for(
     }
 }
 
+/// Messages a process sent for a tick, as (topic, message), to send again when asked.
+type Sent = Vec<(String, Message)>;
+
 /// The coordinator process: Alg. 3 and one QP per assembly per tick.
 pub fn run_coordinator(
     s: &Scenario,
@@ -698,8 +701,8 @@ pub fn run_coordinator(
     let status_topic = names::coordinator_status(&cfg.swarm);
     let period = Duration::from_secs_f64(s.dt());
     let mut blocked: Vec<(usize, Vec<usize>)> = Vec::new();
-    // The last tick's directive and the u* messages sent for it (topic, message).
-    let mut last: Option<(u64, Message, Vec<(String, Message)>)> = None;
+    // The last tick's directive and the u* messages sent for it.
+    let mut last: Option<(u64, Message, Sent)> = None;
     let mut last_status = Instant::now() - cfg.status_every;
     let mut live_before: Option<Vec<bool>> = None;
     loop {
@@ -906,7 +909,7 @@ pub fn run_agent(
     let command_topic = names::agent_command(&cfg.swarm, id);
     let world_name = names::alive_world(&cfg.swarm);
     let period = Duration::from_secs_f64(s.dt());
-    let mut last: Option<(u64, Vec<(String, Message)>)> = None;
+    let mut last: Option<(u64, Sent)> = None;
     // Messages that arrive early (for the tick being worked on) are kept here.
     let mut inbox: Vec<(Header, Message)> = Vec::new();
     loop {

@@ -35,8 +35,12 @@
 //!   own runtime threads; it panics when opened inside a tokio `current_thread` runtime, which
 //!   this crate never creates.
 //! - **Publish**: one publisher per key, declared on first use, with
-//!   [`CongestionControl::Block`] (no silent drop on the sending side) and `express(true)` (no
-//!   batching, lowest latency). Messages above [`MAX_MESSAGE_BYTES`] are refused.
+//!   [`CongestionControl::Drop`] and `express(true)` (no batching, lowest latency). `Block` was
+//!   tried first and measured to hang: with a peer killed by SIGKILL while the swarm ran, a
+//!   world blocked for good inside `put` (an unbounded futex wait) and the whole lock-step swarm
+//!   stalled. A control message is worth its tick only, and the lock-step protocol re-sends what
+//!   a tick is missing, so a message dropped on a congested link costs a retry, never a stall.
+//!   Messages above [`MAX_MESSAGE_BYTES`] are refused.
 //! - **Receive**: every subscriber (one per key, idempotent, its handle kept — dropping it would
 //!   undeclare it) pushes into **one shared bounded inbox** from its callback, and
 //!   [`Transport::recv`] blocks on that inbox. Compared with polling a FIFO handler per
@@ -303,7 +307,7 @@ impl Transport for ZenohTransport {
             let publisher = self
                 .session
                 .declare_publisher(key)
-                .congestion_control(CongestionControl::Block)
+                .congestion_control(CongestionControl::Drop)
                 .express(true)
                 .wait()
                 .map_err(|e| backend(format!("declare publisher {topic}: {e}")))?;
