@@ -99,6 +99,9 @@ pub struct Coupling {
 pub struct WorldStats {
     pub latches: u64,
     pub breaks: u64,
+    /// Couplings undone on command ([`World::release`]); never counted as breaks.
+    #[serde(default)]
+    pub releases: u64,
     pub collisions: u64,
 }
 
@@ -121,7 +124,8 @@ pub struct World {
     velocities: Vec<[f64; 2]>,
     couplings: Vec<Coupling>,
     touching: BTreeSet<(usize, usize)>,
-    /// Body pairs whose coupling broke: they do not latch again until they have separated.
+    /// Body pairs whose coupling broke or was released: they do not latch again until they have
+    /// separated.
     separated_since_break: BTreeSet<(usize, usize)>,
     stats: WorldStats,
     rng: ChaCha8Rng,
@@ -334,6 +338,27 @@ impl World {
         self.separated_since_break
             .retain(|p| gap(p) <= 2.0 * latch_gap);
         events
+    }
+
+    /// Commanded decoupling: unlatches every coupling of the `robots` (scenario indices), as the
+    /// release mechanism of a real coupling would. Released pairs are not breaks; like broken
+    /// ones they do not latch again until their bodies have separated, so the robots can drive
+    /// apart. Returns the released pairs.
+    pub fn release(&mut self, robots: &[usize]) -> Vec<ConnPair> {
+        let released: Vec<ConnPair> = self
+            .couplings
+            .iter()
+            .map(|c| c.pair)
+            .filter(|p| robots.contains(&p.a) || robots.contains(&p.b))
+            .collect();
+        self.couplings
+            .retain(|c| !(robots.contains(&c.pair.a) || robots.contains(&c.pair.b)));
+        for p in &released {
+            self.separated_since_break
+                .insert((p.a.min(p.b), p.a.max(p.b)));
+        }
+        self.stats.releases += released.len() as u64;
+        released
     }
 
     /// Group id of every body: the smallest body index of its coupled assembly.
@@ -623,6 +648,70 @@ mod tests {
         let a = w.profiles[0].body.outline_world(&w.poses()[0]);
         let b = w.profiles[1].body.outline_world(&w.poses()[1]);
         assert!(penetration(&a, &b).is_none_or(|d| d < 1e-9));
+    }
+
+    #[test]
+    fn a_released_mesh_has_no_coupling_left_and_nothing_broke() {
+        let np = RobotProfile::non_pilot();
+        let l = 0.05;
+        // A formed 2×2 mesh: every neighbouring side latches on the first step.
+        let poses = vec![
+            Pose::new(0.0, 0.0, 0.0),
+            Pose::new(l, 0.0, 0.0),
+            Pose::new(0.0, l, 0.0),
+            Pose::new(l, l, 0.0),
+        ];
+        let mut w = World::new(poses, vec![np; 4], quiet());
+        w.step(&[Pwm::default(); 4], 0.01);
+        let latched = w.couplings().len();
+        assert_eq!(latched, 8, "four sides, two point pairs each");
+        let released = w.release(&[0, 1, 2, 3]);
+        assert_eq!(released.len(), latched);
+        assert!(w.couplings().is_empty());
+        assert_eq!(w.stats().breaks, 0, "a commanded release is not a break");
+        assert_eq!(w.stats().releases, latched as u64);
+        // Standing still in contact, nothing latches again.
+        for _ in 0..50 {
+            w.step(&[Pwm::default(); 4], 0.01);
+        }
+        assert!(w.couplings().is_empty(), "no re-latch before separating");
+    }
+
+    #[test]
+    fn released_robots_drive_apart_and_may_couple_again_later() {
+        let np = RobotProfile::non_pilot();
+        let poses = vec![Pose::new(0.0, 0.0, 0.0), Pose::new(0.0505, 0.0, 0.0)];
+        let mut w = World::new(poses, vec![np.clone(), np], quiet());
+        w.step(&[Pwm::default(), Pwm::default()], 0.01);
+        assert_eq!(w.couplings().len(), 2);
+        w.release(&[1]);
+        // Robot 1 drives forward, away from robot 0: nothing holds it, nothing breaks.
+        let ahead = Pwm {
+            left: 150.0,
+            right: 150.0,
+        };
+        for _ in 0..100 {
+            w.step(&[Pwm::default(), ahead], 0.01);
+        }
+        assert!(w.couplings().is_empty());
+        assert_eq!(w.stats().breaks, 0);
+        assert!(
+            w.poses()[1].x > 0.07,
+            "robot 1 drove away: {:?}",
+            w.poses()[1]
+        );
+        // Back into contact after separating: the knobs catch again.
+        let back = Pwm {
+            left: -150.0,
+            right: -150.0,
+        };
+        for _ in 0..400 {
+            w.step(&[Pwm::default(), back], 0.01);
+            if !w.couplings().is_empty() {
+                break;
+            }
+        }
+        assert_eq!(w.couplings().len(), 2, "re-latched once apart and back");
     }
 
     #[test]
