@@ -261,13 +261,7 @@ pub fn cmd_bench(
                 swarm.clone(),
             ];
             if transport == "zenoh" {
-                let port = std::net::TcpListener::bind("127.0.0.1:0")
-                    .and_then(|l| l.local_addr())
-                    .map_err(|e| Failure {
-                        code: 1,
-                        message: format!("no free loopback port: {e}"),
-                    })?
-                    .port();
+                let port = crate::procs::free_loopback_port()?;
                 listen.push(format!("tcp/127.0.0.1:{port}"));
                 child_args.extend(["--connect".into(), format!("tcp/127.0.0.1:{port}")]);
             }

@@ -38,6 +38,17 @@ fn loop_failure(e: LoopError) -> Failure {
     }
 }
 
+/// A TCP port on 127.0.0.1 that is free now (for a zenoh endpoint of a local swarm).
+pub fn free_loopback_port() -> Result<u16, Failure> {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| Failure {
+            code: 1,
+            message: format!("no free loopback port: {e}"),
+        })
+}
+
 /// Builds the transport the flags ask for.
 pub fn make_transport(a: &TransportArgs) -> Result<Box<dyn Transport>, Failure> {
     if !names::valid_swarm(&a.swarm) {
@@ -295,13 +306,7 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
     };
     let (mut world_endpoints, mut peer_endpoints) = (Vec::new(), Vec::new());
     if a.transport == "zenoh" {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .and_then(|l| l.local_addr())
-            .map_err(|e| Failure {
-                code: 1,
-                message: format!("no free loopback port: {e}"),
-            })?
-            .port();
+        let port = free_loopback_port()?;
         world_endpoints = vec!["--listen".to_string(), format!("tcp/127.0.0.1:{port}")];
         // Every process also listens on a port of its own: zenoh peers that only connect to a
         // hub do not route to each other, peers that listen form a full mesh through it.

@@ -137,10 +137,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
         } => {
             w.u64(*scenario_hash);
             w.u8(*lockstep as u8);
-            w.u32(poses.len() as u32);
-            for p in poses {
-                w.pose(p);
-            }
+            w.poses(poses);
             w.u32(live.len() as u32);
             for &l in live {
                 w.u8(l as u8);
@@ -160,10 +157,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
         } => {
             w.u64(*scenario_hash);
             w.u8(*lockstep as u8);
-            w.u32(poses.len() as u32);
-            for p in poses {
-                w.pose(p);
-            }
+            w.poses(poses);
             w.u8(*formed as u8);
             w.u32(*pairs_done);
             w.u32(*pairs_goal);
@@ -257,10 +251,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
         1 => {
             let scenario_hash = r.u64()?;
             let lockstep = r.flag("pose frame")?;
-            let n = r.count(24)?;
-            let poses = (0..n)
-                .map(|_| r.pose("pose frame"))
-                .collect::<Result<_, _>>()?;
+            let poses = r.poses("pose frame")?;
             let nl = r.count(1)?;
             let live = (0..nl)
                 .map(|_| r.flag("pose frame"))
@@ -275,10 +266,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
         2 => {
             let scenario_hash = r.u64()?;
             let lockstep = r.flag("directive")?;
-            let np = r.count(24)?;
-            let poses = (0..np)
-                .map(|_| r.pose("directive"))
-                .collect::<Result<_, _>>()?;
+            let poses = r.poses("directive")?;
             let formed = r.flag("directive")?;
             let pairs_done = r.u32()?;
             let pairs_goal = r.u32()?;
@@ -392,6 +380,13 @@ impl Writer {
     fn f64(&mut self, v: f64) {
         self.0.extend_from_slice(&v.to_le_bytes());
     }
+    /// A counted list of poses.
+    fn poses(&mut self, ps: &[Pose]) {
+        self.u32(ps.len() as u32);
+        for p in ps {
+            self.pose(p);
+        }
+    }
     fn pose(&mut self, p: &Pose) {
         self.f64(p.x);
         self.f64(p.y);
@@ -495,6 +490,11 @@ impl Reader<'_> {
             });
         }
         Ok(n)
+    }
+    /// A counted list of poses.
+    fn poses(&mut self, what: &'static str) -> Result<Vec<Pose>, DecodeError> {
+        let n = self.count(24)?;
+        (0..n).map(|_| self.pose(what)).collect()
     }
     fn pose(&mut self, what: &'static str) -> Result<Pose, DecodeError> {
         Ok(Pose::new(
