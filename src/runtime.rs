@@ -592,7 +592,7 @@ fn next_frame(
     world_name: &str,
     after: Option<u64>,
     patience: Duration,
-    mut waiting: impl FnMut(Duration),
+    waiting: impl FnMut(Duration),
     mut other: impl FnMut(&mut Endpoint<'_>, Header, Message),
 ) -> Result<Option<Frame>, LoopError> {
     if let Some(f) = ep.pending.take()
@@ -600,13 +600,44 @@ fn next_frame(
     {
         return Ok(Some(f));
     }
+    await_event(
+        ep,
+        world_name,
+        after.is_some(),
+        patience,
+        waiting,
+        |ep, ev| match ev {
+            Event::Frame(f) if after.is_none_or(|a| f.tick >= a) => Some(f),
+            Event::Frame(_) => {
+                ep.dropped.stale += 1;
+                None
+            }
+            Event::Msg(h, m) => {
+                other(ep, h, m);
+                None
+            }
+        },
+    )
+}
+
+/// The waiting both loops share: events until `take` accepts one, or `patience` passes, or —
+/// once the world has been running (`watch_world`) — soon after it stops being alive (checked
+/// every 200 ms). `waiting` is called every few seconds while nothing is taken.
+fn await_event<T>(
+    ep: &mut Endpoint<'_>,
+    world_name: &str,
+    watch_world: bool,
+    patience: Duration,
+    mut waiting: impl FnMut(Duration),
+    mut take: impl FnMut(&mut Endpoint<'_>, Event) -> Option<T>,
+) -> Result<Option<T>, LoopError> {
     let begun = Instant::now();
     let deadline = begun + patience;
     let mut checked = Instant::now();
     let mut said = Instant::now();
     while Instant::now() < deadline {
-        // A world that was running and is no longer alive will not send another frame.
-        if after.is_some() && checked.elapsed() > Duration::from_millis(200) {
+        // A world that was running and is no longer alive will not start another tick.
+        if watch_world && checked.elapsed() > Duration::from_millis(200) {
             checked = Instant::now();
             if !ep.t.alive()?.iter().any(|n| n == world_name) {
                 return Ok(None);
@@ -616,17 +647,10 @@ fn next_frame(
             waiting(begun.elapsed());
             said = Instant::now();
         }
-        let Some(ev) = ep.next(Instant::now() + Duration::from_millis(20))? else {
-            continue;
-        };
-        match ev {
-            Event::Frame(f) => {
-                if after.is_none_or(|a| f.tick >= a) {
-                    return Ok(Some(f));
-                }
-                ep.dropped.stale += 1;
-            }
-            Event::Msg(h, m) => other(ep, h, m),
+        if let Some(ev) = ep.next(Instant::now() + Duration::from_millis(20))?
+            && let Some(t) = take(ep, ev)
+        {
+            return Ok(Some(t));
         }
     }
     Ok(None)
@@ -1030,7 +1054,7 @@ fn next_directive(
     after: Option<u64>,
     patience: Duration,
     inbox: &mut Vec<(Header, Message)>,
-    mut waiting: impl FnMut(Duration),
+    waiting: impl FnMut(Duration),
 ) -> Result<Option<(u64, Instant, Message)>, LoopError> {
     let newer = |h: &Header| after.is_none_or(|a| h.tick >= a);
     if let Some(k) = inbox.iter().position(|(h, m)| {
@@ -1039,41 +1063,24 @@ fn next_directive(
         let (h, m) = inbox.remove(k);
         return Ok(Some((h.tick, Instant::now(), m)));
     }
-    let begun = Instant::now();
-    let deadline = begun + patience;
-    let mut checked = Instant::now();
-    let mut said = Instant::now();
-    while Instant::now() < deadline {
-        // A world that was running and is no longer alive will not ask for another tick.
-        if after.is_some() && checked.elapsed() > Duration::from_millis(200) {
-            checked = Instant::now();
-            if !ep.t.alive()?.iter().any(|n| n == world_name) {
-                return Ok(None);
+    await_event(
+        ep,
+        world_name,
+        after.is_some(),
+        patience,
+        waiting,
+        |ep, ev| match ev {
+            Event::Msg(h, m @ Message::Directive { .. }) if newer(&h) => {
+                Some((h.tick, Instant::now(), m))
             }
-        }
-        if said.elapsed() > Duration::from_secs(5) {
-            waiting(begun.elapsed());
-            said = Instant::now();
-        }
-        let Some(ev) = ep.next(Instant::now() + Duration::from_millis(20))? else {
-            continue;
-        };
-        match ev {
-            Event::Msg(h, m @ Message::Directive { .. }) => {
-                if newer(&h) {
-                    return Ok(Some((h.tick, Instant::now(), m)));
-                }
+            Event::Msg(h, m) if newer(&h) => {
+                inbox.push((h, m));
+                None
+            }
+            _ => {
                 ep.dropped.stale += 1;
+                None
             }
-            Event::Msg(h, m) => {
-                if newer(&h) {
-                    inbox.push((h, m));
-                } else {
-                    ep.dropped.stale += 1;
-                }
-            }
-            Event::Frame(_) => ep.dropped.stale += 1,
-        }
-    }
-    Ok(None)
+        },
+    )
 }
