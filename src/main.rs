@@ -22,10 +22,9 @@ fn main() {
         )
         .with_writer(std::io::stderr)
         .init();
-    let code = run_cli(
-        cli,
-        &mut std::io::stdout().lock(),
-        &mut std::io::stderr().lock(),
-    );
+    // Unlocked handles, locked per write: a lock held for the whole command would block every
+    // other thread that logs (zenoh's runtime threads do), and a session close that waits on
+    // such a thread would then never return.
+    let code = run_cli(cli, &mut std::io::stdout(), &mut std::io::stderr());
     std::process::exit(code);
 }

@@ -25,8 +25,8 @@ struct Swarm {
     /// Transport flags of the world, and of every other process (zenoh: endpoints on loopback).
     world_transport: Vec<String>,
     transport: Vec<String>,
-    world: Option<Child>,
-    others: Vec<(String, Child)>,
+    world: Option<Proc>,
+    others: Vec<(String, Proc)>,
 }
 
 impl Swarm {
@@ -88,21 +88,33 @@ impl Swarm {
         v
     }
 
-    fn spawn(args: &[String], stdout: Stdio) -> Child {
-        Command::new(env!("CARGO_BIN_EXE_puzzle"))
+    fn spawn(args: &[String]) -> Proc {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_puzzle"))
             .args(args)
             .stdin(Stdio::null())
-            .stdout(stdout)
+            .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .expect("puzzle starts")
+            .expect("puzzle starts");
+        // Read the process's output as it comes, so that a chatty process never blocks on a
+        // full pipe while nobody waits for it.
+        let drain = |mut pipe: Box<dyn std::io::Read + Send>| {
+            std::thread::spawn(move || {
+                let mut bytes = Vec::new();
+                let _ = pipe.read_to_end(&mut bytes);
+                bytes
+            })
+        };
+        let out = drain(Box::new(child.stdout.take().expect("stdout is piped")));
+        let err = drain(Box::new(child.stderr.take().expect("stderr is piped")));
+        Proc { child, out, err }
     }
 
     fn start_world(&mut self) {
         let mut args = self.args("world", &self.scenario);
         args.extend(self.clock.iter().cloned());
         args.push("--json".into());
-        self.world = Some(Self::spawn(&args, Stdio::piped()));
+        self.world = Some(Self::spawn(&args));
     }
 
     fn start(&mut self, label: &str, role: &str, extra: &[&str]) {
@@ -112,8 +124,8 @@ impl Swarm {
     fn start_on(&mut self, label: &str, role: &str, scenario: &str, extra: &[&str]) {
         let mut args = self.args(role, scenario);
         args.extend(extra.iter().map(|s| s.to_string()));
-        self.others
-            .push((label.into(), Self::spawn(&args, Stdio::null())));
+        let p = Self::spawn(&args);
+        self.others.push((label.into(), p));
     }
 
     fn start_all(&mut self, robots: &[u32]) {
@@ -124,33 +136,34 @@ impl Swarm {
         }
     }
 
-    /// SIGKILL, no goodbye; the child is reaped.
-    fn kill(&mut self, label: &str) {
+    fn take(&mut self, label: &str) -> Proc {
         let k = self
             .others
             .iter()
             .position(|(l, _)| l == label)
             .unwrap_or_else(|| panic!("no process {label}"));
-        let (_, mut c) = self.others.remove(k);
-        c.kill().expect("kill");
-        c.wait().expect("reap");
+        self.others.remove(k).1
+    }
+
+    /// SIGKILL, no goodbye; the child is reaped.
+    fn kill(&mut self, label: &str) {
+        let mut p = self.take(label);
+        p.child.kill().expect("kill");
+        p.child.wait().expect("reap");
     }
 
     /// Waits for a process to exit by itself and returns its output.
     fn wait_exit(&mut self, label: &str) -> Output {
-        let k = self
-            .others
-            .iter()
-            .position(|(l, _)| l == label)
-            .unwrap_or_else(|| panic!("no process {label}"));
-        let (_, c) = self.others.remove(k);
-        bounded_output(c, label)
+        self.take(label).output(label)
     }
 
     /// Waits for the world to end and returns its JSON report.
     fn world_report(&mut self) -> Value {
-        let c = self.world.take().expect("a world was started");
-        let o = bounded_output(c, "world");
+        let o = self
+            .world
+            .take()
+            .expect("a world was started")
+            .output("world");
         assert_eq!(o.status.code(), Some(0), "world: {}", stderr(&o));
         serde_json::from_str(stdout(&o).trim()).expect("the world prints one JSON object")
     }
@@ -180,20 +193,47 @@ impl Swarm {
 
 impl Drop for Swarm {
     fn drop(&mut self) {
-        for c in self
+        for p in self
             .world
             .iter_mut()
             .chain(self.others.iter_mut().map(|o| &mut o.1))
         {
-            let _ = c.kill();
-            let _ = c.wait();
+            let _ = p.child.kill();
+            let _ = p.child.wait();
         }
         let _ = IceConfig::for_swarm(&self.name).remove_all();
     }
 }
 
-fn bounded_output(c: Child, label: &str) -> Output {
-    crate::util::bounded_output(c, label, PATIENCE)
+/// A process of a swarm and the threads that read its stdout and stderr.
+struct Proc {
+    child: Child,
+    out: std::thread::JoinHandle<Vec<u8>>,
+    err: std::thread::JoinHandle<Vec<u8>>,
+}
+
+impl Proc {
+    /// Its output once it exits by itself; one that outlives [`PATIENCE`] is killed and fails
+    /// the test.
+    fn output(mut self, label: &str) -> Output {
+        let start = Instant::now();
+        let status = loop {
+            if let Some(s) = self.child.try_wait().expect("try_wait") {
+                break s;
+            }
+            if start.elapsed() > PATIENCE {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                panic!("{label} still running after {PATIENCE:?}: killed");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        Output {
+            status,
+            stdout: self.out.join().expect("stdout reader"),
+            stderr: self.err.join().expect("stderr reader"),
+        }
+    }
 }
 
 fn mesh4_ids() -> Vec<u32> {

@@ -43,13 +43,14 @@ pub fn random_variant(base: &Scenario, seed: u64) -> Scenario {
     base.with_starts(&starts, seed)
 }
 
-/// Runs the `puzzle` binary with `args` (no stdin) and returns its output.
+/// How long any one `puzzle` command of the tests may run: a command still running after this
+/// has hung (the slowest, a whole simulation in a debug build, takes well under a minute).
+pub const COMMAND_PATIENCE: std::time::Duration = std::time::Duration::from_secs(300);
+
+/// Runs the `puzzle` binary with `args` (no stdin) and returns its output; a run that outlives
+/// [`COMMAND_PATIENCE`] is killed and fails the test.
 pub fn puzzle(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_puzzle"))
-        .args(args)
-        .stdin(std::process::Stdio::null())
-        .output()
-        .expect("puzzle runs")
+    puzzle_bounded(args, COMMAND_PATIENCE).0
 }
 
 pub fn stdout(o: &Output) -> String {

@@ -106,6 +106,28 @@ pub const INBOX_CAPACITY: usize = 1024;
 
 const BACKEND: &str = "zenoh";
 
+/// How long opening a session may take (normally ≤ 0.5 s, the scouting delay).
+pub const OPEN_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// How long closing a session may take before the process leaves without it.
+pub const CLOSE_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// Runs `f` on its own thread and returns its result, or `None` if it has not returned within
+/// `limit` (the thread is then left to finish or die with the process). zenoh's blocking calls
+/// have no timeout of their own; a process must never hang in one.
+fn within<T: Send + 'static>(limit: Duration, f: impl FnOnce() -> T + Send + 'static) -> Option<T> {
+    let (tx, rx) = std::sync::mpsc::sync_channel(1);
+    let spawned = std::thread::Builder::new()
+        .name("zenoh-call".into())
+        .spawn(move || {
+            let _ = tx.send(f());
+        });
+    match spawned {
+        Ok(_) => rx.recv_timeout(limit).ok(),
+        Err(_) => None,
+    }
+}
+
 /// Where a [`ZenohTransport`] listens and connects, and how fast it notices failures.
 ///
 /// Endpoints are zenoh locators such as `"tcp/127.0.0.1:7447"` (`"tcp/0.0.0.0:7447"` to accept
@@ -225,8 +247,14 @@ impl ZenohTransport {
     /// Opens a peer session with `config` (a few ms on loopback). Connect endpoints that do not
     /// answer yet are retried in the background.
     pub fn new(config: &ZenohConfig) -> Result<Self, TransportError> {
-        let session = zenoh::open(config.to_zenoh()?)
-            .wait()
+        let zconfig = config.to_zenoh()?;
+        let session = within(OPEN_TIMEOUT, move || zenoh::open(zconfig).wait())
+            .ok_or_else(|| {
+                backend(format!(
+                    "open session: no answer within {} s",
+                    OPEN_TIMEOUT.as_secs()
+                ))
+            })?
             .map_err(|e| backend(format!("open session: {e}")))?;
         let alive = Arc::new(Mutex::new(BTreeSet::new()));
         let watch_set = Arc::clone(&alive);
@@ -411,8 +439,15 @@ impl Drop for ZenohTransport {
     /// Closes the session: the links close, and the peers drop this process's subscriptions and
     /// tokens at once. The handles dropped afterwards find the session closed and do nothing.
     fn drop(&mut self) {
-        // Nothing to report to from a destructor; zenoh logs the failure itself.
-        let _ = self.session.close().wait();
+        // Nothing to report to from a destructor; zenoh logs the failure itself. A close that
+        // does not return is abandoned: the process is leaving, and its links close with it.
+        let session = self.session.clone();
+        if within(CLOSE_TIMEOUT, move || session.close().wait()).is_none() {
+            tracing::warn!(
+                "zenoh session did not close within {} s; leaving it to the OS",
+                CLOSE_TIMEOUT.as_secs()
+            );
+        }
     }
 }
 
