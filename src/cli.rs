@@ -1,5 +1,6 @@
 //! Subcommands of `puzzle`. `main` parses arguments and calls [`run_cli`]; exit codes:
-//! 0 done (formed), 1 not formed within the time limit, 2 bad input.
+//! 0 done (formed; with a behaviour sequence, every step done), 1 not done within the time
+//! limit, 2 bad input.
 
 use crate::plot;
 use crate::sim::{Progress, Simulation, plan_scenario};
@@ -45,6 +46,44 @@ pub enum Command {
     Generate(GenerateArgs),
     /// Measure the pose → û → u* → PWM round trip of one tick over each transport.
     Bench(BenchArgs),
+    /// Run one of the paper's experiments and write its table and plots.
+    #[command(subcommand)]
+    Experiment(ExperimentKind),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ExperimentKind {
+    /// Gap crossing (§VII-C, Fig. 7): coupled line and mesh assemblies drive across gaps to a
+    /// platform 6 mm higher; writes trials.csv, max_gap.csv and fig7.svg.
+    Gap(GapArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct GapArgs {
+    /// Seeded trials per configuration and gap.
+    #[arg(long, default_value_t = 3)]
+    pub trials: u32,
+    /// Seed of the sweep (every trial's noise seed derives from it).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Directory for the CSV files and the figure (created if missing).
+    #[arg(long, default_value = "gap-experiment")]
+    pub out: PathBuf,
+    /// Numbers of robots, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,6,8,9")]
+    pub robots: Vec<usize>,
+    /// Layouts, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "line,mesh", value_parser = ["line", "mesh"])]
+    pub layouts: Vec<String>,
+    /// Pilot placements, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "none,front,back,both", value_parser = ["none", "front", "back", "both"])]
+    pub pilots: Vec<String>,
+    /// Gap lengths, millimetres: MIN:MAX:STEP.
+    #[arg(long, default_value = "10:105:5")]
+    pub gaps_mm: String,
+    /// Print the maximum-gap table as one JSON array instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -277,6 +316,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Status(a) => crate::procs::cmd_status(&a, out),
         Command::Generate(a) => cmd_generate(&a, out),
         Command::Bench(a) => crate::bench::cmd_bench(&a, out, err),
+        Command::Experiment(ExperimentKind::Gap(a)) => cmd_gap(&a, out, err),
     };
     match result {
         Ok(code) => code,
@@ -285,6 +325,147 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             f.code
         }
     }
+}
+
+/// `MIN:MAX:STEP` millimetres as gap lengths in metres.
+fn gap_range(text: &str) -> Result<Vec<f64>, Failure> {
+    let bad = |why: &str| {
+        Failure::bad_input(format!(
+            "--gaps-mm {text:?}: {why}; expected MIN:MAX:STEP in millimetres, e.g. 10:105:5"
+        ))
+    };
+    let parts: Vec<f64> = text
+        .split(':')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad("not three numbers"))?;
+    let [lo, hi, step] = parts[..] else {
+        return Err(bad("not three numbers"));
+    };
+    if !(lo.is_finite() && hi.is_finite() && step.is_finite())
+        || lo <= 0.0
+        || hi < lo
+        || step <= 0.0
+    {
+        return Err(bad("need 0 < MIN ≤ MAX and STEP > 0"));
+    }
+    let n = ((hi - lo) / step + 1e-9).floor() as usize + 1;
+    if n > 1000 {
+        return Err(bad("more than 1000 gaps"));
+    }
+    Ok((0..n).map(|k| (lo + step * k as f64) / 1000.0).collect())
+}
+
+fn cmd_gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
+    use crate::experiment::{self, Layout, Pilots, Sweep};
+    if a.trials == 0 {
+        return Err(Failure::bad_input("--trials: must be at least 1"));
+    }
+    if let Some(n) = a.robots.iter().find(|&&n| n == 0 || n > 64) {
+        return Err(Failure::bad_input(format!(
+            "--robots: {n} is not between 1 and 64"
+        )));
+    }
+    let sweep = Sweep {
+        layouts: a
+            .layouts
+            .iter()
+            .map(|l| {
+                if l == "line" {
+                    Layout::Line
+                } else {
+                    Layout::Mesh
+                }
+            })
+            .collect(),
+        robots: a.robots.clone(),
+        pilots: a
+            .pilots
+            .iter()
+            .map(|p| match p.as_str() {
+                "front" => Pilots::Front,
+                "back" => Pilots::Back,
+                "both" => Pilots::Both,
+                _ => Pilots::None,
+            })
+            .collect(),
+        gaps: gap_range(&a.gaps_mm)?,
+        trials: a.trials,
+        seed: a.seed,
+        ..Sweep::default()
+    };
+    std::fs::create_dir_all(&a.out).map_err(|e| Failure {
+        code: 1,
+        message: format!(
+            "{}: cannot create the output directory: {e}",
+            a.out.display()
+        ),
+    })?;
+    let total = experiment::configs(&sweep).len() * sweep.gaps.len() * sweep.trials as usize;
+    let _ = writeln!(
+        err,
+        "gap experiment: {} configurations × {} gaps × {} trials = {total} trials",
+        experiment::configs(&sweep).len(),
+        sweep.gaps.len(),
+        sweep.trials
+    );
+    let mut last = 0;
+    let trials = experiment::run(&sweep, |done, total| {
+        let tenth = done * 10 / total.max(1);
+        if tenth > last {
+            last = tenth;
+            let _ = writeln!(err, "  {done}/{total} trials");
+        }
+    });
+    let rows = experiment::max_gaps(&trials, &sweep);
+    let write = |name: &str, text: String| {
+        let path = a.out.join(name);
+        std::fs::write(&path, text).map_err(|e| Failure {
+            code: 1,
+            message: format!("{}: cannot write: {e}", path.display()),
+        })
+    };
+    write("trials.csv", experiment::trials_csv(&trials))?;
+    write("max_gap.csv", experiment::max_gaps_csv(&rows))?;
+    write("fig7.svg", experiment::figure_svg(&rows))?;
+    if a.json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&rows).expect("rows serialise")
+        )
+        .map_err(io)?;
+    } else {
+        writeln!(
+            out,
+            "layout  robots  pilots  max gap mm (mean, min–max)  length mm  gap / length"
+        )
+        .map_err(io)?;
+        for r in &rows {
+            writeln!(
+                out,
+                "{:<7} {:>6}  {:<6}  {:>6.1} ({:>5.1}–{:>5.1})        {:>6.0}     {:>5.1} %",
+                r.layout.name(),
+                r.robots,
+                r.pilots.name(),
+                r.mean_mm,
+                r.min_mm,
+                r.max_mm,
+                r.length_mm,
+                r.fraction * 100.0
+            )
+            .map_err(io)?;
+        }
+        writeln!(
+            out,
+            "wrote {}, {} and {}",
+            a.out.join("trials.csv").display(),
+            a.out.join("max_gap.csv").display(),
+            a.out.join("fig7.svg").display()
+        )
+        .map_err(io)?;
+    }
+    Ok(0)
 }
 
 /// An output that could not be written ends the command with 1.
@@ -403,8 +584,11 @@ fn cmd_simulate(
         {
             let _ = writeln!(
                 err,
-                "  t = {:>6.1} s   pairs formed {}/{}",
-                p.sim_time_s, p.pairs_formed, p.pairs_goal
+                "  t = {:>6.1} s   {:<8}  pairs formed {}/{}",
+                p.sim_time_s,
+                p.step.unwrap_or("-"),
+                p.pairs_formed,
+                p.pairs_goal
             );
         }
     });
@@ -422,19 +606,48 @@ fn cmd_simulate(
         )
         .map_err(io)?;
     } else {
+        let verdict = match (s.steps.is_empty(), summary.completed) {
+            (true, true) => "FORMED",
+            (true, false) => "NOT FORMED",
+            (false, true) => "SEQUENCE DONE",
+            (false, false) => "SEQUENCE NOT DONE",
+        };
         writeln!(
             out,
-            "{}: {} in {:.1} s simulated ({} ticks)",
-            s.name,
-            if summary.formed {
-                "FORMED"
-            } else {
-                "NOT FORMED"
-            },
-            summary.sim_time_s,
-            summary.ticks
+            "{}: {verdict} in {:.1} s simulated ({} ticks)",
+            s.name, summary.sim_time_s, summary.ticks
         )
         .map_err(io)?;
+        if !s.steps.is_empty() {
+            writeln!(out, "  step       outcome     start s   took s").map_err(io)?;
+            for r in &summary.steps {
+                let outcome = match r.outcome {
+                    puzzle_coordinator::Outcome::Done => "done",
+                    puzzle_coordinator::Outcome::TimedOut => "timed out",
+                    puzzle_coordinator::Outcome::Failed => "failed",
+                };
+                writeln!(
+                    out,
+                    "  {:<10} {:<10} {:>8.1} {:>8.1}{}",
+                    r.step,
+                    outcome,
+                    r.started_s,
+                    r.duration_s,
+                    if r.note.is_empty() {
+                        String::new()
+                    } else {
+                        format!("   ({})", r.note)
+                    }
+                )
+                .map_err(io)?;
+            }
+            let ran = summary.steps.len();
+            for st in s.steps.iter().skip(ran) {
+                writeln!(out, "  {:<10} not run", st.action.name()).map_err(io)?;
+            }
+            writeln!(out, "  released pairs   {}", summary.releases).map_err(io)?;
+            writeln!(out, "  robots fallen    {}", summary.falls).map_err(io)?;
+        }
         writeln!(
             out,
             "  pairs formed     {}/{}",
@@ -460,7 +673,7 @@ fn cmd_simulate(
             writeln!(out, "  picture          {}", path.display()).map_err(io)?;
         }
     }
-    Ok(if summary.formed { 0 } else { 1 })
+    Ok(if summary.completed { 0 } else { 1 })
 }
 
 /// `s` with seeded random starts in the 0.6 m square (at least 0.2 m apart, any heading); the

@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod experiment;
 pub mod plot;
 pub mod procs;
 pub mod roles;

@@ -39,6 +39,70 @@ enum Shape {
     },
 }
 
+/// The platforms under the robots' paths (cut to 0.1 m around them, so a large platform does
+/// not shrink the picture), shaded darker the higher they are; the gaps stay white.
+fn platforms(s: &Scenario, traj: &Trajectory) -> Vec<Shape> {
+    let pts: Vec<Vec2> = traj.poses.iter().flatten().map(|p| p.position()).collect();
+    if s.terrain.is_flat() || pts.is_empty() {
+        return Vec::new();
+    }
+    let margin = 0.1;
+    let lo = pts
+        .iter()
+        .fold(Vec2::repeat(f64::INFINITY), |a, p| a.inf(p))
+        - Vec2::repeat(margin);
+    let hi = pts
+        .iter()
+        .fold(Vec2::repeat(f64::NEG_INFINITY), |a, p| a.sup(p))
+        + Vec2::repeat(margin);
+    let top = s
+        .terrain
+        .platforms
+        .iter()
+        .map(|p| p.height)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let bottom = s
+        .terrain
+        .platforms
+        .iter()
+        .map(|p| p.height)
+        .fold(f64::INFINITY, f64::min);
+    let mut out = Vec::new();
+    for p in &s.terrain.platforms {
+        let (x0, x1) = (p.x[0].max(lo.x), p.x[1].min(hi.x));
+        let (y0, y1) = (p.y[0].max(lo.y), p.y[1].min(hi.y));
+        if x0 >= x1 || y0 >= y1 {
+            continue;
+        }
+        let t = if top > bottom {
+            (p.height - bottom) / (top - bottom)
+        } else {
+            0.0
+        };
+        let grey = (240.0 - 40.0 * t).round() as u8;
+        out.push(Shape::Poly {
+            pts: vec![
+                Vec2::new(x0, y0),
+                Vec2::new(x1, y0),
+                Vec2::new(x1, y1),
+                Vec2::new(x0, y1),
+            ],
+            fill: Some(format!(
+                "#{grey:02x}{grey:02x}{:02x}",
+                grey.saturating_add(10)
+            )),
+            stroke: "#999999".into(),
+            width: 0.5,
+        });
+        out.push(Shape::Text {
+            at: Vec2::new(x0 + 0.01, y1 - 0.02),
+            text: format!("platform {:.0} mm", p.height * 1000.0),
+            size: 10.0,
+        });
+    }
+    out
+}
+
 /// Checks that a picture can be written to `path` (known extension).
 pub fn check_path(path: &Path) -> Result<(), String> {
     if picture_kind(path).is_none() {
@@ -75,7 +139,7 @@ pub fn write(
 }
 
 fn scene(s: &Scenario, traj: &Trajectory, couplings: &[Coupling]) -> Vec<Shape> {
-    let mut out = Vec::new();
+    let mut out = platforms(s, traj);
     let n = s.robots.len();
     let body = s.profile(0).body;
     let outline = |p: &Pose| body.outline_world(p);

@@ -91,6 +91,7 @@ fn clock_name(c: Clock) -> &'static str {
 /// it can be planned, so a bad goal is reported before anything waits.
 fn scenario_of(p: &ProcessArgs, plans: bool) -> Result<puzzle_shared::Scenario, Failure> {
     let s = load_scenario(&p.scenario)?;
+    forms_only(&s, &scenario_label(&p.scenario))?;
     if plans {
         crate::roles::plan_scenario(&s)
             .map_err(|e| plan_failure(&scenario_label(&p.scenario), e))?;
@@ -245,8 +246,26 @@ impl Drop for Children {
     }
 }
 
+/// The processes run the `form` step: a scenario with any other step is refused before anything
+/// starts.
+fn forms_only(s: &puzzle_shared::Scenario, label: &str) -> Result<(), Failure> {
+    match s
+        .steps
+        .iter()
+        .find(|st| st.action != puzzle_shared::StepAction::Form)
+    {
+        None => Ok(()),
+        Some(st) => Err(Failure::bad_input(format!(
+            "{label}: its [[step]] list has \"{}\"; the separate processes run the \"form\" step only \
+             so far — run the whole sequence with `puzzle simulate {label}`",
+            st.action.name()
+        ))),
+    }
+}
+
 pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
     let mut s = load_scenario(&a.scenario)?;
+    forms_only(&s, &scenario_label(&a.scenario))?;
     if let Some(seed) = a.random_starts {
         s = crate::cli::with_random_starts(&s, seed)?;
     }

@@ -4,7 +4,8 @@
 use puzzle_agent::{Agent, AgentSettings, View, mimic};
 use puzzle_coordinator::qp::{Member, PairConstraint, QpOutcome, QpSettings, solve_assembly};
 use puzzle_coordinator::{
-    Directive, Plan, PlanError, PlanOptions, Schedule, ScheduleSettings, plan,
+    Decision, Plan, PlanError, PlanOptions, Schedule, ScheduleSettings, Sequence, SequenceSetup,
+    plan,
 };
 use puzzle_shared::{ConnPair, Pose, RobotKind, RobotProfile, Scenario, Task};
 use puzzle_world::{Pwm, World, WorldConfig};
@@ -54,6 +55,7 @@ impl WorldRole {
             noise: scenario.world.noise,
             noise_level: scenario.world.noise_level,
             seed: scenario.world.seed,
+            terrain: scenario.terrain.clone(),
             ..WorldConfig::default()
         };
         let starts = scenario.robots.iter().map(|r| r.start).collect();
@@ -74,9 +76,11 @@ impl WorldRole {
     }
 }
 
-/// The coordinator process's part: Alg. 3's schedule and one QP per assembly.
+/// The coordinator process's part: the behaviour sequence (Alg. 3's schedule for `form`) and
+/// one QP per assembly.
 pub struct CoordinatorRole {
     pub schedule: Schedule,
+    pub sequence: Sequence,
     profiles: Vec<RobotProfile>,
     qp: QpSettings,
 }
@@ -84,31 +88,47 @@ pub struct CoordinatorRole {
 impl CoordinatorRole {
     pub fn new(scenario: &Scenario) -> Result<Self, PlanError> {
         let plan = plan_scenario(scenario)?;
-        let kinds = scenario.robots.iter().map(|r| r.kind).collect();
+        let kinds: Vec<RobotKind> = scenario.robots.iter().map(|r| r.kind).collect();
+        let settings = ScheduleSettings::default();
+        let sequence = Sequence::new(
+            scenario.sequence(),
+            SequenceSetup {
+                kinds: kinds.clone(),
+                body: scenario.profile(0).body,
+                terrain: scenario.terrain.clone(),
+                wheel_base: WorldConfig::default().wheel_base,
+                rate_hz: scenario.world.control_rate_hz,
+                epsilon_conn: settings.epsilon_conn,
+            },
+        );
         let schedule = Schedule::new(
             scenario.goal.clone(),
             plan,
             kinds,
             scenario.profile(0).body,
-            ScheduleSettings::default(),
+            settings,
         );
         Ok(Self {
             schedule,
+            sequence,
             profiles: profiles(scenario),
             qp: QpSettings::default(),
         })
     }
 
-    /// Alg. 3 on this tick's poses; `blocked` is what the agents reported last tick, `live`
-    /// which robots have a live agent.
+    /// The sequence's step on this tick's poses (Alg. 3 while forming); `blocked` is what the
+    /// agents reported last tick, `live` which robots have a live agent, `fallen` which robots
+    /// the world reports in a gap.
     pub fn directive(
         &mut self,
         poses: &[Pose],
         tick: u64,
         blocked: &[(usize, Vec<usize>)],
         live: &[bool],
-    ) -> Directive {
-        self.schedule.update(poses, tick, blocked, live)
+        fallen: &[bool],
+    ) -> Decision {
+        self.sequence
+            .update(&mut self.schedule, poses, tick, blocked, live, fallen)
     }
 
     /// u* of eq. 6 for every member of every assembly, given each robot's û.

@@ -29,6 +29,7 @@
 
 use crate::roles::{AgentRole, CoordinatorRole, WorldRole, assembly_members};
 use crate::sim::Summary;
+use puzzle_coordinator::{Outcome, StepReport};
 use puzzle_shared::{Pose, RobotKind, Scenario, Task};
 use puzzle_transport::codec::{Header, Message, RobotStatus, decode, encode};
 use puzzle_transport::{Transport, TransportError, names};
@@ -566,8 +567,29 @@ pub fn run_world(
         pairs_formed: seen.pairs.0 as usize,
         pairs_goal: seen.pairs.1 as usize,
         coupling_breaks: stats.breaks,
+        releases: stats.releases,
         collisions: stats.collisions,
+        falls: stats.falls,
+        latched_pairs: world.world.couplings().len(),
         final_poses: world.poses().iter().map(|p| p.to_array()).collect(),
+        completed: seen.complete(),
+        // The processes run the `form` step only (scenarios with sequences are refused), and
+        // report it as the closed loop does.
+        steps: vec![StepReport {
+            step: "form",
+            outcome: if seen.complete() {
+                Outcome::Done
+            } else {
+                Outcome::TimedOut
+            },
+            started_s: 0.0,
+            duration_s: (tick as f64 * s.dt() * 1e6).round() / 1e6,
+            note: if seen.complete() {
+                String::new()
+            } else {
+                format!("not done within {} s", s.world.time_limit_s)
+            },
+        }],
     };
     Ok(WorldReport {
         summary,
@@ -778,7 +800,15 @@ pub fn run_coordinator(
             live_before = Some(frame.live.clone());
         }
         let poses = &frame.poses;
-        let d = role.directive(poses, tick, &blocked, &frame.live);
+        let d = role
+            .directive(
+                poses,
+                tick,
+                &blocked,
+                &frame.live,
+                &vec![false; poses.len()],
+            )
+            .directive;
         let schedule = &role.schedule;
         let formed = schedule.is_formed();
         let left_out: Vec<u32> = schedule.left_out().iter().map(|&r| ids[r]).collect();

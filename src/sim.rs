@@ -2,7 +2,7 @@
 //! through the same library functions that the separate processes call.
 
 use crate::roles::{AgentRole, CoordinatorRole, WorldRole};
-use puzzle_coordinator::{Plan, PlanError};
+use puzzle_coordinator::{Plan, PlanError, StepReport};
 use puzzle_shared::{Pose, Scenario, Task};
 use puzzle_world::{Pwm, World};
 use serde::Serialize;
@@ -12,13 +12,24 @@ pub use crate::roles::plan_scenario;
 /// The summary `puzzle simulate` prints.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
+    /// The goal was formed (the `form` step was done).
     pub formed: bool,
+    /// Every step of the sequence was done (for a scenario without steps: `formed`).
+    pub completed: bool,
+    /// Each step that ran: outcome, start and duration.
+    pub steps: Vec<StepReport>,
     pub sim_time_s: f64,
     pub ticks: u64,
     pub pairs_formed: usize,
     pub pairs_goal: usize,
     pub coupling_breaks: u64,
+    /// Couplings undone on command (`decouple`); never breaks.
+    pub releases: u64,
     pub collisions: u64,
+    /// Robots that fell into a gap.
+    pub falls: u64,
+    /// Couplings latched in the world at the end.
+    pub latched_pairs: usize,
     pub final_poses: Vec<[f64; 3]>,
 }
 
@@ -29,6 +40,8 @@ pub struct Progress {
     pub sim_time_s: f64,
     pub pairs_formed: usize,
     pub pairs_goal: usize,
+    /// The step being run (`None` once the sequence is over).
+    pub step: Option<&'static str>,
 }
 
 /// One robot's motion, sampled for pictures.
@@ -95,17 +108,27 @@ impl Simulation {
         }
     }
 
-    /// One control tick. Returns whether the goal is formed (checked on the poses before acting).
+    /// One control tick. Returns whether the sequence is over (checked on the poses before
+    /// acting).
     pub fn step(&mut self) -> bool {
         self.record();
         let poses = self.world.poses();
         let n = poses.len();
-        let d =
-            self.coordinator
-                .directive(&poses, self.tick, &self.blocked, &vec![true; poses.len()]);
-        if self.coordinator.schedule.is_formed() {
+        let decision = self.coordinator.directive(
+            &poses,
+            self.tick,
+            &self.blocked,
+            &vec![true; n],
+            self.world.world.fallen(),
+        );
+        if self.coordinator.sequence.is_over() {
             return true;
         }
+        if !decision.release.is_empty() {
+            let released = self.world.world.release(&decision.release);
+            tracing::debug!(tick = self.tick, pairs = released.len(), "released");
+        }
+        let d = decision.directive;
         // Agents: û from their own task; followers then mimic their leader's; bias last.
         let targets: Vec<[f64; 2]> = (0..n)
             .map(|r| self.agents[r].target(&d.tasks[r], &poses, &d.assemblies, &d.conn))
@@ -156,10 +179,8 @@ impl Simulation {
     pub fn run(&mut self, mut progress: impl FnMut(&Progress)) -> Summary {
         let max_ticks = self.scenario.max_ticks();
         let per_second = self.scenario.world.control_rate_hz.round().max(1.0) as u64;
-        let mut formed = false;
         while self.tick <= max_ticks {
             if self.step() {
-                formed = true;
                 break;
             }
             if self.tick.is_multiple_of(per_second) {
@@ -167,7 +188,7 @@ impl Simulation {
             }
         }
         self.record_final();
-        self.summary(formed)
+        self.summary()
     }
 
     fn record_final(&mut self) {
@@ -183,13 +204,23 @@ impl Simulation {
             sim_time_s: (self.tick as f64 * self.scenario.dt() * 1e6).round() / 1e6,
             pairs_formed: self.coordinator.schedule.pairs_done(),
             pairs_goal: self.coordinator.schedule.plan().pairs.len(),
+            step: self.coordinator.sequence.current().map(|s| s.action.name()),
         }
     }
 
-    pub fn summary(&self, formed: bool) -> Summary {
+    pub fn summary(&self) -> Summary {
         let stats = self.world.world.stats();
+        let sequence = &self.coordinator.sequence;
         Summary {
-            formed,
+            formed: sequence
+                .reports()
+                .iter()
+                .any(|r| r.step == "form" && r.outcome == puzzle_coordinator::Outcome::Done),
+            completed: sequence.is_complete(),
+            steps: sequence.reports_at(self.tick),
+            releases: stats.releases,
+            falls: stats.falls,
+            latched_pairs: self.world.world.couplings().len(),
             sim_time_s: (self.tick as f64 * self.scenario.dt() * 1e6).round() / 1e6,
             ticks: self.tick,
             pairs_formed: self.coordinator.schedule.pairs_done(),

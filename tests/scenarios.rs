@@ -1,4 +1,5 @@
-//! Every shipped scenario forms, with no coupling breaks; a run is deterministic for its seed.
+//! Every shipped scenario forms (and runs its whole sequence), with no coupling breaks; a run is
+//! deterministic for its seed.
 
 use crate::util::{shipped, shipped_names};
 use puzzleswarm::sim::Simulation;
@@ -18,6 +19,10 @@ fn every_shipped_scenario_forms_without_breaks() {
             summary.formed, summary.sim_time_s, summary.collisions
         );
         assert!(summary.formed, "{name} did not form: {summary:?}");
+        assert!(
+            summary.completed,
+            "{name} did not finish its sequence: {summary:?}"
+        );
         assert_eq!(summary.coupling_breaks, 0, "{name}: couplings broke");
         assert_eq!(summary.pairs_formed, summary.pairs_goal);
     }

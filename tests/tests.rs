@@ -6,4 +6,5 @@ mod processes;
 mod recovery;
 mod runtime;
 mod scenarios;
+mod sequences;
 mod util;

@@ -91,7 +91,23 @@ impl Agent {
     /// A pilot that is not coupled to anything holds still whatever it is asked (§VII-B).
     pub fn target_command(&mut self, task: &Task, view: &View<'_>) -> [f64; 2] {
         let me = view.poses[self.index];
-        if let Task::Clear { goal } = *task {
+        match *task {
+            Task::Steer { u } => {
+                self.dock = None;
+                self.blocked_by.clear();
+                return u;
+            }
+            Task::Release { speed } => {
+                self.dock = None;
+                self.blocked_by.clear();
+                // Straight, so every knob leaves its hole along its axis; made feasible for the
+                // kind (a pilot cannot go slower than its dead band allows).
+                let (v, w) = self.profile.clamp_keep_speed(speed, 0.0);
+                return [v, w];
+            }
+            _ => {}
+        }
+        if let Task::Clear { goal } | Task::Goto { goal } = *task {
             self.dock = None;
             self.blocked_by.clear();
             let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
@@ -106,7 +122,7 @@ impl Agent {
                 pose: me,
                 profile: &self.profile,
             };
-            return dock::goto_command(
+            let [v, w] = dock::goto_command(
                 &mut self.goto,
                 &body,
                 Vec2::new(goal[0], goal[1]),
@@ -114,6 +130,14 @@ impl Agent {
                 0.02,
                 &self.settings.dock,
             );
+            // A wheel below M_min does not turn (§V): a slower approach would stall short of
+            // the goal. This matters for a pilot, whose slowest straight speed is 0.144 m/s.
+            let v_min = self.profile.k_v * self.profile.m_min;
+            if v != 0.0 && v.abs() < v_min {
+                let (v, w) = self.profile.clamp_keep_speed(v.signum() * v_min, w);
+                return [v, w];
+            }
+            return [v, w];
         }
         self.goto = dock::GotoState::default();
         let Task::Dock {

@@ -4,6 +4,8 @@
 //!   per edge) and Alg. 2 (centre alignment, sorted goal pairs, Hungarian assignment).
 //! - [`schedule`]: Alg. 3's bookkeeping (busy, C_goal, C_exec, C_conn, completion at ε) as a
 //!   state machine that turns poses into per-robot tasks and assemblies.
+//! - [`sequence`]: behaviour sequences (form, drive, cross, decouple, go) step by step, each
+//!   with its completion test and time limit.
 //! - [`qp`]: the assembly QP of eq. 6 with the linearised pair constraints of eq. 5, each
 //!   robot's feasibility polygon and box, solved with clarabel once per assembly.
 //!
@@ -12,7 +14,9 @@
 pub mod assignment;
 pub mod qp;
 pub mod schedule;
+pub mod sequence;
 
 pub use assignment::{GoalPair, Plan, PlanError, PlanOptions, plan};
 pub use qp::{QpOutcome, QpSettings, solve_assembly};
 pub use schedule::{Directive, Schedule, ScheduleSettings};
+pub use sequence::{Decision, Outcome, Sequence, SequenceSetup, StepReport};

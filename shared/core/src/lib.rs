@@ -10,6 +10,8 @@
 //! - [`goal`] builds goal configurations (line, mesh, explicit poses) and finds which
 //!   connection points of a goal coincide.
 //! - [`scenario`] reads and validates scenario files (TOML); every error names the file and field.
+//! - [`terrain`] is the ground: platforms with heights, the gaps between them, and where each
+//!   robot kind touches the ground.
 //! - [`task`] is what the coordinator asks of a robot each tick, and the connection pairs it sees.
 //!
 //! Nothing here touches a clock, a socket or a logger.
@@ -22,11 +24,15 @@ pub mod math;
 pub mod profile;
 pub mod scenario;
 pub mod task;
+pub mod terrain;
 
 pub use geometry::{BodyGeometry, ConnectionPoint, Gender};
 pub use goal::{Goal, GoalLayout};
 pub use ids::{PointId, RobotId, SlotId};
 pub use math::{Pose, Vec2, wrap_angle};
 pub use profile::{Polygon, RobotKind, RobotProfile};
-pub use scenario::{AlignLaw, ControlSettings, RobotSpec, Scenario, ScenarioError, WorldSettings};
+pub use scenario::{
+    AlignLaw, ControlSettings, RobotSpec, Scenario, ScenarioError, Step, StepAction, WorldSettings,
+};
 pub use task::{ConnPair, Task};
+pub use terrain::{Platform, Terrain};

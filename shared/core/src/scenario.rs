@@ -12,12 +12,27 @@
 //! time_limit_s = 300.0
 //! control_rate_hz = 100.0
 //! noise = true
+//! [[world.platform]]       # optional: without platforms the floor is flat and endless
+//! x = [-0.5, 0.3]          # metres, [min, max]
+//! y = [-0.5, 0.5]
+//! height = 0.0             # metres
 //! [control]                # all optional
 //! law = "staged"           # or "paper"
 //! [[robot]]
 //! id = 1
 //! kind = "non-pilot"       # or "pilot"
 //! start = [0.0, 0.0, 0.3]  # metres, metres, radians
+//! [[step]]                 # optional: a behaviour sequence (without steps: one "form")
+//! do = "form"              # form | drive | cross | decouple | go
+//! time_limit_s = 200.0     # every step has one (form: world.time_limit_s, others 60 s)
+//! [[step]]
+//! do = "cross"             # drive the formed assembly to `to`, all onto the platform there
+//! to = [0.5, 0.0]          # metres; drive and cross also take speed = m/s (0.1)
+//! [[step]]
+//! do = "decouple"          # release every pair; the robots back away from each other
+//! [[step]]
+//! do = "go"                # individual goals, one [x, y] per robot in [[robot]] order
+//! goals = [[0.6, 0.2], [0.6, -0.2]]
 //! ```
 //!
 //! Every error names the file and the field, so a user can fix it without reading code.
@@ -25,8 +40,9 @@
 use crate::geometry::penetration;
 use crate::goal::{Goal, GoalLayout};
 use crate::ids::RobotId;
-use crate::math::Pose;
+use crate::math::{Pose, Vec2};
 use crate::profile::{RobotKind, RobotProfile};
+use crate::terrain::{Platform, Terrain};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::path::Path;
@@ -124,6 +140,52 @@ pub struct RobotSpec {
     pub start: Pose,
 }
 
+/// What one step of a behaviour sequence does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum StepAction {
+    /// Couple into the goal (Alg. 3). Done when every goal pair is coupled.
+    Form,
+    /// Drive the whole assembly until its centre is within 2 cm of `to` (metres), every
+    /// connection pair kept (§IV-B's pair maintenance with a target û for the assembly).
+    Drive { to: [f64; 2], speed: f64 },
+    /// Drive the whole assembly across a gap until its centre is within 2 cm of `to`, where
+    /// every robot must stand on the platform under `to`.
+    Cross { to: [f64; 2], speed: f64 },
+    /// Release every pair; each robot backs away from the assembly. Done when nothing is
+    /// latched and no two robots touch.
+    Decouple,
+    /// Each robot to its own goal position (metres, scenario order). Done when all are within
+    /// 2 cm of theirs.
+    Go { goals: Vec<[f64; 2]> },
+}
+
+impl StepAction {
+    pub fn name(&self) -> &'static str {
+        match self {
+            StepAction::Form => "form",
+            StepAction::Drive { .. } => "drive",
+            StepAction::Cross { .. } => "cross",
+            StepAction::Decouple => "decouple",
+            StepAction::Go { .. } => "go",
+        }
+    }
+}
+
+/// One step of a behaviour sequence, with the time it may take.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    pub action: StepAction,
+    pub time_limit_s: f64,
+}
+
+/// Default speed of an assembly in `drive` and `cross`, m/s: near a non-pilot's top speed
+/// (0.11), so that a pilot, which cannot go slower than k_v · M_min = 0.144 m/s, differs from
+/// the others by less than its couplings absorb.
+pub const ASSEMBLY_SPEED: f64 = 0.1;
+
+/// Time limit of a step other than `form` when the file gives none, seconds.
+pub const STEP_TIME_LIMIT_S: f64 = 60.0;
+
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
@@ -135,6 +197,10 @@ pub struct Scenario {
     pub robots: Vec<RobotSpec>,
     pub world: WorldSettings,
     pub control: ControlSettings,
+    /// Platforms and gaps (no platforms: a flat floor).
+    pub terrain: Terrain,
+    /// The behaviour sequence as written; empty means one `form` step (see [`Scenario::sequence`]).
+    pub steps: Vec<Step>,
 }
 
 #[derive(Deserialize)]
@@ -146,6 +212,26 @@ struct RawScenario {
     world: Option<RawWorld>,
     control: Option<RawControl>,
     robot: Vec<RawRobot>,
+    step: Option<Vec<RawStep>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlatform {
+    x: [f64; 2],
+    y: [f64; 2],
+    height: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStep {
+    #[serde(rename = "do")]
+    action: String,
+    time_limit_s: Option<f64>,
+    to: Option<[f64; 2]>,
+    speed: Option<f64>,
+    goals: Option<Vec<[f64; 2]>>,
 }
 
 #[derive(Deserialize)]
@@ -167,6 +253,7 @@ struct RawWorld {
     control_rate_hz: Option<f64>,
     noise: Option<bool>,
     noise_level: Option<f64>,
+    platform: Option<Vec<RawPlatform>>,
 }
 
 #[derive(Deserialize)]
@@ -254,7 +341,24 @@ impl Scenario {
         let goal = Goal::generate(&layout, body.side);
 
         let mut world = WorldSettings::default();
+        let mut terrain = Terrain::default();
         if let Some(w) = raw.world {
+            for (k, p) in w.platform.iter().flatten().enumerate() {
+                terrain.platforms.push(platform(p, &|m| {
+                    invalid(&format!("world.platform[{k}]"), m)
+                })?);
+            }
+            for a in 0..terrain.platforms.len() {
+                for b in a + 1..terrain.platforms.len() {
+                    let (p, q) = (terrain.platforms[a], terrain.platforms[b]);
+                    if p.x[0] < q.x[1] && q.x[0] < p.x[1] && p.y[0] < q.y[1] && q.y[0] < p.y[1] {
+                        return Err(invalid(
+                            &format!("world.platform[{b}]"),
+                            format!("overlaps world.platform[{a}]"),
+                        ));
+                    }
+                }
+            }
             if let Some(s) = w.seed {
                 world.seed = s;
             }
@@ -425,7 +529,29 @@ impl Scenario {
                 ));
             }
         }
+        if !terrain.is_flat() {
+            for (k, r) in robots.iter().enumerate() {
+                if terrain.height_at(r.start.position()).is_none() {
+                    return Err(invalid(
+                        &format!("robot[{k}].start"),
+                        format!(
+                            "robot {} starts over a gap: no world.platform holds ({}, {})",
+                            r.id, r.start.x, r.start.y
+                        ),
+                    ));
+                }
+            }
+        }
+        let steps = steps(
+            raw.step.as_deref().unwrap_or_default(),
+            robots.len(),
+            world.time_limit_s,
+            &terrain,
+            &invalid,
+        )?;
         Ok(Self {
+            terrain,
+            steps,
             pilot_slots,
             name: raw.name.unwrap_or_else(|| {
                 Path::new(file)
@@ -446,14 +572,228 @@ impl Scenario {
         RobotProfile::for_kind(self.robots[k].kind)
     }
 
-    /// Number of simulation ticks within the time limit.
+    /// The behaviour sequence: the steps of the file, or one `form` step within
+    /// `world.time_limit_s` when it has none.
+    pub fn sequence(&self) -> Vec<Step> {
+        if self.steps.is_empty() {
+            vec![Step {
+                action: StepAction::Form,
+                time_limit_s: self.world.time_limit_s,
+            }]
+        } else {
+            self.steps.clone()
+        }
+    }
+
+    /// Number of simulation ticks within the time limit (of the whole sequence).
     pub fn max_ticks(&self) -> u64 {
-        (self.world.time_limit_s * self.world.control_rate_hz).ceil() as u64
+        let total: f64 = self.sequence().iter().map(|s| s.time_limit_s).sum();
+        (total * self.world.control_rate_hz).ceil() as u64
     }
 
     pub fn dt(&self) -> f64 {
         1.0 / self.world.control_rate_hz
     }
+}
+
+/// A validated platform; `invalid` builds the error for its field.
+fn platform(
+    p: &RawPlatform,
+    invalid: &dyn Fn(String) -> ScenarioError,
+) -> Result<Platform, ScenarioError> {
+    let h = p.height.unwrap_or(0.0);
+    if p.x.iter().chain(&p.y).any(|v| !v.is_finite()) || !h.is_finite() {
+        return Err(invalid(format!(
+            "must be finite numbers, got x = {:?}, y = {:?}, height = {h}",
+            p.x, p.y
+        )));
+    }
+    if p.x[0] >= p.x[1] || p.y[0] >= p.y[1] {
+        return Err(invalid(format!(
+            "x and y must be [min, max] with min < max, got x = {:?}, y = {:?}",
+            p.x, p.y
+        )));
+    }
+    if h.abs() > 1.0 {
+        return Err(invalid(format!("height must be within ±1 m, got {h}")));
+    }
+    Ok(Platform {
+        x: p.x,
+        y: p.y,
+        height: h,
+    })
+}
+
+/// The validated behaviour sequence.
+fn steps(
+    raw: &[RawStep],
+    robots: usize,
+    form_limit_s: f64,
+    terrain: &Terrain,
+    invalid: &dyn Fn(&str, String) -> ScenarioError,
+) -> Result<Vec<Step>, ScenarioError> {
+    let mut out = Vec::with_capacity(raw.len());
+    // Whether the robots are coupled into the goal at this point of the sequence.
+    let mut formed = false;
+    let mut decoupled = false;
+    for (k, r) in raw.iter().enumerate() {
+        let field = |name: &str| format!("step[{k}].{name}");
+        let unused = |name: &str, present: bool| {
+            if present {
+                Err(invalid(
+                    &field(name),
+                    format!("is not used by do = \"{}\"", r.action),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        let finite_point = |name: &str, p: [f64; 2]| {
+            if p.iter().all(|v| v.is_finite()) {
+                Ok(p)
+            } else {
+                Err(invalid(&field(name), format!("must be finite, got {p:?}")))
+            }
+        };
+        let to = |required_on_platform: bool| -> Result<[f64; 2], ScenarioError> {
+            let p = r.to.ok_or_else(|| {
+                invalid(
+                    &field("to"),
+                    format!("is required for do = \"{}\"", r.action),
+                )
+            })?;
+            let p = finite_point("to", p)?;
+            if required_on_platform && terrain.height_at(Vec2::new(p[0], p[1])).is_none() {
+                return Err(invalid(
+                    &field("to"),
+                    format!("({}, {}) is not on a world.platform", p[0], p[1]),
+                ));
+            }
+            Ok(p)
+        };
+        let speed = || -> Result<f64, ScenarioError> {
+            match r.speed {
+                None => Ok(ASSEMBLY_SPEED),
+                Some(v) if v.is_finite() && v > 0.0 && v <= 0.11 => Ok(v),
+                Some(v) => Err(invalid(
+                    &field("speed"),
+                    format!("must be in (0, 0.11] m/s (a non-pilot's top speed), got {v}"),
+                )),
+            }
+        };
+        let needs_assembly = |what: &str| {
+            if formed {
+                Ok(())
+            } else {
+                Err(invalid(
+                    &field("do"),
+                    format!("\"{what}\" needs the assembly: put a \"form\" step before it"),
+                ))
+            }
+        };
+        let action = match r.action.as_str() {
+            "form" => {
+                unused("to", r.to.is_some())?;
+                unused("speed", r.speed.is_some())?;
+                unused("goals", r.goals.is_some())?;
+                if decoupled || formed {
+                    return Err(invalid(
+                        &field("do"),
+                        "only one \"form\" step, before any \"decouple\", is supported".into(),
+                    ));
+                }
+                formed = true;
+                StepAction::Form
+            }
+            "drive" => {
+                unused("goals", r.goals.is_some())?;
+                needs_assembly("drive")?;
+                StepAction::Drive {
+                    to: to(false)?,
+                    speed: speed()?,
+                }
+            }
+            "cross" => {
+                unused("goals", r.goals.is_some())?;
+                needs_assembly("cross")?;
+                if terrain.is_flat() {
+                    return Err(invalid(
+                        &field("do"),
+                        "\"cross\" needs platforms: add [[world.platform]] entries".into(),
+                    ));
+                }
+                StepAction::Cross {
+                    to: to(true)?,
+                    speed: speed()?,
+                }
+            }
+            "decouple" => {
+                unused("to", r.to.is_some())?;
+                unused("speed", r.speed.is_some())?;
+                unused("goals", r.goals.is_some())?;
+                needs_assembly("decouple")?;
+                formed = false;
+                decoupled = true;
+                StepAction::Decouple
+            }
+            "go" => {
+                unused("to", r.to.is_some())?;
+                unused("speed", r.speed.is_some())?;
+                if formed {
+                    return Err(invalid(
+                        &field("do"),
+                        "\"go\" moves robots one by one: put a \"decouple\" step before it".into(),
+                    ));
+                }
+                let goals = r.goals.clone().ok_or_else(|| {
+                    invalid(&field("goals"), "is required for do = \"go\"".into())
+                })?;
+                if goals.len() != robots {
+                    return Err(invalid(
+                        &field("goals"),
+                        format!(
+                            "{} goals for {robots} robots: one [x, y] per [[robot]], in order",
+                            goals.len()
+                        ),
+                    ));
+                }
+                for (g, p) in goals.iter().enumerate() {
+                    finite_point(&format!("goals[{g}]"), *p)?;
+                    if terrain.height_at(Vec2::new(p[0], p[1])).is_none() {
+                        return Err(invalid(
+                            &field(&format!("goals[{g}]")),
+                            format!("({}, {}) is over a gap", p[0], p[1]),
+                        ));
+                    }
+                }
+                StepAction::Go { goals }
+            }
+            other => {
+                return Err(invalid(
+                    &field("do"),
+                    format!(
+                        "unknown step \"{other}\"; expected \"form\", \"drive\", \"cross\", \"decouple\" or \"go\""
+                    ),
+                ));
+            }
+        };
+        let time_limit_s = match r.time_limit_s {
+            None if action == StepAction::Form => form_limit_s,
+            None => STEP_TIME_LIMIT_S,
+            Some(t) if t.is_finite() && t > 0.0 => t,
+            Some(t) => {
+                return Err(invalid(
+                    &field("time_limit_s"),
+                    format!("must be a positive finite number of seconds, got {t}"),
+                ));
+            }
+        };
+        out.push(Step {
+            action,
+            time_limit_s,
+        });
+    }
+    Ok(out)
 }
 
 /// Seeded random start poses: `n` robots in the square [−half_extent, half_extent]², centres at
@@ -524,6 +864,16 @@ impl Scenario {
             w.noise,
             f(w.noise_level)
         );
+        let pair = |p: &[f64; 2]| format!("[{}, {}]", f(p[0]), f(p[1]));
+        for p in &self.terrain.platforms {
+            let _ = writeln!(
+                t,
+                "\n[[world.platform]]\nx = {}\ny = {}\nheight = {}",
+                pair(&p.x),
+                pair(&p.y),
+                f(p.height)
+            );
+        }
         let c = &self.control;
         let _ = writeln!(
             t,
@@ -540,6 +890,24 @@ impl Scenario {
                 r.kind.as_str(),
                 pose(&r.start)
             );
+        }
+        for s in &self.steps {
+            let _ = writeln!(
+                t,
+                "\n[[step]]\ndo = \"{}\"\ntime_limit_s = {}",
+                s.action.name(),
+                f(s.time_limit_s)
+            );
+            match &s.action {
+                StepAction::Form | StepAction::Decouple => {}
+                StepAction::Drive { to, speed } | StepAction::Cross { to, speed } => {
+                    let _ = writeln!(t, "to = {}\nspeed = {}", pair(to), f(*speed));
+                }
+                StepAction::Go { goals } => {
+                    let list: Vec<String> = goals.iter().map(pair).collect();
+                    let _ = writeln!(t, "goals = [{}]", list.join(", "));
+                }
+            }
         }
         t
     }

@@ -46,13 +46,26 @@ pub enum Task {
     Follow { leader: usize },
     /// A free robot in the way of another's docking corridor: drive to `goal` (metres) and wait.
     Clear { goal: [f64; 2] },
+    /// Leader of an assembly that drives as one (the `drive` and `cross` steps): this û, which
+    /// the coordinator chose for the whole assembly; the others follow it (Alg. 3's mimic).
+    Steer { u: [f64; 2] },
+    /// Decoupling: the pairs are released; drive straight along the own heading at `speed`
+    /// (m/s, negative: in reverse) until the coordinator says the robot is clear.
+    Release { speed: f64 },
+    /// A free robot's individual goal (the `go` step): drive to `goal` (metres) and stop there.
+    Goto { goal: [f64; 2] },
 }
 
 impl Task {
     pub fn is_moving(&self) -> bool {
         matches!(
             self,
-            Task::Dock { .. } | Task::Follow { .. } | Task::Clear { .. }
+            Task::Dock { .. }
+                | Task::Follow { .. }
+                | Task::Clear { .. }
+                | Task::Steer { .. }
+                | Task::Release { .. }
+                | Task::Goto { .. }
         )
     }
 }

@@ -8,7 +8,7 @@
 use puzzle_shared::{ConnPair, Pose, Task};
 
 /// Encoding version; a decoder refuses any other.
-pub const VERSION: u8 = 2;
+pub const VERSION: u8 = 3;
 const MAGIC: [u8; 2] = *b"PZ";
 const HEADER: usize = 24;
 
@@ -419,6 +419,20 @@ impl Writer {
                 self.f64(goal[0]);
                 self.f64(goal[1]);
             }
+            Task::Steer { u } => {
+                self.u8(5);
+                self.f64(u[0]);
+                self.f64(u[1]);
+            }
+            Task::Release { speed } => {
+                self.u8(6);
+                self.f64(speed);
+            }
+            Task::Goto { goal } => {
+                self.u8(7);
+                self.f64(goal[0]);
+                self.f64(goal[1]);
+            }
         }
     }
 }
@@ -520,6 +534,15 @@ impl Reader<'_> {
             4 => Task::Clear {
                 goal: [self.finite("task")?, self.finite("task")?],
             },
+            5 => Task::Steer {
+                u: [self.finite("task")?, self.finite("task")?],
+            },
+            6 => Task::Release {
+                speed: self.finite("task")?,
+            },
+            7 => Task::Goto {
+                goal: [self.finite("task")?, self.finite("task")?],
+            },
             _ => return Err(DecodeError::Invalid("task")),
         })
     }
@@ -556,6 +579,9 @@ mod tests {
                     },
                     Task::Follow { leader: 2 },
                     Task::Clear { goal: [0.3, 0.4] },
+                    Task::Steer { u: [0.1, -0.2] },
+                    Task::Release { speed: -0.05 },
+                    Task::Goto { goal: [0.7, 0.8] },
                 ],
                 assemblies: vec![vec![0, 1], vec![]],
                 conn: vec![ConnPair {

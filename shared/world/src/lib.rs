@@ -23,16 +23,22 @@
 //! 5. **Breaking.** Each coupling accumulates strain from the relative velocity that its two
 //!    members' own wheel commands would give its contact point, less what the knob's compliance
 //!    absorbs (`break_relax_mps`); past `break_strain_m` it breaks and is counted.
+//! 6. **Ground.** With platforms ([`WorldConfig::terrain`]), steps stop contacts that cannot
+//!    climb them, and robots over gaps are carried by their couplings or fall ([`support`]).
 
 use puzzle_shared::geometry::{penetration, polygon_distance};
 use puzzle_shared::goal::coincident_points;
 use puzzle_shared::kinematics::integrate;
-use puzzle_shared::{ConnPair, Pose, RobotProfile, Vec2, wrap_angle};
+use puzzle_shared::terrain::{Contact, ground_contacts};
+use puzzle_shared::{ConnPair, Pose, RobotKind, RobotProfile, Terrain, Vec2, wrap_angle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
+
+pub mod support;
+pub use support::SupportConfig;
 
 /// Physical parameters of the simulated world. Units in each field's name or doc.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,6 +65,12 @@ pub struct WorldConfig {
     pub noise_level: f64,
     /// Seed of the actuation noise.
     pub seed: u64,
+    /// Platforms and gaps (none: a flat floor without end, and the support model is off).
+    #[serde(default)]
+    pub terrain: Terrain,
+    /// The support model's parameters.
+    #[serde(default)]
+    pub support: SupportConfig,
 }
 
 impl Default for WorldConfig {
@@ -75,9 +87,15 @@ impl Default for WorldConfig {
             noise: true,
             noise_level: 0.03,
             seed: 1,
+            terrain: Terrain::default(),
+            support: SupportConfig::default(),
         }
     }
 }
+
+/// How far two bodies whose coupling was released or broke may overlap while they part,
+/// metres: the play of a knob in its hole.
+pub const RELEASE_PLAY_M: f64 = 0.001;
 
 /// Left and right wheel PWM of one robot, counts (sign = direction).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -103,6 +121,12 @@ pub struct WorldStats {
     #[serde(default)]
     pub releases: u64,
     pub collisions: u64,
+    /// Robots that fell into a gap.
+    #[serde(default)]
+    pub falls: u64,
+    /// Times a group was stopped by a step it could not climb.
+    #[serde(default)]
+    pub stalls: u64,
 }
 
 /// What happened in one step.
@@ -112,6 +136,8 @@ pub struct StepEvents {
     pub broken: Vec<ConnPair>,
     /// Body pairs (a < b) that started touching without latching.
     pub collisions: Vec<(usize, usize)>,
+    /// Bodies that fell this step.
+    pub fallen: Vec<usize>,
 }
 
 /// The simulated world.
@@ -129,6 +155,13 @@ pub struct World {
     separated_since_break: BTreeSet<(usize, usize)>,
     stats: WorldStats,
     rng: ChaCha8Rng,
+    /// Ground contacts of each body, body frame.
+    contacts: Vec<Vec<Contact>>,
+    /// Height each contact rides at, metres.
+    contact_z: Vec<Vec<f64>>,
+    fallen: Vec<bool>,
+    /// Bodies whose group a step stopped in the last step.
+    stalled: Vec<bool>,
 }
 
 impl World {
@@ -136,7 +169,29 @@ impl World {
         assert_eq!(poses.len(), profiles.len(), "one profile per body");
         let rng = ChaCha8Rng::seed_from_u64(config.seed);
         let n = poses.len();
+        let contacts: Vec<Vec<Contact>> = profiles
+            .iter()
+            .map(|p| ground_contacts(p.kind, p.body.side, config.wheel_base))
+            .collect();
+        let contact_z = (0..n)
+            .map(|k| {
+                let centre = config.terrain.height_at(poses[k].position()).unwrap_or(0.0);
+                contacts[k]
+                    .iter()
+                    .map(|c| {
+                        config
+                            .terrain
+                            .height_at(poses[k].transform_point(c.offset))
+                            .unwrap_or(centre)
+                    })
+                    .collect()
+            })
+            .collect();
         Self {
+            contacts,
+            contact_z,
+            fallen: vec![false; n],
+            stalled: vec![false; n],
             config,
             profiles,
             poses,
@@ -167,6 +222,33 @@ impl World {
 
     pub fn velocities(&self) -> &[[f64; 2]] {
         &self.velocities
+    }
+
+    /// Which bodies have fallen into a gap.
+    pub fn fallen(&self) -> &[bool] {
+        &self.fallen
+    }
+
+    /// World positions of body `k`'s ground contacts.
+    pub fn contacts_world(&self, k: usize) -> Vec<Vec2> {
+        puzzle_shared::terrain::contacts_world(&self.contacts[k], &self.poses[k])
+    }
+
+    /// The platform every ground contact of body `k` stands on, if it is one and the same.
+    pub fn standing_on(&self, k: usize) -> Option<usize> {
+        if self.fallen[k] {
+            return None;
+        }
+        let mut on = None;
+        for p in self.contacts_world(k) {
+            match self.config.terrain.ground_at(p) {
+                puzzle_shared::terrain::Ground::Platform(q) if on.is_none_or(|o| o == q) => {
+                    on = Some(q)
+                }
+                _ => return None,
+            }
+        }
+        on
     }
 
     /// (v, ω) that a wheel command produces on a robot of `profile` without noise: dead band,
@@ -203,7 +285,11 @@ impl World {
                 [0.0, 0.0]
             };
             let cmd = pwm.get(k).copied().unwrap_or_default();
-            self.velocities[k] = Self::actuate(&self.profiles[k], cmd, noise);
+            self.velocities[k] = if self.fallen[k] {
+                [0.0, 0.0]
+            } else {
+                Self::actuate(&self.profiles[k], cmd, noise)
+            };
         }
 
         // Strain and breaking.
@@ -221,15 +307,7 @@ impl World {
                 broken.push(c.pair);
             }
         }
-        if !broken.is_empty() {
-            self.couplings.retain(|c| !broken.contains(&c.pair));
-            self.stats.breaks += broken.len() as u64;
-            for p in &broken {
-                self.separated_since_break
-                    .insert((p.a.min(p.b), p.a.max(p.b)));
-            }
-            events.broken = broken;
-        }
+        self.break_couplings(broken, &mut events);
 
         // Tentative motion per group.
         let group = self.groups();
@@ -254,6 +332,11 @@ impl World {
             }
         }
 
+        // Steps: a group with a contact that cannot get up the step in front of it stays.
+        if !self.config.terrain.is_flat() {
+            self.stop_at_steps(&members, &mut next);
+        }
+
         // Contacts: revert groups that would interpenetrate, latching first where a pair captures.
         let mut reverted = vec![false; n];
         let mut new_contacts = Vec::new();
@@ -261,7 +344,11 @@ impl World {
             let mut changed = false;
             for a in 0..n {
                 for b in a + 1..n {
-                    if group[a] == group[b] || (reverted[group[a]] && reverted[group[b]]) {
+                    if group[a] == group[b]
+                        || (reverted[group[a]] && reverted[group[b]])
+                        || self.fallen[a]
+                        || self.fallen[b]
+                    {
                         continue;
                     }
                     if next[a].distance(&next[b])
@@ -271,7 +358,14 @@ impl World {
                     }
                     let oa = self.profiles[a].body.outline_world(&next[a]);
                     let ob = self.profiles[b].body.outline_world(&next[b]);
-                    if penetration(&oa, &ob).is_some_and(|d| d > 1e-9) {
+                    // Bodies just released slide out of each other's knobs: the knobs' play
+                    // lets them wobble that much while they part.
+                    let allowance = if self.separated_since_break.contains(&(a, b)) {
+                        RELEASE_PLAY_M
+                    } else {
+                        1e-9
+                    };
+                    if penetration(&oa, &ob).is_some_and(|d| d > allowance) {
                         if self.touching.insert((a, b)) {
                             new_contacts.push((a, b));
                         }
@@ -291,6 +385,7 @@ impl World {
             }
         }
         self.poses = next;
+        self.ride_contacts();
 
         // Latching between bodies of different groups.
         loop {
@@ -298,7 +393,11 @@ impl World {
             let mut latched_any = false;
             'search: for a in 0..n {
                 for b in a + 1..n {
-                    if group[a] == group[b] || self.separated_since_break.contains(&(a, b)) {
+                    if group[a] == group[b]
+                        || self.separated_since_break.contains(&(a, b))
+                        || self.fallen[a]
+                        || self.fallen[b]
+                    {
                         continue;
                     }
                     if let Some((pa, pb)) = self.capture(a, b, &self.poses)
@@ -325,6 +424,11 @@ impl World {
             }
         }
 
+        // What holds each group up.
+        if !self.config.terrain.is_flat() {
+            self.check_support(&mut events);
+        }
+
         // Forget contacts of bodies that have separated.
         let poses = &self.poses;
         let profiles = &self.profiles;
@@ -338,6 +442,160 @@ impl World {
         self.separated_since_break
             .retain(|p| gap(p) <= 2.0 * latch_gap);
         events
+    }
+
+    /// Wheel weight of a body's wheels: a pilot's four geared wheels against a non-pilot's two.
+    fn wheel_weight(&self, k: usize) -> f64 {
+        match self.profiles[k].kind {
+            RobotKind::Pilot => self.config.pilot_wheel_weight,
+            RobotKind::NonPilot => 1.0,
+        }
+    }
+
+    /// Reverts the tentative motion of every group that a step stops (support model, point 5).
+    fn stop_at_steps(&mut self, groups: &[Vec<usize>], next: &mut [Pose]) {
+        let terrain = &self.config.terrain;
+        let sc = &self.config.support;
+        let reach = sc.contact_radius_m;
+        for members in groups.iter().filter(|m| !m.is_empty()) {
+            if members.iter().all(|&k| next[k] == self.poses[k]) {
+                continue;
+            }
+            // Wheel weight on bearing driven contacts, per member, at the current poses.
+            let traction: Vec<f64> = members
+                .iter()
+                .map(|&k| {
+                    let drives = self.contacts[k].iter().any(|c| {
+                        c.kind.drives()
+                            && terrain
+                                .height_near(self.poses[k].transform_point(c.offset), reach)
+                                .is_some()
+                    });
+                    if drives { self.wheel_weight(k) } else { 0.0 }
+                })
+                .collect();
+            let total: f64 = traction.iter().sum();
+            let blocked = members.iter().enumerate().any(|(i, &k)| {
+                self.contacts[k]
+                    .iter()
+                    .zip(&self.contact_z[k])
+                    .any(|(c, &z)| {
+                        let Some(h) = terrain.height_near(next[k].transform_point(c.offset), reach)
+                        else {
+                            return false;
+                        };
+                        let alone = match c.kind {
+                            puzzle_shared::terrain::ContactKind::Caster => sc.caster_climb_m,
+                            puzzle_shared::terrain::ContactKind::Wheel => sc.wheel_climb_m,
+                            puzzle_shared::terrain::ContactKind::PilotWheel => sc.pilot_climb_m,
+                        };
+                        let rise = h - z;
+                        let assisted = rise <= sc.assisted_climb_m + 1e-9
+                            && total - traction[i] >= sc.assist_traction;
+                        rise > alone + 1e-9 && !assisted
+                    })
+            });
+            if blocked {
+                if !members.iter().any(|&k| self.stalled[k]) {
+                    self.stats.stalls += 1;
+                }
+                for &k in members {
+                    next[k] = self.poses[k];
+                }
+            }
+            for &k in members {
+                self.stalled[k] = blocked;
+            }
+        }
+    }
+
+    /// Contacts over a platform ride at its height; over a gap they keep the last one.
+    fn ride_contacts(&mut self) {
+        if self.config.terrain.is_flat() {
+            return;
+        }
+        for k in 0..self.poses.len() {
+            for (c, z) in self.contacts[k].iter().zip(self.contact_z[k].iter_mut()) {
+                if let Some(h) = self.config.terrain.height_near(
+                    self.poses[k].transform_point(c.offset),
+                    self.config.support.contact_radius_m,
+                ) {
+                    *z = h;
+                }
+            }
+        }
+    }
+
+    /// The support check of every group (support model, points 2–4): falls and broken pairs.
+    fn check_support(&mut self, events: &mut StepEvents) {
+        let group = self.groups();
+        let n = self.poses.len();
+        let mut broken = Vec::new();
+        for g in 0..n {
+            let bodies: Vec<usize> = (0..n)
+                .filter(|&k| group[k] == g && !self.fallen[k])
+                .collect();
+            if bodies.is_empty() {
+                continue;
+            }
+            let members: Vec<support::Member> = bodies
+                .iter()
+                .map(|&k| support::Member {
+                    body: k,
+                    centre: self.poses[k].position(),
+                    bearing: self
+                        .contacts_world(k)
+                        .into_iter()
+                        .filter(|p| {
+                            self.config
+                                .terrain
+                                .height_near(*p, self.config.support.contact_radius_m)
+                                .is_some()
+                        })
+                        .collect(),
+                })
+                .collect();
+            let couplings: Vec<ConnPair> = self
+                .couplings
+                .iter()
+                .map(|c| c.pair)
+                .filter(|p| bodies.contains(&p.a) && bodies.contains(&p.b))
+                .collect();
+            let links: Vec<support::Link> = couplings
+                .iter()
+                .map(|p| support::Link {
+                    a: p.a,
+                    b: p.b,
+                    point: self.profiles[p.a]
+                        .body
+                        .point_world(&self.poses[p.a], p.point_a),
+                })
+                .collect();
+            let verdict = support::assess(&members, &links, &self.config.support);
+            for &k in &verdict.falls {
+                self.fallen[k] = true;
+                self.velocities[k] = [0.0, 0.0];
+                self.stats.falls += 1;
+                events.fallen.push(k);
+            }
+            broken.extend(verdict.broken.iter().map(|&i| couplings[i]));
+        }
+        self.break_couplings(broken, events);
+    }
+
+    /// Undoes broken couplings: counted as breaks, reported, and not re-latched until their
+    /// bodies have separated.
+    fn break_couplings(&mut self, broken: Vec<ConnPair>, events: &mut StepEvents) {
+        if broken.is_empty() {
+            return;
+        }
+        self.couplings.retain(|c| !broken.contains(&c.pair));
+        self.stats.breaks += broken.len() as u64;
+        for p in &broken {
+            self.separated_since_break
+                .insert((p.a.min(p.b), p.a.max(p.b)));
+        }
+        events.broken.extend(broken);
     }
 
     /// Commanded decoupling: unlatches every coupling of the `robots` (scenario indices), as the
@@ -557,6 +815,78 @@ mod tests {
             noise: false,
             ..WorldConfig::default()
         }
+    }
+
+    /// A platform for x ≤ 0 and one from x = `gap` on, `rise` higher.
+    fn two_platforms(gap: f64, rise: f64) -> WorldConfig {
+        let p = |x: [f64; 2], height| puzzle_shared::Platform {
+            x,
+            y: [-1.0, 1.0],
+            height,
+        };
+        WorldConfig {
+            terrain: Terrain {
+                platforms: vec![p([-1.0, 0.0], 0.0), p([gap, 1.0], rise)],
+            },
+            ..quiet()
+        }
+    }
+
+    /// Drives one robot of `kind` from x = −0.05 straight at +x for `seconds`.
+    fn drive_one(kind: RobotKind, cfg: WorldConfig, seconds: f64) -> World {
+        let profile = RobotProfile::for_kind(kind);
+        let mut w = World::new(vec![Pose::new(-0.05, 0.0, 0.0)], vec![profile], cfg);
+        let pwm = Pwm {
+            left: 150.0,
+            right: 150.0,
+        };
+        for _ in 0..(seconds * 100.0) as usize {
+            w.step(&[pwm], 0.01);
+        }
+        w
+    }
+
+    #[test]
+    fn a_robot_that_drives_off_its_platform_falls_and_stays_down() {
+        let w = drive_one(RobotKind::NonPilot, two_platforms(0.5, 0.0), 2.0);
+        assert_eq!(w.fallen(), &[true]);
+        assert_eq!(w.stats().falls, 1);
+        // It fell as its centre passed the edge: it is just beyond it and no farther.
+        let x = w.poses()[0].x;
+        assert!((0.0..0.01).contains(&x), "fell at x = {x}");
+        let mut again = w.clone();
+        again.step(
+            &[Pwm {
+                left: 150.0,
+                right: 150.0,
+            }],
+            0.01,
+        );
+        assert_eq!(again.poses(), w.poses(), "a fallen robot does not move");
+    }
+
+    #[test]
+    fn a_step_stops_a_lone_non_pilot_and_a_pilot_climbs_it() {
+        // A 2 mm gap (narrower than the caster's reach) and a 6 mm rise.
+        let w = drive_one(RobotKind::NonPilot, two_platforms(0.002, 0.006), 3.0);
+        assert_eq!(w.fallen(), &[false]);
+        assert!(w.stats().stalls >= 1);
+        assert!(
+            w.poses()[0].x < 0.0,
+            "held at the step face: {}",
+            w.poses()[0].x
+        );
+        let w = drive_one(RobotKind::Pilot, two_platforms(0.002, 0.006), 1.0);
+        assert_eq!(w.fallen(), &[false]);
+        assert_eq!(w.stats().stalls, 0);
+        assert_eq!(w.standing_on(0), Some(1), "on the upper platform");
+    }
+
+    #[test]
+    fn a_flat_world_has_no_support_model() {
+        let w = drive_one(RobotKind::NonPilot, quiet(), 2.0);
+        assert_eq!(w.fallen(), &[false]);
+        assert!(w.poses()[0].x > 0.1);
     }
 
     #[test]
