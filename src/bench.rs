@@ -50,6 +50,7 @@ fn frame(tick: u64, robots: usize) -> Vec<u8> {
             lockstep: true,
             poses,
             live: vec![true; robots],
+            fallen: vec![false; robots],
         },
     )
 }

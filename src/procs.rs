@@ -91,7 +91,6 @@ fn clock_name(c: Clock) -> &'static str {
 /// it can be planned, so a bad goal is reported before anything waits.
 fn scenario_of(p: &ProcessArgs, plans: bool) -> Result<puzzle_shared::Scenario, Failure> {
     let s = load_scenario(&p.scenario)?;
-    forms_only(&s, &scenario_label(&p.scenario))?;
     if plans {
         crate::roles::plan_scenario(&s)
             .map_err(|e| plan_failure(&scenario_label(&p.scenario), e))?;
@@ -161,7 +160,7 @@ pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Res
         )
     };
     writeln!(out, "{line}").map_err(io)?;
-    Ok(if report.summary.formed { 0 } else { 1 })
+    Ok(if report.summary.completed { 0 } else { 1 })
 }
 
 /// "FORMED", "FORMED WITHOUT …" or "NOT FORMED".
@@ -246,26 +245,8 @@ impl Drop for Children {
     }
 }
 
-/// The processes run the `form` step: a scenario with any other step is refused before anything
-/// starts.
-fn forms_only(s: &puzzle_shared::Scenario, label: &str) -> Result<(), Failure> {
-    match s
-        .steps
-        .iter()
-        .find(|st| st.action != puzzle_shared::StepAction::Form)
-    {
-        None => Ok(()),
-        Some(st) => Err(Failure::bad_input(format!(
-            "{label}: its [[step]] list has \"{}\"; the separate processes run the \"form\" step only \
-             so far — run the whole sequence with `puzzle simulate {label}`",
-            st.action.name()
-        ))),
-    }
-}
-
 pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
     let mut s = load_scenario(&a.scenario)?;
-    forms_only(&s, &scenario_label(&a.scenario))?;
     if let Some(seed) = a.random_starts {
         s = crate::cli::with_random_starts(&s, seed)?;
     }
@@ -434,6 +415,10 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
         .get("formed")
         .and_then(|f| f.as_bool())
         .unwrap_or(false);
+    let completed = summary
+        .get("completed")
+        .and_then(|f| f.as_bool())
+        .unwrap_or(false);
     if a.json {
         let mut v = summary.clone();
         v["processes"] = serde_json::json!(processes);
@@ -491,11 +476,30 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
             report["latency_us"]["p50"], report["latency_us"]["p99"]
         )
         .map_err(io)?;
+        if !s.steps.is_empty() {
+            for r in summary["steps"].as_array().into_iter().flatten() {
+                writeln!(
+                    out,
+                    "  step {:<9} {:<10} from {:>6.1} s, took {:>6.1} s",
+                    r["step"].as_str().unwrap_or("?"),
+                    r["outcome"].as_str().unwrap_or("?"),
+                    r["started_s"].as_f64().unwrap_or(0.0),
+                    r["duration_s"].as_f64().unwrap_or(0.0)
+                )
+                .map_err(io)?;
+            }
+            writeln!(
+                out,
+                "  sequence         {}",
+                if completed { "done" } else { "NOT done" }
+            )
+            .map_err(io)?;
+        }
         if let Some(p) = &picture {
             writeln!(out, "  picture          {}", p.display()).map_err(io)?;
         }
     }
-    Ok(if formed { 0 } else { 1 })
+    Ok(if completed { 0 } else { 1 })
 }
 
 /// Where `run` draws the trajectories unless told otherwise.

@@ -30,6 +30,7 @@
 use crate::roles::{AgentRole, CoordinatorRole, WorldRole, assembly_members};
 use crate::sim::Summary;
 use puzzle_coordinator::{Outcome, StepReport};
+use puzzle_shared::Step;
 use puzzle_shared::{Pose, RobotKind, Scenario, Task};
 use puzzle_transport::codec::{Header, Message, RobotStatus, decode, encode};
 use puzzle_transport::{Transport, TransportError, names};
@@ -126,6 +127,7 @@ struct Frame {
     lockstep: bool,
     poses: Vec<Pose>,
     live: Vec<bool>,
+    fallen: Vec<bool>,
     at: Instant,
 }
 
@@ -197,6 +199,7 @@ impl<'t> Endpoint<'t> {
                         lockstep,
                         poses,
                         live,
+                        fallen,
                     },
                 )) => {
                     self.check(scenario_hash)?;
@@ -205,6 +208,7 @@ impl<'t> Endpoint<'t> {
                         lockstep,
                         poses,
                         live,
+                        fallen,
                         at,
                     })));
                 }
@@ -354,12 +358,49 @@ struct Progress {
     formed: bool,
     pairs: (u32, u32),
     left_out: Vec<u32>,
+    /// The sequence is over (the run ends), and whether every step was done.
+    over: bool,
+    completed: bool,
+    /// The steps finished so far: outcome code, start, duration.
+    steps: Vec<(u8, f64, f64)>,
 }
 
-impl Progress {
-    fn complete(&self) -> bool {
-        self.formed && self.left_out.is_empty()
+/// The step reports of a run from what the coordinator's last directive said, as the closed
+/// loop makes them: the finished steps, and the one still running reported as timed out. (A
+/// failed step's reason stays with the coordinator, which logs it.)
+fn step_reports(sequence: &[Step], seen: &Progress, sim_time_s: f64) -> Vec<StepReport> {
+    let mut out: Vec<StepReport> = sequence
+        .iter()
+        .zip(&seen.steps)
+        .map(|(st, &(code, started_s, duration_s))| StepReport {
+            step: st.action.name(),
+            outcome: match code {
+                0 => Outcome::Done,
+                1 => Outcome::TimedOut,
+                _ => Outcome::Failed,
+            },
+            started_s,
+            duration_s,
+            note: if code == 1 {
+                format!("not done within {} s", st.time_limit_s)
+            } else {
+                String::new()
+            },
+        })
+        .collect();
+    if !seen.over
+        && let Some(st) = sequence.get(out.len())
+    {
+        let started_s = out.last().map_or(0.0, |r| r.started_s + r.duration_s);
+        out.push(StepReport {
+            step: st.action.name(),
+            outcome: Outcome::TimedOut,
+            started_s: (started_s * 1e6).round() / 1e6,
+            duration_s: ((sim_time_s - started_s) * 1e6).round() / 1e6,
+            note: format!("not done within {} s", st.time_limit_s),
+        });
     }
+    out
 }
 
 /// The world process: owns the bodies and the clock.
@@ -438,17 +479,22 @@ pub fn run_world(
             lockstep,
             poses: world.poses(),
             live: live.live.clone(),
+            fallen: world.world.fallen().to_vec(),
         };
         ep.send(&frames, tick, &frame)?;
         let sent = Instant::now();
         let mut pwm: Vec<Option<Pwm>> = vec![None; n];
+        // This tick's directive: in lock-step the world steps only once it has it, so a release
+        // it carries acts on this tick, as in `simulate`.
+        let mut directive_seen = false;
         let mut started = Instant::now();
         let mut last_send = Instant::now();
         let step_at = t0 + period.mul_f64((tick + 1) as f64);
         loop {
             if lockstep {
-                let waiting = (0..n).any(|k| live[k] && pwm[k].is_none());
-                if !waiting || seen.complete() {
+                let waiting = (0..n).any(|k| live[k] && pwm[k].is_none())
+                    || (live.coordinator && !directive_seen);
+                if !waiting || seen.over {
                     break;
                 }
                 // The clock holds while no coordinator is alive: a new one takes over the tick.
@@ -510,19 +556,37 @@ pub fn run_world(
                         pairs_done,
                         pairs_goal,
                         left_out,
+                        release,
+                        over,
+                        completed,
+                        steps,
                         ..
                     },
                 ) if h.tick == tick => {
+                    directive_seen = true;
+                    // The coordinator's decoupling: before this tick's step, as in `simulate`
+                    // (a directive sent again releases nothing more).
+                    let robots: Vec<usize> = release
+                        .iter()
+                        .map(|&r| r as usize)
+                        .filter(|&r| r < n)
+                        .collect();
+                    if !robots.is_empty() {
+                        world.world.release(&robots);
+                    }
                     seen = Progress {
                         formed,
                         pairs: (pairs_done, pairs_goal),
                         left_out,
+                        over,
+                        completed,
+                        steps,
                     };
                 }
                 _ => ep.dropped.stale += 1,
             }
         }
-        if seen.complete() || coordinator_gone.is_some_and(|t| t.elapsed() > cfg.startup_patience) {
+        if seen.over || coordinator_gone.is_some_and(|t| t.elapsed() > cfg.startup_patience) {
             break;
         }
         if !lockstep {
@@ -560,9 +624,13 @@ pub fn run_world(
     trajectory.times.push(tick as f64 * s.dt());
     trajectory.poses.push(world.poses());
     let stats = world.world.stats();
+    let sim_time_s = (tick as f64 * s.dt() * 1e6).round() / 1e6;
+    let steps = step_reports(&s.sequence(), &seen, sim_time_s);
     let summary = Summary {
-        formed: seen.complete(),
-        sim_time_s: (tick as f64 * s.dt() * 1e6).round() / 1e6,
+        formed: steps
+            .iter()
+            .any(|r| r.step == "form" && r.outcome == Outcome::Done),
+        sim_time_s,
         ticks: tick,
         pairs_formed: seen.pairs.0 as usize,
         pairs_goal: seen.pairs.1 as usize,
@@ -572,24 +640,8 @@ pub fn run_world(
         falls: stats.falls,
         latched_pairs: world.world.couplings().len(),
         final_poses: world.poses().iter().map(|p| p.to_array()).collect(),
-        completed: seen.complete(),
-        // The processes run the `form` step only (scenarios with sequences are refused), and
-        // report it as the closed loop does.
-        steps: vec![StepReport {
-            step: "form",
-            outcome: if seen.complete() {
-                Outcome::Done
-            } else {
-                Outcome::TimedOut
-            },
-            started_s: 0.0,
-            duration_s: (tick as f64 * s.dt() * 1e6).round() / 1e6,
-            note: if seen.complete() {
-                String::new()
-            } else {
-                format!("not done within {} s", s.world.time_limit_s)
-            },
-        }],
+        completed: seen.over && seen.completed,
+        steps,
     };
     Ok(WorldReport {
         summary,
@@ -686,6 +738,7 @@ fn wait_for(
     inbox: &mut Vec<(Header, Message)>,
     tick: u64,
     deadline: Instant,
+    resend: &Sent,
     want: impl Fn(&Message) -> bool,
 ) -> Result<Waited, LoopError> {
     if let Some(k) = inbox.iter().position(|(h, m)| h.tick == tick && want(m)) {
@@ -704,6 +757,14 @@ fn wait_for(
             Event::Msg(h, m) => {
                 if h.tick == tick && want(&m) {
                     return Ok(Waited::Got(m));
+                }
+                if h.tick == tick && matches!(m, Message::Directive { .. }) {
+                    // The tick's directive again: someone misses what this process already
+                    // sent for it (a follower that subscribed to its leader this tick).
+                    for (topic, msg) in resend {
+                        ep.send(topic, tick, msg)?;
+                    }
+                    continue;
                 }
                 if h.tick > tick && matches!(m, Message::Directive { .. }) {
                     // The coordinator has moved on to a later tick: so has the world.
@@ -751,6 +812,9 @@ pub fn run_coordinator(
     let mut last: Option<(u64, Message, Sent)> = None;
     let mut last_status = Instant::now() - cfg.status_every;
     let mut live_before: Option<Vec<bool>> = None;
+    // Steps already logged as having ended the sequence (by start time).
+    let mut logged_ends: Vec<u64> = Vec::new();
+    let mut last_step: Option<&'static str> = None;
     loop {
         let wait = if last.is_none() {
             cfg.startup_patience
@@ -800,19 +864,29 @@ pub fn run_coordinator(
             live_before = Some(frame.live.clone());
         }
         let poses = &frame.poses;
-        let d = role
-            .directive(
-                poses,
-                tick,
-                &blocked,
-                &frame.live,
-                &vec![false; poses.len()],
-            )
-            .directive;
+        let fallen = if frame.fallen.len() == n {
+            frame.fallen.clone()
+        } else {
+            vec![false; n]
+        };
+        let decision = role.directive(poses, tick, &blocked, &frame.live, &fallen);
+        let d = decision.directive;
+        let sequence = &role.sequence;
+        for r in sequence.reports() {
+            if r.outcome != Outcome::Done && !logged_ends.contains(&r.started_s.to_bits()) {
+                logged_ends.push(r.started_s.to_bits());
+                tracing::warn!(step = r.step, outcome = ?r.outcome, note = %r.note, "step ended the sequence");
+            }
+        }
+        let now_step = sequence.current().map(|st| st.action.name());
+        if now_step != last_step {
+            tracing::info!(tick, from = ?last_step, to = ?now_step, "step");
+            last_step = now_step;
+        }
+        let over = sequence.is_over();
         let schedule = &role.schedule;
         let formed = schedule.is_formed();
         let left_out: Vec<u32> = schedule.left_out().iter().map(|&r| ids[r]).collect();
-        let complete = formed && left_out.is_empty();
         let msg = Message::Directive {
             scenario_hash: hash,
             lockstep: frame.lockstep,
@@ -828,9 +902,24 @@ pub fn run_coordinator(
                 .collect(),
             conn: d.conn.clone(),
             left_out,
+            release: decision.release.iter().map(|&r| r as u32).collect(),
+            over,
+            completed: sequence.is_complete(),
+            steps: sequence
+                .reports()
+                .iter()
+                .map(|r| {
+                    let code = match r.outcome {
+                        Outcome::Done => 0,
+                        Outcome::TimedOut => 1,
+                        Outcome::Failed => 2,
+                    };
+                    (code, r.started_s, r.duration_s)
+                })
+                .collect(),
         };
         ep.send(&directive_topic, tick, &msg)?;
-        if last_status.elapsed() >= cfg.status_every || complete {
+        if last_status.elapsed() >= cfg.status_every || over {
             let robots = (0..n)
                 .map(|r| RobotStatus {
                     id: ids[r],
@@ -851,7 +940,7 @@ pub fn run_coordinator(
             ep.send(&status_topic, tick, &status)?;
             last_status = Instant::now();
         }
-        if complete {
+        if over {
             last = Some((tick, msg, Vec::new()));
             continue;
         }
@@ -994,17 +1083,16 @@ pub fn run_agent(
         let Message::Directive {
             lockstep,
             poses,
-            formed,
             tasks,
             assemblies,
             conn,
-            left_out,
+            over,
             ..
         } = directive
         else {
             continue;
         };
-        if formed && left_out.is_empty() {
+        if over {
             return Ok((AgentExit::Formed, ep.dropped));
         }
         if poses.len() != ids.len() {
@@ -1031,6 +1119,7 @@ pub fn run_agent(
                     &mut inbox,
                     tick,
                     deadline,
+                    &Vec::new(),
                     |m| matches!(m, Message::UHat { robot, .. } if *robot == lid),
                 )? {
                     Waited::Got(Message::UHat { target, .. }) => Some(target),
@@ -1051,7 +1140,7 @@ pub fn run_agent(
         ep.send(&uhat_topic, tick, &uhat)?;
         let mut sent = vec![(uhat_topic.clone(), uhat)];
         let u_star = if assembly_members(&assemblies, index).len() > 1 {
-            match wait_for(&mut ep, &mut inbox, tick, deadline, |m| {
+            match wait_for(&mut ep, &mut inbox, tick, deadline, &sent, |m| {
                 matches!(m, Message::UStar { .. })
             })? {
                 Waited::Got(Message::UStar { commands }) => {

@@ -196,10 +196,11 @@ fn bench_transport_completes_every_round_trip_on_each_backend() {
         assert_eq!(r["lost"].as_u64(), Some(0), "{r}");
         assert_eq!(r["round_trip_us"]["samples"].as_u64(), Some(50), "{r}");
         assert!(r["messages_per_s"].as_f64() > Some(0.0), "{r}");
-        // A pose frame of nine robots: header, hash, flag, 9 poses, 9 liveness bytes.
+        // A pose frame of nine robots: header, hash, flag, 9 poses, 9 liveness and 9 fallen
+        // bytes.
         assert_eq!(
             r["frame_bytes"].as_u64(),
-            Some(24 + 8 + 1 + 4 + 9 * 24 + 4 + 9),
+            Some(24 + 8 + 1 + 4 + 9 * 24 + 4 + 9 + 4 + 9),
             "{r}"
         );
     }

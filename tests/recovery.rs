@@ -423,6 +423,7 @@ fn garbage_and_stale_messages_on_the_bus_change_nothing() {
             lockstep: true,
             poses: nan_poses,
             live: vec![true; 4],
+            fallen: vec![false; 4],
         },
     );
     let command_topic = names::agent_command(swarm_name, scenario.robots[0].id.0);

@@ -1,6 +1,7 @@
-//! Behaviour sequences in `puzzle simulate`: the shipped combined sequence end to end, each
-//! step's completion test (done, failed, out of time), a decouple that leaves nothing latched,
-//! sequences refused where they cannot run, and the gap experiment's files.
+//! Behaviour sequences: the shipped combined sequence end to end in `simulate` and as separate
+//! processes (lock-step: the same run bit for bit), each step's completion test (done, failed,
+//! out of time), a decouple that leaves nothing latched, bad sequences refused, and the gap
+//! experiment's files.
 
 use crate::util::{puzzle, scenario_path, stderr, stdout, write};
 use serde_json::Value;
@@ -191,14 +192,27 @@ fn bad_sequences_and_terrain_are_refused_naming_the_field() {
         assert_eq!(o.status.code(), Some(2), "case {k}: {}", stderr(&o));
         assert!(stderr(&o).contains(want), "case {k}: {}", stderr(&o));
     }
-    // The separate processes run the form step only: they say so before starting anything.
-    let o = puzzle(&[
-        "run",
-        &scenario_path("sequence4").display().to_string(),
-        "--no-plot",
-    ]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("puzzle simulate"), "{}", stderr(&o));
+}
+
+#[test]
+fn sequence4_as_separate_processes_in_lock_step_is_the_closed_loop() {
+    let path = scenario_path("sequence4").display().to_string();
+    let (_, simulated, _) = simulate_json(&path);
+    let (o, _) = crate::util::puzzle_bounded(
+        &["run", &path, "--lockstep", "--json", "--no-plot"],
+        crate::util::COMMAND_PATIENCE,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+    assert_eq!(v["processes"].as_u64(), Some(6));
+    assert_eq!(v["completed"], Value::Bool(true), "{v}");
+    assert_eq!(
+        v["steps"], simulated["steps"],
+        "the same steps at the same ticks"
+    );
+    assert_eq!(v["final_poses"], simulated["final_poses"], "bit for bit");
+    assert_eq!(v["releases"], simulated["releases"]);
+    assert_eq!(v["latched_pairs"].as_u64(), Some(0));
 }
 
 #[test]

@@ -393,33 +393,49 @@ fn order_pairs(
     });
     // The sort may list a slot before the slot Prim hung it on (Prim breaks its own ties by
     // index). Re-hang such a slot on a neighbour already built at the same distance: the tree's
-    // weight is unchanged and the order then really grows from the root.
+    // weight is unchanged and the order then really grows from the root. A pair that can be
+    // neither built nor re-hung yet waits until its parent is built (a goal with holes, such as
+    // one without lost robots' slots, can list a far branch first); each step takes the first
+    // pair of the sorted list that can go, so a list that needs no waiting keeps its order.
     let mut built = vec![false; n];
     built[root_slot] = true;
-    for pair in pairs.iter_mut() {
+    let rehang = |pair: &GoalPair, built: &[bool]| -> Option<GoalPair> {
         let child = pair.slot_b;
-        if !built[pair.slot_a] {
-            let same = |p: usize| {
-                ((goal.poses[p].position() - goal.poses[child].position()).norm()
-                    - pair.slot_distance)
-                    .abs()
-                    <= 1e-9
-            };
-            if let Some(parent) = (0..n)
-                .filter(|&p| built[p] && same(p))
-                .find(|&p| min_distance_pair(body, &goal.poses[p], &goal.poses[child]).2 <= 1e-6)
-            {
-                let (pa, pb, _) = min_distance_pair(body, &goal.poses[parent], &goal.poses[child]);
-                *pair = GoalPair {
-                    slot_a: parent,
-                    point_a: pa,
-                    slot_b: child,
-                    point_b: pb,
-                    slot_distance: pair.slot_distance,
-                };
+        let same = |p: usize| {
+            ((goal.poses[p].position() - goal.poses[child].position()).norm() - pair.slot_distance)
+                .abs()
+                <= 1e-9
+        };
+        let parent = (0..n)
+            .filter(|&p| built[p] && same(p))
+            .find(|&p| min_distance_pair(body, &goal.poses[p], &goal.poses[child]).2 <= 1e-6)?;
+        let (pa, pb, _) = min_distance_pair(body, &goal.poses[parent], &goal.poses[child]);
+        Some(GoalPair {
+            slot_a: parent,
+            point_a: pa,
+            slot_b: child,
+            point_b: pb,
+            slot_distance: pair.slot_distance,
+        })
+    };
+    let mut waiting = pairs;
+    let mut pairs = Vec::with_capacity(waiting.len());
+    while !waiting.is_empty() {
+        let next = waiting.iter().enumerate().find_map(|(k, p)| {
+            if built[p.slot_a] {
+                Some((k, *p))
+            } else {
+                rehang(p, &built).map(|q| (k, q))
             }
-        }
-        built[child] = true;
+        });
+        let Some((k, pair)) = next else {
+            // Not reachable for a tree grown from the root; keep what is left as it is.
+            pairs.append(&mut waiting);
+            break;
+        };
+        waiting.remove(k);
+        built[pair.slot_b] = true;
+        pairs.push(pair);
     }
     Ok((pairs, mst_weight))
 }

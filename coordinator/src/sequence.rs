@@ -13,7 +13,8 @@
 //!   [`ARRIVAL_TOL`] of the target, or moves away from it within twice that (an assembly turns
 //!   on a wide circle; passing is arriving); `cross` also needs every robot standing on the
 //!   target's platform then (it fails otherwise).
-//! - **decouple**: the world is told to release every pair; each robot drives straight along
+//! - **decouple**: the world is told to release every pair (on every tick of the step, which
+//!   is idempotent); each robot drives straight along
 //!   its heading at the speed [`release_speeds`] gives it (the agents' release manoeuvre) until
 //!   it is [`CLEARANCE`] from every other body. Done when all are clear.
 //! - **go**: every robot drives to its own goal; done when all are within [`GOAL_TOL`].
@@ -64,7 +65,7 @@ pub struct StepReport {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decision {
     pub directive: Directive,
-    /// Robots whose couplings the world releases this tick (the first tick of `decouple`).
+    /// Robots whose couplings the world releases this tick (every tick of `decouple`).
     pub release: Vec<usize>,
 }
 
@@ -244,14 +245,12 @@ impl Sequence {
                         .release_speeds
                         .get_or_insert_with(|| release_speeds(poses))
                         .clone();
+                    // Every tick of the step asks the world to release everything: idempotent,
+                    // and a directive lost on the way (real time) loses no release.
                     match self.decouple(poses, &speeds) {
                         Some(d) => Decision {
                             directive: d,
-                            release: if first {
-                                (0..poses.len()).collect()
-                            } else {
-                                Vec::new()
-                            },
+                            release: (0..poses.len()).collect(),
                         },
                         None if first => Decision {
                             // Nothing touches already, but the world may hold latches: release
@@ -441,7 +440,7 @@ pub fn release_speeds(poses: &[Pose]) -> Vec<f64> {
 /// Each robot's Goto until it arrives; `None` once all have.
 fn go(poses: &[Pose], goals: &[[f64; 2]]) -> Option<Vec<Task>> {
     let arrived =
-        |r: usize| (poses[r].position() - Vec2::new(goals[r][0], goals[r][1])).norm() < ARRIVAL_TOL;
+        |r: usize| (poses[r].position() - Vec2::new(goals[r][0], goals[r][1])).norm() < GOAL_TOL;
     if (0..poses.len()).all(arrived) {
         return None;
     }

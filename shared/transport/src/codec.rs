@@ -8,7 +8,7 @@
 use puzzle_shared::{ConnPair, Pose, Task};
 
 /// Encoding version; a decoder refuses any other.
-pub const VERSION: u8 = 3;
+pub const VERSION: u8 = 4;
 const MAGIC: [u8; 2] = *b"PZ";
 const HEADER: usize = 24;
 
@@ -33,6 +33,8 @@ pub enum Message {
         lockstep: bool,
         poses: Vec<Pose>,
         live: Vec<bool>,
+        /// `fallen[k]`: robot k fell into a gap (the support model); it fails the running step.
+        fallen: Vec<bool>,
     },
     /// Coordinator → agents: each robot's task, its assembly (index into `assemblies`) and C_conn.
     /// `formed`: every pair of the executed goal is connected; that goal is the whole goal when
@@ -50,6 +52,16 @@ pub enum Message {
         assemblies: Vec<Vec<u32>>,
         conn: Vec<ConnPair>,
         left_out: Vec<u32>,
+        /// Robots (indices) whose couplings the world releases before it steps this tick (the
+        /// first tick of a `decouple` step).
+        release: Vec<u32>,
+        /// The behaviour sequence is over (every step done, or one failed or ran out of time):
+        /// the run ends. `completed`: every step was done.
+        over: bool,
+        completed: bool,
+        /// The steps finished so far, in order: outcome (0 done, 1 timed out, 2 failed), start
+        /// and duration in simulated seconds.
+        steps: Vec<(u8, f64, f64)>,
     },
     /// Agent → coordinator and followers: û after mimic and bias (for the QP), its own target
     /// before them (for followers to mimic), and who blocks its corridors (robot indices).
@@ -134,13 +146,16 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             lockstep,
             poses,
             live,
+            fallen,
         } => {
             w.u64(*scenario_hash);
             w.u8(*lockstep as u8);
             w.poses(poses);
-            w.u32(live.len() as u32);
-            for &l in live {
-                w.u8(l as u8);
+            for flags in [live, fallen] {
+                w.u32(flags.len() as u32);
+                for &l in flags {
+                    w.u8(l as u8);
+                }
             }
         }
         Message::Directive {
@@ -154,6 +169,10 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             left_out,
             lockstep,
             poses,
+            release,
+            over,
+            completed,
+            steps,
         } => {
             w.u64(*scenario_hash);
             w.u8(*lockstep as u8);
@@ -177,6 +196,15 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
                 w.u8(c.point_b as u8);
             }
             w.u32s(left_out);
+            w.u32s(release);
+            w.u8(*over as u8);
+            w.u8(*completed as u8);
+            w.u32(steps.len() as u32);
+            for (outcome, start, duration) in steps {
+                w.u8(*outcome);
+                w.f64(*start);
+                w.f64(*duration);
+            }
         }
         Message::UHat {
             robot,
@@ -256,11 +284,16 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
             let live = (0..nl)
                 .map(|_| r.flag("pose frame"))
                 .collect::<Result<_, _>>()?;
+            let nf = r.count(1)?;
+            let fallen = (0..nf)
+                .map(|_| r.flag("pose frame"))
+                .collect::<Result<_, _>>()?;
             Message::PoseFrame {
                 scenario_hash,
                 lockstep,
                 poses,
                 live,
+                fallen,
             }
         }
         2 => {
@@ -288,6 +321,18 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
                 });
             }
             let left_out = r.u32s()?;
+            let release = r.u32s()?;
+            let over = r.flag("directive")?;
+            let completed = r.flag("directive")?;
+            let ns = r.count(17)?;
+            let mut steps = Vec::with_capacity(ns);
+            for _ in 0..ns {
+                let outcome = r.u8()?;
+                if outcome > 2 {
+                    return Err(DecodeError::Invalid("directive"));
+                }
+                steps.push((outcome, r.finite("directive")?, r.finite("directive")?));
+            }
             Message::Directive {
                 scenario_hash,
                 lockstep,
@@ -299,6 +344,10 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
                 assemblies,
                 conn,
                 left_out,
+                release,
+                over,
+                completed,
+                steps,
             }
         }
         3 => {
@@ -559,6 +608,7 @@ mod tests {
                 lockstep: true,
                 poses: vec![Pose::new(0.1, -0.2, 3.0), Pose::new(0.0, 0.0, 0.0)],
                 live: vec![true, false],
+                fallen: vec![false, true],
             },
             Message::Directive {
                 scenario_hash: 9,
@@ -591,6 +641,10 @@ mod tests {
                     point_b: 7,
                 }],
                 left_out: vec![3],
+                release: vec![0, 1],
+                over: true,
+                completed: false,
+                steps: vec![(0, 0.0, 23.5), (2, 23.5, 1.25)],
             },
             Message::UHat {
                 robot: 3,
