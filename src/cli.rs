@@ -436,26 +436,7 @@ fn cmd_gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32,
         )
         .map_err(io)?;
     } else {
-        writeln!(
-            out,
-            "layout  robots  pilots  max gap mm (mean, min–max)  length mm  gap / length"
-        )
-        .map_err(io)?;
-        for r in &rows {
-            writeln!(
-                out,
-                "{:<7} {:>6}  {:<6}  {:>6.1} ({:>5.1}–{:>5.1})        {:>6.0}     {:>5.1} %",
-                r.layout.name(),
-                r.robots,
-                r.pilots.name(),
-                r.mean_mm,
-                r.min_mm,
-                r.max_mm,
-                r.length_mm,
-                r.fraction * 100.0
-            )
-            .map_err(io)?;
-        }
+        write!(out, "{}", experiment::max_gaps_table(&rows)).map_err(io)?;
         writeln!(
             out,
             "wrote {}, {} and {}",

@@ -384,6 +384,28 @@ pub fn trials_csv(trials: &[Trial]) -> String {
     s
 }
 
+/// The maximum gaps as a text table, one line per configuration.
+pub fn max_gaps_table(rows: &[MaxGap]) -> String {
+    let mut s = String::from(
+        "layout  robots  pilots  max gap mm (mean, min–max)  length mm  gap / length\n",
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{:<7} {:>6}  {:<6}  {:>6.1} ({:>5.1}–{:>5.1})        {:>6.0}     {:>5.1} %",
+            r.layout.name(),
+            r.robots,
+            r.pilots.name(),
+            r.mean_mm,
+            r.min_mm,
+            r.max_mm,
+            r.length_mm,
+            r.fraction * 100.0
+        );
+    }
+    s
+}
+
 /// The maximum gaps as CSV.
 pub fn max_gaps_csv(rows: &[MaxGap]) -> String {
     let mut s = String::from(

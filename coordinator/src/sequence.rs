@@ -301,7 +301,6 @@ impl Sequence {
             ));
         }
         let c = centre(poses);
-        let c = Vec2::new(c[0], c[1]);
         let target = Vec2::new(to[0], to[1]);
         let to_go = target - c;
         // An assembly turns on a wide circle (a pilot cannot go slower than its dead band, a
@@ -361,15 +360,9 @@ impl Sequence {
             self.setup.body.side,
             self.setup.wheel_base,
         );
-        let mut on = None;
-        for p in contacts_world(&contacts, pose) {
-            match self.setup.terrain.ground_at(p) {
-                Ground::Platform(k) if on.is_none_or(|o| o == k) => on = Some(k),
-                Ground::Floor => return None,
-                _ => return None,
-            }
-        }
-        on
+        self.setup
+            .terrain
+            .platform_under_all(&contacts_world(&contacts, pose))
     }
 
     /// The release manoeuvre; `None` once every robot is clear of every other.
@@ -420,7 +413,6 @@ pub const RELEASE_SPEEDS: [f64; 2] = [0.04, 0.10];
 /// the centre (s = 0) stays; its neighbours leave it.
 pub fn release_speeds(poses: &[Pose]) -> Vec<f64> {
     let c = centre(poses);
-    let c = Vec2::new(c[0], c[1]);
     let [slow, fast] = RELEASE_SPEEDS;
     poses
         .iter()
@@ -458,12 +450,11 @@ fn go(poses: &[Pose], goals: &[[f64; 2]]) -> Option<Vec<Task>> {
 }
 
 /// Mean of the robots' positions.
-fn centre(poses: &[Pose]) -> [f64; 2] {
-    let c = poses
+fn centre(poses: &[Pose]) -> Vec2 {
+    poses
         .iter()
         .fold(Vec2::zeros(), |acc, p| acc + p.position())
-        / poses.len().max(1) as f64;
-    [c.x, c.y]
+        / poses.len().max(1) as f64
 }
 
 fn directive(tasks: Vec<Task>, poses: &[Pose], setup: &SequenceSetup) -> Directive {

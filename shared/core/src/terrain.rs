@@ -75,6 +75,19 @@ impl Terrain {
             .reduce(f64::max)
     }
 
+    /// The platform under every one of `points`, if they all stand on one and the same (never
+    /// on a flat floor, which has no platforms).
+    pub fn platform_under_all(&self, points: &[Vec2]) -> Option<usize> {
+        let mut on = None;
+        for &p in points {
+            match self.ground_at(p) {
+                Ground::Platform(k) if on.is_none_or(|o| o == k) => on = Some(k),
+                _ => return None,
+            }
+        }
+        on
+    }
+
     /// Height of the ground at `p`; `None` over a gap.
     pub fn height_at(&self, p: Vec2) -> Option<f64> {
         match self.ground_at(p) {

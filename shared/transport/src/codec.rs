@@ -52,8 +52,8 @@ pub enum Message {
         assemblies: Vec<Vec<u32>>,
         conn: Vec<ConnPair>,
         left_out: Vec<u32>,
-        /// Robots (indices) whose couplings the world releases before it steps this tick (the
-        /// first tick of a `decouple` step).
+        /// Robots (indices) whose couplings the world releases before it steps this tick (every
+        /// tick of a `decouple` step).
         release: Vec<u32>,
         /// The behaviour sequence is over (every step done, or one failed or ran out of time):
         /// the run ends. `completed`: every step was done.

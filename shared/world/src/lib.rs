@@ -239,16 +239,9 @@ impl World {
         if self.fallen[k] {
             return None;
         }
-        let mut on = None;
-        for p in self.contacts_world(k) {
-            match self.config.terrain.ground_at(p) {
-                puzzle_shared::terrain::Ground::Platform(q) if on.is_none_or(|o| o == q) => {
-                    on = Some(q)
-                }
-                _ => return None,
-            }
-        }
-        on
+        self.config
+            .terrain
+            .platform_under_all(&self.contacts_world(k))
     }
 
     /// (v, ω) that a wheel command produces on a robot of `profile` without noise: dead band,
@@ -484,11 +477,7 @@ impl World {
                         else {
                             return false;
                         };
-                        let alone = match c.kind {
-                            puzzle_shared::terrain::ContactKind::Caster => sc.caster_climb_m,
-                            puzzle_shared::terrain::ContactKind::Wheel => sc.wheel_climb_m,
-                            puzzle_shared::terrain::ContactKind::PilotWheel => sc.pilot_climb_m,
-                        };
+                        let alone = sc.climbs_alone(c.kind);
                         let rise = h - z;
                         let assisted = rise <= sc.assisted_climb_m + 1e-9
                             && total - traction[i] >= sc.assist_traction;
@@ -765,10 +754,7 @@ impl World {
         let half = self.config.wheel_base / 2.0;
         for &k in group {
             let p = &self.poses[k];
-            let w = match self.profiles[k].kind {
-                puzzle_shared::RobotKind::Pilot => self.config.pilot_wheel_weight,
-                puzzle_shared::RobotKind::NonPilot => 1.0,
-            };
+            let w = self.wheel_weight(k);
             let [v, om] = self.velocities[k];
             let h = p.heading();
             let nrm = Vec2::new(-h.y, h.x);

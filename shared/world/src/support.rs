@@ -30,6 +30,7 @@
 //! A fallen robot is out of the run: it no longer moves, couples or collides.
 
 use puzzle_shared::Vec2;
+use puzzle_shared::terrain::ContactKind;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the support model. Units in the names; defaults in [`Default`].
@@ -71,6 +72,17 @@ impl Default for SupportConfig {
             assist_traction: 2.0,
             tolerance_m: 0.0005,
             contact_radius_m: 0.004,
+        }
+    }
+}
+
+impl SupportConfig {
+    /// The step a contact of `kind` climbs on its own, metres.
+    pub fn climbs_alone(&self, kind: ContactKind) -> f64 {
+        match kind {
+            ContactKind::Caster => self.caster_climb_m,
+            ContactKind::Wheel => self.wheel_climb_m,
+            ContactKind::PilotWheel => self.pilot_climb_m,
         }
     }
 }
