@@ -721,7 +721,13 @@ fn await_event<T>(
             waiting(begun.elapsed());
             said = Instant::now();
         }
-        if let Some(ev) = ep.next(Instant::now() + Duration::from_millis(20))?
+        // Block until a message or the next of these checks: no wake-ups in between (with
+        // hundreds of agents on one host, timer wake-ups are a cost of their own).
+        let mut until = deadline.min(said + Duration::from_secs(5));
+        if watch_world {
+            until = until.min(checked + Duration::from_millis(200));
+        }
+        if let Some(ev) = ep.next(until)?
             && let Some(t) = take(ep, ev)
         {
             return Ok(Some(t));
@@ -944,7 +950,7 @@ pub fn run_coordinator(
             last = Some((tick, msg, Vec::new()));
             continue;
         }
-        // Collect every live agent's û of this tick (a robot without one holds: û = 0).
+        // Collect the û of this tick that the coordinator acts on (a robot without one: û = 0).
         let mut u_hat: Vec<Option<[f64; 2]>> = vec![None; n];
         let mut reported: Vec<(usize, Vec<usize>)> = Vec::new();
         let mut last_send = Instant::now();
@@ -956,7 +962,10 @@ pub fn run_coordinator(
         };
         let mut live = LiveAgents::new(&mut *ep.t, &cfg.swarm, &ids)?;
         let mut preempted = false;
-        while (0..n).any(|k| frame.live[k] && live[k] && u_hat[k].is_none())
+        let reads: Vec<bool> = (0..n)
+            .map(|k| coordinator_reads_uhat(&d.tasks[k], d.assembly_of[k].is_some()))
+            .collect();
+        while (0..n).any(|k| reads[k] && frame.live[k] && live[k] && u_hat[k].is_none())
             && Instant::now() < deadline
         {
             if frame.lockstep && last_send.elapsed() > cfg.resend_every {
@@ -1017,6 +1026,12 @@ pub fn run_coordinator(
     }
 }
 
+/// Whether the coordinator waits for a robot's û this tick: a member of an assembly (its QP
+/// needs every member's) or a mover (only a `Dock` task reports robots in the way).
+fn coordinator_reads_uhat(task: &Task, member: bool) -> bool {
+    member || matches!(task, Task::Dock { .. })
+}
+
 /// Why an agent process stopped.
 #[derive(Debug, PartialEq, Eq)]
 pub enum AgentExit {
@@ -1043,12 +1058,13 @@ pub fn run_agent(
     t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
     t.subscribe(&names::agent_ustar(&cfg.swarm, id))?;
     t.declare_alive(&names::alive_agent(&cfg.swarm, id))?;
-    // The û of another agent is read only while following it: subscribed when a Follow task
-    // first names it (lock-step re-sends cover the tick that subscription may miss), so N agents
-    // hold O(N) subscriptions, not N².
+    // A leader's û is read only while following it: its lead topic is subscribed when a Follow
+    // task first names it (lock-step re-sends cover the tick that subscription may miss), so N
+    // agents hold O(N) subscriptions, not N².
     let mut ep = Endpoint::new(t, id, hash);
     let mut role = AgentRole::new(s, index);
     let uhat_topic = names::agent_uhat(&cfg.swarm, id);
+    let lead_topic = names::agent_lead(&cfg.swarm, id);
     let command_topic = names::agent_command(&cfg.swarm, id);
     let world_name = names::alive_world(&cfg.swarm);
     let period = Duration::from_secs_f64(s.dt());
@@ -1113,7 +1129,7 @@ pub fn run_agent(
         let leader_target = match task {
             Task::Follow { leader } if leader < ids.len() => {
                 let lid = ids[leader];
-                ep.t.subscribe(&names::agent_uhat(&cfg.swarm, lid))?;
+                ep.t.subscribe(&names::agent_lead(&cfg.swarm, lid))?;
                 match wait_for(
                     &mut ep,
                     &mut inbox,
@@ -1137,9 +1153,22 @@ pub fn run_agent(
             target,
             blocked_by,
         };
-        ep.send(&uhat_topic, tick, &uhat)?;
-        let mut sent = vec![(uhat_topic.clone(), uhat)];
-        let u_star = if assembly_members(&assemblies, index).len() > 1 {
+        // The coordinator reads û only where it acts on it: an assembly's QP (eq. 6) and a
+        // mover's report of who blocks it. Other robots spare it a message a tick.
+        let member = assembly_members(&assemblies, index).len() > 1;
+        let mut sent = Vec::new();
+        if coordinator_reads_uhat(&task, member) {
+            ep.send(&uhat_topic, tick, &uhat)?;
+            sent.push((uhat_topic.clone(), uhat.clone()));
+        }
+        let leads = tasks
+            .iter()
+            .any(|t| matches!(t, Task::Follow { leader } if *leader == index));
+        if leads {
+            ep.send(&lead_topic, tick, &uhat)?;
+            sent.push((lead_topic.clone(), uhat));
+        }
+        let u_star = if member {
             match wait_for(&mut ep, &mut inbox, tick, deadline, &sent, |m| {
                 matches!(m, Message::UStar { .. })
             })? {

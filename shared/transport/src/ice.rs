@@ -33,8 +33,10 @@
 //!
 //! Every service is opened or created by `open_topic` with the same settings: at most
 //! [`MAX_PUBLISHERS`] publishers (room for restarted processes whose dead ports await cleanup),
-//! [`MAX_SUBSCRIBERS`] subscribers and [`MAX_NODES`] nodes (a broadcast topic read by ~300
-//! processes; iceoryx2's default of 20 nodes per service would be the first limit hit), a
+//! [`MAX_SUBSCRIBERS`] subscribers — [`FEW_SUBSCRIBERS`] for a robot's own topics
+//! ([`names::readers`]), since every publish walks all reader slots — and [`MAX_NODES`] nodes
+//! (a broadcast topic read by ~300 processes; iceoryx2's default of 20 nodes per service would
+//! be the first limit hit), a
 //! subscriber buffer of [`SUBSCRIBER_BUFFER`] with safe overflow (a slow reader loses its oldest
 //! messages, the publisher never blocks) and no history.
 //!
@@ -109,11 +111,14 @@
 //! Listing reads and parses every node's details file, so it costs O(processes): about 100 µs
 //! per node here; with 300 transports that each hold a name (600 nodes) a listing took
 //! 55–70 ms, and `new` + `declare_alive` ~150 ms (two listings). The runtime loops call `alive()`
-//! every tick, so `alive()` reuses its last listing for max([`ALIVE_CACHE_MIN`],
-//! [`ALIVE_CACHE_FACTOR`] × the listing's duration): a name appears or disappears at most that
-//! late (100 ms in a small swarm, ~0.7 s with 600 nodes), and listing never takes more than
-//! about a tenth of the caller's time. `declare_alive` always lists afresh, and the caller's
-//! own new name shows at once.
+//! every tick, so the listing runs on a thread of its own (`Scanner`), started by the first
+//! `alive()` (which lists once itself) and repeated every max([`ALIVE_CACHE_MIN`],
+//! [`ALIVE_CACHE_FACTOR`] × the listing's duration); `alive()` answers at once from the newest
+//! listing. A name appears or disappears at most that late plus one listing (100 ms in a small
+//! swarm, ~0.7 s with 600 nodes), the thread lists at most a tenth of the time, and it ends
+//! after [`SCANNER_IDLE`] without an `alive()`. Before it, a world or coordinator stalled its
+//! tick for the whole listing (13 ms with 64 agents) every 130 ms. `declare_alive` always lists
+//! afresh, and the caller's own names show at once.
 //!
 //! # Limits
 //!
@@ -130,7 +135,7 @@
 //!   that subscribes to 300 command topics needs ~3 000, above the common soft limit of 1 024:
 //!   raise `ulimit -n` for such processes (it is 20 000 on this machine).
 
-use crate::{MAX_MESSAGE_BYTES, Received, Transport, TransportError};
+use crate::{MAX_MESSAGE_BYTES, Received, Transport, TransportError, names};
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -146,6 +151,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
 use std::rc::Rc;
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 const BACKEND: &str = "iceoryx2";
@@ -154,6 +160,11 @@ const BACKEND: &str = "iceoryx2";
 pub const MAX_PUBLISHERS: usize = 8;
 /// Most subscribers of one topic (a broadcast topic is read by every process of a swarm).
 pub const MAX_SUBSCRIBERS: usize = 512;
+/// Most subscribers of a topic with [`names::Readers::Few`] (one reader, observers, and the
+/// dead ports of restarted readers until they are cleaned). Every publish and notification walks
+/// all of a service's reader slots in shared memory, so a 512-slot per-robot topic cost its agent
+/// ~20 µs per publish with 256 agents on two cores; 16 slots make it negligible.
+pub const FEW_SUBSCRIBERS: usize = 16;
 /// Most nodes (processes) that may open one topic.
 pub const MAX_NODES: usize = 512;
 /// Messages a subscriber queues per publisher; on overflow the oldest is dropped.
@@ -178,6 +189,9 @@ pub const DEFAULT_BASE: &str = "/tmp/puzzleswarm-iox2";
 pub const ALIVE_CACHE_MIN: Duration = Duration::from_millis(100);
 /// [`Transport::alive`] reuses its last scan for at least this many times the scan's duration.
 pub const ALIVE_CACHE_FACTOR: u32 = 10;
+/// The listing thread of [`Transport::alive`] ends when not asked for this long (an agent asks
+/// only while it waits long for the world; hundreds of idle listers would cost whole cores).
+pub const SCANNER_IDLE: Duration = Duration::from_secs(1);
 /// Where POSIX shared memory appears as files (Linux).
 const SHM_DIR: &str = "/dev/shm";
 /// How long `declare_alive` waits for another cleaner of a dead holder of the same name.
@@ -401,7 +415,8 @@ struct Liveness {
 }
 
 /// The iceoryx2 transport of one process (see the module documentation). `alive()` answers
-/// from a listing at most max([`ALIVE_CACHE_MIN`], [`ALIVE_CACHE_FACTOR`] × its duration) old.
+/// from a background listing at most max([`ALIVE_CACHE_MIN`], [`ALIVE_CACHE_FACTOR`] × its
+/// duration) old.
 pub struct IceTransport {
     wakeups: Wakeups,
     topics: HashMap<String, Topic>,
@@ -414,8 +429,8 @@ pub struct IceTransport {
     /// When every subscriber is polled again, notified or not (the safety net).
     full_poll_at: Instant,
     liveness: HashMap<String, Liveness>,
-    /// The last node scan of `alive`: when it ended, how long it took, what it found.
-    alive_cache: Option<(Instant, Duration, Vec<String>)>,
+    /// The background listing `alive` answers from, started by its first call.
+    scanner: Option<Scanner>,
     node: Node<Service>,
     config: Config,
 }
@@ -477,7 +492,7 @@ fn open_topic(node: &Node<Service>, topic: &str) -> Result<TopicService, Transpo
     node.service_builder(&name)
         .publish_subscribe::<[u8]>()
         .max_publishers(MAX_PUBLISHERS)
-        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_subscribers(max_subscribers(topic))
         .max_nodes(MAX_NODES)
         .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
         .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED)
@@ -495,10 +510,126 @@ fn open_topic_events(node: &Node<Service>, topic: &str) -> Result<TopicEvents, T
     node.service_builder(&name)
         .event()
         .max_notifiers(MAX_PUBLISHERS)
-        .max_listeners(MAX_SUBSCRIBERS)
+        .max_listeners(max_subscribers(topic))
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(|e| backend(format!("open events of topic {topic:?}: {e:?}")))
+}
+
+/// Lists the nodes under the root: returns the liveness names of the alive ones and removes
+/// the stale resources of the dead ones. Dead holders of `waiting_for` are cleaned blocking
+/// (bounded), so that name can be taken right after.
+fn scan(config: &Config, waiting_for: Option<&str>) -> Result<Vec<String>, TransportError> {
+    let mut names = Vec::new();
+    Node::<Service>::list(config, |state| {
+        match state {
+            NodeState::Alive(view) => {
+                if let Some(name) = liveness_name(&view) {
+                    names.push(name.to_string());
+                }
+            }
+            NodeState::Dead(view) => {
+                let holds_wanted = waiting_for.is_some() && liveness_name(&view) == waiting_for;
+                // Failures are ignored: another process may be cleaning the same node, and
+                // the next scan tries again.
+                let _ = if holds_wanted {
+                    view.blocking_remove_stale_resources(STALE_CLEANUP_TIMEOUT)
+                } else {
+                    view.try_remove_stale_resources()
+                };
+            }
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| backend(format!("list nodes: {e:?}")))?;
+    names.sort();
+    names.dedup();
+    Ok(names)
+}
+
+/// The node listing of `alive`, kept fresh by a thread of its own: a listing reads every node's
+/// files (about 100 µs per node here, 13 ms with 64 agents), and the world and the coordinator,
+/// which ask every tick, would stall their tick on it.
+struct Scanner {
+    last: Arc<Mutex<Result<Vec<String>, String>>>,
+    /// When `alive` last asked: a thread nobody asks for [`SCANNER_IDLE`] ends.
+    asked: Arc<Mutex<Instant>>,
+    /// Dropping it stops the thread at once.
+    stop: Option<mpsc::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Scanner {
+    /// Starts the thread with a first listing done here, so the first answer is fresh.
+    fn start(config: &Config) -> Result<Self, TransportError> {
+        let last = Arc::new(Mutex::new(Ok(scan(config, None)?)));
+        let (stop, stopped) = mpsc::channel::<()>();
+        let asked = Arc::new(Mutex::new(Instant::now()));
+        let (config, shared, asked_at) = (config.clone(), Arc::clone(&last), Arc::clone(&asked));
+        let thread = std::thread::Builder::new()
+            .name("iceoryx2-liveness".into())
+            .spawn(move || {
+                let mut took = Duration::ZERO;
+                // Listing at most a tenth of the time keeps the thread's cost bounded however
+                // many nodes there are; it ends when the transport drops its sender.
+                while let Err(mpsc::RecvTimeoutError::Timeout) =
+                    stopped.recv_timeout(ALIVE_CACHE_MIN.max(took * ALIVE_CACHE_FACTOR))
+                {
+                    if asked_at
+                        .lock()
+                        .map_or(true, |at| at.elapsed() > SCANNER_IDLE)
+                    {
+                        return;
+                    }
+                    let start = Instant::now();
+                    let names = scan(&config, None).map_err(|e| e.to_string());
+                    took = start.elapsed();
+                    if let Ok(mut last) = shared.lock() {
+                        *last = names;
+                    }
+                }
+            })
+            .map_err(|e| backend(format!("start the liveness thread: {e}")))?;
+        Ok(Self {
+            last,
+            asked,
+            stop: Some(stop),
+            thread: Some(thread),
+        })
+    }
+
+    /// Whether the thread still lists (it ends once nobody asks).
+    fn running(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    }
+
+    fn names(&self) -> Result<Vec<String>, TransportError> {
+        if let Ok(mut at) = self.asked.lock() {
+            *at = Instant::now();
+        }
+        match self.last.lock() {
+            Ok(last) => last.clone().map_err(backend),
+            Err(_) => Err(backend("the liveness thread panicked".into())),
+        }
+    }
+}
+
+impl Drop for Scanner {
+    fn drop(&mut self) {
+        self.stop.take();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Reader slots of the services of `topic`.
+fn max_subscribers(topic: &str) -> usize {
+    match names::readers(topic) {
+        names::Readers::Few => FEW_SUBSCRIBERS,
+        names::Readers::Many => MAX_SUBSCRIBERS,
+    }
 }
 
 /// The slice capacity of a publisher that must carry `len` bytes.
@@ -538,7 +669,7 @@ impl IceTransport {
             queued: Vec::new(),
             full_poll_at: Instant::now(),
             liveness: HashMap::new(),
-            alive_cache: None,
+            scanner: None,
             node,
             config,
         })
@@ -562,38 +693,6 @@ impl IceTransport {
         self.topics
             .get_mut(topic)
             .ok_or_else(|| backend(format!("topic {topic:?} vanished")))
-    }
-
-    /// Lists the nodes under the root: returns the liveness names of the alive ones and removes
-    /// the stale resources of the dead ones. Dead holders of `waiting_for` are cleaned blocking
-    /// (bounded), so that name can be taken right after.
-    fn scan(&self, waiting_for: Option<&str>) -> Result<Vec<String>, TransportError> {
-        let mut names = Vec::new();
-        Node::<Service>::list(&self.config, |state| {
-            match state {
-                NodeState::Alive(view) => {
-                    if let Some(name) = liveness_name(&view) {
-                        names.push(name.to_string());
-                    }
-                }
-                NodeState::Dead(view) => {
-                    let holds_wanted = waiting_for.is_some() && liveness_name(&view) == waiting_for;
-                    // Failures are ignored: another process may be cleaning the same node, and
-                    // the next scan tries again.
-                    let _ = if holds_wanted {
-                        view.blocking_remove_stale_resources(STALE_CLEANUP_TIMEOUT)
-                    } else {
-                        view.try_remove_stale_resources()
-                    };
-                }
-                NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
-            }
-            CallbackProgression::Continue
-        })
-        .map_err(|e| backend(format!("list nodes: {e:?}")))?;
-        names.sort();
-        names.dedup();
-        Ok(names)
     }
 
     /// Marks subscribed topic `index` as possibly holding messages.
@@ -753,7 +852,7 @@ impl Transport for IceTransport {
             "liveness name",
             NodeName::max_len() - LIVENESS_NODE_PREFIX.len(),
         )?;
-        if self.scan(Some(name))?.iter().any(|n| n == name) {
+        if scan(&self.config, Some(name))?.iter().any(|n| n == name) {
             return Err(TransportError::NameTaken {
                 name: name.to_string(),
             });
@@ -780,7 +879,6 @@ impl Transport for IceTransport {
                 )));
             }
         };
-        self.alive_cache = None; // the next `alive` must include this name
         self.liveness.insert(
             name.to_string(),
             Liveness {
@@ -792,14 +890,19 @@ impl Transport for IceTransport {
     }
 
     fn alive(&mut self) -> Result<Vec<String>, TransportError> {
-        if let Some((at, took, names)) = &self.alive_cache
-            && at.elapsed() < ALIVE_CACHE_MIN.max(*took * ALIVE_CACHE_FACTOR)
-        {
-            return Ok(names.clone());
+        if !self.scanner.as_ref().is_some_and(Scanner::running) {
+            // Join the idle one before a new one (its answer would be old).
+            self.scanner = None;
+            self.scanner = Some(Scanner::start(&self.config)?);
         }
-        let start = Instant::now();
-        let names = self.scan(None)?;
-        self.alive_cache = Some((Instant::now(), start.elapsed(), names.clone()));
+        let mut names = self
+            .scanner
+            .as_ref()
+            .map_or(Ok(Vec::new()), Scanner::names)?;
+        // The caller's own names show at once, whatever the last listing saw.
+        names.extend(self.liveness.keys().cloned());
+        names.sort();
+        names.dedup();
         Ok(names)
     }
 }
@@ -812,6 +915,7 @@ impl Drop for IceTransport {
         self.ready.clear();
         self.subscribed.clear();
         self.topics.clear();
+        self.scanner.take();
         self.liveness.clear();
     }
 }
@@ -845,6 +949,42 @@ mod tests {
 
     /// The lock service alone makes a name taken: the case of two processes that both passed the
     /// node-list check.
+    #[test]
+    fn the_liveness_listing_follows_others_and_ends_when_not_asked() {
+        let root = std::env::temp_dir().join(format!("puzzle-ice-scan-{}", std::process::id()));
+        let config = IceConfig { root: root.clone() };
+        let name = "puzzle/test/alive/other".to_string();
+        let until = |what: &str, done: &mut dyn FnMut() -> bool| {
+            let deadline = Instant::now() + Duration::from_secs(30);
+            while !done() {
+                assert!(Instant::now() < deadline, "{what}: not within 30 s");
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        };
+        {
+            let mut watcher = IceTransport::new(&config).unwrap();
+            assert!(watcher.alive().unwrap().is_empty());
+            let mut other = IceTransport::new(&config).unwrap();
+            other.declare_alive(&name).unwrap();
+            // The listing thread sees another transport's name come and go by itself.
+            until("the new name", &mut || {
+                watcher.alive().unwrap().contains(&name)
+            });
+            drop(other);
+            until("the name gone", &mut || {
+                !watcher.alive().unwrap().contains(&name)
+            });
+            // Unasked, the thread ends; the next `alive` starts a new one.
+            until("the idle thread ending", &mut || {
+                !watcher.scanner.as_ref().is_some_and(Scanner::running)
+            });
+            assert!(watcher.alive().unwrap().is_empty());
+            assert!(watcher.scanner.as_ref().is_some_and(Scanner::running));
+        }
+        config.remove_all().unwrap();
+        assert!(!root.exists());
+    }
+
     #[test]
     fn the_liveness_lock_decides_a_race() {
         let root = std::env::temp_dir().join(format!("puzzle-ice-unit-{}", std::process::id()));

@@ -31,9 +31,16 @@ pub fn coordinator_status(swarm: &str) -> String {
     format!("puzzle/{swarm}/coordinator/status")
 }
 
-/// Agent → coordinator and followers: the agent's û of a tick.
+/// Agent → coordinator: the agent's û of a tick.
 pub fn agent_uhat(swarm: &str, robot: u32) -> String {
     format!("puzzle/{swarm}/agent/{robot}/uhat")
+}
+
+/// Agent → its followers: the same û, published only on ticks when another robot follows this
+/// one (leader mimic). A topic of its own because a leader may have the whole swarm following
+/// it, while its û topic has one reader.
+pub fn agent_lead(swarm: &str, robot: u32) -> String {
+    format!("puzzle/{swarm}/agent/{robot}/lead")
 }
 
 /// Agent → world: the robot's wheel command of a tick.
@@ -63,6 +70,29 @@ pub fn agent_of_alive(swarm: &str, name: &str) -> Option<u32> {
         .ok()
 }
 
+/// Who reads a topic, which decides how a transport sizes it (iceoryx2 fixes a service's
+/// reader slots when it creates it, and every publish walks all of them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Readers {
+    /// One process and a few observers: a robot's û (the coordinator), u* (its agent) and
+    /// command (the world).
+    Few,
+    /// Any number, up to the whole swarm: pose frames, directives, status, a leader's û.
+    Many,
+}
+
+/// Who reads `topic` ([`Readers::Many`] for any topic not built here).
+pub fn readers(topic: &str) -> Readers {
+    let mut parts = topic.split('/');
+    let few = parts.next() == Some("puzzle")
+        && parts.next().is_some_and(valid_swarm)
+        && parts.next() == Some("agent")
+        && parts.next().is_some_and(|id| id.parse::<u32>().is_ok())
+        && matches!(parts.next(), Some("uhat" | "ustar" | "command"))
+        && parts.next().is_none();
+    if few { Readers::Few } else { Readers::Many }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -73,5 +103,27 @@ mod tests {
         assert_eq!(agent_of_alive("lab", &alive_agent("other", 42)), None);
         assert!(valid_swarm("lab-1_a"));
         assert!(!valid_swarm("a/b") && !valid_swarm(""));
+    }
+
+    #[test]
+    fn a_robot_s_own_topics_have_few_readers() {
+        for few in [
+            agent_uhat("lab", 7),
+            agent_ustar("lab", 7),
+            agent_command("lab", 7),
+        ] {
+            assert_eq!(readers(&few), Readers::Few, "{few}");
+        }
+        for many in [
+            agent_lead("lab", 7),
+            world_poses("lab"),
+            coordinator_directive("lab"),
+            coordinator_status("lab"),
+            "puzzle/lab/agent/x/uhat".to_string(),
+            "puzzle/lab/agent/7/uhat/more".to_string(),
+            "conformance/topic".to_string(),
+        ] {
+            assert_eq!(readers(&many), Readers::Many, "{many}");
+        }
     }
 }
