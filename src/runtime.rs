@@ -508,7 +508,17 @@ pub fn run_world(
                     }
                 }
                 if started.elapsed() > cfg.tick_timeout {
-                    missed += (0..n).filter(|&k| live[k] && pwm[k].is_none()).count() as u64;
+                    let late: Vec<u32> = (0..n)
+                        .filter(|&k| live[k] && pwm[k].is_none())
+                        .map(|k| ids[k])
+                        .collect();
+                    tracing::warn!(
+                        tick,
+                        robots = ?late,
+                        directive = directive_seen,
+                        "lock-step tick timed out: these robots drive zero this tick"
+                    );
+                    missed += late.len() as u64;
                     break;
                 }
                 live.refresh(&mut *ep.t, &cfg.swarm, &ids)?;
@@ -677,7 +687,7 @@ fn next_frame(
     await_event(
         ep,
         world_name,
-        after.is_some(),
+        after.map(|_| 1),
         patience,
         waiting,
         |ep, ev| match ev {
@@ -695,12 +705,13 @@ fn next_frame(
 }
 
 /// The waiting both loops share: events until `take` accepts one, or `patience` passes, or —
-/// once the world has been running (`watch_world`) — soon after it stops being alive (checked
-/// every 200 ms). `waiting` is called every few seconds while nothing is taken.
+/// once the world has been running (`watchers` is the number of processes that watch it like
+/// this one) — soon after it stops being alive (checked every 200 ms or, with hundreds of
+/// watchers, less often). `waiting` is called every few seconds while nothing is taken.
 fn await_event<T>(
     ep: &mut Endpoint<'_>,
     world_name: &str,
-    watch_world: bool,
+    watchers: Option<u32>,
     patience: Duration,
     mut waiting: impl FnMut(Duration),
     mut take: impl FnMut(&mut Endpoint<'_>, Event) -> Option<T>,
@@ -708,12 +719,21 @@ fn await_event<T>(
     let begun = Instant::now();
     let deadline = begun + patience;
     let mut checked = Instant::now();
+    // A check lists every node of the host's swarm (55 ms for 500 nodes), and `watchers`
+    // processes check alike: together they spend at most a tenth of one core on it, however
+    // slow the ticks get (and at least 200 ms pass between two checks).
+    let mut check_every = Duration::from_millis(200);
     let mut said = Instant::now();
     while Instant::now() < deadline {
         // A world that was running and is no longer alive will not start another tick.
-        if watch_world && checked.elapsed() > Duration::from_millis(200) {
+        if let Some(watchers) = watchers
+            && checked.elapsed() > check_every
+        {
+            let start = Instant::now();
+            let world_alive = ep.t.alive()?.iter().any(|n| n == world_name);
             checked = Instant::now();
-            if !ep.t.alive()?.iter().any(|n| n == world_name) {
+            check_every = check_every.max(start.elapsed() * 10 * watchers.max(1));
+            if !world_alive {
                 return Ok(None);
             }
         }
@@ -724,8 +744,8 @@ fn await_event<T>(
         // Block until a message or the next of these checks: no wake-ups in between (with
         // hundreds of agents on one host, timer wake-ups are a cost of their own).
         let mut until = deadline.min(said + Duration::from_secs(5));
-        if watch_world {
-            until = until.min(checked + Duration::from_millis(200));
+        if watchers.is_some() {
+            until = until.min(checked + check_every);
         }
         if let Some(ev) = ep.next(until)?
             && let Some(t) = take(ep, ev)
@@ -1005,6 +1025,13 @@ pub fn run_coordinator(
                 _ => ep.dropped.stale += 1,
             }
         }
+        if frame.lockstep && !preempted && Instant::now() >= deadline {
+            let late: Vec<u32> = (0..n)
+                .filter(|&k| reads[k] && frame.live[k] && live[k] && u_hat[k].is_none())
+                .map(|k| ids[k])
+                .collect();
+            tracing::warn!(tick, robots = ?late, "lock-step û timed out: these robots count as û = 0");
+        }
         reported.sort_by_key(|r| r.0);
         blocked = reported;
         if preempted {
@@ -1078,6 +1105,7 @@ pub fn run_agent(
         let Some((tick, at, directive)) = next_directive(
             &mut ep,
             &world_name,
+            ids.len() as u32,
             last.as_ref().map(|l| l.0),
             patience,
             &mut inbox,
@@ -1199,6 +1227,7 @@ pub fn run_agent(
 fn next_directive(
     ep: &mut Endpoint<'_>,
     world_name: &str,
+    watchers: u32,
     after: Option<u64>,
     patience: Duration,
     inbox: &mut Vec<(Header, Message)>,
@@ -1214,7 +1243,7 @@ fn next_directive(
     await_event(
         ep,
         world_name,
-        after.is_some(),
+        after.map(|_| watchers),
         patience,
         waiting,
         |ep, ev| match ev {

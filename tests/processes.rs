@@ -1,6 +1,7 @@
 //! The swarm as separate OS processes: `puzzle run` over iceoryx2 and over zenoh (loopback).
 
 use crate::util::{puzzle, puzzle_bounded, scenario_path, stderr, stdout};
+use puzzle_transport::ice::IceConfig;
 use serde_json::Value;
 use std::time::Duration;
 
@@ -52,7 +53,7 @@ fn check_run(transport: &str) {
         );
     }
     assert!(
-        !std::path::Path::new(&format!("/tmp/puzzleswarm-iox2/{swarm}")).exists(),
+        !IceConfig::for_swarm(&swarm).root.exists(),
         "stale iceoryx2 files of {swarm}"
     );
 }

@@ -104,21 +104,28 @@
 //!
 //! [`Transport::alive`] lists the nodes under the root, returns the names of the alive liveness
 //! nodes and removes the stale resources of every dead node it meets (liveness or not), so the
-//! files of a killed process vanish at the next `alive()` or `new()` anywhere in the swarm
-//! (creating the transport's node lists and cleans too). In the test, a SIGKILLed child was
+//! files of a killed process vanish at the next listing anywhere in the swarm (the world's and
+//! the coordinator's listing threads list all the time). In the test, a SIGKILLed child was
 //! reported dead by the first listing after the kill and its name could be taken again at once.
 //!
 //! Listing reads and parses every node's details file, so it costs O(processes): about 100 µs
 //! per node here; with 300 transports that each hold a name (600 nodes) a listing took
 //! 55–70 ms, and `new` + `declare_alive` ~150 ms (two listings). The runtime loops call `alive()`
-//! every tick, so the listing runs on a thread of its own (`Scanner`), started by the first
-//! `alive()` (which lists once itself) and repeated every max([`ALIVE_CACHE_MIN`],
-//! [`ALIVE_CACHE_FACTOR`] × the listing's duration); `alive()` answers at once from the newest
-//! listing. A name appears or disappears at most that late plus one listing (100 ms in a small
-//! swarm, ~0.7 s with 600 nodes), the thread lists at most a tenth of the time, and it ends
-//! after [`SCANNER_IDLE`] without an `alive()`. Before it, a world or coordinator stalled its
-//! tick for the whole listing (13 ms with 64 agents) every 130 ms. `declare_alive` always lists
-//! afresh, and the caller's own names show at once.
+//! every tick, so for a caller that asks again within [`SCANNER_IDLE`] the listing runs on a
+//! thread of its own (`Scanner`, which lists once before it answers), repeated every
+//! max([`ALIVE_CACHE_MIN`], [`ALIVE_CACHE_FACTOR`] × the listing's duration); `alive()` then
+//! answers at once from the newest listing. A name appears or disappears at most that late plus
+//! one listing (100 ms in a small swarm, ~0.7 s with 600 nodes), the thread lists at most a
+//! tenth of the time, and it ends after [`SCANNER_IDLE`] without an `alive()`. Before it, a world
+//! or coordinator stalled its tick for the whole listing (13 ms with 64 agents) every 130 ms.
+//! An occasional caller (an agent checking on the world) lists synchronously instead, so
+//! hundreds of agents do not keep hundreds of listing threads.
+//!
+//! Neither `new` nor `declare_alive` lists the nodes as long as the name is free: the exclusive
+//! lock service decides, and only when it exists already does `declare_alive` list (to tell a
+//! live holder from a dead one, whose files it removes before trying again). 256 agents that
+//! each listed all nodes twice while starting took 19 s to start; the listing threads of the
+//! world and the coordinator remove dead processes' files as they go.
 //!
 //! # Limits
 //!
@@ -127,8 +134,8 @@
 //! - After a clean drop, iceoryx2 still keeps the (empty) `nodes/` and `services/` directories
 //!   under the root and one 16-byte `<prefix>…global_mgmt` segment in `/dev/shm` per prefix.
 //! - All processes of a swarm must use the same iceoryx2 version (0.10.0) and the same user.
-//! - A killed process's files and segments stay until a transport of the same root calls `new`,
-//!   `alive` or `declare_alive`. Deleting only the root directory after killing a swarm orphans
+//! - A killed process's files and segments stay until a transport of the same root lists the
+//!   nodes (`alive`, or `declare_alive` of a name already held). Deleting only the root directory after killing a swarm orphans
 //!   its `/dev/shm` segments for good: use [`IceConfig::remove_all`] once no process is left.
 //! - File descriptors: iceoryx2 keeps one per mapping. Measured: 8 per subscribed topic, 10 per
 //!   publishing topic (half of each for the wake-up events), 2 more per connected peer. A world
@@ -183,8 +190,13 @@ pub const LIVENESS_NODE_PREFIX: &str = "puzzle-alive:";
 pub const TRANSPORT_NODE_NAME: &str = "puzzle-transport";
 /// Service-name prefix of the event service that makes a liveness name exclusive.
 pub const LIVENESS_LOCK_PREFIX: &str = "puzzle-liveness-lock/";
-/// Default parent directory of the per-swarm roots.
-pub const DEFAULT_BASE: &str = "/tmp/puzzleswarm-iox2";
+/// Default parent directory of the per-swarm roots, in memory (tmpfs). iceoryx2 writes and
+/// `fsync`s a file for every node, service and port it creates; on a disk-backed `/tmp` each
+/// `fsync` is a disk flush, and 256 agents starting up (or a directive publisher connecting to
+/// 256 readers) took tens of seconds.
+pub const DEFAULT_BASE: &str = "/dev/shm/puzzleswarm-iox2";
+/// Where the per-swarm roots go on a host without `/dev/shm`.
+pub const FALLBACK_BASE: &str = "/tmp/puzzleswarm-iox2";
 /// Shortest time [`Transport::alive`] reuses its last node scan (see [`IceTransport`]).
 pub const ALIVE_CACHE_MIN: Duration = Duration::from_millis(100);
 /// [`Transport::alive`] reuses its last scan for at least this many times the scan's duration.
@@ -205,10 +217,16 @@ pub struct IceConfig {
 }
 
 impl IceConfig {
-    /// The default root of `swarm`: `/tmp/puzzleswarm-iox2/<swarm>/`.
+    /// The default root of `swarm`: `/dev/shm/puzzleswarm-iox2/<swarm>/` ([`DEFAULT_BASE`]),
+    /// or under [`FALLBACK_BASE`] where there is no `/dev/shm`.
     pub fn for_swarm(swarm: &str) -> IceConfig {
+        let base = if std::path::Path::new(SHM_DIR).is_dir() {
+            DEFAULT_BASE
+        } else {
+            FALLBACK_BASE
+        };
         IceConfig {
-            root: PathBuf::from(format!("{DEFAULT_BASE}/{swarm}/")),
+            root: PathBuf::from(format!("{base}/{swarm}/")),
         }
     }
 
@@ -429,8 +447,11 @@ pub struct IceTransport {
     /// When every subscriber is polled again, notified or not (the safety net).
     full_poll_at: Instant,
     liveness: HashMap<String, Liveness>,
-    /// The background listing `alive` answers from, started by its first call.
+    /// The background listing `alive` answers from, started once it is asked twice within
+    /// [`SCANNER_IDLE`].
     scanner: Option<Scanner>,
+    /// When `alive` was last asked.
+    asked: Option<Instant>,
     node: Node<Service>,
     config: Config,
 }
@@ -656,11 +677,13 @@ fn create_publisher(
 }
 
 impl IceTransport {
-    /// Opens the transport of this process under `config.root` (created if missing). Creating
-    /// its node removes the stale resources of dead processes found there.
+    /// Opens the transport of this process under `config.root` (created if missing). It does
+    /// not list the other nodes (see the module documentation).
     pub fn new(config: &IceConfig) -> Result<Self, TransportError> {
         let config = config.iceoryx2()?;
-        let node = create_node(&config, TRANSPORT_NODE_NAME)?;
+        let mut quiet = config.clone();
+        quiet.global.node.cleanup_dead_nodes_on_creation = false;
+        let node = create_node(&quiet, TRANSPORT_NODE_NAME)?;
         Ok(IceTransport {
             wakeups: Wakeups::new()?,
             topics: HashMap::new(),
@@ -670,6 +693,7 @@ impl IceTransport {
             full_poll_at: Instant::now(),
             liveness: HashMap::new(),
             scanner: None,
+            asked: None,
             node,
             config,
         })
@@ -852,31 +876,40 @@ impl Transport for IceTransport {
             "liveness name",
             NodeName::max_len() - LIVENESS_NODE_PREFIX.len(),
         )?;
-        if scan(&self.config, Some(name))?.iter().any(|n| n == name) {
-            return Err(TransportError::NameTaken {
-                name: name.to_string(),
-            });
-        }
-        // The scan just cleaned the dead nodes: the liveness node need not list them again.
         let mut config = self.config.clone();
         config.global.node.cleanup_dead_nodes_on_creation = false;
-        let node = create_node(&config, &format!("{LIVENESS_NODE_PREFIX}{name}"))?;
         let lock_name = format!("{LIVENESS_LOCK_PREFIX}{name}");
         let service_name = ServiceName::new(&lock_name)
             .map_err(|e| invalid(name, format!("not a service name: {e:?}")))?;
-        let lock = match node.service_builder(&service_name).event().create() {
-            Ok(lock) => lock,
-            Err(
-                EventCreateError::AlreadyExists | EventCreateError::IsBeingCreatedByAnotherInstance,
-            ) => {
-                return Err(TransportError::NameTaken {
-                    name: name.to_string(),
-                });
-            }
-            Err(e) => {
-                return Err(backend(format!(
-                    "create liveness lock {lock_name:?}: {e:?}"
-                )));
+        let taken = || TransportError::NameTaken {
+            name: name.to_string(),
+        };
+        let mut listed = false;
+        let (node, lock) = loop {
+            let node = create_node(&config, &format!("{LIVENESS_NODE_PREFIX}{name}"))?;
+            match node.service_builder(&service_name).event().create() {
+                Ok(lock) => break (node, lock),
+                Err(
+                    EventCreateError::AlreadyExists
+                    | EventCreateError::IsBeingCreatedByAnotherInstance,
+                ) if !listed => {
+                    // Held, or left by a dead holder: list (which removes a dead holder's
+                    // files), and try once more unless the holder is alive.
+                    drop(node);
+                    listed = true;
+                    if scan(&self.config, Some(name))?.iter().any(|n| n == name) {
+                        return Err(taken());
+                    }
+                }
+                Err(
+                    EventCreateError::AlreadyExists
+                    | EventCreateError::IsBeingCreatedByAnotherInstance,
+                ) => return Err(taken()),
+                Err(e) => {
+                    return Err(backend(format!(
+                        "create liveness lock {lock_name:?}: {e:?}"
+                    )));
+                }
             }
         };
         self.liveness.insert(
@@ -890,15 +923,22 @@ impl Transport for IceTransport {
     }
 
     fn alive(&mut self) -> Result<Vec<String>, TransportError> {
-        if !self.scanner.as_ref().is_some_and(Scanner::running) {
-            // Join the idle one before a new one (its answer would be old).
+        let asked_before = self.asked.replace(Instant::now());
+        let mut names = if let Some(scanner) = self.scanner.as_ref().filter(|s| s.running()) {
+            scanner.names()?
+        } else if asked_before.is_some_and(|at| at.elapsed() < SCANNER_IDLE) {
+            // Asked again soon: a caller that asks every tick gets the listing thread. The idle
+            // one is joined first (its answer would be old).
             self.scanner = None;
-            self.scanner = Some(Scanner::start(&self.config)?);
-        }
-        let mut names = self
-            .scanner
-            .as_ref()
-            .map_or(Ok(Vec::new()), Scanner::names)?;
+            let scanner = Scanner::start(&self.config)?;
+            let names = scanner.names()?;
+            self.scanner = Some(scanner);
+            names
+        } else {
+            // An occasional caller lists once itself: hundreds of agents that each check on the
+            // world now and then must not each keep a thread listing every node.
+            scan(&self.config, None)?
+        };
         // The caller's own names show at once, whatever the last listing saw.
         names.extend(self.liveness.keys().cloned());
         names.sort();
@@ -936,10 +976,10 @@ mod tests {
     fn roots_get_distinct_stable_prefixes() {
         let a = IceConfig::for_swarm("a");
         let b = IceConfig {
-            root: PathBuf::from("/tmp/puzzleswarm-iox2/b"),
+            root: PathBuf::from("/dev/shm/puzzleswarm-iox2/b"),
         };
-        assert_eq!(a.root_string().unwrap(), "/tmp/puzzleswarm-iox2/a/");
-        assert_eq!(b.root_string().unwrap(), "/tmp/puzzleswarm-iox2/b/");
+        assert_eq!(a.root_string().unwrap(), "/dev/shm/puzzleswarm-iox2/a/");
+        assert_eq!(b.root_string().unwrap(), "/dev/shm/puzzleswarm-iox2/b/");
         assert_ne!(a.file_prefix().unwrap(), b.file_prefix().unwrap());
         assert_eq!(
             a.file_prefix().unwrap(),
@@ -964,6 +1004,12 @@ mod tests {
         {
             let mut watcher = IceTransport::new(&config).unwrap();
             assert!(watcher.alive().unwrap().is_empty());
+            assert!(
+                watcher.scanner.is_none(),
+                "one question lists synchronously"
+            );
+            assert!(watcher.alive().unwrap().is_empty());
+            assert!(watcher.scanner.as_ref().is_some_and(Scanner::running));
             let mut other = IceTransport::new(&config).unwrap();
             other.declare_alive(&name).unwrap();
             // The listing thread sees another transport's name come and go by itself.
@@ -974,10 +1020,14 @@ mod tests {
             until("the name gone", &mut || {
                 !watcher.alive().unwrap().contains(&name)
             });
-            // Unasked, the thread ends; the next `alive` starts a new one.
+            // Unasked, the thread ends; an occasional question lists synchronously, a repeated
+            // one starts a new thread.
             until("the idle thread ending", &mut || {
                 !watcher.scanner.as_ref().is_some_and(Scanner::running)
             });
+            watcher.asked = None;
+            assert!(watcher.alive().unwrap().is_empty());
+            assert!(!watcher.scanner.as_ref().is_some_and(Scanner::running));
             assert!(watcher.alive().unwrap().is_empty());
             assert!(watcher.scanner.as_ref().is_some_and(Scanner::running));
         }

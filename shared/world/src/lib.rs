@@ -145,6 +145,9 @@ pub struct StepEvents {
 pub struct World {
     config: WorldConfig,
     profiles: Vec<RobotProfile>,
+    /// Each body's circumradius: the pairwise checks of every step reject far pairs with it,
+    /// and computing it there took a few per cent of a 256-robot world's time.
+    reach: Vec<f64>,
     poses: Vec<Pose>,
     /// The (v, ω) each body executed in the last step.
     velocities: Vec<[f64; 2]>,
@@ -193,6 +196,7 @@ impl World {
             fallen: vec![false; n],
             stalled: vec![false; n],
             config,
+            reach: profiles.iter().map(|p| p.body.circumradius()).collect(),
             profiles,
             poses,
             velocities: vec![[0.0; 2]; n],
@@ -344,9 +348,7 @@ impl World {
                     {
                         continue;
                     }
-                    if next[a].distance(&next[b])
-                        > 2.0 * self.profiles[a].body.circumradius() + 1e-3
-                    {
+                    if next[a].distance(&next[b]) > 2.0 * self.reach[a] + 1e-3 {
                         continue;
                     }
                     let oa = self.profiles[a].body.outline_world(&next[a]);
@@ -631,7 +633,7 @@ impl World {
     /// A knob–hole pair of bodies `a`, `b` at `poses` that the coupling would capture.
     fn capture(&self, a: usize, b: usize, poses: &[Pose]) -> Option<(usize, usize)> {
         let body = &self.profiles[a].body;
-        if poses[a].distance(&poses[b]) > 2.0 * body.circumradius() + self.config.latch_gap {
+        if poses[a].distance(&poses[b]) > 2.0 * self.reach[a] + self.config.latch_gap {
             return None;
         }
         let oa = body.outline_world(&poses[a]);
