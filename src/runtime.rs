@@ -154,6 +154,10 @@ struct Endpoint<'t> {
     hash: u64,
     dropped: Dropped,
     pending: Option<Frame>,
+    /// When this process last checked that the world is alive, and how long it waits between
+    /// checks (kept across waits: see [`await_event`]).
+    world_checked: Instant,
+    world_check_every: Duration,
 }
 
 impl<'t> Endpoint<'t> {
@@ -165,6 +169,8 @@ impl<'t> Endpoint<'t> {
             hash,
             dropped: Dropped::default(),
             pending: None,
+            world_checked: Instant::now(),
+            world_check_every: WORLD_CHECK_MIN,
         }
     }
 
@@ -490,6 +496,10 @@ pub fn run_world(
         let mut started = Instant::now();
         let mut last_send = Instant::now();
         let step_at = t0 + period.mul_f64((tick + 1) as f64);
+        // Real time: messages taken after the period ended, while taking what had come.
+        let mut drained: Option<usize> = None;
+        // Real time: commands were let gather and are being taken without blocking.
+        let mut gathered = false;
         loop {
             if lockstep {
                 let waiting = (0..n).any(|k| live[k] && pwm[k].is_none())
@@ -526,17 +536,31 @@ pub fn run_world(
                     ep.send(&frames, tick, &frame)?;
                     last_send = Instant::now();
                 }
-            } else if Instant::now() >= step_at {
-                break;
+            } else if Instant::now() >= step_at && drained.is_none() {
+                // The period is over: what has already come still counts (the world may have
+                // been busy when it came), then the world steps.
+                drained = Some(0);
             }
             let deadline = if lockstep {
                 Instant::now() + Duration::from_millis(10)
+            } else if drained.is_some() || gathered {
+                Instant::now()
             } else {
                 step_at
             };
             let Some(ev) = ep.next(deadline)? else {
+                if drained.is_some() {
+                    break;
+                }
+                gathered = false; // all that gathered is taken: block for the next
                 continue;
             };
+            if let Some(d) = drained.as_mut() {
+                *d += 1;
+                if *d > 4 * n {
+                    break; // a flood of messages does not hold the clock
+                }
+            }
             match ev {
                 Event::Msg(h, Message::Command { robot, pwm: p }) => {
                     let Some(k) = ids.iter().position(|&i| i == robot) else {
@@ -557,6 +581,15 @@ pub fn run_world(
                     }
                     if h.tick <= tick && newest[k].is_none_or(|(t, _)| h.tick >= t) {
                         newest[k] = Some((h.tick, p));
+                    }
+                    if !lockstep && drained.is_none() && !gathered {
+                        // Let the other agents' commands gather, then take all that came
+                        // without blocking: one wake-up per robot and tick was most of the
+                        // world's time with 64 agents. Latency is measured as taken, so up to
+                        // this much late.
+                        let left = step_at.saturating_duration_since(Instant::now());
+                        std::thread::sleep(GATHER_COMMANDS.min(left));
+                        gathered = true;
                     }
                 }
                 Event::Msg(
@@ -704,6 +737,14 @@ fn next_frame(
     )
 }
 
+/// In real time, how long the world lets commands gather after one came before it takes the
+/// next (see `run_world`).
+const GATHER_COMMANDS: Duration = Duration::from_micros(500);
+
+/// How long a wait lasts before a process checks that the world is alive, and the shortest
+/// time between two checks.
+const WORLD_CHECK_MIN: Duration = Duration::from_millis(200);
+
 /// The waiting both loops share: events until `take` accepts one, or `patience` passes, or —
 /// once the world has been running (`watchers` is the number of processes that watch it like
 /// this one) — soon after it stops being alive (checked every 200 ms or, with hundreds of
@@ -718,21 +759,24 @@ fn await_event<T>(
 ) -> Result<Option<T>, LoopError> {
     let begun = Instant::now();
     let deadline = begun + patience;
-    let mut checked = Instant::now();
     // A check lists every node of the host's swarm (55 ms for 500 nodes), and `watchers`
     // processes check alike: together they spend at most a tenth of one core on it, however
-    // slow the ticks get (and at least 200 ms pass between two checks).
-    let mut check_every = Duration::from_millis(200);
+    // slow the ticks get (and at least 200 ms pass between two checks of one process). The
+    // interval lasts across waits: reset each wait, 256 agents listed at once on every slow
+    // tick, which made every tick slow.
     let mut said = Instant::now();
     while Instant::now() < deadline {
         // A world that was running and is no longer alive will not start another tick.
         if let Some(watchers) = watchers
-            && checked.elapsed() > check_every
+            && begun.elapsed() > WORLD_CHECK_MIN
+            && ep.world_checked.elapsed() > ep.world_check_every
         {
             let start = Instant::now();
             let world_alive = ep.t.alive()?.iter().any(|n| n == world_name);
-            checked = Instant::now();
-            check_every = check_every.max(start.elapsed() * 10 * watchers.max(1));
+            ep.world_checked = Instant::now();
+            ep.world_check_every = ep
+                .world_check_every
+                .max(start.elapsed() * 10 * watchers.max(1));
             if !world_alive {
                 return Ok(None);
             }
@@ -745,7 +789,8 @@ fn await_event<T>(
         // hundreds of agents on one host, timer wake-ups are a cost of their own).
         let mut until = deadline.min(said + Duration::from_secs(5));
         if watchers.is_some() {
-            until = until.min(checked + check_every);
+            until =
+                until.min((ep.world_checked + ep.world_check_every).max(begun + WORLD_CHECK_MIN));
         }
         if let Some(ev) = ep.next(until)?
             && let Some(t) = take(ep, ev)
