@@ -29,6 +29,8 @@ pub struct TransportResult {
     pub messages_per_s: f64,
     /// Bytes of the pose frame.
     pub frame_bytes: usize,
+    /// How long each receive polled before it blocked (both sides), microseconds.
+    pub spin_us: u64,
 }
 
 fn header(tick: u64, sender: u32) -> Header {
@@ -61,6 +63,7 @@ fn wait(
     topic: &str,
     tick: u64,
     timeout: Duration,
+    spin: Duration,
 ) -> Result<Option<Message>, TransportError> {
     let deadline = Instant::now() + timeout;
     loop {
@@ -68,7 +71,7 @@ fn wait(
         if left.is_zero() {
             return Ok(None);
         }
-        if let Some(r) = t.recv(left)?
+        if let Some(r) = t.recv_spinning(spin, left)?
             && r.topic == topic
             && let Ok((h, m)) = decode(&r.bytes)
             && h.tick == tick
@@ -79,11 +82,12 @@ fn wait(
 }
 
 /// The agent side: answers every frame with û and every u* with a command, until told to stop
-/// or nothing comes for `idle`.
+/// or nothing comes for `idle`; each receive polls for `spin` before it blocks.
 pub fn agent_side(
     t: &mut dyn Transport,
     swarm: &str,
     idle: Duration,
+    spin: Duration,
 ) -> Result<(), TransportError> {
     let (poses, ustar) = (names::world_poses(swarm), names::agent_ustar(swarm, ROBOT));
     let (uhat, command) = (
@@ -94,7 +98,7 @@ pub fn agent_side(
     t.subscribe(&ustar)?;
     t.declare_alive(&names::alive_agent(swarm, ROBOT))?;
     loop {
-        let Some(r) = t.recv(idle)? else {
+        let Some(r) = t.recv_spinning(spin, idle)? else {
             return Ok(());
         };
         let Ok((h, _)) = decode(&r.bytes) else {
@@ -128,6 +132,7 @@ pub fn measure(
     transport: &str,
     robots: usize,
     round_trips: u64,
+    spin: Duration,
 ) -> Result<TransportResult, TransportError> {
     let (poses, ustar) = (names::world_poses(swarm), names::agent_ustar(swarm, ROBOT));
     let (uhat, command) = (
@@ -141,7 +146,7 @@ pub fn measure(
     let warmup = Instant::now();
     loop {
         t.publish(&poses, &frame(0, robots))?;
-        if wait(t, &uhat, 0, Duration::from_millis(100))?.is_some() {
+        if wait(t, &uhat, 0, Duration::from_millis(100), spin)?.is_some() {
             break;
         }
         if warmup.elapsed() > Duration::from_secs(30) {
@@ -162,12 +167,12 @@ pub fn measure(
     for (k, bytes) in (1..=round_trips).zip(&frames) {
         let t0 = Instant::now();
         t.publish(&poses, bytes)?;
-        if wait(t, &uhat, k, Duration::from_secs(1))?.is_none() {
+        if wait(t, &uhat, k, Duration::from_secs(1), spin)?.is_none() {
             lost += 1;
             continue;
         }
         t.publish(&ustar, &encode(&header(k, u32::MAX - 1), &ustar_msg))?;
-        if wait(t, &command, k, Duration::from_secs(1))?.is_none() {
+        if wait(t, &command, k, Duration::from_secs(1), spin)?.is_none() {
             lost += 1;
             continue;
         }
@@ -186,17 +191,22 @@ pub fn measure(
         round_trip_us: Latency::of(times),
         messages_per_s: 4.0 * done / elapsed.max(1e-9),
         frame_bytes,
+        spin_us: spin.as_micros() as u64,
     })
 }
 
 /// Both sides over the in-memory bus, on two threads.
-pub fn memory(robots: usize, round_trips: u64) -> Result<TransportResult, TransportError> {
+pub fn memory(
+    robots: usize,
+    round_trips: u64,
+    spin: Duration,
+) -> Result<TransportResult, TransportError> {
     let bus = MemoryBus::new();
     let mut agent = bus.endpoint();
     let mut world = bus.endpoint();
     std::thread::scope(|s| {
-        let a = s.spawn(move || agent_side(&mut agent, "bench", Duration::from_secs(5)));
-        let r = measure(&mut world, "bench", "memory", robots, round_trips);
+        let a = s.spawn(move || agent_side(&mut agent, "bench", Duration::from_secs(5), spin));
+        let r = measure(&mut world, "bench", "memory", robots, round_trips, spin);
         let _ = a.join();
         r
     })
@@ -220,6 +230,13 @@ pub fn cmd_bench(
             a.robots
         )));
     }
+    if a.spin_us > 100_000 {
+        return Err(Failure::bad_input(format!(
+            "--spin-us: {} µs; at most 100000 (0.1 s)",
+            a.spin_us
+        )));
+    }
+    let spin = Duration::from_micros(a.spin_us);
     if a.agent_side {
         let mut t = make_transport(&TransportArgs {
             transport: a.transport.clone(),
@@ -228,7 +245,7 @@ pub fn cmd_bench(
             connect: a.connect.clone(),
             multicast: false,
         })?;
-        agent_side(t.as_mut(), &a.swarm, Duration::from_secs(10)).map_err(failure)?;
+        agent_side(t.as_mut(), &a.swarm, Duration::from_secs(10), spin).map_err(failure)?;
         return Ok(0);
     }
     let which: Vec<&str> = match a.transport.as_str() {
@@ -249,7 +266,7 @@ pub fn cmd_bench(
             );
         }
         let r = if transport == "memory" {
-            memory(a.robots, a.round_trips).map_err(failure)?
+            memory(a.robots, a.round_trips, spin).map_err(failure)?
         } else {
             let swarm = format!("bench{}{transport}", std::process::id());
             let mut listen = Vec::new();
@@ -260,6 +277,8 @@ pub fn cmd_bench(
                 transport.into(),
                 "--swarm".into(),
                 swarm.clone(),
+                "--spin-us".into(),
+                a.spin_us.to_string(),
             ];
             if transport == "zenoh" {
                 let port = crate::procs::free_loopback_port()?;
@@ -283,7 +302,7 @@ pub fn cmd_bench(
                     code: 1,
                     message: format!("cannot start the agent side: {e}"),
                 })?;
-            let r = measure(t.as_mut(), &swarm, transport, a.robots, a.round_trips);
+            let r = measure(t.as_mut(), &swarm, transport, a.robots, a.round_trips, spin);
             let _ = child.kill();
             let _ = child.wait();
             drop(t);
@@ -304,18 +323,19 @@ pub fn cmd_bench(
     } else {
         writeln!(
             out,
-            "transport   robots  frame B  round trips  lost   p50 µs   p99 µs   max µs   messages/s"
+            "transport   robots  frame B  round trips  lost  spin µs   p50 µs   p99 µs   max µs   messages/s"
         )
         .map_err(io)?;
         for r in &results {
             writeln!(
                 out,
-                "{:<10}  {:>6}  {:>7}  {:>11}  {:>4}  {:>7}  {:>7}  {:>7}  {:>11.0}",
+                "{:<10}  {:>6}  {:>7}  {:>11}  {:>4}  {:>7}  {:>7}  {:>7}  {:>7}  {:>11.0}",
                 r.transport,
                 r.robots,
                 r.frame_bytes,
                 r.round_trips,
                 r.lost,
+                r.spin_us,
                 r.round_trip_us.p50,
                 r.round_trip_us.p99,
                 r.round_trip_us.max,

@@ -100,6 +100,10 @@ pub struct BenchArgs {
     /// Print one JSON array instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Poll for up to this many µs before each receive blocks, on both sides (0: block at once).
+    /// Saves the kernel's wake-up of a blocked process at the price of a busy core.
+    #[arg(long, default_value_t = 0)]
+    pub spin_us: u64,
     /// Be the agent side of the benchmark (the benchmark starts it itself).
     #[arg(long, hide = true)]
     pub agent_side: bool,

@@ -178,6 +178,37 @@ fn status_without_a_swarm_says_so() {
 }
 
 #[test]
+fn bench_spins_on_both_sides_when_asked_and_refuses_a_long_spin() {
+    let (o, _) = crate::util::puzzle_bounded(
+        &[
+            "bench",
+            "--transport",
+            "iceoryx2",
+            "--round-trips",
+            "30",
+            "--spin-us",
+            "50",
+            "--json",
+        ],
+        std::time::Duration::from_secs(120),
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON array");
+    let r = &v[0];
+    assert_eq!(r["transport"], "iceoryx2");
+    assert_eq!(r["spin_us"].as_u64(), Some(50), "{r}");
+    assert_eq!(r["lost"].as_u64(), Some(0), "{r}");
+    assert_eq!(r["round_trip_us"]["samples"].as_u64(), Some(30), "{r}");
+
+    let (o, _) = crate::util::puzzle_bounded(
+        &["bench", "--spin-us", "200000"],
+        std::time::Duration::from_secs(60),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--spin-us"), "{}", stderr(&o));
+}
+
+#[test]
 fn bench_transport_completes_every_round_trip_on_each_backend() {
     let (o, _) = crate::util::puzzle_bounded(
         &["bench", "--round-trips", "50", "--robots", "9", "--json"],
@@ -195,6 +226,7 @@ fn bench_transport_completes_every_round_trip_on_each_backend() {
     for r in v.as_array().unwrap() {
         assert_eq!(r["lost"].as_u64(), Some(0), "{r}");
         assert_eq!(r["round_trip_us"]["samples"].as_u64(), Some(50), "{r}");
+        assert_eq!(r["spin_us"].as_u64(), Some(0), "{r}");
         assert!(r["messages_per_s"].as_f64() > Some(0.0), "{r}");
         // A pose frame of nine robots: header, hash, flag, 9 poses, 9 liveness and 9 fallen
         // bytes.

@@ -73,6 +73,25 @@ pub trait Transport {
     /// The next message on any subscribed topic, waiting up to `timeout` (zero: just poll).
     fn recv(&mut self, timeout: Duration) -> Result<Option<Received>, TransportError>;
 
+    /// [`Transport::recv`], polling without blocking for up to `spin` first. A blocked thread
+    /// is woken by the kernel, which on this kind of virtual machine takes tens of µs per hop;
+    /// spinning saves that at the price of a busy core while it spins, so it suits a process
+    /// with a core of its own, not hundreds of agents on one host.
+    fn recv_spinning(
+        &mut self,
+        spin: Duration,
+        timeout: Duration,
+    ) -> Result<Option<Received>, TransportError> {
+        let start = std::time::Instant::now();
+        while start.elapsed() < spin.min(timeout) {
+            if let Some(m) = self.recv(Duration::ZERO)? {
+                return Ok(Some(m));
+            }
+            std::hint::spin_loop();
+        }
+        self.recv(timeout.saturating_sub(start.elapsed()))
+    }
+
     /// Declares this process alive under `name` until it is dropped or dies. Fails with
     /// [`TransportError::NameTaken`] if a live process already holds the name.
     fn declare_alive(&mut self, name: &str) -> Result<(), TransportError>;
