@@ -105,6 +105,24 @@ pub struct LoopSettings {
     pub status_every: Duration,
 }
 
+/// Lock-step ticks that wait up to [`WARM_UP_TIMEOUT`] rather than the tick timeout: a process's
+/// first messages to each peer set up the shared memory between them, which with 256 agents on
+/// two cores took the coordinator more than 2 s for the first two ticks.
+pub const WARM_UP_TICKS: u64 = 10;
+/// How long a lock-step tick of the warm-up waits for a live process.
+pub const WARM_UP_TIMEOUT: Duration = Duration::from_secs(30);
+
+impl LoopSettings {
+    /// How long lock-step tick `tick` waits for a live process before it counts a miss.
+    pub fn tick_timeout_at(&self, tick: u64) -> Duration {
+        if tick < WARM_UP_TICKS {
+            self.tick_timeout.max(WARM_UP_TIMEOUT)
+        } else {
+            self.tick_timeout
+        }
+    }
+}
+
 impl Default for LoopSettings {
     fn default() -> Self {
         Self {
@@ -517,7 +535,7 @@ pub fn run_world(
                         break;
                     }
                 }
-                if started.elapsed() > cfg.tick_timeout {
+                if started.elapsed() > cfg.tick_timeout_at(tick) {
                     let late: Vec<u32> = (0..n)
                         .filter(|&k| live[k] && pwm[k].is_none())
                         .map(|k| ids[k])
@@ -1020,7 +1038,7 @@ pub fn run_coordinator(
         let mut reported: Vec<(usize, Vec<usize>)> = Vec::new();
         let mut last_send = Instant::now();
         let deadline = if frame.lockstep {
-            Instant::now() + cfg.tick_timeout
+            Instant::now() + cfg.tick_timeout_at(tick)
         } else {
             // Leave the agents of assemblies half a period to act on u*.
             frame.at + period / 2
@@ -1189,7 +1207,7 @@ pub fn run_agent(
             continue;
         }
         let deadline = if lockstep {
-            Instant::now() + cfg.tick_timeout
+            Instant::now() + cfg.tick_timeout_at(tick)
         } else {
             at + period
         };
