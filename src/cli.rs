@@ -164,6 +164,11 @@ pub struct ProcessArgs {
     pub scenario: ScenarioArg,
     #[command(flatten)]
     pub transport: TransportArgs,
+    /// Poll for up to this many µs before each receive blocks (0: block at once). For a process
+    /// with a core of its own, such as an agent on its robot's companion computer: it saves the
+    /// kernel's wake-up on every message. Not for a host that runs many agents.
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    pub spin_us: u64,
 }
 
 #[derive(Args, Debug)]

@@ -73,12 +73,22 @@ pub fn make_transport(a: &TransportArgs) -> Result<Box<dyn Transport>, Failure> 
     })
 }
 
-fn settings(a: &TransportArgs) -> LoopSettings {
-    LoopSettings {
-        swarm: a.swarm.clone(),
-        ..LoopSettings::default()
+fn settings(a: &ProcessArgs) -> Result<LoopSettings, Failure> {
+    if a.spin_us > MAX_SPIN_US {
+        return Err(Failure::bad_input(format!(
+            "--spin-us: {} µs; at most {MAX_SPIN_US} (a tick at 100 Hz is 10 000)",
+            a.spin_us
+        )));
     }
+    Ok(LoopSettings {
+        swarm: a.transport.swarm.clone(),
+        spin: Duration::from_micros(a.spin_us),
+        ..LoopSettings::default()
+    })
 }
+
+/// The longest poll before a receive blocks that a process may ask for, µs.
+const MAX_SPIN_US: u64 = 10_000;
 
 fn clock_name(c: Clock) -> &'static str {
     match c {
@@ -110,7 +120,7 @@ pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Res
         } else {
             Clock::RealTime
         },
-        ..settings(&a.process.transport)
+        ..settings(&a.process)?
     };
     let _ = writeln!(
         err,
@@ -193,7 +203,7 @@ pub fn cmd_coordinator(a: &ProcessArgs, err: &mut dyn Write) -> Result<i32, Fail
         s.robots.len(),
         a.transport.swarm
     );
-    let dropped = run_coordinator(&s, t.as_mut(), &settings(&a.transport)).map_err(loop_failure)?;
+    let dropped = run_coordinator(&s, t.as_mut(), &settings(a)?).map_err(loop_failure)?;
     let _ = writeln!(
         err,
         "coordinator: the world has stopped; dropped {dropped:?}"
@@ -219,7 +229,7 @@ pub fn cmd_agent(a: &AgentArgs, err: &mut dyn Write) -> Result<i32, Failure> {
         a.id, a.process.transport.swarm
     );
     let (exit, dropped) =
-        run_agent(&s, index, t.as_mut(), &settings(&a.process.transport)).map_err(loop_failure)?;
+        run_agent(&s, index, t.as_mut(), &settings(&a.process)?).map_err(loop_failure)?;
     let _ = writeln!(
         err,
         "agent {}: {}; dropped {dropped:?}",

@@ -91,6 +91,9 @@ pub struct LoopSettings {
     pub clock: Clock,
     /// How long a lock-step wait lasts before it counts as a miss.
     pub tick_timeout: Duration,
+    /// How long each receive polls before it blocks (zero: blocks at once; see
+    /// `Transport::recv_spinning`).
+    pub spin: Duration,
     /// How often a waiting lock-step process re-sends its last message.
     pub resend_every: Duration,
     /// How long an agent or the coordinator waits for the world's first frame, and the world
@@ -129,6 +132,7 @@ impl Default for LoopSettings {
             swarm: "default".into(),
             clock: Clock::LockStep,
             tick_timeout: Duration::from_secs(2),
+            spin: Duration::ZERO,
             resend_every: Duration::from_millis(100),
             startup_patience: Duration::from_secs(600),
             quorum_patience: Duration::from_secs(60),
@@ -176,6 +180,8 @@ struct Endpoint<'t> {
     /// checks (kept across waits: see [`await_event`]).
     world_checked: Instant,
     world_check_every: Duration,
+    /// How long each receive polls before it blocks.
+    spin: Duration,
 }
 
 impl<'t> Endpoint<'t> {
@@ -189,6 +195,7 @@ impl<'t> Endpoint<'t> {
             pending: None,
             world_checked: Instant::now(),
             world_check_every: WORLD_CHECK_MIN,
+            spin: Duration::ZERO,
         }
     }
 
@@ -211,7 +218,7 @@ impl<'t> Endpoint<'t> {
     fn next(&mut self, deadline: Instant) -> Result<Option<Event>, LoopError> {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            let Some(r) = self.t.recv(left)? else {
+            let Some(r) = self.t.recv_spinning(self.spin, left)? else {
                 return Ok(None);
             };
             let at = Instant::now();
@@ -444,6 +451,7 @@ pub fn run_world(
     }
     t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
     let mut ep = Endpoint::new(t, u32::MAX, hash);
+    ep.spin = cfg.spin;
     let mut world = WorldRole::new(s);
     let frames = names::world_poses(&cfg.swarm);
     let max_ticks = s.max_ticks();
@@ -889,6 +897,7 @@ pub fn run_coordinator(
     }
     t.declare_alive(&names::alive_coordinator(&cfg.swarm))?;
     let mut ep = Endpoint::new(t, u32::MAX - 1, hash);
+    ep.spin = cfg.spin;
     // The plan is a function of the scenario (Alg. 2 on its start poses), so a restarted
     // coordinator makes the same assignment; C_conn, and so every pair already done, comes from
     // the poses of each frame (Alg. 1), never from memory.
@@ -1152,6 +1161,7 @@ pub fn run_agent(
     // task first names it (lock-step re-sends cover the tick that subscription may miss), so N
     // agents hold O(N) subscriptions, not N².
     let mut ep = Endpoint::new(t, id, hash);
+    ep.spin = cfg.spin;
     let mut role = AgentRole::new(s, index);
     let uhat_topic = names::agent_uhat(&cfg.swarm, id);
     let lead_topic = names::agent_lead(&cfg.swarm, id);

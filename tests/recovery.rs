@@ -519,3 +519,32 @@ fn in_real_time_robots_stop_when_the_coordinator_dies_and_resume_with_a_new_one(
     assert_eq!(report["summary"]["formed"], Value::Bool(true), "{report}");
     assert_eq!(report["clock"], Value::String("real-time".into()));
 }
+
+#[test]
+fn processes_that_poll_before_blocking_end_as_simulate_does() {
+    let ids = mesh4_ids();
+    let mut swarm = Swarm::new("spinning", "mesh4");
+    swarm.start_world();
+    swarm.start("coordinator", "coordinator", &["--spin-us", "200"]);
+    for id in &ids {
+        let id = id.to_string();
+        swarm.start(
+            &format!("agent {id}"),
+            "agent",
+            &["--id", &id, "--spin-us", "200"],
+        );
+    }
+    let report = swarm.world_report();
+    let expected: Value = {
+        let o = puzzle(&["simulate", "--json"]);
+        serde_json::from_str::<Value>(stdout(&o).trim()).unwrap()["final_poses"].clone()
+    };
+    assert_eq!(report["summary"]["formed"], Value::Bool(true), "{report}");
+    assert_eq!(report["summary"]["final_poses"], expected);
+
+    // A poll longer than a tick is refused, naming the flag.
+    swarm.start("agent x", "agent", &["--id", "1", "--spin-us", "20000"]);
+    let o = swarm.wait_exit("agent x");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--spin-us"), "{}", stderr(&o));
+}
