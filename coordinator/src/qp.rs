@@ -163,12 +163,59 @@ pub fn solve_assembly(
             iterations: 0,
         };
     }
+    // Constraint generation, an exact outer loop around the solver: solve with only the rows û
+    // violates, then add every row the solution violates and solve again. A solution of the
+    // smaller problem that satisfies every row is the optimum of the whole one (its feasible set
+    // contains the whole one's), and most rows (the far edges of each member's polygon, the
+    // pairs a rigid motion keeps) never bind: a 64-robot assembly asked beyond its limits needs
+    // one round of ~130 rows instead of 1 408.
+    let mut active: Vec<bool> = rows
+        .iter()
+        .map(|r| row_violation(r, &u_hat) > 0.0)
+        .collect();
+    let mut iterations = 0;
+    for _ in 0..GENERATION_ROUNDS {
+        let subset: Vec<Row> = rows
+            .iter()
+            .zip(&active)
+            .filter(|(_, a)| **a)
+            .map(|(r, _)| r.clone())
+            .collect();
+        let u = match solve_rows(members, &subset, n) {
+            QpOutcome::Solved { u, iterations: i } => {
+                iterations += i;
+                u
+            }
+            QpOutcome::Stopped { .. } => break, // the whole problem decides
+        };
+        let mut added = false;
+        for (row, a) in rows.iter().zip(active.iter_mut()) {
+            if !*a && row_violation(row, &u) > GENERATION_TOL {
+                *a = true;
+                added = true;
+            }
+        }
+        if !added {
+            return QpOutcome::Solved { u, iterations };
+        }
+    }
+    solve_rows(members, &rows, n)
+}
+
+/// Most rounds of constraint generation before the whole problem is solved at once.
+const GENERATION_ROUNDS: usize = 6;
+/// A row left out of a round counts as violated above this (the solver's own accuracy is
+/// ~1e-8 on the rows it has).
+const GENERATION_TOL: f64 = 1e-9;
+
+/// The interior-point solve of ‖u − û‖² subject to `rows`.
+fn solve_rows(members: &[Member<'_>], rows: &[Row], n: usize) -> QpOutcome {
     let p = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), vec![2.0; n]);
     let q: Vec<f64> = members
         .iter()
         .flat_map(|m| [-2.0 * m.u_hat[0], -2.0 * m.u_hat[1]])
         .collect();
-    let a = rows_to_csc(&rows, n);
+    let a = rows_to_csc(rows, n);
     let b: Vec<f64> = rows.iter().map(|r| r.1).collect();
     let cones = [NonnegativeConeT(rows.len())];
     let settings = DefaultSettingsBuilder::default()
@@ -225,15 +272,16 @@ fn rows_to_csc(rows: &[Row], n: usize) -> CscMatrix<f64> {
 
 /// Largest violation of A u ≤ b by `u` (0 when feasible).
 pub fn max_violation(rows: &[Row], u: &[[f64; 2]]) -> f64 {
-    rows.iter()
-        .map(|(coeffs, b)| {
-            coeffs
-                .iter()
-                .map(|&(c, v)| v * u[c / 2][c % 2])
-                .sum::<f64>()
-                - b
-        })
-        .fold(0.0, f64::max)
+    rows.iter().map(|r| row_violation(r, u)).fold(0.0, f64::max)
+}
+
+/// How far `u` is beyond one row (negative inside).
+fn row_violation((coeffs, b): &Row, u: &[[f64; 2]]) -> f64 {
+    coeffs
+        .iter()
+        .map(|&(c, v)| v * u[c / 2][c % 2])
+        .sum::<f64>()
+        - b
 }
 
 #[cfg(test)]
@@ -271,5 +319,43 @@ mod tests {
         assert!(max_violation(&rows, u) < 1e-6);
         // Turning left, the outer (right, robot 0) member must go faster than the inner one.
         assert!(u[0][0] > u[1][0]);
+    }
+
+    #[test]
+    fn constraint_generation_finds_the_optimum_of_every_row() {
+        let np = RobotProfile::non_pilot();
+        // Six robots side by side (each left of the previous), asked beyond their limits and to
+        // turn, each a little differently: the pairs bind, and so do the polygons.
+        let members: Vec<Member<'_>> = (0..6)
+            .map(|k| Member {
+                pose: Pose::new(0.0, 0.05 * k as f64, 0.0),
+                profile: &np,
+                u_hat: [0.2 - 0.01 * k as f64, 0.8 + 0.1 * k as f64],
+            })
+            .collect();
+        let pairs: Vec<PairConstraint> = (0..5)
+            .map(|k| PairConstraint {
+                i: k,
+                point_i: 2,
+                j: k + 1,
+                point_j: 7,
+            })
+            .collect();
+        let s = QpSettings::default();
+        let rows = constraint_rows(&members, &pairs, &s);
+        let QpOutcome::Solved { u, .. } = solve_assembly(&members, &pairs, &s) else {
+            panic!("generation failed")
+        };
+        let QpOutcome::Solved { u: whole, .. } = solve_rows(&members, &rows, 2 * members.len())
+        else {
+            panic!("the whole problem failed")
+        };
+        assert!(max_violation(&rows, &u) < 1e-6);
+        for (a, b) in u.iter().zip(&whole) {
+            assert!(
+                (a[0] - b[0]).abs() < 1e-6 && (a[1] - b[1]).abs() < 1e-6,
+                "{u:?} vs {whole:?}"
+            );
+        }
     }
 }
