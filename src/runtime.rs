@@ -185,7 +185,7 @@ struct Endpoint<'t> {
 }
 
 impl<'t> Endpoint<'t> {
-    fn new(t: &'t mut dyn Transport, sender: u32, hash: u64) -> Self {
+    fn new(t: &'t mut dyn Transport, sender: u32, hash: u64, spin: Duration) -> Self {
         Self {
             t,
             sender,
@@ -195,7 +195,7 @@ impl<'t> Endpoint<'t> {
             pending: None,
             world_checked: Instant::now(),
             world_check_every: WORLD_CHECK_MIN,
-            spin: Duration::ZERO,
+            spin,
         }
     }
 
@@ -450,8 +450,7 @@ pub fn run_world(
         t.subscribe(&names::agent_command(&cfg.swarm, id))?;
     }
     t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
-    let mut ep = Endpoint::new(t, u32::MAX, hash);
-    ep.spin = cfg.spin;
+    let mut ep = Endpoint::new(t, u32::MAX, hash, cfg.spin);
     let mut world = WorldRole::new(s);
     let frames = names::world_poses(&cfg.swarm);
     let max_ticks = s.max_ticks();
@@ -896,8 +895,7 @@ pub fn run_coordinator(
         t.subscribe(&names::agent_uhat(&cfg.swarm, id))?;
     }
     t.declare_alive(&names::alive_coordinator(&cfg.swarm))?;
-    let mut ep = Endpoint::new(t, u32::MAX - 1, hash);
-    ep.spin = cfg.spin;
+    let mut ep = Endpoint::new(t, u32::MAX - 1, hash, cfg.spin);
     // The plan is a function of the scenario (Alg. 2 on its start poses), so a restarted
     // coordinator makes the same assignment; C_conn, and so every pair already done, comes from
     // the poses of each frame (Alg. 1), never from memory.
@@ -1160,8 +1158,7 @@ pub fn run_agent(
     // A leader's û is read only while following it: its lead topic is subscribed when a Follow
     // task first names it (lock-step re-sends cover the tick that subscription may miss), so N
     // agents hold O(N) subscriptions, not N².
-    let mut ep = Endpoint::new(t, id, hash);
-    ep.spin = cfg.spin;
+    let mut ep = Endpoint::new(t, id, hash, cfg.spin);
     let mut role = AgentRole::new(s, index);
     let uhat_topic = names::agent_uhat(&cfg.swarm, id);
     let lead_topic = names::agent_lead(&cfg.swarm, id);

@@ -680,10 +680,11 @@ impl IceTransport {
     /// Opens the transport of this process under `config.root` (created if missing). It does
     /// not list the other nodes (see the module documentation).
     pub fn new(config: &IceConfig) -> Result<Self, TransportError> {
-        let config = config.iceoryx2()?;
-        let mut quiet = config.clone();
-        quiet.global.node.cleanup_dead_nodes_on_creation = false;
-        let node = create_node(&quiet, TRANSPORT_NODE_NAME)?;
+        let mut config = config.iceoryx2()?;
+        // No node of this transport lists the others when it is created (see the module
+        // documentation): listing is left to `alive` and to `declare_alive` on a conflict.
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        let node = create_node(&config, TRANSPORT_NODE_NAME)?;
         Ok(IceTransport {
             wakeups: Wakeups::new()?,
             topics: HashMap::new(),
@@ -876,8 +877,6 @@ impl Transport for IceTransport {
             "liveness name",
             NodeName::max_len() - LIVENESS_NODE_PREFIX.len(),
         )?;
-        let mut config = self.config.clone();
-        config.global.node.cleanup_dead_nodes_on_creation = false;
         let lock_name = format!("{LIVENESS_LOCK_PREFIX}{name}");
         let service_name = ServiceName::new(&lock_name)
             .map_err(|e| invalid(name, format!("not a service name: {e:?}")))?;
@@ -886,7 +885,7 @@ impl Transport for IceTransport {
         };
         let mut listed = false;
         let (node, lock) = loop {
-            let node = create_node(&config, &format!("{LIVENESS_NODE_PREFIX}{name}"))?;
+            let node = create_node(&self.config, &format!("{LIVENESS_NODE_PREFIX}{name}"))?;
             match node.service_builder(&service_name).event().create() {
                 Ok(lock) => break (node, lock),
                 Err(
