@@ -56,6 +56,42 @@ pub enum ExperimentKind {
     /// Gap crossing (§VII-C, Fig. 7): coupled line and mesh assemblies drive across gaps to a
     /// platform 6 mm higher; writes trials.csv, max_gap.csv and fig7.svg.
     Gap(GapArgs),
+    /// Formation at scale: lines, meshes, rings and random polyominoes of 4–256 robots from
+    /// crowded random starts, one pilot in eight at random slots; writes runs.csv, table.md and
+    /// formation.svg.
+    Formation(FormationArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct FormationArgs {
+    /// Goal shapes, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "line,mesh,ring,polyomino", value_parser = ["line", "mesh", "ring", "polyomino"])]
+    pub shapes: Vec<String>,
+    /// Numbers of robots, comma-separated (a ring takes the perimeter nearest each).
+    #[arg(long, value_delimiter = ',', default_value = "4,9,16,36,64,144,256")]
+    pub sizes: Vec<usize>,
+    /// Seeds per shape and size (seed, seed + 1, …).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// First seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// One pilot in this many robots, at random slots (0: no pilots).
+    #[arg(long, default_value_t = 8)]
+    pub pilot_every: usize,
+    /// Simulated seconds allowed per run: this many per robot, at least 300.
+    #[arg(long, default_value_t = 4.0)]
+    pub seconds_per_robot: f64,
+    /// Runs at once (default: one per core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Directory for runs.csv, table.md and formation.svg, and the scenario of every run that
+    /// failed in failed/ (created if missing).
+    #[arg(long, default_value = "formation-experiment")]
+    pub out: PathBuf,
+    /// Print the per-size rows as one JSON array instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -326,6 +362,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Generate(a) => cmd_generate(&a, out),
         Command::Bench(a) => crate::bench::cmd_bench(&a, out, err),
         Command::Experiment(ExperimentKind::Gap(a)) => cmd_gap(&a, out, err),
+        Command::Experiment(ExperimentKind::Formation(a)) => cmd_formation(&a, out, err),
     };
     match result {
         Ok(code) => code,
@@ -363,6 +400,118 @@ fn gap_range(text: &str) -> Result<Vec<f64>, Failure> {
         return Err(bad("more than 1000 gaps"));
     }
     Ok((0..n).map(|k| (lo + step * k as f64) / 1000.0).collect())
+}
+
+fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
+    use crate::formation::{self, Case, Shape};
+    if a.seeds == 0 {
+        return Err(Failure::bad_input("--seeds: must be at least 1"));
+    }
+    if let Some(n) = a.sizes.iter().find(|&&n| !(2..=1024).contains(&n)) {
+        return Err(Failure::bad_input(format!("--sizes: {n} is not between 2 and 1024")));
+    }
+    if !(a.seconds_per_robot.is_finite() && a.seconds_per_robot > 0.0) {
+        return Err(Failure::bad_input("--seconds-per-robot: must be a positive number"));
+    }
+    let mut cases = Vec::new();
+    for shape in &a.shapes {
+        let shape = Shape::parse(shape).expect("clap checked the shape");
+        for &size in &a.sizes {
+            for seed in a.seed..a.seed + a.seeds {
+                cases.push(Case {
+                    shape,
+                    size,
+                    seed,
+                    pilot_every: a.pilot_every,
+                    time_limit_s: (a.seconds_per_robot * size as f64).max(300.0),
+                });
+            }
+        }
+    }
+    std::fs::create_dir_all(&a.out).map_err(|e| Failure {
+        code: 1,
+        message: format!("{}: cannot create the output directory: {e}", a.out.display()),
+    })?;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let _ = writeln!(err, "formation experiment: {} runs, {jobs} at a time", cases.len());
+    // Larger runs first, so the last ones to finish are short.
+    let mut queue: Vec<usize> = (0..cases.len()).collect();
+    queue.sort_by_key(|&k| std::cmp::Reverse(cases[k].size));
+    let queue = std::sync::Mutex::new(queue);
+    let results = std::sync::Mutex::new(vec![None; cases.len()]);
+    let (tx, rx) = std::sync::mpsc::channel::<crate::formation::Run>();
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            let tx = tx.clone();
+            let (queue, results, cases) = (&queue, &results, &cases);
+            scope.spawn(move || {
+                loop {
+                    let next = queue.lock().expect("queue").pop();
+                    let Some(k) = next else { break };
+                    let scenario = formation::scenario(&cases[k]);
+                    let run = formation::run_scenario(&cases[k], &scenario);
+                    if !run.success {
+                        // Every failure can be run again by hand: `puzzle simulate FILE`.
+                        let dir = a.out.join("failed");
+                        let _ = std::fs::create_dir_all(&dir);
+                        let _ = std::fs::write(dir.join(format!("{}.toml", scenario.name)), scenario.to_toml());
+                    }
+                    results.lock().expect("results")[k] = Some(run.clone());
+                    let _ = tx.send(run);
+                }
+            });
+        }
+        drop(tx);
+        for (done, r) in rx.iter().enumerate() {
+            let _ = writeln!(
+                err,
+                "  [{}/{}] {} {:>3} robots seed {}: {} in {:.0} s, {}/{} pairs, {} collisions, shape error {:.1} mm{}",
+                done + 1,
+                cases.len(),
+                r.shape.name(),
+                r.robots,
+                r.seed,
+                if r.success { "formed" } else { "NOT formed" },
+                r.time_s,
+                r.pairs_formed,
+                r.pairs_goal,
+                r.collisions,
+                r.shape_error_mm,
+                r.refused.as_deref().map(|m| format!(" (refused: {m})")).unwrap_or_default()
+            );
+        }
+    });
+    let runs: Vec<_> = results.into_inner().expect("results").into_iter().flatten().collect();
+    let rows = formation::rows(&runs);
+    let mut table = formation::table(&rows);
+    for shape in [Shape::Line, Shape::Mesh, Shape::Ring, Shape::Polyomino] {
+        if let Some(e) = formation::growth_exponent(&rows, shape, 16) {
+            table.push_str(&format!(
+                "\n{}: time to form grows as N^{e:.2} (least squares over N ≥ 16 that formed)\n",
+                shape.name()
+            ));
+        }
+    }
+    let write = |name: &str, text: String| {
+        let path = a.out.join(name);
+        std::fs::write(&path, text).map_err(|e| Failure {
+            code: 1,
+            message: format!("{}: cannot write: {e}", path.display()),
+        })
+    };
+    write("runs.csv", formation::runs_csv(&runs))?;
+    write("table.md", table.clone())?;
+    write("formation.svg", formation::figure_svg(&rows))?;
+    if a.json {
+        writeln!(out, "{}", serde_json::to_string(&rows).expect("rows serialise")).map_err(io)?;
+    } else {
+        write!(out, "{table}").map_err(io)?;
+        writeln!(out, "wrote runs.csv, table.md and formation.svg in {}", a.out.display()).map_err(io)?;
+    }
+    Ok(0)
 }
 
 fn cmd_gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {

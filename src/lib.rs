@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod cli;
 pub mod experiment;
+pub mod formation;
 pub mod plot;
 pub mod procs;
 pub mod roles;

@@ -10,8 +10,9 @@ use puzzle_coordinator::{
 use puzzle_shared::{ConnPair, Pose, RobotKind, RobotProfile, Scenario, Task};
 use puzzle_world::{Pwm, World, WorldConfig};
 
-/// Alg. 2 on a scenario's start poses: the first pilot is the root (it cannot move on its own),
-/// and the goal's reserved pilot slots, if any, take the pilots.
+/// Alg. 2 on a scenario's start poses: the goal is placed where the robots are not, rooted at
+/// a pilot if there is one (it cannot move on its own), and the goal's reserved pilot slots, if
+/// any, take the pilots.
 pub fn plan_scenario(scenario: &Scenario) -> Result<Plan, PlanError> {
     let starts: Vec<Pose> = scenario.robots.iter().map(|r| r.start).collect();
     let pilots: Vec<bool> = scenario
@@ -20,9 +21,10 @@ pub fn plan_scenario(scenario: &Scenario) -> Result<Plan, PlanError> {
         .map(|r| r.kind == RobotKind::Pilot)
         .collect();
     let options = PlanOptions {
-        root_robot: pilots.iter().position(|p| *p),
+        root_robot: None,
         pilot_slots: scenario.pilot_slots.clone(),
         pilots,
+        place_clear: true,
     };
     plan(&scenario.goal, &starts, &scenario.profile(0).body, &options)
 }

@@ -708,6 +708,7 @@ pub fn run_world(
         falls: stats.falls,
         latched_pairs: world.world.couplings().len(),
         final_poses: world.poses().iter().map(|p| p.to_array()).collect(),
+        stalls: Vec::new(),
         completed: seen.over && seen.completed,
         steps,
     };
@@ -965,7 +966,11 @@ pub fn run_coordinator(
         } else {
             vec![false; n]
         };
+        let stalls_before = role.schedule.stalls().len();
         let decision = role.directive(poses, tick, &blocked, &frame.live, &fallen);
+        for st in &role.schedule.stalls()[stalls_before..] {
+            tracing::info!(tick = st.tick, pair = st.pair, mover = st.mover, reason = st.reason, swapped_with = ?st.swapped_with, "pair stalled; re-planned");
+        }
         let d = decision.directive;
         let sequence = &role.sequence;
         for r in sequence.reports() {

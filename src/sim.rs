@@ -31,6 +31,9 @@ pub struct Summary {
     /// Couplings latched in the world at the end.
     pub latched_pairs: usize,
     pub final_poses: Vec<[f64; 3]>,
+    /// Pairs that stopped without being done while forming, why, and who took over the slot
+    /// (the coordinator's record; a `run` world has none to report, its coordinator logs them).
+    pub stalls: Vec<puzzle_coordinator::schedule::Stall>,
 }
 
 /// Progress of a running simulation.
@@ -89,6 +92,11 @@ impl Simulation {
 
     pub fn plan(&self) -> &Plan {
         self.coordinator.schedule.plan()
+    }
+
+    /// The coordinator's schedule (Alg. 3's state).
+    pub fn schedule(&self) -> &puzzle_coordinator::Schedule {
+        &self.coordinator.schedule
     }
 
     pub fn world(&self) -> &World {
@@ -227,6 +235,7 @@ impl Simulation {
             pairs_goal: self.coordinator.schedule.plan().pairs.len(),
             coupling_breaks: stats.breaks,
             collisions: stats.collisions,
+            stalls: self.coordinator.schedule.stalls().to_vec(),
             final_poses: self
                 .world
                 .world

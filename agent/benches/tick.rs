@@ -54,6 +54,7 @@ impl Scene {
             my_point: contact.point_b,
             partner_point: contact.point_a,
             relative: goal.poses[partner].relative(&goal.poses[mover]),
+            approach: 0,
         };
         // The mover starts behind and to the right of its slot, turned away from the axis.
         poses[mover] = poses[mover].compose(&Pose::new(-0.35, -0.2, 0.8));

@@ -474,6 +474,23 @@ pub fn staged_command(
             let entry = aim - travel_axis * entry_dist;
             let rejoin_point = aim - travel_axis * rejoin_dist;
             let target_point = if state.rejoin { rejoin_point } else { entry };
+            // A lone robot in a crowd picks its way out by the dynamic window.
+            let crowd = (movers.len() == 1)
+                .then(|| {
+                    crate::avoid::window_command(
+                        &movers[0],
+                        target_point,
+                        obstacles,
+                        &crate::avoid::AvoidParams::default(),
+                    )
+                })
+                .flatten();
+            if let Some([v, w]) = crowd {
+                if v != 0.0 {
+                    state.last_v_sign = v.signum();
+                }
+                return [v, w];
+            }
             let detour = waypoint(me.position(), target_point, movers, obstacles, params);
             let pursuing = state.rejoin || detour != target_point;
             let heading_wanted = if pursuing {

@@ -10,6 +10,7 @@
 //! coordinator's u* from the assembly QP. [`Agent::wheels`] maps the command to PWM. Pure functions
 //! of their inputs: the runtime loop owns the transport and the clock.
 
+pub mod avoid;
 pub mod dock;
 pub mod paper;
 pub mod pwm;
@@ -122,10 +123,20 @@ impl Agent {
                 pose: me,
                 profile: &self.profile,
             };
+            let goal = Vec2::new(goal[0], goal[1]);
+            if (goal - me.position()).norm() < 0.02 {
+                return [0.0, 0.0];
+            }
+            // Among others (a crowd), the dynamic window; in the open, pure pursuit.
+            if let Some(u) =
+                avoid::window_command(&body, goal, &obstacles, &avoid::AvoidParams::default())
+            {
+                return u;
+            }
             let [v, w] = dock::goto_command(
                 &mut self.goto,
                 &body,
-                Vec2::new(goal[0], goal[1]),
+                goal,
                 &obstacles,
                 0.02,
                 &self.settings.dock,
@@ -146,6 +157,7 @@ impl Agent {
             my_point,
             partner_point,
             relative,
+            approach,
         } = *task
         else {
             self.dock = None;
@@ -187,7 +199,13 @@ impl Agent {
                 self.blocked_by.clear();
                 if self.dock.is_none_or(|(p, _)| p != pair) {
                     let search = dock::corridors(&target, &movers, &obstacles, &params);
-                    let Some(best) = search.usable.first().copied() else {
+                    // The coordinator's lane, where it chose one.
+                    let best = search
+                        .usable
+                        .iter()
+                        .find(|c| approach == 0 || c.dir == f64::from(approach))
+                        .copied();
+                    let Some(best) = best else {
                         // Both corridors blocked: stand still and tell the coordinator who is in
                         // the way; it tries another pair or moves the obstruction aside.
                         self.dock = None;

@@ -3,6 +3,7 @@
 use puzzle_shared::geometry::BodyGeometry;
 use puzzle_shared::goal::coincident_points;
 use puzzle_shared::{Goal, Pose, Vec2};
+use crate::order::{LaneParams, build_order};
 use serde::Serialize;
 
 /// One edge of the goal's spanning tree with the connection points that close it.
@@ -32,6 +33,15 @@ pub struct Plan {
     pub mst_weight: f64,
     /// The slot the execution order grows from.
     pub root_slot: usize,
+    /// `after[k]`: the pairs that must be done before pair `k` starts (its parent's pair, and
+    /// the pairs whose lanes its slot would obstruct).
+    pub after: Vec<Vec<usize>>,
+    /// `lanes[s][k]`: the slots that obstruct slot `s`'s lane arriving forward (k = 0) or in
+    /// reverse (k = 1); `approach[s]` the build order's lane (+1 forward, −1 reverse).
+    #[serde(skip)]
+    pub lanes: Vec<[Vec<usize>; 2]>,
+    #[serde(skip)]
+    pub approach: Vec<i8>,
 }
 
 /// Why a plan could not be made.
@@ -51,6 +61,9 @@ pub enum PlanError {
     /// The assignment solver failed.
     #[error("assignment failed: {0}")]
     Assignment(String),
+    /// No order builds the goal (a slot would be walled in whatever the order).
+    #[error("{0}")]
+    Unbuildable(String),
 }
 
 /// A minimum spanning tree edge: vertices and length.
@@ -177,12 +190,91 @@ pub struct PlanOptions {
     pub root_robot: Option<usize>,
     /// Goal slots reserved for pilots (empty: any robot may take any slot, as in the paper).
     pub pilot_slots: Vec<usize>,
-    /// Which robots are pilots (scenario order); used with `pilot_slots`.
+    /// Which robots are pilots (scenario order); used with `pilot_slots`, and with
+    /// `place_clear` to root the goal at a pilot.
     pub pilots: Vec<bool>,
+    /// Place the goal where the robots are not (see [`clear_placement`]) instead of on their
+    /// centre (Alg. 2's alignCenter); without `root_robot`, the root is then the pilot (or, with
+    /// none, the robot) whose placement leaves the fewest robots in the goal's way.
+    pub place_clear: bool,
 }
+
+/// Where the goal is built when it is placed clear of the robots: growing from `root_robot`,
+/// which holds `root_slot`; `poses[s]` is slot `s` in the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Placement {
+    pub root_robot: usize,
+    pub root_slot: usize,
+    pub poses: Vec<Pose>,
+    /// Robots other than the root that start inside the goal's footprint (grown by `margin`).
+    pub in_the_way: usize,
+}
+
+/// The goal grows around its root, which stands still, so the root robot and its slot fix where
+/// the goal will be in the world. With crowded starts, placing the goal on the robots' centre
+/// means most of them must first leave its footprint; instead every candidate root (the given
+/// robot, else every pilot, else every robot) and every slot it could hold are tried, and the
+/// placement whose footprint — grown by `margin` (metres along and across the slots' heading
+/// axis, for the lanes) — holds the fewest other robots wins (ties: nearest the robots' centre).
+/// Only slots marked in `roots` may be the root's (a slot from which no build order exists is
+/// not).
+pub fn clear_placement(
+    goal: &Goal,
+    poses: &[Pose],
+    body: &BodyGeometry,
+    candidates: &[usize],
+    margin: [f64; 2],
+    roots: &[bool],
+) -> Placement {
+    let n = goal.len();
+    let half = body.side / 2.0;
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in &goal.poses {
+        for (a, v) in [p.x, p.y].into_iter().enumerate() {
+            lo[a] = lo[a].min(v - half - margin[a]);
+            hi[a] = hi[a].max(v + half + margin[a]);
+        }
+    }
+    let crowd = poses.iter().fold(Vec2::zeros(), |a, p| a + p.position()) / n.max(1) as f64;
+    let goal_centre = goal.poses.iter().fold(Vec2::zeros(), |a, p| a + p.position()) / n.max(1) as f64;
+    // Bound the work for very large swarms: every k-th candidate root.
+    let stride = (candidates.len() * n * n / 50_000_000).max(1);
+    let mut best: Option<(usize, f64, usize, usize)> = None;
+    for &r in candidates.iter().step_by(stride) {
+        for s in (0..n).filter(|&s| roots.get(s).copied().unwrap_or(true)) {
+            let frame = poses[r].compose(&goal.poses[s].inverse());
+            let inside = poses
+                .iter()
+                .enumerate()
+                .filter(|&(k, p)| {
+                    let q = frame.inverse_transform_point(p.position());
+                    k != r && q.x > lo[0] && q.x < hi[0] && q.y > lo[1] && q.y < hi[1]
+                })
+                .count();
+            let off = (frame.transform_point(goal_centre) - crowd).norm();
+            if best.is_none_or(|(i, d, _, _)| inside < i || (inside == i && off < d - 1e-12)) {
+                best = Some((inside, off, r, s));
+            }
+        }
+    }
+    let (in_the_way, _, root_robot, root_slot) = best.unwrap_or((0, 0.0, 0, 0));
+    let frame = poses[root_robot].compose(&goal.poses[root_slot].inverse());
+    Placement {
+        root_robot,
+        root_slot,
+        poses: goal.poses.iter().map(|p| frame.compose(p)).collect(),
+        in_the_way,
+    }
+}
+
 
 /// Added to d_ij where a robot's kind does not match a reserved slot, m².
 const RESERVED_PENALTY: f64 = 1e6;
+
+/// How far beyond the goal's slots a placed goal keeps robots out: along the slots' heading axis
+/// (a docking lane needs its staging room there) and across it, metres. The schedule's
+/// `keep_out` is the same.
+pub const PLACEMENT_MARGIN: [f64; 2] = [0.22, 0.08];
 
 /// Alg. 2: align the goal's centre with the robots', assign robots to slots by the Hungarian
 /// algorithm on d_ij = ‖p′_gi − p_j‖², and order the goal pairs.
@@ -213,7 +305,30 @@ pub fn plan(
     {
         return Err(PlanError::NonFinite { index });
     }
-    let shifted = align_center(goal, poses);
+    let placement = options.place_clear.then(|| {
+        let candidates: Vec<usize> = match root_robot {
+            Some(r) if r < n => vec![r],
+            _ if options.pilots.iter().any(|p| *p) => {
+                (0..n).filter(|&r| options.pilots.get(r).copied().unwrap_or(false)).collect()
+            }
+            _ => (0..n).collect(),
+        };
+        // The best placement whose root slot the goal can be built from.
+        let mut roots = vec![true; n];
+        loop {
+            let p = clear_placement(goal, poses, body, &candidates, PLACEMENT_MARGIN, &roots);
+            let buildable = n < 2
+                || build_order(goal, body, p.root_slot, &LaneParams::default()).is_ok();
+            roots[p.root_slot] = false;
+            if buildable || roots.iter().all(|r| !r) {
+                break p;
+            }
+        }
+    });
+    let shifted = match &placement {
+        Some(p) => p.poses.clone(),
+        None => align_center(goal, poses),
+    };
     let mut cost = vec![0.0; n * n];
     for s in 0..n {
         for r in 0..n {
@@ -222,7 +337,7 @@ pub fn plan(
     }
     // Slots reserved for pilots take only pilots, the others only non-pilots: a mismatch costs
     // far more than any distance on a lab floor, so the Hungarian step never picks one while a
-    // matching assignment exists.
+    // matching assignment exists. A placed goal's root slot takes its root robot.
     let mut constrained = cost.clone();
     if !options.pilot_slots.is_empty() {
         for s in 0..n {
@@ -234,6 +349,15 @@ pub fn plan(
             }
         }
     }
+    if let Some(p) = &placement {
+        for r in 0..n {
+            for s in 0..n {
+                if (s == p.root_slot) != (r == p.root_robot) {
+                    constrained[s * n + r] += 10.0 * RESERVED_PENALTY;
+                }
+            }
+        }
+    }
     let robot_of = assign_min_cost(n, &constrained)?;
     let mut slot_of = vec![0; n];
     for (s, &r) in robot_of.iter().enumerate() {
@@ -241,8 +365,9 @@ pub fn plan(
     }
     let assignment_cost = (0..n).map(|s| cost[s * n + robot_of[s]]).sum();
 
-    let root_slot = match root_robot {
-        Some(r) if r < n => slot_of[r],
+    let root_slot = match (root_robot, &placement) {
+        (_, Some(p)) => p.root_slot,
+        (Some(r), None) if r < n => slot_of[r],
         _ => {
             let c = goal
                 .poses
@@ -258,14 +383,17 @@ pub fn plan(
                 .unwrap_or(0)
         }
     };
-    let (pairs, mst_weight) = order_pairs(goal, body, root_slot)?;
+    let o = order_pairs(goal, body, root_slot)?;
     Ok(Plan {
         slot_of,
         robot_of,
         assignment_cost,
-        pairs,
-        mst_weight,
+        pairs: o.pairs,
+        mst_weight: o.weight,
         root_slot,
+        after: o.after,
+        lanes: o.lanes,
+        approach: o.approach,
     })
 }
 
@@ -312,8 +440,8 @@ impl Plan {
             poses: kept.iter().map(|&s| goal.poses[s]).collect(),
         };
         let sub_root = kept.iter().position(|&s| s == root).unwrap_or(0);
-        let (pairs, mst_weight) = if kept.is_empty() {
-            (Vec::new(), 0.0)
+        let o = if kept.is_empty() {
+            order_pairs(&Goal { poses: Vec::new() }, body, 0)?
         } else {
             order_pairs(&sub, body, sub_root).map_err(|e| match e {
                 PlanError::NoContact { a, b } => PlanError::NoContact {
@@ -323,7 +451,8 @@ impl Plan {
                 e => e,
             })?
         };
-        let pairs = pairs
+        let pairs = o
+            .pairs
             .into_iter()
             .map(|p| GoalPair {
                 slot_a: kept[p.slot_a],
@@ -331,11 +460,22 @@ impl Plan {
                 ..p
             })
             .collect();
+        // Lanes and approaches by slot of the whole goal; a slot not kept has none.
+        let mut lanes = vec![[Vec::new(), Vec::new()]; n];
+        let mut approach = vec![0; n];
+        for (k, l) in o.lanes.into_iter().enumerate() {
+            lanes[kept[k]] = l.map(|v| v.into_iter().map(|t| kept[t]).collect());
+            approach[kept[k]] = o.approach[k];
+        }
+        let (mst_weight, after) = (o.weight, o.after);
         Ok((
             Plan {
                 pairs,
                 mst_weight,
                 root_slot: root,
+                after,
+                lanes,
+                approach,
                 ..self.clone()
             },
             kept,
@@ -343,101 +483,78 @@ impl Plan {
     }
 }
 
-/// The goal pairs of Alg. 2 in execution order, grown from `root_slot`, and the spanning tree's
-/// weight.
+/// The goal pairs in execution order, grown from `root_slot`, the spanning tree's weight, and
+/// for each pair the pairs that must be done before it starts.
+///
+/// Alg. 2 sorts the MST's edges by length; on a lattice every edge ties, and an order that
+/// ignores how a robot reaches its slot walls slots in. The order is instead planned by
+/// disassembly ([`crate::order`]): each slot's pair joins it to a neighbour placed before it,
+/// and a pair waits for the pairs whose lanes its slot would obstruct.
 fn order_pairs(
     goal: &Goal,
     body: &BodyGeometry,
     root_slot: usize,
-) -> Result<(Vec<GoalPair>, f64), PlanError> {
+) -> Result<Ordered, PlanError> {
     let n = goal.len();
-    let mut pairs = Vec::with_capacity(n.saturating_sub(1));
+    if n < 2 {
+        return Ok(Ordered {
+            pairs: Vec::new(),
+            weight: 0.0,
+            after: Vec::new(),
+            lanes: vec![[Vec::new(), Vec::new()]; n],
+            approach: vec![0; n],
+        });
+    }
+    let order = build_order(goal, body, root_slot, &LaneParams::default())
+        .map_err(|e| PlanError::Unbuildable(e.to_string()))?;
+    debug_assert_eq!(order.order[0], root_slot);
+    // Pair k places slot order[k + 1].
+    let mut pair_of_slot = vec![usize::MAX; n];
+    let mut pairs = Vec::with_capacity(n - 1);
     let mut mst_weight = 0.0;
-    for (edge, (pa, pb, d)) in find_exist_pairs(&goal.poses, body, root_slot) {
+    for (k, &s) in order.order[1..].iter().enumerate() {
+        let p = order.parent[s];
+        let (pa, pb, d) = min_distance_pair(body, &goal.poses[p], &goal.poses[s]);
         if d > 1e-6 {
-            return Err(PlanError::NoContact {
-                a: edge.a,
-                b: edge.b,
-            });
+            return Err(PlanError::NoContact { a: p, b: s });
         }
-        mst_weight += edge.length;
+        let length = (goal.poses[p].position() - goal.poses[s].position()).norm();
+        mst_weight += length;
+        pair_of_slot[s] = k;
         pairs.push(GoalPair {
-            slot_a: edge.a,
+            slot_a: p,
             point_a: pa,
-            slot_b: edge.b,
+            slot_b: s,
             point_b: pb,
-            slot_distance: edge.length,
+            slot_distance: length,
         });
     }
-    // Sorted by slot distance as in the paper. Equal distances (every edge of a lattice goal)
-    // are ordered by how far the new slot lies from the root, first along the root's heading,
-    // then across it: the goal then fills column by column outward from the root, and every
-    // robot can still drive into its slot along its own heading axis without sliding past a
-    // slot beside which a knob would catch (filling a row's far end first would wall the lane
-    // off). Lattice distances that differ only by rounding compare equal.
-    let root_pose = goal.poses[root_slot];
-    let key = |slot: usize| {
-        let d = root_pose.relative(&goal.poses[slot]);
-        (
-            (d.x.abs() * 1e6).round() as i64,
-            (d.y.abs() * 1e6).round() as i64,
-        )
-    };
-    pairs.sort_by(|x, y| {
-        let (a, b) = (x.slot_distance, y.slot_distance);
-        if (a - b).abs() <= 1e-9 {
-            key(x.slot_b).cmp(&key(y.slot_b))
-        } else {
-            a.total_cmp(&b)
-        }
-    });
-    // The sort may list a slot before the slot Prim hung it on (Prim breaks its own ties by
-    // index). Re-hang such a slot on a neighbour already built at the same distance: the tree's
-    // weight is unchanged and the order then really grows from the root. A pair that can be
-    // neither built nor re-hung yet waits until its parent is built (a goal with holes, such as
-    // one without lost robots' slots, can list a far branch first); each step takes the first
-    // pair of the sorted list that can go, so a list that needs no waiting keeps its order.
-    let mut built = vec![false; n];
-    built[root_slot] = true;
-    let rehang = |pair: &GoalPair, built: &[bool]| -> Option<GoalPair> {
-        let child = pair.slot_b;
-        let same = |p: usize| {
-            ((goal.poses[p].position() - goal.poses[child].position()).norm() - pair.slot_distance)
-                .abs()
-                <= 1e-9
-        };
-        let parent = (0..n)
-            .filter(|&p| built[p] && same(p))
-            .find(|&p| min_distance_pair(body, &goal.poses[p], &goal.poses[child]).2 <= 1e-6)?;
-        let (pa, pb, _) = min_distance_pair(body, &goal.poses[parent], &goal.poses[child]);
-        Some(GoalPair {
-            slot_a: parent,
-            point_a: pa,
-            slot_b: child,
-            point_b: pb,
-            slot_distance: pair.slot_distance,
+    let after = order.order[1..]
+        .iter()
+        .map(|&s| {
+            order.after[s]
+                .iter()
+                .filter(|&&t| t != root_slot)
+                .map(|&t| pair_of_slot[t])
+                .collect()
         })
-    };
-    let mut waiting = pairs;
-    let mut pairs = Vec::with_capacity(waiting.len());
-    while !waiting.is_empty() {
-        let next = waiting.iter().enumerate().find_map(|(k, p)| {
-            if built[p.slot_a] {
-                Some((k, *p))
-            } else {
-                rehang(p, &built).map(|q| (k, q))
-            }
-        });
-        let Some((k, pair)) = next else {
-            // Not reachable for a tree grown from the root; keep what is left as it is.
-            pairs.append(&mut waiting);
-            break;
-        };
-        waiting.remove(k);
-        built[pair.slot_b] = true;
-        pairs.push(pair);
-    }
-    Ok((pairs, mst_weight))
+        .collect();
+    Ok(Ordered {
+        pairs,
+        weight: mst_weight,
+        after,
+        approach: order.approach.iter().map(|&a| a as i8).collect(),
+        lanes: order.lanes,
+    })
+}
+
+/// What [`order_pairs`] returns.
+struct Ordered {
+    pairs: Vec<GoalPair>,
+    weight: f64,
+    after: Vec<Vec<usize>>,
+    lanes: Vec<[Vec<usize>; 2]>,
+    approach: Vec<i8>,
 }
 
 #[cfg(test)]

@@ -2,6 +2,8 @@
 //!
 //! - [`assignment`]: Alg. 1 (MST over the pose graph, then the closest connection-point pair
 //!   per edge) and Alg. 2 (centre alignment, sorted goal pairs, Hungarian assignment).
+//! - [`order`]: the build order, planned by disassembly so that no slot is ever walled in,
+//!   and the constraints a parallel schedule keeps.
 //! - [`schedule`]: Alg. 3's bookkeeping (busy, C_goal, C_exec, C_conn, completion at ε) as a
 //!   state machine that turns poses into per-robot tasks and assemblies.
 //! - [`sequence`]: behaviour sequences (form, drive, cross, decouple, go) step by step, each
@@ -12,6 +14,7 @@
 //! Every function takes inputs and returns outputs; the runtime loop owns clocks and transports.
 
 pub mod assignment;
+pub mod order;
 pub mod qp;
 pub mod schedule;
 pub mod sequence;

@@ -27,10 +27,20 @@ use puzzle_shared::{BodyGeometry, ConnPair, Goal, Pose, RobotKind, Task};
 pub struct ScheduleSettings {
     /// ε of Alg. 3: two connection points closer than this are connected, metres (typical 0.002).
     pub epsilon_conn: f64,
-    /// Pairs executed at the same time (1: one mover at a time).
+    /// Pairs executed at the same time (`usize::MAX`: every pair that may start does, Alg. 3).
     pub max_parallel: usize,
+    /// Two executing movers' lanes (the strip along each mover's heading axis through its slot,
+    /// this much wider than a body on each side) may not overlap, metres (0.01): movers in
+    /// neighbouring rows would slide flush past each other and catch.
+    pub lane_margin: f64,
+    /// Idle free robots inside the goal's footprint, grown by this much along the slots'
+    /// heading axis and across it (metres), move out of it: the lanes run through there.
+    pub keep_out: [f64; 2],
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
+    /// Ticks a mover may go without getting 5 mm closer to its goal pose before its pair is
+    /// given up and re-planned (2 000: 20 s at 100 Hz).
+    pub stall_ticks: u64,
     /// Grow the goal only from anchored assemblies (the root's, or any holding a pilot, which
     /// cannot move on its own anyway), so no free-floating second assembly forms that would later
     /// have to move as a whole (assemblies turn poorly: their wheels fight each other).
@@ -45,8 +55,11 @@ impl Default for ScheduleSettings {
     fn default() -> Self {
         Self {
             epsilon_conn: 0.002,
-            max_parallel: 1,
+            max_parallel: usize::MAX,
+            lane_margin: 0.01,
+            keep_out: crate::assignment::PLACEMENT_MARGIN,
             pair_timeout_ticks: 6_000,
+            stall_ticks: 2_000,
             grow_from_root: true,
             clear_ticks: 1_500,
             clear_distance: 0.2,
@@ -64,6 +77,28 @@ pub struct Exec {
     pub started_tick: u64,
     /// Size of the mover's assembly when the pair started.
     pub mover_size: usize,
+    /// Progress watchdog: the mover's smallest distance to its goal pose so far (metres, plus
+    /// 5 cm per radian of heading error) and the tick it was reached.
+    pub best_error: f64,
+    pub best_tick: u64,
+    /// The lane the mover arrives by (+1 forward, −1 reverse).
+    pub approach: i8,
+}
+
+/// A pair that stopped without being done, and what the schedule did about it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Stall {
+    pub pair: usize,
+    pub mover: usize,
+    pub anchor: usize,
+    pub tick: u64,
+    /// `no progress` (the pose error did not shrink for `stall_ticks`), `timed out`,
+    /// `blocked` (both corridors) or `derailed` (coupled to something else on the way).
+    pub reason: &'static str,
+    /// The robot that takes over the mover's slot, if one was swapped in.
+    pub swapped_with: Option<usize>,
+    /// The robots in the way (`blocked`).
+    pub blockers: Vec<usize>,
 }
 
 /// What the schedule decided for one tick.
@@ -105,6 +140,10 @@ pub struct Schedule {
     blocked_until: Vec<u64>,
     /// Robots moving out of another's way: goal and the tick they stop.
     clearing: Vec<Option<([f64; 2], u64)>>,
+    /// Half the length of a lane strip: the goal's extent plus room to line up, metres.
+    lane_reach: f64,
+    /// Every pair that stopped without being done.
+    stalls: Vec<Stall>,
 }
 
 impl Schedule {
@@ -133,7 +172,22 @@ impl Schedule {
             retries: vec![0; p],
             blocked_until: vec![0; p],
             clearing: vec![None; n],
+            lane_reach: 0.0,
+            stalls: Vec::new(),
         }
+        .with_reach()
+    }
+
+    fn with_reach(mut self) -> Self {
+        let c = crate::order::centre(&self.goal.poses);
+        let extent = self
+            .goal
+            .poses
+            .iter()
+            .map(|p| (p.position() - c).norm())
+            .fold(0.0, f64::max);
+        self.lane_reach = 2.0 * extent + 0.3;
+        self
     }
 
     pub fn plan(&self) -> &Plan {
@@ -146,6 +200,16 @@ impl Schedule {
 
     pub fn busy(&self) -> &[bool] {
         &self.busy
+    }
+
+    /// Every pair that stopped without being done, in order.
+    pub fn stalls(&self) -> &[Stall] {
+        &self.stalls
+    }
+
+    /// Whether goal pair `k` is connected.
+    pub fn pair_done(&self, k: usize) -> bool {
+        self.done.get(k).copied().unwrap_or(false)
     }
 
     /// Goal pairs whose points are connected.
@@ -229,6 +293,9 @@ impl Schedule {
                     self.in_goal = vec![false; n];
                     self.plan = Plan {
                         pairs: Vec::new(),
+                        after: Vec::new(),
+                        lanes: vec![[Vec::new(), Vec::new()]; n],
+                        approach: vec![0; n],
                         ..self.full_plan.clone()
                     };
                 }
@@ -237,6 +304,9 @@ impl Schedule {
                     self.in_goal = vec![false; n];
                     self.plan = Plan {
                         pairs: Vec::new(),
+                        after: Vec::new(),
+                        lanes: vec![[Vec::new(), Vec::new()]; n],
+                        approach: vec![0; n],
                         ..self.full_plan.clone()
                     };
                 }
@@ -288,8 +358,22 @@ impl Schedule {
             self.busy[e.mover] = false;
             self.busy[e.anchor] = false;
             self.retries[e.pair] += 1;
+            self.stalls.push(Stall {
+                pair: e.pair,
+                mover: e.mover,
+                anchor: e.anchor,
+                tick,
+                reason: "blocked",
+                swapped_with: None,
+                blockers: blockers.clone(),
+            });
             self.blocked_until[e.pair] = tick + 300;
-            let centre = component_centre(poses, &comp, comp[root]);
+            // The mover's lane runs along its goal pose's heading axis: a robot in the way
+            // steps off it sideways (away from the axis), which also keeps it off the lanes of
+            // the slots beside it for the distance it moves.
+            let target = self.target_of(&e, poses);
+            let axis = target.heading();
+            let across = puzzle_shared::Vec2::new(-axis.y, axis.x);
             for &b in blockers {
                 let free = comp_size(&comp, comp[b]) == 1
                     && self.live[b]
@@ -297,13 +381,9 @@ impl Schedule {
                     && b != root
                     && self.kinds[b] == RobotKind::NonPilot;
                 if free && self.clearing[b].is_none() {
-                    let away = poses[b].position() - centre;
-                    let away = if away.norm() > 1e-9 {
-                        away.normalize()
-                    } else {
-                        puzzle_shared::Vec2::new(1.0, 0.0)
-                    };
-                    let goal = poses[b].position() + away * self.settings.clear_distance;
+                    let side = (poses[b].position() - target.position()).dot(&across);
+                    let sign = if side >= 0.0 { 1.0 } else { -1.0 };
+                    let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
                     self.clearing[b] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
                 }
             }
@@ -323,28 +403,51 @@ impl Schedule {
                     || (c.a == rb && c.point_a == p.point_b && c.b == ra && c.point_b == p.point_a)
             });
         }
-        let done = &self.done;
-        let busy = &mut self.busy;
+        self.watch_progress(poses, tick);
+        let mut stopped = Vec::new();
         let timeout = self.settings.pair_timeout_ticks;
-        let retries = &mut self.retries;
-        self.exec.retain(|e| {
-            let finished = done[e.pair];
+        let stall_ticks = self.settings.stall_ticks;
+        for e in std::mem::take(&mut self.exec) {
+            let finished = self.done[e.pair];
             // The mover coupled to something other than its partner on the way: docking cannot
             // finish this pair any more, and driving on would drag the new assembly along.
             let derailed =
                 comp[e.mover] == comp[e.anchor] || comp_size(&comp, comp[e.mover]) != e.mover_size;
-            let timed_out = tick.saturating_sub(e.started_tick) > timeout || derailed;
-            if timed_out && !finished {
-                retries[e.pair] += 1;
-            }
-            if finished || timed_out {
-                busy[e.mover] = false;
-                busy[e.anchor] = false;
-                false
+            let reason = if finished {
+                None
+            } else if derailed {
+                Some("derailed")
+            } else if tick.saturating_sub(e.best_tick) > stall_ticks {
+                Some("no progress")
+            } else if tick.saturating_sub(e.started_tick) > timeout {
+                Some("timed out")
             } else {
-                true
+                self.exec.push(e);
+                continue;
+            };
+            self.busy[e.mover] = false;
+            self.busy[e.anchor] = false;
+            if let Some(reason) = reason {
+                self.retries[e.pair] += 1;
+                stopped.push((e, reason));
             }
-        });
+        }
+        for (e, reason) in stopped {
+            let swapped_with = if reason == "derailed" {
+                None
+            } else {
+                self.swap_in_another(e.mover, poses, &comp, root)
+            };
+            self.stalls.push(Stall {
+                pair: e.pair,
+                mover: e.mover,
+                anchor: e.anchor,
+                tick,
+                reason,
+                swapped_with,
+                blockers: Vec::new(),
+            });
+        }
 
         // Start ready pairs in C_goal order; pairs that timed out go after the others, and a pair
         // that would move a whole assembly only when no single robot can move.
@@ -358,6 +461,15 @@ impl Schedule {
                 })
             })
             .collect();
+        // Slots placed now: the root's and those of done pairs.
+        let mut placed = vec![false; n];
+        placed[self.plan.root_slot] = true;
+        for (p, d) in self.plan.pairs.iter().zip(&self.done) {
+            if *d {
+                placed[p.slot_b] = true;
+                placed[p.slot_a] = true;
+            }
+        }
         let mut order: Vec<(usize, bool)> = (0..self.plan.pairs.len())
             .flat_map(|k| [(k, false), (k, true)])
             .collect();
@@ -371,33 +483,50 @@ impl Schedule {
                 continue;
             }
             let (ra, rb) = self.pair_robots(k);
-            if self.busy[ra]
-                || self.busy[rb]
-                || comp[ra] == comp[rb]
-                || self.clearing[ra].is_some()
-                || self.clearing[rb].is_some()
-            {
+            if self.busy[ra] || self.busy[rb] || comp[ra] == comp[rb] {
+                continue;
+            }
+            // The build order: the pairs whose lanes this slot would obstruct go first.
+            if !self.plan.after[k].iter().all(|&j| self.done[j]) {
                 continue;
             }
             if self.settings.grow_from_root && !anchored[comp[ra]] && !anchored[comp[rb]] {
                 continue;
             }
-            let Some((mover, anchor)) = self.choose_mover(ra, rb, &comp) else {
+            // The side holding the root never moves (the goal grows around it); otherwise the
+            // side that can.
+            let chosen = if comp[ra] == comp[root] {
+                Some((rb, ra))
+            } else if comp[rb] == comp[root] {
+                Some((ra, rb))
+            } else {
+                self.choose_mover(ra, rb, &comp)
+            };
+            let Some((mover, anchor)) = chosen else {
                 continue;
             };
             if !assembly_ok && comp_size(&comp, comp[mover]) > 1 {
                 continue;
             }
+            let Some(approach) = self.choose_lane(self.plan.slot_of[mover], &placed) else {
+                continue;
+            };
+            self.clearing[mover] = None;
             self.exec.push(Exec {
                 pair: k,
                 mover,
                 anchor,
                 started_tick: tick,
                 mover_size: comp_size(&comp, comp[mover]),
+                best_error: f64::INFINITY,
+                best_tick: tick,
+                approach,
             });
+
             self.busy[ra] = true;
             self.busy[rb] = true;
         }
+        self.make_room(poses, &comp, root, tick);
 
         // Tasks.
         let mut groups: Vec<Vec<usize>> = Vec::new();
@@ -435,6 +564,7 @@ impl Schedule {
                 my_point: mover_point,
                 partner_point: anchor_point,
                 relative,
+                approach: e.approach,
             };
             if let Some(g) = assembly_of[e.mover] {
                 for &m in &groups[g] {
@@ -449,6 +579,156 @@ impl Schedule {
             assemblies: groups,
             assembly_of,
             conn,
+        }
+    }
+
+    /// The lane a mover into `slot` arrives by: one no placed slot obstructs, whose strip
+    /// overlaps no executing mover's, the build order's own lane first. `None`: none now.
+    fn choose_lane(&self, slot: usize, placed: &[bool]) -> Option<i8> {
+        let half_body = self.body.side / 2.0;
+        let half_w = half_body + self.settings.lane_margin;
+        let strip = |s: usize, a: i8| {
+            lane_strip(&self.goal.poses[s], a, self.lane_reach, half_body, half_w)
+        };
+        let busy: Vec<Vec<puzzle_shared::Vec2>> = self
+            .exec
+            .iter()
+            .map(|e| strip(self.plan.slot_of[e.mover], e.approach))
+            .collect();
+        let planned = self.plan.approach.get(slot).copied().unwrap_or(1);
+        let planned = if planned == 0 { 1 } else { planned };
+        [planned, -planned].into_iter().find(|&a| {
+            let k = if a > 0 { 0 } else { 1 };
+            let free = self
+                .plan
+                .lanes
+                .get(slot)
+                .is_none_or(|l| l[k].iter().all(|&t| !placed[t]));
+            let mine = strip(slot, a);
+            free && busy.iter().all(|b| {
+                puzzle_shared::geometry::penetration(&mine, b).is_none_or(|d| d <= 1e-9)
+            })
+        })
+    }
+
+    /// Where a pair's mover is headed: its slot's pose relative to its partner's, on the partner.
+    fn target_of(&self, e: &Exec, poses: &[Pose]) -> Pose {
+        let slot = self.plan.slot_of[e.mover];
+        let anchor_slot = self.plan.slot_of[e.anchor];
+        let relative = self.goal.poses[anchor_slot].relative(&self.goal.poses[slot]);
+        poses[e.anchor].compose(&relative)
+    }
+
+    /// The progress watchdog: each mover's distance to its goal pose (relative to its partner).
+    fn watch_progress(&mut self, poses: &[Pose], tick: u64) {
+        let targets: Vec<Pose> = self.exec.iter().map(|e| self.target_of(e, poses)).collect();
+        for (e, target) in self.exec.iter_mut().zip(targets) {
+            let error = poses[e.mover].distance(&target)
+                + 0.05 * puzzle_shared::wrap_angle(poses[e.mover].theta - target.theta).abs();
+            if error < e.best_error - 0.005 {
+                e.best_error = error;
+                e.best_tick = tick;
+            }
+        }
+    }
+
+    /// Re-plans a stalled mover's slot: a free robot of the same kind whose own slot is not
+    /// placed yet, nearest the stalled slot, takes it over (and the stalled robot takes that
+    /// robot's slot, which comes later). Returns the robot swapped in.
+    fn swap_in_another(&mut self, mover: usize, poses: &[Pose], comp: &[usize], root: usize) -> Option<usize> {
+        if comp_size(comp, comp[mover]) != 1 {
+            return None;
+        }
+        let slot = self.plan.slot_of[mover];
+        let root_slot = self.plan.slot_of[root];
+        let target = crate::order::placed(&self.goal, root_slot, &poses[root])[slot];
+        let placed_slot = |s: usize| {
+            s == root_slot
+                || self
+                    .plan
+                    .pairs
+                    .iter()
+                    .zip(&self.done)
+                    .any(|(p, d)| *d && p.slot_b == s)
+        };
+        let other = (0..poses.len())
+            .filter(|&r| {
+                r != mover
+                    && r != root
+                    && self.live[r]
+                    && !self.busy[r]
+                    && self.in_goal[r]
+                    && self.kinds[r] == self.kinds[mover]
+                    && comp_size(comp, comp[r]) == 1
+                    && !placed_slot(self.plan.slot_of[r])
+            })
+            .min_by(|&a, &b| {
+                poses[a]
+                    .distance(&target)
+                    .total_cmp(&poses[b].distance(&target))
+            })?;
+        for plan in [&mut self.plan, &mut self.full_plan] {
+            let (sa, sb) = (plan.slot_of[mover], plan.slot_of[other]);
+            plan.slot_of[mover] = sb;
+            plan.slot_of[other] = sa;
+            plan.robot_of[sa] = other;
+            plan.robot_of[sb] = mover;
+        }
+        self.clearing[mover] = None;
+        Some(other)
+    }
+
+    /// Idle free robots inside the goal's footprint (grown by `keep_out`) drive out of it across
+    /// its nearest side: the slots' lanes run there, and a robot standing in one would wall it.
+    /// The footprint is placed where the goal is being built: around the root's pose.
+    fn make_room(&mut self, poses: &[Pose], comp: &[usize], root: usize, tick: u64) {
+        let n = poses.len();
+        let root_slot = self.plan.slot_of[root];
+        let frame = poses[root].compose(&self.goal.poses[root_slot].inverse());
+        let half = self.body.side / 2.0;
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for (s, p) in self.goal.poses.iter().enumerate() {
+            if !self.in_goal[self.plan.robot_of[s]] {
+                continue;
+            }
+            // In the goal's frame, where `frame` places it.
+            let q = [p.x, p.y];
+            for a in 0..2 {
+                lo[a] = lo[a].min(q[a] - half - self.settings.keep_out[a]);
+                hi[a] = hi[a].max(q[a] + half + self.settings.keep_out[a]);
+            }
+        }
+        for r in 0..n {
+            let free = comp_size(comp, comp[r]) == 1
+                && self.live[r]
+                && !self.busy[r]
+                && r != root
+                && self.kinds[r] == RobotKind::NonPilot
+                && self.clearing[r].is_none();
+            if !free {
+                continue;
+            }
+            let local = frame.inverse_transform_point(poses[r].position());
+            let q = [local.x, local.y];
+            if (0..2).any(|a| q[a] <= lo[a] || q[a] >= hi[a]) {
+                continue;
+            }
+            // The nearest side, and a little past it (more for robots deeper inside, so those
+            // that leave by the same side do not all meet at one spot).
+            let exits = [
+                (q[0] - lo[0], 0, -1.0),
+                (hi[0] - q[0], 0, 1.0),
+                (q[1] - lo[1], 1, -1.0),
+                (hi[1] - q[1], 1, 1.0),
+            ];
+            let (depth, axis, sign) = exits
+                .into_iter()
+                .min_by(|x, y| x.0.total_cmp(&y.0))
+                .expect("four sides");
+            let mut out = q;
+            out[axis] += sign * (depth + 0.04 + 0.5 * depth);
+            let goal = frame.transform_point(puzzle_shared::Vec2::new(out[0], out[1]));
+            self.clearing[r] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
         }
     }
 
@@ -477,11 +757,18 @@ impl Schedule {
     }
 }
 
-fn component_centre(poses: &[Pose], comp: &[usize], c: usize) -> puzzle_shared::Vec2 {
-    let members: Vec<_> = (0..poses.len()).filter(|&r| comp[r] == c).collect();
-    members.iter().fold(puzzle_shared::Vec2::zeros(), |a, &r| {
-        a + poses[r].position()
-    }) / members.len().max(1) as f64
+/// The strip a mover into slot pose `slot` sweeps arriving by `approach` (+1: from behind): the
+/// slot's body and the lane beyond it out to `reach`, `half_w` to each side of the axis.
+fn lane_strip(slot: &Pose, approach: i8, reach: f64, half_body: f64, half_w: f64) -> Vec<puzzle_shared::Vec2> {
+    let (back, front) = if approach > 0 {
+        (-reach, half_body)
+    } else {
+        (-half_body, reach)
+    };
+    [[front, half_w], [back, half_w], [back, -half_w], [front, -half_w]]
+        .iter()
+        .map(|&[x, y]| slot.transform_point(puzzle_shared::Vec2::new(x, y)))
+        .collect()
 }
 
 fn comp_size(comp: &[usize], c: usize) -> usize {

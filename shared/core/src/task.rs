@@ -41,6 +41,10 @@ pub enum Task {
         my_point: usize,
         partner_point: usize,
         relative: Pose,
+        /// The lane to arrive by: +1 driving forward (from behind the goal pose), −1 in reverse
+        /// (from in front), 0 either (the mover picks). The coordinator fixes it so that two
+        /// movers' lanes never overlap and none runs through a placed slot.
+        approach: i8,
     },
     /// Member of a moving assembly: mimic robot `leader` (Alg. 3's û_j = û_i).
     Follow { leader: usize },

@@ -8,7 +8,7 @@
 use puzzle_shared::{ConnPair, Pose, Task};
 
 /// Encoding version; a decoder refuses any other.
-pub const VERSION: u8 = 4;
+pub const VERSION: u8 = 5;
 const MAGIC: [u8; 2] = *b"PZ";
 const HEADER: usize = 24;
 
@@ -451,6 +451,7 @@ impl Writer {
                 my_point,
                 partner_point,
                 relative,
+                approach,
             } => {
                 self.u8(2);
                 self.u32(pair as u32);
@@ -458,6 +459,7 @@ impl Writer {
                 self.u8(my_point as u8);
                 self.u8(partner_point as u8);
                 self.pose(&relative);
+                self.u8((approach + 1) as u8);
             }
             Task::Follow { leader } => {
                 self.u8(3);
@@ -576,6 +578,10 @@ impl Reader<'_> {
                 my_point: self.u8()? as usize,
                 partner_point: self.u8()? as usize,
                 relative: self.pose("task")?,
+                approach: match self.u8()? {
+                    a @ 0..=2 => a as i8 - 1,
+                    _ => return Err(DecodeError::Invalid("task")),
+                },
             },
             3 => Task::Follow {
                 leader: self.u32()? as usize,
@@ -626,6 +632,7 @@ mod tests {
                         my_point: 3,
                         partner_point: 6,
                         relative: Pose::new(0.0, -0.05, 0.0),
+                        approach: -1,
                     },
                     Task::Follow { leader: 2 },
                     Task::Clear { goal: [0.3, 0.4] },

@@ -1,0 +1,174 @@
+//! Moving among many: a sampled dynamic window (Fox, Burgard, Thrun 1997) over the robot's own
+//! feasibility polygon, for free robots that drive to a point through a crowd (making room,
+//! `Clear`; spreading out, `Goto`).
+//!
+//! Why not ORCA (`dodgy_2d`): ORCA picks a holonomic velocity, and these robots are unicycles
+//! whose feasible (v, ω) is the polygon O-A-B-A′ with a dead band below it — no turning in place,
+//! no creeping. Starts as crowded as 1 cm between bodies leave no holonomic velocity a unicycle
+//! could follow. Sampling (v, ω) inside the polygon and rolling the exact unicycle arc forward
+//! for a horizon keeps every candidate feasible by construction; the others' poses are those of
+//! this tick (an agent sees no one's velocity), so the window treats them as still for the
+//! horizon and re-plans every tick.
+
+use crate::dock::{MoverBody, Obstacle};
+use puzzle_shared::{Pose, Vec2, wrap_angle};
+
+/// Tuning of the window. Distances in metres, times in seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AvoidParams {
+    /// How far ahead each candidate is rolled out (1.0), in steps of `step` (0.1).
+    pub horizon: f64,
+    pub step: f64,
+    /// Clearance kept between bounding circles (0.004).
+    pub margin: f64,
+    /// Obstacles farther than this from the robot are ignored (0.3).
+    pub near: f64,
+    /// The window takes over only while some obstacle's bounding circle is closer than this to
+    /// the robot's (0.04) and the goal farther than `open_goal` (0.08): elsewhere plain pursuit
+    /// steers better (it settles on the goal, where a window's one-second arcs overshoot).
+    pub crowded: f64,
+    pub open_goal: f64,
+}
+
+impl Default for AvoidParams {
+    fn default() -> Self {
+        Self {
+            horizon: 1.0,
+            step: 0.1,
+            margin: 0.004,
+            near: 0.3,
+            crowded: 0.04,
+            open_goal: 0.08,
+        }
+    }
+}
+
+/// The pose after driving (v, ω) for `t` from `p` (exact arc).
+pub fn roll(p: &Pose, v: f64, w: f64, t: f64) -> Pose {
+    if w.abs() < 1e-9 {
+        return Pose::new(p.x + v * t * p.theta.cos(), p.y + v * t * p.theta.sin(), p.theta);
+    }
+    let th = p.theta + w * t;
+    Pose::new(
+        p.x + v / w * (th.sin() - p.theta.sin()),
+        p.y - v / w * (th.cos() - p.theta.cos()),
+        wrap_angle(th),
+    )
+}
+
+/// The best command toward `goal` that keeps the robot's bounding circle clear of every
+/// obstacle's over the horizon (an obstacle already closer may only get farther), or `None`
+/// when the robot is not crowded or is close to its goal (plain pursuit will do). Stands still
+/// when no candidate is safe.
+pub fn window_command(
+    me: &MoverBody<'_>,
+    goal: Vec2,
+    obstacles: &[Obstacle<'_>],
+    params: &AvoidParams,
+) -> Option<[f64; 2]> {
+    let p = me.pose;
+    let r = me.profile.body.circumradius();
+    let near: Vec<(Vec2, f64, f64)> = obstacles
+        .iter()
+        .filter(|o| o.pose.distance(&p) < params.near)
+        .map(|o| {
+            let keep = r + o.profile.body.circumradius() + params.margin;
+            (o.pose.position(), keep, o.pose.distance(&p))
+        })
+        .collect();
+    let d_goal = (goal - p.position()).norm();
+    let crowded = near.iter().any(|&(c, keep, _)| (c - p.position()).norm() - keep < params.crowded);
+    if !crowded || d_goal < params.open_goal {
+        return None;
+    }
+    let prof = me.profile;
+    // Slowest straight speed the wheels turn at (the dead band), up to cruise.
+    let v_min = (prof.k_v * prof.m_min).max(0.2 * prof.a_v);
+    let v_max = prof.v_max.min(prof.b_v).min(2.0 * prof.a_v.max(v_min));
+    let d0 = (goal - p.position()).norm();
+    let mut best: Option<(f64, [f64; 2])> = None;
+    let steps = (params.horizon / params.step).round().max(1.0) as usize;
+    for k in 0..5 {
+        let speed = v_min + (v_max - v_min) * k as f64 / 4.0;
+        for sign in [1.0, -1.0] {
+            let v = sign * speed;
+            let lim = prof.omega_limit(v);
+            for j in 0..9 {
+                let w = lim * (j as f64 / 4.0 - 1.0);
+                let mut clear = f64::INFINITY;
+                let mut safe = true;
+                for s in 1..=steps {
+                    let q = roll(&p, v, w, params.step * s as f64).position();
+                    for &(c, keep, start) in &near {
+                        let d = (q - c).norm();
+                        if d < keep.min(start) - 1e-6 {
+                            safe = false;
+                            break;
+                        }
+                        clear = clear.min(d - keep);
+                    }
+                    if !safe {
+                        break;
+                    }
+                }
+                if !safe {
+                    continue;
+                }
+                let end = roll(&p, v, w, params.horizon).position();
+                let progress = d0 - (goal - end).norm();
+                let score = progress + 0.3 * clear.clamp(-0.02, 0.03) - 0.002 * w.abs();
+                if best.is_none_or(|(b, _)| score > b) {
+                    best = Some((score, [v, w]));
+                }
+            }
+        }
+    }
+    Some(best.map_or([0.0, 0.0], |(_, u)| u))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use puzzle_shared::RobotProfile;
+
+    #[test]
+    fn a_boxed_in_robot_backs_out_the_only_open_way() {
+        let np = RobotProfile::non_pilot();
+        let me = MoverBody {
+            pose: Pose::new(0.0, 0.0, 0.0),
+            profile: &np,
+        };
+        // Neighbours 1 cm (between bounding circles) ahead, left and right; behind is open.
+        let gap = 2.0 * np.body.circumradius() + 0.01;
+        let others: Vec<Pose> = [(gap, 0.0), (0.0, gap), (0.0, -gap)]
+            .iter()
+            .map(|&(x, y)| Pose::new(x, y, 0.0))
+            .collect();
+        let obstacles: Vec<Obstacle<'_>> = others
+            .iter()
+            .enumerate()
+            .map(|(k, p)| Obstacle {
+                index: k,
+                pose: *p,
+                profile: &np,
+            })
+            .collect();
+        let u = window_command(&me, Vec2::new(-0.5, 0.0), &obstacles, &AvoidParams::default())
+            .expect("obstacles are near");
+        assert!(u[0] < 0.0, "reverses out: {u:?}");
+        assert!(np.is_feasible(u[0], u[1], 1e-9));
+        // Toward the robot ahead: no safe command drives into it.
+        let u = window_command(&me, Vec2::new(0.5, 0.0), &obstacles, &AvoidParams::default()).unwrap();
+        let q = roll(&me.pose, u[0], u[1], 1.0);
+        assert!(q.distance(&others[0]) >= gap - 0.01 - 1e-9);
+    }
+
+    #[test]
+    fn an_arc_rolls_out_exactly() {
+        let p = Pose::new(0.0, 0.0, 0.0);
+        let q = roll(&p, 0.1, 1.0, std::f64::consts::PI);
+        // Half a circle of radius 0.1: 0.2 m to the left, heading reversed.
+        assert!((q.x).abs() < 1e-9 && (q.y - 0.2).abs() < 1e-9);
+        assert!((q.theta.abs() - std::f64::consts::PI).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,474 @@
+//! A build order that never walls a slot in, planned by disassembly.
+//!
+//! A unicycle reaches its goal pose only along its own heading axis, driving forward (coming
+//! from behind the slot) or in reverse (coming from in front). On the way its body must neither
+//! cross a body already placed nor slide flush past one where a knob would meet a hole: the
+//! coupling would catch there, short of the slot. So whether a slot can still be filled depends
+//! on which slots are already present, and a careless order walls a slot in (a robot between two
+//! placed neighbours of its own row can never arrive).
+//!
+//! The planner works backwards (assembly by disassembly): from the full goal it repeatedly takes
+//! out a slot that can leave along one of its two lanes without crossing or catching on a slot
+//! still present, and whose removal leaves the rest connected to the root through touching
+//! neighbours. Reversed, that is a build order in which every slot, when its turn comes, has a
+//! free lane and a placed neighbour to dock to. Slots are taken out farthest from the root
+//! first, so the goal grows outward from the root and many slots are ready at once.
+//!
+//! From the order follow the only constraints a parallel schedule must keep: slot `t` goes
+//! before slot `s` when `s`'s body obstructs `t`'s lane (and every slot after its parent). Any
+//! schedule that places a slot only after its predecessors builds the whole goal, whatever the
+//! order in which ready slots happen to finish (a slot's lane is only ever obstructed by slots
+//! that come after it).
+//!
+//! This is a departure from Alg. 2, which sorts the goal's MST edges by length (every edge of a
+//! lattice ties) and checks no reachability at all.
+
+use puzzle_shared::geometry::{BodyGeometry, penetration};
+use puzzle_shared::goal::coincident_points;
+use puzzle_shared::{Goal, Pose, Vec2};
+use serde::Serialize;
+
+/// How lanes are swept. Distances in metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneParams {
+    /// Sampling step along a lane (0.003: finer than the catch window below, so none is skipped).
+    pub step: f64,
+    /// How far a lane runs past the last slot it could meet: the room a robot needs to line up
+    /// on the docking axis before it enters (0.2).
+    pub room: f64,
+    /// Overlap that counts as crossing a body (2e-4).
+    pub penetration_tol: f64,
+    /// From this distance before the slot on, no knob may come within `catch_radius` of a hole
+    /// (0.011 and 0.006, as the docking law checks its corridors).
+    pub catch_free_from: f64,
+    pub catch_radius: f64,
+}
+
+impl Default for LaneParams {
+    fn default() -> Self {
+        Self {
+            step: 0.003,
+            room: 0.2,
+            penetration_tol: 2e-4,
+            catch_free_from: 0.011,
+            catch_radius: 0.006,
+        }
+    }
+}
+
+/// A buildable order for a goal.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BuildOrder {
+    /// Slots in build order; the root first.
+    pub order: Vec<usize>,
+    /// `parent[s]`: the placed neighbour slot `s` docks to (the root: itself).
+    pub parent: Vec<usize>,
+    /// `approach[s]`: +1 when the planned lane arrives driving forward, −1 in reverse.
+    pub approach: Vec<f64>,
+    /// `after[s]`: the slots that must be placed before `s` starts (its parent among them).
+    pub after: Vec<Vec<usize>>,
+    /// `layer[s]`: 0 for the root, else one more than the deepest slot in `after[s]`: with
+    /// every ready slot docking at once, the goal takes `max(layer)` rounds.
+    pub layer: Vec<usize>,
+    /// `lanes[s][k]`: the slots that obstruct slot `s`'s lane arriving forward (k = 0) or in
+    /// reverse (k = 1).
+    #[serde(skip)]
+    pub lanes: Vec<[Vec<usize>; 2]>,
+}
+
+/// Why no order could be found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OrderError {
+    #[error(
+        "the goal cannot be built one robot at a time: slots {remaining:?} are left, and none of \
+         them can leave along its heading axis without crossing or catching on another, or \
+         without cutting the rest off from the root slot {root}"
+    )]
+    Walled { remaining: Vec<usize>, root: usize },
+    #[error("root slot {root} is not a slot of a goal of {slots}")]
+    BadRoot { root: usize, slots: usize },
+}
+
+/// The slots that touch, by goal contact: `adjacent[s]` in ascending order.
+pub fn adjacency(goal: &Goal, body: &BodyGeometry) -> Vec<Vec<usize>> {
+    let mut adj = vec![Vec::new(); goal.len()];
+    for c in goal.all_contacts(body) {
+        if !adj[c.a].contains(&c.b) {
+            adj[c.a].push(c.b);
+            adj[c.b].push(c.a);
+        }
+    }
+    for a in &mut adj {
+        a.sort_unstable();
+    }
+    adj
+}
+
+/// Whether a body at `other` obstructs the lane of slot pose `slot` in direction `dir` (+1:
+/// the robot arrives driving forward, so the lane lies behind the slot), swept out to `reach`.
+pub fn obstructs(
+    body: &BodyGeometry,
+    slot: &Pose,
+    dir: f64,
+    reach: f64,
+    other: &Pose,
+    params: &LaneParams,
+) -> bool {
+    let back = -slot.heading() * dir;
+    let rel = other.position() - slot.position();
+    let along = rel.dot(&back);
+    let lateral = (rel - back * along).norm();
+    let r2 = 2.0 * body.circumradius() + params.catch_radius;
+    if lateral > r2 || along < -r2 || along > reach + r2 {
+        return false;
+    }
+    let other_outline = body.outline_world(other);
+    let lo = (along - r2).max(params.step);
+    let hi = (along + r2).min(reach);
+    let mut d = (lo / params.step).ceil() * params.step;
+    while d <= hi + 1e-12 {
+        let p = Pose::new(slot.x + back.x * d, slot.y + back.y * d, slot.theta);
+        let crossing = penetration(&body.outline_world(&p), &other_outline)
+            .is_some_and(|x| x > params.penetration_tol);
+        let catching = d >= params.catch_free_from
+            && !coincident_points(body, &p, other, params.catch_radius).is_empty();
+        if crossing || catching {
+            return true;
+        }
+        d += params.step;
+    }
+    false
+}
+
+/// For every slot and both directions (index 0: forward, 1: reverse), the slots that obstruct
+/// its lane, each lane swept past the farthest slot it could meet.
+fn lane_obstructions(goal: &Goal, body: &BodyGeometry, params: &LaneParams) -> Vec<[Vec<usize>; 2]> {
+    let n = goal.len();
+    (0..n)
+        .map(|s| {
+            let slot = goal.poses[s];
+            [1.0, -1.0].map(|dir| {
+                let back = -slot.heading() * dir;
+                let far = (0..n)
+                    .map(|o| (goal.poses[o].position() - slot.position()).dot(&back))
+                    .fold(0.0, f64::max);
+                let reach = far + 2.0 * body.circumradius() + params.room;
+                (0..n)
+                    .filter(|&o| o != s && obstructs(body, &slot, dir, reach, &goal.poses[o], params))
+                    .collect()
+            })
+        })
+        .collect()
+}
+
+/// For every slot, its touching neighbours on its left and on its right (across its heading
+/// axis). A robot cannot arrive between a placed left and a placed right neighbour: the gap is
+/// exactly a body wide, with no room for any lateral error.
+fn lateral_neighbours(goal: &Goal, adj: &[Vec<usize>]) -> Vec<[Vec<usize>; 2]> {
+    (0..goal.len())
+        .map(|s| {
+            let mut sides = [Vec::new(), Vec::new()];
+            for &t in &adj[s] {
+                let q = goal.poses[s].relative(&goal.poses[t]);
+                if q.y.abs() > 2.0 * q.x.abs() {
+                    sides[if q.y > 0.0 { 0 } else { 1 }].push(t);
+                }
+            }
+            sides
+        })
+        .collect()
+}
+
+/// Whether slot `s` has a present neighbour on both sides.
+fn notched(sides: &[Vec<usize>; 2], present: &[bool]) -> bool {
+    sides.iter().all(|side| side.iter().any(|&t| present[t]))
+}
+
+/// Hop distance from `root` through touching slots (usize::MAX where unreachable).
+fn hops(adj: &[Vec<usize>], root: usize) -> Vec<usize> {
+    let mut dist = vec![usize::MAX; adj.len()];
+    let mut queue = std::collections::VecDeque::from([root]);
+    dist[root] = 0;
+    while let Some(s) = queue.pop_front() {
+        for &t in &adj[s] {
+            if dist[t] == usize::MAX {
+                dist[t] = dist[s] + 1;
+                queue.push_back(t);
+            }
+        }
+    }
+    dist
+}
+
+/// Whether every present slot but `without` is reached from `root` through present slots.
+fn connected_without(adj: &[Vec<usize>], present: &[bool], root: usize, without: usize) -> bool {
+    let want = present.iter().filter(|p| **p).count() - 1;
+    let mut seen = vec![false; adj.len()];
+    seen[root] = true;
+    seen[without] = true;
+    let mut stack = vec![root];
+    let mut count = 1;
+    while let Some(s) = stack.pop() {
+        for &t in &adj[s] {
+            if present[t] && !seen[t] {
+                seen[t] = true;
+                count += 1;
+                stack.push(t);
+            }
+        }
+    }
+    count == want
+}
+
+/// Takes the goal apart, slot by slot in `by_preference` order wherever one can leave: the
+/// slots in removal order and each one's lane (+1 forward, −1 reverse), or the slots left when
+/// none can.
+fn peel(
+    by_preference: &[usize],
+    lanes: &[[Vec<usize>; 2]],
+    sides: &[[Vec<usize>; 2]],
+    adj: &[Vec<usize>],
+    root: usize,
+) -> Result<(Vec<usize>, Vec<f64>), Vec<usize>> {
+    let n = adj.len();
+    let mut present = vec![true; n];
+    let mut approach = vec![1.0; n];
+    let mut removed = Vec::with_capacity(n);
+    let free = |s: usize, k: usize, present: &[bool]| lanes[s][k].iter().all(|&o| !present[o]);
+    for _ in 1..n {
+        let pick = by_preference.iter().copied().find(|&s| {
+            present[s]
+                && (free(s, 0, &present) || free(s, 1, &present))
+                && !notched(&sides[s], &present)
+                && connected_without(adj, &present, root, s)
+        });
+        let Some(s) = pick else {
+            return Err((0..n).filter(|&s| present[s] && s != root).collect());
+        };
+        approach[s] = if free(s, 0, &present) { 1.0 } else { -1.0 };
+        present[s] = false;
+        removed.push(s);
+    }
+    Ok((removed, approach))
+}
+
+/// Plans the build order of `goal` grown from `root` (module docs).
+pub fn build_order(
+    goal: &Goal,
+    body: &BodyGeometry,
+    root: usize,
+    params: &LaneParams,
+) -> Result<BuildOrder, OrderError> {
+    let n = goal.len();
+    if root >= n {
+        return Err(OrderError::BadRoot { root, slots: n });
+    }
+    let adj = adjacency(goal, body);
+    let lanes = lane_obstructions(goal, body, params);
+    let sides = lateral_neighbours(goal, &adj);
+    let dist = hops(&adj, root);
+    let centre = goal.poses[root].position();
+    let far = |s: usize| (goal.poses[s].position() - centre).norm();
+    let along = |s: usize| goal.poses[root].relative(&goal.poses[s]).x;
+    let across = |s: usize| goal.poses[root].relative(&goal.poses[s]).y.abs();
+    // Peeling preferences, tried in turn until one takes the goal apart: farthest from the root
+    // in hops (then metres); a sweep from the front; from the back; from the sides. Greedy
+    // peeling can corner itself on a concave goal where another sweep does not.
+    let strategies: [&dyn Fn(usize, usize) -> std::cmp::Ordering; 4] = [
+        &|a, b| dist[b].cmp(&dist[a]).then(far(b).total_cmp(&far(a))),
+        &|a, b| along(b).total_cmp(&along(a)).then(dist[b].cmp(&dist[a])),
+        &|a, b| along(a).total_cmp(&along(b)).then(dist[b].cmp(&dist[a])),
+        &|a, b| across(b).total_cmp(&across(a)).then(dist[b].cmp(&dist[a])),
+    ];
+    let mut first_error = None;
+    let mut peeled = None;
+    for cmp in strategies {
+        let mut by_preference: Vec<usize> = (0..n).filter(|&s| s != root).collect();
+        by_preference.sort_by(|&a, &b| cmp(a, b).then(a.cmp(&b)));
+        match peel(&by_preference, &lanes, &sides, &adj, root) {
+            Ok(p) => {
+                peeled = Some(p);
+                break;
+            }
+            Err(remaining) => {
+                first_error.get_or_insert(OrderError::Walled { remaining, root });
+            }
+        }
+    }
+    let Some((mut removed, approach)) = peeled else {
+        return Err(first_error.expect("a strategy failed"));
+    };
+    removed.push(root);
+    removed.reverse();
+    let order = removed;
+    let mut pos = vec![0; n];
+    for (k, &s) in order.iter().enumerate() {
+        pos[s] = k;
+    }
+    // Parent: a neighbour placed earlier, the one nearest the root (ties: the lower slot).
+    let mut parent = vec![root; n];
+    for &s in &order[1..] {
+        parent[s] = adj[s]
+            .iter()
+            .copied()
+            .filter(|&t| pos[t] < pos[s])
+            .min_by_key(|&t| (dist[t], t))
+            .expect("disassembly keeps every removed slot touching the rest");
+    }
+    let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for &s in &order[1..] {
+        after[s].push(parent[s]);
+    }
+    for t in 0..n {
+        let k = if approach[t] > 0.0 { 0 } else { 1 };
+        for &s in &lanes[t][k] {
+            if pos[s] > pos[t] && !after[s].contains(&t) {
+                after[s].push(t);
+            }
+        }
+    }
+    // Of a slot's two sides, the one filled later must wait for the slot (so both are never
+    // present when it arrives).
+    for s in 0..n {
+        let first = |side: &Vec<usize>| side.iter().map(|&t| pos[t]).min();
+        if let (Some(a), Some(b)) = (first(&sides[s][0]), first(&sides[s][1])) {
+            let later = order[a.max(b)];
+            if pos[later] > pos[s] && !after[later].contains(&s) {
+                after[later].push(s);
+            }
+        }
+    }
+    let mut layer = vec![0; n];
+    for &s in &order[1..] {
+        layer[s] = 1 + after[s].iter().map(|&t| layer[t]).max().unwrap_or(0);
+    }
+    for a in &mut after {
+        a.sort_unstable();
+    }
+    Ok(BuildOrder {
+        order,
+        parent,
+        approach,
+        after,
+        layer,
+        lanes,
+    })
+}
+
+/// The build order from `root`, or where none exists from there, from the nearest slot from
+/// which one does (the root is where the goal grows from; any slot can be it). The error is the
+/// one from `root` when no slot works.
+pub fn build_order_from_any(
+    goal: &Goal,
+    body: &BodyGeometry,
+    root: usize,
+    params: &LaneParams,
+) -> Result<BuildOrder, OrderError> {
+    let first = match build_order(goal, body, root, params) {
+        Ok(o) => return Ok(o),
+        Err(e) => e,
+    };
+    let mut others: Vec<usize> = (0..goal.len()).filter(|&s| s != root).collect();
+    others.sort_by(|&a, &b| {
+        goal.poses[a]
+            .distance(&goal.poses[root])
+            .total_cmp(&goal.poses[b].distance(&goal.poses[root]))
+    });
+    others
+        .into_iter()
+        .find_map(|r| build_order(goal, body, r, params).ok())
+        .ok_or(first)
+}
+
+/// Brute-force check of an order: every slot, when its turn comes, touches a slot already
+/// placed, has no placed neighbour on both its sides, and has a lane (either direction) that no
+/// placed slot obstructs. Returns the first slot that fails. For tests and for checking orders that came from elsewhere.
+pub fn first_walled_in(
+    goal: &Goal,
+    body: &BodyGeometry,
+    order: &[usize],
+    params: &LaneParams,
+) -> Option<usize> {
+    let n = goal.len();
+    let adj = adjacency(goal, body);
+    let sides = lateral_neighbours(goal, &adj);
+    let mut placed = vec![false; n];
+    let extent = goal
+        .poses
+        .iter()
+        .flat_map(|a| goal.poses.iter().map(move |b| (a.position() - b.position()).norm()))
+        .fold(0.0, f64::max);
+    let reach = extent + 2.0 * body.circumradius() + params.room;
+    for (k, &s) in order.iter().enumerate() {
+        if k > 0 {
+            let touches = adj[s].iter().any(|&t| placed[t]);
+            let lane_free = [1.0, -1.0].iter().any(|&dir| {
+                (0..n).all(|o| {
+                    !placed[o] || !obstructs(body, &goal.poses[s], dir, reach, &goal.poses[o], params)
+                })
+            });
+            if !touches || !lane_free || notched(&sides[s], &placed) {
+                return Some(s);
+            }
+        }
+        placed[s] = true;
+    }
+    None
+}
+
+/// The goal's slot poses placed in the world so that slot `root` sits at `root_pose`.
+pub fn placed(goal: &Goal, root: usize, root_pose: &Pose) -> Vec<Pose> {
+    let frame = root_pose.compose(&goal.poses[root].inverse());
+    goal.poses.iter().map(|p| frame.compose(p)).collect()
+}
+
+/// Centre of a set of poses.
+pub fn centre(poses: &[Pose]) -> Vec2 {
+    poses.iter().fold(Vec2::zeros(), |a, p| a + p.position()) / poses.len().max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use puzzle_shared::GoalLayout;
+
+    fn body() -> BodyGeometry {
+        BodyGeometry::puzzlebot()
+    }
+
+    #[test]
+    fn a_mesh_orders_and_passes_the_brute_force_check() {
+        let goal = Goal::generate(&GoalLayout::Mesh { rows: 4, cols: 4 }, 0.05);
+        let o = build_order(&goal, &body(), 5, &LaneParams::default()).unwrap();
+        assert_eq!(o.order[0], 5);
+        assert_eq!(o.order.len(), 16);
+        assert_eq!(first_walled_in(&goal, &body(), &o.order, &LaneParams::default()), None);
+    }
+
+    #[test]
+    fn a_line_grows_from_its_root_and_every_slot_must_touch_one_placed() {
+        let goal = Goal::generate(&GoalLayout::Line { n: 3 }, 0.05);
+        let p = LaneParams::default();
+        // Slot 2 touches nothing placed when it comes right after slot 0.
+        assert_eq!(first_walled_in(&goal, &body(), &[0, 2, 1], &p), Some(2));
+        assert_eq!(first_walled_in(&goal, &body(), &[1, 0, 2], &p), None);
+        let o = build_order(&goal, &body(), 1, &p).unwrap();
+        assert_eq!(first_walled_in(&goal, &body(), &o.order, &p), None);
+    }
+
+    #[test]
+    fn a_slot_beside_a_placed_one_blocks_the_lane_past_it() {
+        let b = body();
+        let p = LaneParams::default();
+        let slot = Pose::new(0.0, 0.0, 0.0);
+        // Behind the slot and one row to the left: the lane slides flush past it, and a knob
+        // would catch a hole where the two are level.
+        assert!(obstructs(&b, &slot, 1.0, 0.3, &Pose::new(-0.05, 0.05, 0.0), &p));
+        // The final neighbour beside the slot itself does not block: that pair is the goal's.
+        assert!(!obstructs(&b, &slot, 1.0, 0.3, &Pose::new(0.0, 0.05, 0.0), &p));
+        // In front of a forward arrival: not in the lane.
+        assert!(!obstructs(&b, &slot, 1.0, 0.3, &Pose::new(0.05, 0.0, 0.0), &p));
+        // Two rows over: clear.
+        assert!(!obstructs(&b, &slot, 1.0, 0.3, &Pose::new(-0.05, 0.1, 0.0), &p));
+    }
+}
