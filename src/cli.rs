@@ -85,8 +85,11 @@ pub struct FormationArgs {
     /// Runs at once (default: one per core).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Directory for runs.csv, table.md and formation.svg, and the scenario of every run that
-    /// failed in failed/ (created if missing).
+    /// The single-pair alignment law (staged, or the paper's eq. 2).
+    #[arg(long, default_value = "staged", value_parser = ["staged", "paper"])]
+    pub law: String,
+    /// Directory for runs.csv, table.md and formation.svg, and every run's scenario in
+    /// scenarios/ (created if missing).
     #[arg(long, default_value = "formation-experiment")]
     pub out: PathBuf,
     /// Print the per-size rows as one JSON array instead of the table.
@@ -424,6 +427,11 @@ fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) ->
                     seed,
                     pilot_every: a.pilot_every,
                     time_limit_s: (a.seconds_per_robot * size as f64).max(300.0),
+                    law: if a.law == "paper" {
+                        puzzle_shared::AlignLaw::Paper
+                    } else {
+                        puzzle_shared::AlignLaw::Staged
+                    },
                 });
             }
         }
@@ -437,9 +445,9 @@ fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) ->
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
     let _ = writeln!(err, "formation experiment: {} runs, {jobs} at a time", cases.len());
-    // Larger runs first, so the last ones to finish are short.
+    // Larger runs first (the queue is popped from its end), so the last ones to finish are short.
     let mut queue: Vec<usize> = (0..cases.len()).collect();
-    queue.sort_by_key(|&k| std::cmp::Reverse(cases[k].size));
+    queue.sort_by_key(|&k| (cases[k].size, std::cmp::Reverse(k)));
     let queue = std::sync::Mutex::new(queue);
     let results = std::sync::Mutex::new(vec![None; cases.len()]);
     let (tx, rx) = std::sync::mpsc::channel::<crate::formation::Run>();
@@ -453,12 +461,10 @@ fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) ->
                     let Some(k) = next else { break };
                     let scenario = formation::scenario(&cases[k]);
                     let run = formation::run_scenario(&cases[k], &scenario);
-                    if !run.success {
-                        // Every failure can be run again by hand: `puzzle simulate FILE`.
-                        let dir = a.out.join("failed");
-                        let _ = std::fs::create_dir_all(&dir);
-                        let _ = std::fs::write(dir.join(format!("{}.toml", scenario.name)), scenario.to_toml());
-                    }
+                    // Every run can be repeated by hand: `puzzle simulate scenarios/NAME.toml`.
+                    let dir = a.out.join("scenarios");
+                    let _ = std::fs::create_dir_all(&dir);
+                    let _ = std::fs::write(dir.join(format!("{}.toml", scenario.name)), scenario.to_toml());
                     results.lock().expect("results")[k] = Some(run.clone());
                     let _ = tx.send(run);
                 }

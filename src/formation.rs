@@ -118,6 +118,8 @@ pub struct Case {
     pub pilot_every: usize,
     /// Simulated seconds allowed.
     pub time_limit_s: f64,
+    /// The single-pair alignment law.
+    pub law: puzzle_shared::AlignLaw,
 }
 
 /// A case as a scenario: goal, pilots at random slots, crowded starts.
@@ -160,12 +162,15 @@ pub fn scenario(case: &Case) -> Scenario {
         .collect();
     s.world.seed = case.seed;
     s.world.time_limit_s = case.time_limit_s;
+    s.control.law = case.law;
     s
 }
 
 /// What one run gave.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Run {
+    /// The scenario's name (the experiment writes it to scenarios/NAME.toml).
+    pub scenario: String,
     pub shape: Shape,
     pub robots: usize,
     pub seed: u64,
@@ -181,6 +186,8 @@ pub struct Run {
     pub shape_error_mm: f64,
     /// Rounds of the build order (`max` layer): the depth of the parallel schedule.
     pub layers: usize,
+    /// Pairs that stalled and were re-planned.
+    pub stalls: usize,
     /// Why it could not run (a goal refused before the run), if it could not.
     pub refused: Option<String>,
 }
@@ -218,6 +225,8 @@ pub fn run_scenario(case: &Case, s: &Scenario) -> Run {
     let s = s.clone();
     let pilots = s.robots.iter().filter(|r| r.kind == RobotKind::Pilot).count();
     let mut run = Run {
+        scenario: s.name.clone(),
+        stalls: 0,
         shape: case.shape,
         robots: s.robots.len(),
         seed: case.seed,
@@ -259,6 +268,7 @@ pub fn run_scenario(case: &Case, s: &Scenario) -> Run {
     run.pairs_goal = summary.pairs_goal;
     run.collisions = summary.collisions;
     run.breaks = summary.coupling_breaks;
+    run.stalls = summary.stalls.len();
     run.success = run.formed && run.breaks == 0 && run.shape_error_mm <= 5.0;
     run
 }
@@ -276,12 +286,13 @@ pub fn layers(after: &[Vec<usize>]) -> usize {
 /// The CSV of every run.
 pub fn runs_csv(runs: &[Run]) -> String {
     let mut s = String::from(
-        "shape,robots,seed,pilots,success,formed,time_s,pairs_formed,pairs_goal,collisions,breaks,shape_error_mm,layers,refused\n",
+        "scenario,shape,robots,seed,pilots,success,formed,time_s,pairs_formed,pairs_goal,collisions,breaks,shape_error_mm,layers,stalls,refused\n",
     );
     for r in runs {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{:.2},{},{},{},{},{:.2},{},{}",
+            "{},{},{},{},{},{},{},{:.2},{},{},{},{},{:.2},{},{},{}",
+            r.scenario,
             r.shape.name(),
             r.robots,
             r.seed,
@@ -295,6 +306,7 @@ pub fn runs_csv(runs: &[Run]) -> String {
             r.breaks,
             r.shape_error_mm,
             r.layers,
+            r.stalls,
             r.refused.as_deref().unwrap_or("").replace(',', ";")
         );
     }

@@ -70,3 +70,40 @@ fn mesh4_forms_from_random_starts() {
 fn line4_forms_from_random_starts() {
     check_default_law("line4");
 }
+
+/// Goals and starts from the formation experiment's generators (no test seed tuned for): a
+/// 3 × 3 mesh and a 9-cell random polyomino, each from crowded random starts (bodies 1 cm
+/// apart, any heading). Most must form cleanly; every run must plan and never break a coupling.
+#[test]
+fn crowded_starts_form() {
+    use puzzleswarm::formation::{Case, Shape, run_case};
+    let mut formed = 0;
+    let mut runs = 0;
+    for shape in [Shape::Mesh, Shape::Polyomino] {
+        for seed in 1..=3 {
+            let r = run_case(&Case {
+                shape,
+                size: 9,
+                seed,
+                pilot_every: 0,
+                time_limit_s: 300.0,
+                law: AlignLaw::Staged,
+            });
+            println!(
+                "{} seed {seed}: success {} in {:.0} s, {}/{} pairs, {} collisions, {} stalls",
+                shape.name(),
+                r.success,
+                r.time_s,
+                r.pairs_formed,
+                r.pairs_goal,
+                r.collisions,
+                r.stalls
+            );
+            assert!(r.refused.is_none(), "{:?}", r.refused);
+            assert_eq!(r.breaks, 0);
+            runs += 1;
+            formed += usize::from(r.success);
+        }
+    }
+    assert!(formed * 3 >= runs * 2, "only {formed} of {runs} crowded starts formed");
+}

@@ -45,6 +45,10 @@ pub struct DockParams {
     /// Cruise speed (0.06) and the creep speed of the final approach (0.045).
     pub v_cruise: f64,
     pub v_creep: f64,
+    /// Speed on the way to the corridor while the entry is farther than `transit_from` and the
+    /// robot heads for it (0.1 and 0.25): with many robots most of a dock is this trip.
+    pub v_transit: f64,
+    pub transit_from: f64,
     /// How far behind the corridor entry a robot that is level with it goes to rejoin the axis (0.08).
     pub rejoin_extra: f64,
     /// Along a corridor farther than `catch_free_from` from the goal, no knob may come within
@@ -75,6 +79,8 @@ impl Default for DockParams {
             min_room: 0.03,
             avoid_margin: 0.015,
             v_cruise: 0.06,
+            v_transit: 0.1,
+            transit_from: 0.25,
             v_creep: 0.045,
             approach_angle: 1.4,
             approach_width: 0.05,
@@ -507,8 +513,16 @@ pub fn staged_command(
             // Pursuing a point (rejoin point or detour) the robot may back up to it rather than
             // turn round in a tight spot, with hysteresis on the choice; on the guidance field
             // it always travels in the corridor's direction.
+            let far = (target_point - me.position()).norm() > params.transit_from;
+            let transit = |(v, w): (f64, f64)| {
+                if far && v.abs() == params.v_cruise {
+                    (v.signum() * params.v_transit, w)
+                } else {
+                    (v, w)
+                }
+            };
             if pursuing {
-                pursue(&mut state.last_sign, err, profile, params)
+                transit(pursue(&mut state.last_sign, err, profile, params))
             } else {
                 state.last_sign = 1.0;
                 let speed = if err.abs() > 0.3 {

@@ -239,7 +239,7 @@ pub fn clear_placement(
     let goal_centre = goal.poses.iter().fold(Vec2::zeros(), |a, p| a + p.position()) / n.max(1) as f64;
     // Bound the work for very large swarms: every k-th candidate root.
     let stride = (candidates.len() * n * n / 50_000_000).max(1);
-    let mut best: Option<(usize, f64, usize, usize)> = None;
+    let mut best: Option<(f64, f64, usize, usize, usize)> = None;
     for &r in candidates.iter().step_by(stride) {
         for s in (0..n).filter(|&s| roots.get(s).copied().unwrap_or(true)) {
             let frame = poses[r].compose(&goal.poses[s].inverse());
@@ -252,12 +252,16 @@ pub fn clear_placement(
                 })
                 .count();
             let off = (frame.transform_point(goal_centre) - crowd).norm();
-            if best.is_none_or(|(i, d, _, _)| inside < i || (inside == i && off < d - 1e-12)) {
-                best = Some((inside, off, r, s));
+            // A root deep inside the goal grows it in fewer rounds than one at a corner: each
+            // body length from the goal's centre counts as half a robot in the way.
+            let eccentric = (goal.poses[s].position() - goal_centre).norm() / body.side;
+            let score = inside as f64 + 0.5 * eccentric;
+            if best.is_none_or(|(b, d, _, _, _)| score < b - 1e-9 || (score < b + 1e-9 && off < d - 1e-12)) {
+                best = Some((score, off, r, s, inside));
             }
         }
     }
-    let (in_the_way, _, root_robot, root_slot) = best.unwrap_or((0, 0.0, 0, 0));
+    let (_, _, root_robot, root_slot, in_the_way) = best.unwrap_or((0.0, 0.0, 0, 0, 0));
     let frame = poses[root_robot].compose(&goal.poses[root_slot].inverse());
     Placement {
         root_robot,
@@ -313,8 +317,15 @@ pub fn plan(
             }
             _ => (0..n).collect(),
         };
-        // The best placement whose root slot the goal can be built from.
-        let mut roots = vec![true; n];
+        // The best placement whose root slot the goal can be built from (and, where slots are
+        // reserved for pilots, one of the kind of the root: the candidates are all pilots or
+        // all robots).
+        let root_is_pilot = candidates
+            .first()
+            .is_some_and(|&r| options.pilots.get(r).copied().unwrap_or(false));
+        let mut roots: Vec<bool> = (0..n)
+            .map(|s| options.pilot_slots.is_empty() || options.pilot_slots.contains(&s) == root_is_pilot)
+            .collect();
         loop {
             let p = clear_placement(goal, poses, body, &candidates, PLACEMENT_MARGIN, &roots);
             let buildable = n < 2

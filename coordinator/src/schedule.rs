@@ -36,6 +36,10 @@ pub struct ScheduleSettings {
     /// Idle free robots inside the goal's footprint, grown by this much along the slots'
     /// heading axis and across it (metres), move out of it: the lanes run through there.
     pub keep_out: [f64; 2],
+    /// An idle free robot with another's centre closer than this (0.09 m: bodies about 2 cm
+    /// apart) steps `spread_step` (0.15 m) away from the goal's centre.
+    pub crowded_within: f64,
+    pub spread_step: f64,
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
     /// Ticks a mover may go without getting 5 mm closer to its goal pose before its pair is
@@ -58,6 +62,8 @@ impl Default for ScheduleSettings {
             max_parallel: usize::MAX,
             lane_margin: 0.01,
             keep_out: crate::assignment::PLACEMENT_MARGIN,
+            crowded_within: 0.09,
+            spread_step: 0.15,
             pair_timeout_ticks: 6_000,
             stall_ticks: 2_000,
             grow_from_root: true,
@@ -483,7 +489,7 @@ impl Schedule {
                 continue;
             }
             let (ra, rb) = self.pair_robots(k);
-            if self.busy[ra] || self.busy[rb] || comp[ra] == comp[rb] {
+            if comp[ra] == comp[rb] {
                 continue;
             }
             // The build order: the pairs whose lanes this slot would obstruct go first.
@@ -505,6 +511,16 @@ impl Schedule {
             let Some((mover, anchor)) = chosen else {
                 continue;
             };
+            // An assembly is a still anchor (of any number of pairs) or the mover of exactly
+            // one: a mover's side may be in no other pair, an anchor's side may not be moving.
+            let in_use = |c: usize, movers: bool, anchors: bool| {
+                self.exec.iter().any(|e| {
+                    (movers && comp[e.mover] == c) || (anchors && comp[e.anchor] == c)
+                })
+            };
+            if in_use(comp[mover], true, true) || in_use(comp[anchor], true, false) {
+                continue;
+            }
             if !assembly_ok && comp_size(&comp, comp[mover]) > 1 {
                 continue;
             }
@@ -523,8 +539,12 @@ impl Schedule {
                 approach,
             });
 
-            self.busy[ra] = true;
-            self.busy[rb] = true;
+        }
+        // Alg. 3's busy: the robots of the pairs in C_exec (an anchor may serve several).
+        self.busy = vec![false; n];
+        for e in &self.exec {
+            self.busy[e.mover] = true;
+            self.busy[e.anchor] = true;
         }
         self.make_room(poses, &comp, root, tick);
 
@@ -686,6 +706,7 @@ impl Schedule {
         let root_slot = self.plan.slot_of[root];
         let frame = poses[root].compose(&self.goal.poses[root_slot].inverse());
         let half = self.body.side / 2.0;
+        let centre = frame.transform_point(crate::order::centre(&self.goal.poses));
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for (s, p) in self.goal.poses.iter().enumerate() {
             if !self.in_goal[self.plan.robot_of[s]] {
@@ -711,6 +732,23 @@ impl Schedule {
             let local = frame.inverse_transform_point(poses[r].position());
             let q = [local.x, local.y];
             if (0..2).any(|a| q[a] <= lo[a] || q[a] >= hi[a]) {
+                // Outside: a robot packed among others steps away from the goal, so the crowd
+                // thins out from its edge and movers find ways through. Moves along rays from
+                // the goal's centre never cross.
+                let me = poses[r].position();
+                let crowded = (0..n).any(|o| {
+                    o != r && (poses[o].position() - me).norm() < self.settings.crowded_within
+                });
+                if crowded {
+                    let away = me - centre;
+                    let away = if away.norm() > 1e-9 {
+                        away.normalize()
+                    } else {
+                        puzzle_shared::Vec2::new(1.0, 0.0)
+                    };
+                    let goal = me + away * self.settings.spread_step;
+                    self.clearing[r] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+                }
                 continue;
             }
             // The nearest side, and a little past it (more for robots deeper inside, so those

@@ -1,0 +1,131 @@
+//! The parallel schedule: pairs that may start start together, never two movers on overlapping
+//! lanes nor a slot before the slots it would wall in; a mover that makes no progress is
+//! re-planned (another robot takes its slot) and the stall is reported.
+
+use puzzle_coordinator::{PlanOptions, Schedule, ScheduleSettings, plan};
+use puzzle_shared::{BodyGeometry, Goal, GoalLayout, Pose, RobotKind, Task};
+
+fn body() -> BodyGeometry {
+    BodyGeometry::puzzlebot()
+}
+
+/// The goal's slot poses spread out six times, so nothing is coupled yet.
+fn spread(goal: &Goal) -> Vec<Pose> {
+    goal.poses
+        .iter()
+        .map(|p| Pose::new(p.x * 6.0, p.y * 6.0, p.theta))
+        .collect()
+}
+
+fn schedule_with_root(goal: &Goal, starts: &[Pose], root: usize) -> Schedule {
+    let p = plan(
+        goal,
+        starts,
+        &body(),
+        &PlanOptions {
+            root_robot: Some(root),
+            ..PlanOptions::default()
+        },
+    )
+    .unwrap();
+    let kinds = vec![RobotKind::NonPilot; goal.len()];
+    Schedule::new(goal.clone(), p, kinds, body(), ScheduleSettings::default())
+}
+
+fn movers(tasks: &[Task]) -> Vec<usize> {
+    (0..tasks.len())
+        .filter(|&r| matches!(tasks[r], Task::Dock { .. }))
+        .collect()
+}
+
+#[test]
+fn a_line_docks_at_both_ends_of_its_root_at_once() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 5 }, 0.05);
+    let starts = spread(&goal);
+    // Robot 2 starts near the middle slot: the root, with a slot on each side.
+    let mut s = schedule_with_root(&goal, &starts, 2);
+    let d = s.update(&starts, 0, &[], &[true; 5]);
+    let m = movers(&d.tasks);
+    assert_eq!(m.len(), 2, "both neighbours of the root dock at once: {:?}", d.tasks);
+    // Each arrives from its own end of the line, so their lanes do not overlap.
+    let approaches: Vec<i8> = m
+        .iter()
+        .map(|&r| match d.tasks[r] {
+            Task::Dock { approach, .. } => approach,
+            _ => unreachable!(),
+        })
+        .collect();
+    assert_ne!(approaches[0], 0);
+    assert_eq!(approaches[0], -approaches[1], "{:?}", d.tasks);
+}
+
+#[test]
+fn neighbouring_rows_never_dock_side_by_side_and_rows_two_apart_do() {
+    // A 4 × 1 column across the heading: every slot beside the next.
+    let goal = Goal::generate(&GoalLayout::Mesh { rows: 4, cols: 1 }, 0.05);
+    let starts = spread(&goal);
+    let mut s = schedule_with_root(&goal, &starts, 1);
+    let d = s.update(&starts, 0, &[], &[true; 4]);
+    let m = movers(&d.tasks);
+    // Slots 0 and 2 both touch the root but lie in the rows beside it on each side, two rows
+    // apart from each other: both may go.
+    assert_eq!(m.len(), 2, "{:?}", d.tasks);
+    for pair in m.windows(2) {
+        let rows = |r: usize| s.plan().slot_of[r] as i64;
+        assert!((rows(pair[0]) - rows(pair[1])).abs() >= 2, "{m:?}");
+    }
+}
+
+#[test]
+fn a_mover_that_makes_no_progress_hands_its_slot_to_another_robot() {
+    let goal = Goal::generate(&GoalLayout::Mesh { rows: 2, cols: 2 }, 0.05);
+    let starts = spread(&goal);
+    let mut s = schedule_with_root(&goal, &starts, 0);
+    let live = [true; 4];
+    let d = s.update(&starts, 0, &[], &live);
+    let stuck = movers(&d.tasks);
+    assert!(!stuck.is_empty());
+    let slot = s.plan().slot_of[stuck[0]];
+    // Nobody moves: after the stall time the pair is given up and re-planned.
+    let limit = ScheduleSettings::default().stall_ticks;
+    for tick in 1..=limit + 5 {
+        s.update(&starts, tick, &[], &live);
+    }
+    let stall = s
+        .stalls()
+        .iter()
+        .find(|st| st.mover == stuck[0])
+        .expect("the stall is reported");
+    assert_eq!(stall.reason, "no progress");
+    let other = stall.swapped_with.expect("another robot takes the slot");
+    assert_ne!(other, stuck[0]);
+    assert_eq!(s.plan().slot_of[other], slot);
+    // And that robot is the one sent to dock there.
+    let d = s.update(&starts, limit + 6, &[], &live);
+    assert!(
+        matches!(d.tasks[other], Task::Dock { .. }),
+        "{:?}",
+        d.tasks
+    );
+}
+
+#[test]
+fn a_mover_that_closes_in_is_not_a_stall() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 2 }, 0.05);
+    let mut poses = spread(&goal);
+    let mut s = schedule_with_root(&goal, &poses, 0);
+    let live = [true; 2];
+    let d = s.update(&poses, 0, &[], &live);
+    assert_eq!(movers(&d.tasks), vec![1]);
+    // Robot 1 drives slowly but steadily toward its slot behind robot 0 (stopping short of it).
+    let start = poses[1];
+    let target = Pose::new(poses[0].x - 0.05, poses[0].y, 0.0);
+    let limit = ScheduleSettings::default().stall_ticks;
+    let ticks = 3 * limit;
+    for tick in 1..=ticks {
+        let f = 0.95 * tick as f64 / ticks as f64;
+        poses[1] = Pose::new(start.x + (target.x - start.x) * f, start.y, 0.0);
+        s.update(&poses, tick, &[], &live);
+    }
+    assert!(s.stalls().is_empty(), "{:?}", s.stalls());
+}
