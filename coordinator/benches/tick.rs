@@ -65,6 +65,7 @@ impl Formed {
             root_robot: Some(0),
             pilot_slots: Vec::new(),
             pilots: kinds.iter().map(|k| *k == RobotKind::Pilot).collect(),
+            place_clear: false,
         };
         // Planned on the goal itself, so robot r takes slot r (the Hungarian step aligns centres
         // but not headings, and the placed mesh is turned).
