@@ -84,7 +84,13 @@ pub fn window_command(
     let prof = me.profile;
     // Slowest straight speed the wheels turn at (the dead band), up to cruise.
     let v_min = (prof.k_v * prof.m_min).max(0.2 * prof.a_v);
-    let v_max = prof.v_max.min(prof.b_v).min(2.0 * prof.a_v.max(v_min));
+    // A pilot crosses a crowd at its slowest (its dead band), a non-pilot up to twice the
+    // speed of its sharpest turn.
+    let v_max = prof
+        .v_max
+        .min(prof.b_v)
+        .min(2.0 * prof.a_v.max(v_min))
+        .min(v_min.max(0.1));
     let d0 = (goal - p.position()).norm();
     let mut best: Option<(f64, [f64; 2])> = None;
     let steps = (params.horizon / params.step).round().max(1.0) as usize;

@@ -89,6 +89,21 @@ pub struct Exec {
     pub best_tick: u64,
     /// The lane the mover arrives by (+1 forward, −1 reverse).
     pub approach: i8,
+    /// Set when this is not the pair itself but its pilot's helper docking to the pilot first.
+    pub helper: Option<Helper>,
+}
+
+/// A pilot does not move on its own (§VII-B: its dead band and turning radius make fine
+/// alignment impossible). Before a lone pilot's pair starts, the robot of a neighbouring slot
+/// docks to it where it stands (`slot`, `point` on the helper, `pilot_point`, the helper's goal
+/// pose `relative` to the pilot's); the two then move as one assembly into the goal, the
+/// non-pilot's wheels doing the fine work (the paper's pilots move only coupled).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Helper {
+    pub slot: usize,
+    pub point: usize,
+    pub pilot_point: usize,
+    pub relative: Pose,
 }
 
 /// A pair that stopped without being done, and what the schedule did about it.
@@ -385,7 +400,7 @@ impl Schedule {
                     && self.live[b]
                     && !self.busy[b]
                     && b != root
-                    && self.kinds[b] == RobotKind::NonPilot;
+                    && (self.kinds[b] == RobotKind::NonPilot || comp_size(&comp, comp[b]) == 1);
                 if free && self.clearing[b].is_none() {
                     let side = (poses[b].position() - target.position()).dot(&across);
                     let sign = if side >= 0.0 { 1.0 } else { -1.0 };
@@ -414,11 +429,22 @@ impl Schedule {
         let timeout = self.settings.pair_timeout_ticks;
         let stall_ticks = self.settings.stall_ticks;
         for e in std::mem::take(&mut self.exec) {
-            let finished = self.done[e.pair];
-            // The mover coupled to something other than its partner on the way: docking cannot
-            // finish this pair any more, and driving on would drag the new assembly along.
-            let derailed =
-                comp[e.mover] == comp[e.anchor] || comp_size(&comp, comp[e.mover]) != e.mover_size;
+            let (finished, derailed) = if e.helper.is_some() {
+                // A helper is done once it holds its pilot, and derailed when either of them
+                // coupled to something else.
+                let held = comp[e.mover] == comp[e.anchor];
+                let size = comp_size(&comp, comp[e.mover]);
+                (held && size == 2, !held && (size != 1 || comp_size(&comp, comp[e.anchor]) != 1))
+            } else {
+                // The mover coupled to something other than its partner on the way: docking
+                // cannot finish this pair any more, and driving on would drag the new assembly
+                // along.
+                (
+                    self.done[e.pair],
+                    comp[e.mover] == comp[e.anchor]
+                        || comp_size(&comp, comp[e.mover]) != e.mover_size,
+                )
+            };
             let reason = if finished {
                 None
             } else if derailed {
@@ -521,6 +547,12 @@ impl Schedule {
             if in_use(comp[mover], true, true) || in_use(comp[anchor], true, false) {
                 continue;
             }
+            if self.kinds[mover] == RobotKind::Pilot && comp_size(&comp, comp[mover]) == 1 {
+                if let Some(exec) = self.helper_for(k, mover, poses, &comp, &placed, tick) {
+                    self.exec.push(exec);
+                }
+                continue;
+            }
             if !assembly_ok && comp_size(&comp, comp[mover]) > 1 {
                 continue;
             }
@@ -537,6 +569,7 @@ impl Schedule {
                 best_error: f64::INFINITY,
                 best_tick: tick,
                 approach,
+                helper: None,
             });
 
         }
@@ -570,6 +603,17 @@ impl Schedule {
             })
             .collect();
         for e in &self.exec {
+            if let Some(h) = e.helper {
+                tasks[e.mover] = Task::Dock {
+                    pair: e.pair,
+                    partner: e.anchor,
+                    my_point: h.point,
+                    partner_point: h.pilot_point,
+                    relative: h.relative,
+                    approach: 0,
+                };
+                continue;
+            }
             let p = self.plan.pairs[e.pair];
             let (ra, _) = self.pair_robots(e.pair);
             let (mover_slot, mover_point, anchor_slot, anchor_point) = if e.mover == ra {
@@ -613,6 +657,7 @@ impl Schedule {
         let busy: Vec<Vec<puzzle_shared::Vec2>> = self
             .exec
             .iter()
+            .filter(|e| e.helper.is_none())
             .map(|e| strip(self.plan.slot_of[e.mover], e.approach))
             .collect();
         let planned = self.plan.approach.get(slot).copied().unwrap_or(1);
@@ -631,8 +676,65 @@ impl Schedule {
         })
     }
 
+    /// A helper for the lone pilot `pilot` whose pair `k` is due: the free non-pilot of a
+    /// neighbouring slot not placed yet, nearest the pilot, docking to it where it stands.
+    fn helper_for(
+        &self,
+        k: usize,
+        pilot: usize,
+        poses: &[Pose],
+        comp: &[usize],
+        placed: &[bool],
+        tick: u64,
+    ) -> Option<Exec> {
+        let p = self.plan.slot_of[pilot];
+        let (r, contact) = (0..self.goal.len())
+            .filter(|&t| t != p && !placed[t])
+            // Placed together with the pilot, the helper's slot must be one the build order
+            // allows right after the pilot's: every pair it waits for done, but the pilot's.
+            .filter(|&t| {
+                self.plan.pairs.iter().position(|q| q.slot_b == t).is_some_and(|j| {
+                    self.plan.after[j].iter().all(|&i| i == k || self.done[i])
+                })
+            })
+            .filter_map(|t| {
+                let c = *self.goal.contacts_between(&self.body, t, p).first()?;
+                let r = self.plan.robot_of[t];
+                let free = self.kinds[r] == RobotKind::NonPilot
+                    && self.live[r]
+                    && self.in_goal[r]
+                    && comp_size(comp, comp[r]) == 1
+                    && !self.exec.iter().any(|e| e.mover == r || e.anchor == r);
+                free.then_some((r, c))
+            })
+            .min_by(|a, b| {
+                poses[a.0]
+                    .distance(&poses[pilot])
+                    .total_cmp(&poses[b.0].distance(&poses[pilot]))
+            })?;
+        Some(Exec {
+            pair: k,
+            mover: r,
+            anchor: pilot,
+            started_tick: tick,
+            mover_size: 1,
+            best_error: f64::INFINITY,
+            best_tick: tick,
+            approach: 0,
+            helper: Some(Helper {
+                slot: contact.a,
+                point: contact.point_a,
+                pilot_point: contact.point_b,
+                relative: self.goal.poses[p].relative(&self.goal.poses[contact.a]),
+            }),
+        })
+    }
+
     /// Where a pair's mover is headed: its slot's pose relative to its partner's, on the partner.
     fn target_of(&self, e: &Exec, poses: &[Pose]) -> Pose {
+        if let Some(h) = e.helper {
+            return poses[e.anchor].compose(&h.relative);
+        }
         let slot = self.plan.slot_of[e.mover];
         let anchor_slot = self.plan.slot_of[e.anchor];
         let relative = self.goal.poses[anchor_slot].relative(&self.goal.poses[slot]);
@@ -724,7 +826,6 @@ impl Schedule {
                 && self.live[r]
                 && !self.busy[r]
                 && r != root
-                && self.kinds[r] == RobotKind::NonPilot
                 && self.clearing[r].is_none();
             if !free {
                 continue;
