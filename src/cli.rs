@@ -80,7 +80,7 @@ pub struct FormationArgs {
     #[arg(long, default_value_t = 8)]
     pub pilot_every: usize,
     /// Simulated seconds allowed per run: this many per robot, at least 300.
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 8.0)]
     pub seconds_per_robot: f64,
     /// Runs at once (default: one per core).
     #[arg(long)]
@@ -405,16 +405,24 @@ fn gap_range(text: &str) -> Result<Vec<f64>, Failure> {
     Ok((0..n).map(|k| (lo + step * k as f64) / 1000.0).collect())
 }
 
-fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
+fn cmd_formation(
+    a: &FormationArgs,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<i32, Failure> {
     use crate::formation::{self, Case, Shape};
     if a.seeds == 0 {
         return Err(Failure::bad_input("--seeds: must be at least 1"));
     }
     if let Some(n) = a.sizes.iter().find(|&&n| !(2..=1024).contains(&n)) {
-        return Err(Failure::bad_input(format!("--sizes: {n} is not between 2 and 1024")));
+        return Err(Failure::bad_input(format!(
+            "--sizes: {n} is not between 2 and 1024"
+        )));
     }
     if !(a.seconds_per_robot.is_finite() && a.seconds_per_robot > 0.0) {
-        return Err(Failure::bad_input("--seconds-per-robot: must be a positive number"));
+        return Err(Failure::bad_input(
+            "--seconds-per-robot: must be a positive number",
+        ));
     }
     let mut cases = Vec::new();
     for shape in &a.shapes {
@@ -438,13 +446,20 @@ fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) ->
     }
     std::fs::create_dir_all(&a.out).map_err(|e| Failure {
         code: 1,
-        message: format!("{}: cannot create the output directory: {e}", a.out.display()),
+        message: format!(
+            "{}: cannot create the output directory: {e}",
+            a.out.display()
+        ),
     })?;
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let _ = writeln!(err, "formation experiment: {} runs, {jobs} at a time", cases.len());
+    let _ = writeln!(
+        err,
+        "formation experiment: {} runs, {jobs} at a time",
+        cases.len()
+    );
     // Larger runs first (the queue is popped from its end), so the last ones to finish are short.
     let mut queue: Vec<usize> = (0..cases.len()).collect();
     queue.sort_by_key(|&k| (cases[k].size, std::cmp::Reverse(k)));
@@ -464,7 +479,10 @@ fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) ->
                     // Every run can be repeated by hand: `puzzle simulate scenarios/NAME.toml`.
                     let dir = a.out.join("scenarios");
                     let _ = std::fs::create_dir_all(&dir);
-                    let _ = std::fs::write(dir.join(format!("{}.toml", scenario.name)), scenario.to_toml());
+                    let _ = std::fs::write(
+                        dir.join(format!("{}.toml", scenario.name)),
+                        scenario.to_toml(),
+                    );
                     results.lock().expect("results")[k] = Some(run.clone());
                     let _ = tx.send(run);
                 }
@@ -486,11 +504,19 @@ fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) ->
                 r.pairs_goal,
                 r.collisions,
                 r.shape_error_mm,
-                r.refused.as_deref().map(|m| format!(" (refused: {m})")).unwrap_or_default()
+                r.refused
+                    .as_deref()
+                    .map(|m| format!(" (refused: {m})"))
+                    .unwrap_or_default()
             );
         }
     });
-    let runs: Vec<_> = results.into_inner().expect("results").into_iter().flatten().collect();
+    let runs: Vec<_> = results
+        .into_inner()
+        .expect("results")
+        .into_iter()
+        .flatten()
+        .collect();
     let rows = formation::rows(&runs);
     let mut table = formation::table(&rows);
     for shape in [Shape::Line, Shape::Mesh, Shape::Ring, Shape::Polyomino] {
@@ -512,10 +538,20 @@ fn cmd_formation(a: &FormationArgs, out: &mut dyn Write, err: &mut dyn Write) ->
     write("table.md", table.clone())?;
     write("formation.svg", formation::figure_svg(&rows))?;
     if a.json {
-        writeln!(out, "{}", serde_json::to_string(&rows).expect("rows serialise")).map_err(io)?;
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&rows).expect("rows serialise")
+        )
+        .map_err(io)?;
     } else {
         write!(out, "{table}").map_err(io)?;
-        writeln!(out, "wrote runs.csv, table.md and formation.svg in {}", a.out.display()).map_err(io)?;
+        writeln!(
+            out,
+            "wrote runs.csv, table.md and formation.svg in {}",
+            a.out.display()
+        )
+        .map_err(io)?;
     }
     Ok(0)
 }

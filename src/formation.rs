@@ -53,7 +53,10 @@ pub fn cells(shape: Shape, n: usize, seed: u64) -> Vec<(i32, i32)> {
     match shape {
         Shape::Line => (0..n as i32).map(|c| (c, 0)).collect(),
         Shape::Mesh => {
-            let rows = (1..=n).rev().find(|r| n % r == 0 && r * r <= n).unwrap_or(1);
+            let rows = (1..=n)
+                .rev()
+                .find(|r| n % r == 0 && r * r <= n)
+                .unwrap_or(1);
             let cols = n / rows;
             (0..rows as i32)
                 .flat_map(|r| (0..cols as i32).map(move |c| (c, r)))
@@ -223,7 +226,11 @@ pub fn run_case(case: &Case) -> Run {
 /// Forms `s`, the scenario of `case`, in the closed loop.
 pub fn run_scenario(case: &Case, s: &Scenario) -> Run {
     let s = s.clone();
-    let pilots = s.robots.iter().filter(|r| r.kind == RobotKind::Pilot).count();
+    let pilots = s
+        .robots
+        .iter()
+        .filter(|r| r.kind == RobotKind::Pilot)
+        .count();
     let mut run = Run {
         scenario: s.name.clone(),
         stalls: 0,
@@ -335,7 +342,11 @@ pub fn rows(runs: &[Run]) -> Vec<Row> {
                 .iter()
                 .filter(|r| r.shape == shape && r.robots == robots)
                 .collect();
-            let mut times: Vec<f64> = these.iter().filter(|r| r.success).map(|r| r.time_s).collect();
+            let mut times: Vec<f64> = these
+                .iter()
+                .filter(|r| r.success)
+                .map(|r| r.time_s)
+                .collect();
             let mut fractions: Vec<f64> = these
                 .iter()
                 .map(|r| r.pairs_formed as f64 / r.pairs_goal.max(1) as f64)
@@ -423,7 +434,9 @@ pub fn figure_svg(rows: &[Row]) -> String {
         .filter_map(|r| r.median_time_s)
         .fold(10.0, f64::max)
         * 1.5;
-    let x = |n: f64, x0: f64| x0 + 50.0 + (W - 70.0) * (n.ln() - 4f64.ln()) / (max_n.ln() - 4f64.ln()).max(1e-9);
+    let x = |n: f64, x0: f64| {
+        x0 + 50.0 + (W - 70.0) * (n.ln() - 4f64.ln()) / (max_n.ln() - 4f64.ln()).max(1e-9)
+    };
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -431,10 +444,17 @@ pub fn figure_svg(rows: &[Row]) -> String {
         2.0 * W,
         H + 40.0
     );
-    for (panel, title) in ["success rate", "median time to form (s, log)"].iter().enumerate() {
+    for (panel, title) in ["success rate", "median time to form (s, log)"]
+        .iter()
+        .enumerate()
+    {
         let x0 = panel as f64 * W;
         let (top, bottom) = (30.0, H - 30.0);
-        let _ = writeln!(s, r#"<text x="{}" y="18">{title} against robots (log)</text>"#, x0 + 50.0);
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="18">{title} against robots (log)</text>"#,
+            x0 + 50.0
+        );
         let _ = writeln!(
             s,
             r#"<line x1="{0}" y1="{bottom}" x2="{1}" y2="{bottom}" stroke="black"/><line x1="{0}" y1="{top}" x2="{0}" y2="{bottom}" stroke="black"/>"#,
@@ -460,7 +480,9 @@ pub fn figure_svg(rows: &[Row]) -> String {
             }
         };
         let ticks: Vec<(f64, String)> = if panel == 0 {
-            (0..=4).map(|k| (k as f64 / 4.0, format!("{} %", k * 25))).collect()
+            (0..=4)
+                .map(|k| (k as f64 / 4.0, format!("{} %", k * 25)))
+                .collect()
         } else {
             [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0]
                 .iter()
@@ -499,7 +521,10 @@ pub fn figure_svg(rows: &[Row]) -> String {
                 path.join(" ")
             );
             for (a, b) in &pts {
-                let _ = writeln!(s, r#"<circle cx="{a:.1}" cy="{b:.1}" r="3" fill="{color}"/>"#);
+                let _ = writeln!(
+                    s,
+                    r#"<circle cx="{a:.1}" cy="{b:.1}" r="3" fill="{color}"/>"#
+                );
             }
             if panel == 0 {
                 let _ = writeln!(

@@ -105,5 +105,8 @@ fn crowded_starts_form() {
             formed += usize::from(r.success);
         }
     }
-    assert!(formed * 3 >= runs * 2, "only {formed} of {runs} crowded starts formed");
+    assert!(
+        formed * 3 >= runs * 2,
+        "only {formed} of {runs} crowded starts formed"
+    );
 }

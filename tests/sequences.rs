@@ -280,3 +280,68 @@ fn the_gap_experiment_writes_its_table_and_figure_and_repeats_from_its_seed() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--gaps-mm"), "{}", stderr(&o));
 }
+
+#[test]
+fn the_formation_experiment_writes_every_run_and_repeats_from_its_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str| {
+        let out = dir.path().join(name);
+        let o = puzzle(&[
+            "experiment",
+            "formation",
+            "--shapes",
+            "line,mesh",
+            "--sizes",
+            "2,4",
+            "--seeds",
+            "1",
+            "--pilot-every",
+            "0",
+            "--json",
+            "--out",
+            &out.display().to_string(),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let rows: Value = serde_json::from_str(stdout(&o).trim()).expect("JSON rows");
+        (out, rows)
+    };
+    let (a, rows) = run("a");
+    assert_eq!(rows.as_array().unwrap().len(), 4, "{rows}");
+    let csv = std::fs::read_to_string(a.join("runs.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        1 + 4,
+        "header + one row per run:\n{csv}"
+    );
+    assert!(csv.starts_with("scenario,shape,robots,seed,pilots,success"));
+    // Every run's scenario is written, and reads back as a scenario that plans.
+    for line in csv.lines().skip(1) {
+        let name = line.split(',').next().unwrap();
+        let path = a.join("scenarios").join(format!("{name}.toml"));
+        let o = puzzle(&["plan", &path.display().to_string()]);
+        assert_eq!(o.status.code(), Some(0), "{name}: {}", stderr(&o));
+    }
+    let svg = std::fs::read_to_string(a.join("formation.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("success rate"),
+        "{svg}"
+    );
+    assert!(
+        std::fs::read_to_string(a.join("table.md"))
+            .unwrap()
+            .contains("| line | 2 |")
+    );
+    let (_, again) = run("b");
+    assert_eq!(rows, again, "same seeds, same result");
+    // Bad input names the flag, exit 2.
+    let o = puzzle(&[
+        "experiment",
+        "formation",
+        "--sizes",
+        "1",
+        "--out",
+        &dir.path().display().to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--sizes"), "{}", stderr(&o));
+}

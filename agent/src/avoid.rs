@@ -46,7 +46,11 @@ impl Default for AvoidParams {
 /// The pose after driving (v, ω) for `t` from `p` (exact arc).
 pub fn roll(p: &Pose, v: f64, w: f64, t: f64) -> Pose {
     if w.abs() < 1e-9 {
-        return Pose::new(p.x + v * t * p.theta.cos(), p.y + v * t * p.theta.sin(), p.theta);
+        return Pose::new(
+            p.x + v * t * p.theta.cos(),
+            p.y + v * t * p.theta.sin(),
+            p.theta,
+        );
     }
     let th = p.theta + w * t;
     Pose::new(
@@ -77,7 +81,9 @@ pub fn window_command(
         })
         .collect();
     let d_goal = (goal - p.position()).norm();
-    let crowded = near.iter().any(|&(c, keep, _)| (c - p.position()).norm() - keep < params.crowded);
+    let crowded = near
+        .iter()
+        .any(|&(c, keep, _)| (c - p.position()).norm() - keep < params.crowded);
     if !crowded || d_goal < params.open_goal {
         return None;
     }
@@ -159,12 +165,23 @@ mod tests {
                 profile: &np,
             })
             .collect();
-        let u = window_command(&me, Vec2::new(-0.5, 0.0), &obstacles, &AvoidParams::default())
-            .expect("obstacles are near");
+        let u = window_command(
+            &me,
+            Vec2::new(-0.5, 0.0),
+            &obstacles,
+            &AvoidParams::default(),
+        )
+        .expect("obstacles are near");
         assert!(u[0] < 0.0, "reverses out: {u:?}");
         assert!(np.is_feasible(u[0], u[1], 1e-9));
         // Toward the robot ahead: no safe command drives into it.
-        let u = window_command(&me, Vec2::new(0.5, 0.0), &obstacles, &AvoidParams::default()).unwrap();
+        let u = window_command(
+            &me,
+            Vec2::new(0.5, 0.0),
+            &obstacles,
+            &AvoidParams::default(),
+        )
+        .unwrap();
         let q = roll(&me.pose, u[0], u[1], 1.0);
         assert!(q.distance(&others[0]) >= gap - 0.01 - 1e-9);
     }

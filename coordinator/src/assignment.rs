@@ -1,9 +1,9 @@
 //! Alg. 1 (find existing connection pairs) and Alg. 2 (connection-pair assignment).
 
+use crate::order::{LaneParams, build_order};
 use puzzle_shared::geometry::BodyGeometry;
 use puzzle_shared::goal::coincident_points;
 use puzzle_shared::{Goal, Pose, Vec2};
-use crate::order::{LaneParams, build_order};
 use serde::Serialize;
 
 /// One edge of the goal's spanning tree with the connection points that close it.
@@ -236,7 +236,11 @@ pub fn clear_placement(
         }
     }
     let crowd = poses.iter().fold(Vec2::zeros(), |a, p| a + p.position()) / n.max(1) as f64;
-    let goal_centre = goal.poses.iter().fold(Vec2::zeros(), |a, p| a + p.position()) / n.max(1) as f64;
+    let goal_centre = goal
+        .poses
+        .iter()
+        .fold(Vec2::zeros(), |a, p| a + p.position())
+        / n.max(1) as f64;
     // Bound the work for very large swarms: every k-th candidate root.
     let stride = (candidates.len() * n * n / 50_000_000).max(1);
     let mut best: Option<(f64, f64, usize, usize, usize)> = None;
@@ -256,7 +260,9 @@ pub fn clear_placement(
             // body length from the goal's centre counts as half a robot in the way.
             let eccentric = (goal.poses[s].position() - goal_centre).norm() / body.side;
             let score = inside as f64 + 0.5 * eccentric;
-            if best.is_none_or(|(b, d, _, _, _)| score < b - 1e-9 || (score < b + 1e-9 && off < d - 1e-12)) {
+            if best.is_none_or(|(b, d, _, _, _)| {
+                score < b - 1e-9 || (score < b + 1e-9 && off < d - 1e-12)
+            }) {
                 best = Some((score, off, r, s, inside));
             }
         }
@@ -270,7 +276,6 @@ pub fn clear_placement(
         in_the_way,
     }
 }
-
 
 /// Added to d_ij where a robot's kind does not match a reserved slot, m².
 const RESERVED_PENALTY: f64 = 1e6;
@@ -312,9 +317,9 @@ pub fn plan(
     let placement = options.place_clear.then(|| {
         let candidates: Vec<usize> = match root_robot {
             Some(r) if r < n => vec![r],
-            _ if options.pilots.iter().any(|p| *p) => {
-                (0..n).filter(|&r| options.pilots.get(r).copied().unwrap_or(false)).collect()
-            }
+            _ if options.pilots.iter().any(|p| *p) => (0..n)
+                .filter(|&r| options.pilots.get(r).copied().unwrap_or(false))
+                .collect(),
             _ => (0..n).collect(),
         };
         // The best placement whose root slot the goal can be built from (and, where slots are
@@ -324,12 +329,14 @@ pub fn plan(
             .first()
             .is_some_and(|&r| options.pilots.get(r).copied().unwrap_or(false));
         let mut roots: Vec<bool> = (0..n)
-            .map(|s| options.pilot_slots.is_empty() || options.pilot_slots.contains(&s) == root_is_pilot)
+            .map(|s| {
+                options.pilot_slots.is_empty() || options.pilot_slots.contains(&s) == root_is_pilot
+            })
             .collect();
         loop {
             let p = clear_placement(goal, poses, body, &candidates, PLACEMENT_MARGIN, &roots);
-            let buildable = n < 2
-                || build_order(goal, body, p.root_slot, &LaneParams::default()).is_ok();
+            let buildable =
+                n < 2 || build_order(goal, body, p.root_slot, &LaneParams::default()).is_ok();
             roots[p.root_slot] = false;
             if buildable || roots.iter().all(|r| !r) {
                 break p;
@@ -501,11 +508,7 @@ impl Plan {
 /// ignores how a robot reaches its slot walls slots in. The order is instead planned by
 /// disassembly ([`crate::order`]): each slot's pair joins it to a neighbour placed before it,
 /// and a pair waits for the pairs whose lanes its slot would obstruct.
-fn order_pairs(
-    goal: &Goal,
-    body: &BodyGeometry,
-    root_slot: usize,
-) -> Result<Ordered, PlanError> {
+fn order_pairs(goal: &Goal, body: &BodyGeometry, root_slot: usize) -> Result<Ordered, PlanError> {
     let n = goal.len();
     if n < 2 {
         return Ok(Ordered {

@@ -142,7 +142,11 @@ pub fn obstructs(
 
 /// For every slot and both directions (index 0: forward, 1: reverse), the slots that obstruct
 /// its lane, each lane swept past the farthest slot it could meet.
-fn lane_obstructions(goal: &Goal, body: &BodyGeometry, params: &LaneParams) -> Vec<[Vec<usize>; 2]> {
+fn lane_obstructions(
+    goal: &Goal,
+    body: &BodyGeometry,
+    params: &LaneParams,
+) -> Vec<[Vec<usize>; 2]> {
     let n = goal.len();
     (0..n)
         .map(|s| {
@@ -154,7 +158,9 @@ fn lane_obstructions(goal: &Goal, body: &BodyGeometry, params: &LaneParams) -> V
                     .fold(0.0, f64::max);
                 let reach = far + 2.0 * body.circumradius() + params.room;
                 (0..n)
-                    .filter(|&o| o != s && obstructs(body, &slot, dir, reach, &goal.poses[o], params))
+                    .filter(|&o| {
+                        o != s && obstructs(body, &slot, dir, reach, &goal.poses[o], params)
+                    })
                     .collect()
             })
         })
@@ -396,7 +402,11 @@ pub fn first_walled_in(
     let extent = goal
         .poses
         .iter()
-        .flat_map(|a| goal.poses.iter().map(move |b| (a.position() - b.position()).norm()))
+        .flat_map(|a| {
+            goal.poses
+                .iter()
+                .map(move |b| (a.position() - b.position()).norm())
+        })
         .fold(0.0, f64::max);
     let reach = extent + 2.0 * body.circumradius() + params.room;
     for (k, &s) in order.iter().enumerate() {
@@ -404,7 +414,8 @@ pub fn first_walled_in(
             let touches = adj[s].iter().any(|&t| placed[t]);
             let lane_free = [1.0, -1.0].iter().any(|&dir| {
                 (0..n).all(|o| {
-                    !placed[o] || !obstructs(body, &goal.poses[s], dir, reach, &goal.poses[o], params)
+                    !placed[o]
+                        || !obstructs(body, &goal.poses[s], dir, reach, &goal.poses[o], params)
                 })
             });
             if !touches || !lane_free || notched(&sides[s], &placed) {
@@ -442,7 +453,10 @@ mod tests {
         let o = build_order(&goal, &body(), 5, &LaneParams::default()).unwrap();
         assert_eq!(o.order[0], 5);
         assert_eq!(o.order.len(), 16);
-        assert_eq!(first_walled_in(&goal, &body(), &o.order, &LaneParams::default()), None);
+        assert_eq!(
+            first_walled_in(&goal, &body(), &o.order, &LaneParams::default()),
+            None
+        );
     }
 
     #[test]
@@ -463,12 +477,40 @@ mod tests {
         let slot = Pose::new(0.0, 0.0, 0.0);
         // Behind the slot and one row to the left: the lane slides flush past it, and a knob
         // would catch a hole where the two are level.
-        assert!(obstructs(&b, &slot, 1.0, 0.3, &Pose::new(-0.05, 0.05, 0.0), &p));
+        assert!(obstructs(
+            &b,
+            &slot,
+            1.0,
+            0.3,
+            &Pose::new(-0.05, 0.05, 0.0),
+            &p
+        ));
         // The final neighbour beside the slot itself does not block: that pair is the goal's.
-        assert!(!obstructs(&b, &slot, 1.0, 0.3, &Pose::new(0.0, 0.05, 0.0), &p));
+        assert!(!obstructs(
+            &b,
+            &slot,
+            1.0,
+            0.3,
+            &Pose::new(0.0, 0.05, 0.0),
+            &p
+        ));
         // In front of a forward arrival: not in the lane.
-        assert!(!obstructs(&b, &slot, 1.0, 0.3, &Pose::new(0.05, 0.0, 0.0), &p));
+        assert!(!obstructs(
+            &b,
+            &slot,
+            1.0,
+            0.3,
+            &Pose::new(0.05, 0.0, 0.0),
+            &p
+        ));
         // Two rows over: clear.
-        assert!(!obstructs(&b, &slot, 1.0, 0.3, &Pose::new(-0.05, 0.1, 0.0), &p));
+        assert!(!obstructs(
+            &b,
+            &slot,
+            1.0,
+            0.3,
+            &Pose::new(-0.05, 0.1, 0.0),
+            &p
+        ));
     }
 }

@@ -424,6 +424,14 @@ impl Schedule {
                     || (c.a == rb && c.point_a == p.point_b && c.b == ra && c.point_b == p.point_a)
             });
         }
+        self.retire_pairs(poses, &comp, root, tick);
+        self.start_ready_pairs(poses, &comp, root, tick);
+        self.make_room(poses, &comp, root, tick);
+        self.directive(&comp, conn)
+    }
+
+    /// Pairs leave C_exec: done, or given up (derailed, no progress, timed out) and re-planned.
+    fn retire_pairs(&mut self, poses: &[Pose], comp: &[usize], root: usize, tick: u64) {
         self.watch_progress(poses, tick);
         let mut stopped = Vec::new();
         let timeout = self.settings.pair_timeout_ticks;
@@ -433,8 +441,11 @@ impl Schedule {
                 // A helper is done once it holds its pilot, and derailed when either of them
                 // coupled to something else.
                 let held = comp[e.mover] == comp[e.anchor];
-                let size = comp_size(&comp, comp[e.mover]);
-                (held && size == 2, !held && (size != 1 || comp_size(&comp, comp[e.anchor]) != 1))
+                let size = comp_size(comp, comp[e.mover]);
+                (
+                    held && size == 2,
+                    !held && (size != 1 || comp_size(comp, comp[e.anchor]) != 1),
+                )
             } else {
                 // The mover coupled to something other than its partner on the way: docking
                 // cannot finish this pair any more, and driving on would drag the new assembly
@@ -442,7 +453,7 @@ impl Schedule {
                 (
                     self.done[e.pair],
                     comp[e.mover] == comp[e.anchor]
-                        || comp_size(&comp, comp[e.mover]) != e.mover_size,
+                        || comp_size(comp, comp[e.mover]) != e.mover_size,
                 )
             };
             let reason = if finished {
@@ -468,7 +479,7 @@ impl Schedule {
             let swapped_with = if reason == "derailed" {
                 None
             } else {
-                self.swap_in_another(e.mover, poses, &comp, root)
+                self.swap_in_another(e.mover, poses, comp, root)
             };
             self.stalls.push(Stall {
                 pair: e.pair,
@@ -480,7 +491,13 @@ impl Schedule {
                 blockers: Vec::new(),
             });
         }
+    }
 
+    /// Starts every pair that may start (Alg. 3: all pairs whose robots are free), in C_goal
+    /// order; pairs that timed out go after the others, and a pair that would move a whole
+    /// assembly only when no single robot can move.
+    fn start_ready_pairs(&mut self, poses: &[Pose], comp: &[usize], root: usize, tick: u64) {
+        let n = poses.len();
         // Start ready pairs in C_goal order; pairs that timed out go after the others, and a pair
         // that would move a whole assembly only when no single robot can move.
         // Anchored: holding the root, a pilot, or a robot without a live agent (none of which
@@ -532,7 +549,7 @@ impl Schedule {
             } else if comp[rb] == comp[root] {
                 Some((ra, rb))
             } else {
-                self.choose_mover(ra, rb, &comp)
+                self.choose_mover(ra, rb, comp)
             };
             let Some((mover, anchor)) = chosen else {
                 continue;
@@ -540,20 +557,20 @@ impl Schedule {
             // An assembly is a still anchor (of any number of pairs) or the mover of exactly
             // one: a mover's side may be in no other pair, an anchor's side may not be moving.
             let in_use = |c: usize, movers: bool, anchors: bool| {
-                self.exec.iter().any(|e| {
-                    (movers && comp[e.mover] == c) || (anchors && comp[e.anchor] == c)
-                })
+                self.exec
+                    .iter()
+                    .any(|e| (movers && comp[e.mover] == c) || (anchors && comp[e.anchor] == c))
             };
             if in_use(comp[mover], true, true) || in_use(comp[anchor], true, false) {
                 continue;
             }
-            if self.kinds[mover] == RobotKind::Pilot && comp_size(&comp, comp[mover]) == 1 {
-                if let Some(exec) = self.helper_for(k, mover, poses, &comp, &placed, tick) {
+            if self.kinds[mover] == RobotKind::Pilot && comp_size(comp, comp[mover]) == 1 {
+                if let Some(exec) = self.helper_for(k, mover, poses, comp, &placed, tick) {
                     self.exec.push(exec);
                 }
                 continue;
             }
-            if !assembly_ok && comp_size(&comp, comp[mover]) > 1 {
+            if !assembly_ok && comp_size(comp, comp[mover]) > 1 {
                 continue;
             }
             let Some(approach) = self.choose_lane(self.plan.slot_of[mover], &placed) else {
@@ -565,13 +582,12 @@ impl Schedule {
                 mover,
                 anchor,
                 started_tick: tick,
-                mover_size: comp_size(&comp, comp[mover]),
+                mover_size: comp_size(comp, comp[mover]),
                 best_error: f64::INFINITY,
                 best_tick: tick,
                 approach,
                 helper: None,
             });
-
         }
         // Alg. 3's busy: the robots of the pairs in C_exec (an anchor may serve several).
         self.busy = vec![false; n];
@@ -579,14 +595,17 @@ impl Schedule {
             self.busy[e.mover] = true;
             self.busy[e.anchor] = true;
         }
-        self.make_room(poses, &comp, root, tick);
+    }
 
+    /// This tick's tasks and assemblies (and C_conn).
+    fn directive(&self, comp: &[usize], conn: Vec<ConnPair>) -> Directive {
+        let n = comp.len();
         // Tasks.
         let mut groups: Vec<Vec<usize>> = Vec::new();
         let mut group_of_comp = vec![usize::MAX; n];
         let mut assembly_of = vec![None; n];
         for r in 0..n {
-            if comp_size(&comp, comp[r]) >= 2 {
+            if comp_size(comp, comp[r]) >= 2 {
                 if group_of_comp[comp[r]] == usize::MAX {
                     group_of_comp[comp[r]] = groups.len();
                     groups.push(Vec::new());
@@ -670,9 +689,9 @@ impl Schedule {
                 .get(slot)
                 .is_none_or(|l| l[k].iter().all(|&t| !placed[t]));
             let mine = strip(slot, a);
-            free && busy.iter().all(|b| {
-                puzzle_shared::geometry::penetration(&mine, b).is_none_or(|d| d <= 1e-9)
-            })
+            free && busy
+                .iter()
+                .all(|b| puzzle_shared::geometry::penetration(&mine, b).is_none_or(|d| d <= 1e-9))
         })
     }
 
@@ -693,9 +712,11 @@ impl Schedule {
             // Placed together with the pilot, the helper's slot must be one the build order
             // allows right after the pilot's: every pair it waits for done, but the pilot's.
             .filter(|&t| {
-                self.plan.pairs.iter().position(|q| q.slot_b == t).is_some_and(|j| {
-                    self.plan.after[j].iter().all(|&i| i == k || self.done[i])
-                })
+                self.plan
+                    .pairs
+                    .iter()
+                    .position(|q| q.slot_b == t)
+                    .is_some_and(|j| self.plan.after[j].iter().all(|&i| i == k || self.done[i]))
             })
             .filter_map(|t| {
                 let c = *self.goal.contacts_between(&self.body, t, p).first()?;
@@ -757,7 +778,13 @@ impl Schedule {
     /// Re-plans a stalled mover's slot: a free robot of the same kind whose own slot is not
     /// placed yet, nearest the stalled slot, takes it over (and the stalled robot takes that
     /// robot's slot, which comes later). Returns the robot swapped in.
-    fn swap_in_another(&mut self, mover: usize, poses: &[Pose], comp: &[usize], root: usize) -> Option<usize> {
+    fn swap_in_another(
+        &mut self,
+        mover: usize,
+        poses: &[Pose],
+        comp: &[usize],
+        root: usize,
+    ) -> Option<usize> {
         if comp_size(comp, comp[mover]) != 1 {
             return None;
         }
@@ -898,16 +925,27 @@ impl Schedule {
 
 /// The strip a mover into slot pose `slot` sweeps arriving by `approach` (+1: from behind): the
 /// slot's body and the lane beyond it out to `reach`, `half_w` to each side of the axis.
-fn lane_strip(slot: &Pose, approach: i8, reach: f64, half_body: f64, half_w: f64) -> Vec<puzzle_shared::Vec2> {
+fn lane_strip(
+    slot: &Pose,
+    approach: i8,
+    reach: f64,
+    half_body: f64,
+    half_w: f64,
+) -> Vec<puzzle_shared::Vec2> {
     let (back, front) = if approach > 0 {
         (-reach, half_body)
     } else {
         (-half_body, reach)
     };
-    [[front, half_w], [back, half_w], [back, -half_w], [front, -half_w]]
-        .iter()
-        .map(|&[x, y]| slot.transform_point(puzzle_shared::Vec2::new(x, y)))
-        .collect()
+    [
+        [front, half_w],
+        [back, half_w],
+        [back, -half_w],
+        [front, -half_w],
+    ]
+    .iter()
+    .map(|&[x, y]| slot.transform_point(puzzle_shared::Vec2::new(x, y)))
+    .collect()
 }
 
 fn comp_size(comp: &[usize], c: usize) -> usize {

@@ -46,7 +46,12 @@ fn a_line_docks_at_both_ends_of_its_root_at_once() {
     let mut s = schedule_with_root(&goal, &starts, 2);
     let d = s.update(&starts, 0, &[], &[true; 5]);
     let m = movers(&d.tasks);
-    assert_eq!(m.len(), 2, "both neighbours of the root dock at once: {:?}", d.tasks);
+    assert_eq!(
+        m.len(),
+        2,
+        "both neighbours of the root dock at once: {:?}",
+        d.tasks
+    );
     // Each arrives from its own end of the line, so their lanes do not overlap.
     let approaches: Vec<i8> = m
         .iter()
@@ -102,11 +107,7 @@ fn a_mover_that_makes_no_progress_hands_its_slot_to_another_robot() {
     assert_eq!(s.plan().slot_of[other], slot);
     // And that robot is the one sent to dock there.
     let d = s.update(&starts, limit + 6, &[], &live);
-    assert!(
-        matches!(d.tasks[other], Task::Dock { .. }),
-        "{:?}",
-        d.tasks
-    );
+    assert!(matches!(d.tasks[other], Task::Dock { .. }), "{:?}", d.tasks);
 }
 
 #[test]
