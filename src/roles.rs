@@ -91,7 +91,12 @@ impl CoordinatorRole {
     pub fn new(scenario: &Scenario) -> Result<Self, PlanError> {
         let plan = plan_scenario(scenario)?;
         let kinds: Vec<RobotKind> = scenario.robots.iter().map(|r| r.kind).collect();
-        let settings = ScheduleSettings::default();
+        let mut settings = ScheduleSettings::default();
+        // Staging sends waiting robots to lane entries past the goal's footprint: on a flat
+        // floor only (with platforms, that ground may be a gap).
+        if !scenario.terrain.is_flat() {
+            settings.stage_out = 0.0;
+        }
         let sequence = Sequence::new(
             scenario.sequence(),
             SequenceSetup {

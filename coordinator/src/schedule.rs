@@ -40,6 +40,10 @@ pub struct ScheduleSettings {
     /// apart) steps `spread_step` (0.15 m) away from the goal's centre.
     pub crowded_within: f64,
     pub spread_step: f64,
+    /// A robot whose pair is next in line waits `stage_out` (0.1 m) past the footprint's edge
+    /// on its lane, when it is farther than `stage_far` (0.25 m) from there (0: no staging).
+    pub stage_out: f64,
+    pub stage_far: f64,
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
     /// Ticks a mover may go without getting 5 mm closer to its goal pose before its pair is
@@ -64,6 +68,8 @@ impl Default for ScheduleSettings {
             keep_out: crate::assignment::PLACEMENT_MARGIN,
             crowded_within: 0.09,
             spread_step: 0.15,
+            stage_out: 0.1,
+            stage_far: 0.25,
             pair_timeout_ticks: 6_000,
             stall_ticks: 2_000,
             grow_from_root: true,
@@ -827,6 +833,45 @@ impl Schedule {
         Some(other)
     }
 
+    /// Where robot `r` should wait for its pair, if it should move there: its slot's lane entry,
+    /// `stage_out` beyond the footprint along the planned lane, when its pair is next in line
+    /// and the robot is more than `stage_far` from that point.
+    fn staging_point(
+        &self,
+        r: usize,
+        frame: &Pose,
+        bounds: ([f64; 2], [f64; 2]),
+        poses: &[Pose],
+    ) -> Option<puzzle_shared::Vec2> {
+        let slot = self.plan.slot_of[r];
+        let k = self.plan.pairs.iter().position(|p| p.slot_b == slot)?;
+        let next = !self.done[k]
+            && self.plan.after[k]
+                .iter()
+                .all(|&j| self.done[j] || self.exec.iter().any(|e| e.pair == j));
+        if !next {
+            return None;
+        }
+        let approach = f64::from(self.plan.approach.get(slot).copied().unwrap_or(1));
+        let g = self.goal.poses[slot];
+        // Along the slot's heading axis to just past the footprint (which, in the goal's frame,
+        // spans `bounds`); for a slot turned in the goal, a fixed distance out.
+        let local = if g.theta.sin().abs() < 1e-6 && g.theta.cos() > 0.0 {
+            let (lo, hi) = bounds;
+            let x = if approach > 0.0 {
+                lo[0] - self.settings.stage_out
+            } else {
+                hi[0] + self.settings.stage_out
+            };
+            puzzle_shared::Vec2::new(x, g.y)
+        } else {
+            g.position()
+                - g.heading() * (approach * (self.settings.keep_out[0] + self.settings.stage_out))
+        };
+        let point = frame.transform_point(local);
+        ((point - poses[r].position()).norm() > self.settings.stage_far).then_some(point)
+    }
+
     /// Idle free robots inside the goal's footprint (grown by `keep_out`) drive out of it across
     /// its nearest side: the slots' lanes run there, and a robot standing in one would wall it.
     /// The footprint is placed where the goal is being built: around the root's pose.
@@ -859,7 +904,16 @@ impl Schedule {
             }
             let local = frame.inverse_transform_point(poses[r].position());
             let q = [local.x, local.y];
-            if (0..2).any(|a| q[a] <= lo[a] || q[a] >= hi[a]) {
+            let outside = (0..2).any(|a| q[a] <= lo[a] || q[a] >= hi[a]);
+            // Next in line (every pair it waits for done or running) and far from its lane:
+            // wait near the lane's entry instead, so the dock starts with a short trip.
+            if outside && self.settings.stage_out > 0.0 {
+                if let Some(goal) = self.staging_point(r, &frame, (lo, hi), poses) {
+                    self.clearing[r] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+                    continue;
+                }
+            }
+            if outside {
                 // Outside: a robot packed among others steps away from the goal, so the crowd
                 // thins out from its edge and movers find ways through. Moves along rays from
                 // the goal's centre never cross.
