@@ -41,7 +41,7 @@ pub struct ScheduleSettings {
     pub crowded_within: f64,
     pub spread_step: f64,
     /// A robot whose pair is next in line waits `stage_out` (0.1 m) past the footprint's edge
-    /// on its lane, when it is farther than `stage_far` (0.25 m) from there (0: no staging).
+    /// on its lane, when it is farther than `stage_far` (0.4 m) from there (0: no staging).
     pub stage_out: f64,
     pub stage_far: f64,
     /// Ticks a pair may execute before it is abandoned and retried later.
@@ -69,7 +69,7 @@ impl Default for ScheduleSettings {
             crowded_within: 0.09,
             spread_step: 0.15,
             stage_out: 0.1,
-            stage_far: 0.25,
+            stage_far: 0.4,
             pair_timeout_ticks: 6_000,
             stall_ticks: 2_000,
             grow_from_root: true,
