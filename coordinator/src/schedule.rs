@@ -229,6 +229,27 @@ impl Schedule {
         &self.busy
     }
 
+    /// Robots of stray assemblies, for the world to release: couplings that formed by accident
+    /// between robots off the goal (in a crowd, on the way), which would otherwise have to move
+    /// as one. An assembly is stray when it holds neither the root, nor a pilot, nor a robot
+    /// without a live agent, and is not moving in a pair.
+    pub fn strays(&self, d: &Directive) -> Vec<usize> {
+        let root = self.root_robot();
+        let mut out = Vec::new();
+        for members in &d.assemblies {
+            let keep = members.iter().any(|&r| {
+                r == root
+                    || self.kinds[r] == RobotKind::Pilot
+                    || !self.live[r]
+                    || self.exec.iter().any(|e| e.mover == r)
+            });
+            if !keep {
+                out.extend(members.iter().copied());
+            }
+        }
+        out
+    }
+
     /// Every pair that stopped without being done, in order.
     pub fn stalls(&self) -> &[Stall] {
         &self.stalls

@@ -218,8 +218,8 @@ impl Sequence {
                         continue;
                     }
                     Decision {
+                        release: schedule.strays(&d),
                         directive: d,
-                        release: Vec::new(),
                     }
                 }
                 StepAction::Drive { to, speed } | StepAction::Cross { to, speed } => {

@@ -70,16 +70,23 @@ fn check(cells: &[(i32, i32)], root: usize, seed: u64) -> Result<(), TestCaseErr
     // The planner grows the goal from the given root where it can, else from another slot.
     let order = build_order_from_any(&goal, &body, root, &params)
         .map_err(|e| TestCaseError::fail(format!("{cells:?}: {e}")))?;
-    prop_assert_eq!(first_walled_in(&goal, &body, &order.order, &params), None);
+    check_order(&goal, &order, seed)
+}
+
+/// The order, and a random schedule that keeps its constraints, pass the brute-force check.
+fn check_order(goal: &Goal, order: &BuildOrder, seed: u64) -> Result<(), TestCaseError> {
+    let body = BodyGeometry::puzzlebot();
+    let params = LaneParams::default();
+    prop_assert_eq!(first_walled_in(goal, &body, &order.order, &params), None);
     let mut state = seed | 1;
-    let schedule = random_schedule(&order, |k| {
+    let schedule = random_schedule(order, |k| {
         state ^= state << 13;
         state ^= state >> 7;
         state ^= state << 17;
         (state % k as u64) as usize
     });
     prop_assert_eq!(
-        first_walled_in(&goal, &body, &schedule, &params),
+        first_walled_in(goal, &body, &schedule, &params),
         None,
         "a schedule keeping the constraints walled a slot in: {:?}",
         schedule
@@ -90,10 +97,17 @@ fn check(cells: &[(i32, i32)], root: usize, seed: u64) -> Result<(), TestCaseErr
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
 
+    /// Some random polyominoes cannot be built one robot at a time from any root (single-cell
+    /// notches in every order; they need sub-assemblies): those the planner refuses, with a
+    /// clear error; every order it does return is checked.
     #[test]
-    fn random_polyominoes_build(n in 2usize..=64, seed in any::<u64>(), root in any::<prop::sample::Index>()) {
+    fn random_polyominoes_build_or_are_refused(n in 2usize..=64, seed in any::<u64>(), root in any::<prop::sample::Index>()) {
         let cells = polyomino(n, seed);
-        check(&cells, root.index(n), seed)?;
+        let goal = goal_of(&cells);
+        match build_order_from_any(&goal, &BodyGeometry::puzzlebot(), root.index(n), &LaneParams::default()) {
+            Ok(order) => check_order(&goal, &order, seed)?,
+            Err(e) => prop_assert!(e.to_string().contains("cannot be built one robot at a time"), "{e}"),
+        }
     }
 
     #[test]
@@ -103,6 +117,24 @@ proptest! {
         prop_assume!(cells.len() <= 64);
         check(&cells, root.index(cells.len()), seed)?;
     }
+}
+
+/// How often random polyominoes plan, over fixed seeds: most do (the rest need sub-assemblies).
+#[test]
+fn most_random_polyominoes_plan() {
+    let body = BodyGeometry::puzzlebot();
+    let (mut planned, mut total) = (0, 0);
+    for seed in 0..60u64 {
+        let n = 2 + (seed as usize * 7) % 63;
+        let goal = goal_of(&polyomino(n, seed));
+        total += 1;
+        if let Ok(order) = build_order_from_any(&goal, &body, 0, &LaneParams::default()) {
+            check_order(&goal, &order, seed).unwrap();
+            planned += 1;
+        }
+    }
+    println!("{planned} of {total} random polyominoes (2–64 cells) plan one robot at a time");
+    assert!(planned * 10 >= total * 9, "only {planned} of {total} plan");
 }
 
 #[test]
