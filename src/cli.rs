@@ -444,13 +444,8 @@ fn cmd_formation(
             }
         }
     }
-    std::fs::create_dir_all(&a.out).map_err(|e| Failure {
-        code: 1,
-        message: format!(
-            "{}: cannot create the output directory: {e}",
-            a.out.display()
-        ),
-    })?;
+    let scenarios = a.out.join("scenarios");
+    create_out_dir(&scenarios)?;
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -460,36 +455,75 @@ fn cmd_formation(
         "formation experiment: {} runs, {jobs} at a time",
         cases.len()
     );
+    let runs = run_formation_cases(&cases, jobs, &scenarios, err);
+    let rows = formation::rows(&runs);
+    let mut table = formation::table(&rows);
+    for shape in [Shape::Line, Shape::Mesh, Shape::Ring, Shape::Polyomino] {
+        if let Some(e) = formation::growth_exponent(&rows, shape, 16) {
+            table.push_str(&format!(
+                "\n{}: time to form grows as N^{e:.2} (least squares over N ≥ 16 that formed)\n",
+                shape.name()
+            ));
+        }
+    }
+    write_out(&a.out.join("runs.csv"), formation::runs_csv(&runs))?;
+    write_out(&a.out.join("table.md"), table.clone())?;
+    write_out(&a.out.join("formation.svg"), formation::figure_svg(&rows))?;
+    if a.json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&rows).expect("rows serialise")
+        )
+        .map_err(io)?;
+    } else {
+        write!(out, "{table}").map_err(io)?;
+        writeln!(
+            out,
+            "wrote runs.csv, table.md and formation.svg in {}",
+            a.out.display()
+        )
+        .map_err(io)?;
+    }
+    Ok(0)
+}
+
+/// Runs the formation cases on `jobs` threads, larger ones first, writing each case's scenario
+/// into `scenarios` (so any run can be repeated with `puzzle simulate`) and a line per finished
+/// run to `err`. Returns the runs in case order.
+fn run_formation_cases(
+    cases: &[crate::formation::Case],
+    jobs: usize,
+    scenarios: &std::path::Path,
+    err: &mut dyn Write,
+) -> Vec<crate::formation::Run> {
+    use crate::formation;
     // Larger runs first (the queue is popped from its end), so the last ones to finish are short.
     let mut queue: Vec<usize> = (0..cases.len()).collect();
     queue.sort_by_key(|&k| (cases[k].size, std::cmp::Reverse(k)));
     let queue = std::sync::Mutex::new(queue);
-    let results = std::sync::Mutex::new(vec![None; cases.len()]);
-    let (tx, rx) = std::sync::mpsc::channel::<crate::formation::Run>();
+    let mut runs = vec![None; cases.len()];
+    let (tx, rx) = std::sync::mpsc::channel();
     std::thread::scope(|scope| {
         for _ in 0..jobs {
-            let tx = tx.clone();
-            let (queue, results, cases) = (&queue, &results, &cases);
+            let (tx, queue) = (tx.clone(), &queue);
             scope.spawn(move || {
                 loop {
                     let next = queue.lock().expect("queue").pop();
                     let Some(k) = next else { break };
                     let scenario = formation::scenario(&cases[k]);
+                    let path = scenarios.join(format!("{}.toml", scenario.name));
+                    let saved = write_out(&path, scenario.to_toml()).err();
                     let run = formation::run_scenario(&cases[k], &scenario);
-                    // Every run can be repeated by hand: `puzzle simulate scenarios/NAME.toml`.
-                    let dir = a.out.join("scenarios");
-                    let _ = std::fs::create_dir_all(&dir);
-                    let _ = std::fs::write(
-                        dir.join(format!("{}.toml", scenario.name)),
-                        scenario.to_toml(),
-                    );
-                    results.lock().expect("results")[k] = Some(run.clone());
-                    let _ = tx.send(run);
+                    let _ = tx.send((k, run, saved));
                 }
             });
         }
         drop(tx);
-        for (done, r) in rx.iter().enumerate() {
+        for (done, (k, r, saved)) in rx.iter().enumerate() {
+            if let Some(f) = saved {
+                let _ = writeln!(err, "warning: {}", f.message);
+            }
             let _ = writeln!(
                 err,
                 "  [{}/{}] {} {:>3} robots seed {}: {} in {:.0} s, {}/{} pairs, {} collisions, shape error {:.1} mm{}",
@@ -509,51 +543,26 @@ fn cmd_formation(
                     .map(|m| format!(" (refused: {m})"))
                     .unwrap_or_default()
             );
+            runs[k] = Some(r);
         }
     });
-    let runs: Vec<_> = results
-        .into_inner()
-        .expect("results")
-        .into_iter()
-        .flatten()
-        .collect();
-    let rows = formation::rows(&runs);
-    let mut table = formation::table(&rows);
-    for shape in [Shape::Line, Shape::Mesh, Shape::Ring, Shape::Polyomino] {
-        if let Some(e) = formation::growth_exponent(&rows, shape, 16) {
-            table.push_str(&format!(
-                "\n{}: time to form grows as N^{e:.2} (least squares over N ≥ 16 that formed)\n",
-                shape.name()
-            ));
-        }
-    }
-    let write = |name: &str, text: String| {
-        let path = a.out.join(name);
-        std::fs::write(&path, text).map_err(|e| Failure {
-            code: 1,
-            message: format!("{}: cannot write: {e}", path.display()),
-        })
-    };
-    write("runs.csv", formation::runs_csv(&runs))?;
-    write("table.md", table.clone())?;
-    write("formation.svg", formation::figure_svg(&rows))?;
-    if a.json {
-        writeln!(
-            out,
-            "{}",
-            serde_json::to_string(&rows).expect("rows serialise")
-        )
-        .map_err(io)?;
-    } else {
-        write!(out, "{table}").map_err(io)?;
-        writeln!(
-            out,
-            "wrote runs.csv, table.md and formation.svg in {}",
-            a.out.display()
-        )
-        .map_err(io)?;
-    }
-    Ok(0)
+    runs.into_iter().flatten().collect()
+}
+
+/// Creates an experiment's output directory (and its parents).
+fn create_out_dir(dir: &std::path::Path) -> Result<(), Failure> {
+    std::fs::create_dir_all(dir).map_err(|e| Failure {
+        code: 1,
+        message: format!("{}: cannot create the output directory: {e}", dir.display()),
+    })
+}
+
+/// Writes one output file of an experiment.
+fn write_out(path: &std::path::Path, text: String) -> Result<(), Failure> {
+    std::fs::write(path, text).map_err(|e| Failure {
+        code: 1,
+        message: format!("{}: cannot write: {e}", path.display()),
+    })
 }
 
 fn cmd_gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
@@ -594,13 +603,7 @@ fn cmd_gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32,
         seed: a.seed,
         ..Sweep::default()
     };
-    std::fs::create_dir_all(&a.out).map_err(|e| Failure {
-        code: 1,
-        message: format!(
-            "{}: cannot create the output directory: {e}",
-            a.out.display()
-        ),
-    })?;
+    create_out_dir(&a.out)?;
     let total = experiment::configs(&sweep).len() * sweep.gaps.len() * sweep.trials as usize;
     let _ = writeln!(
         err,
@@ -618,16 +621,9 @@ fn cmd_gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32,
         }
     });
     let rows = experiment::max_gaps(&trials, &sweep);
-    let write = |name: &str, text: String| {
-        let path = a.out.join(name);
-        std::fs::write(&path, text).map_err(|e| Failure {
-            code: 1,
-            message: format!("{}: cannot write: {e}", path.display()),
-        })
-    };
-    write("trials.csv", experiment::trials_csv(&trials))?;
-    write("max_gap.csv", experiment::max_gaps_csv(&rows))?;
-    write("fig7.svg", experiment::figure_svg(&rows))?;
+    write_out(&a.out.join("trials.csv"), experiment::trials_csv(&trials))?;
+    write_out(&a.out.join("max_gap.csv"), experiment::max_gaps_csv(&rows))?;
+    write_out(&a.out.join("fig7.svg"), experiment::figure_svg(&rows))?;
     if a.json {
         writeln!(
             out,

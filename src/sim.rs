@@ -94,11 +94,6 @@ impl Simulation {
         self.coordinator.schedule.plan()
     }
 
-    /// The coordinator's schedule (Alg. 3's state).
-    pub fn schedule(&self) -> &puzzle_coordinator::Schedule {
-        &self.coordinator.schedule
-    }
-
     pub fn world(&self) -> &World {
         &self.world.world
     }

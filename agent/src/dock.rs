@@ -1,6 +1,6 @@
 //! The default single-pair alignment law: a staged docking manoeuvre that converges.
 //!
-//! What changed from eq. 2, and why (measured, DESIGN.md): eq. 2 steers the connection point
+//! What changed from eq. 2, and why (measured: README's table, `tests/formation.rs`): eq. 2 steers the connection point
 //! along the line of sight, so the relative heading on arrival is uncontrolled and the pair
 //! rarely couples (0–22 %). This law instead regulates the robot's *pose* relative to its
 //! partner: the goal is T = partner pose ∘ (goal relative pose), the pose at which the two

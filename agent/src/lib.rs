@@ -124,9 +124,6 @@ impl Agent {
                 profile: &self.profile,
             };
             let goal = Vec2::new(goal[0], goal[1]);
-            if (goal - me.position()).norm() < 0.02 {
-                return [0.0, 0.0];
-            }
             // Among others (a crowd), the dynamic window; in the open, pure pursuit.
             if let Some(u) =
                 avoid::window_command(&body, goal, &obstacles, &avoid::AvoidParams::default())

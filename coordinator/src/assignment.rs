@@ -235,12 +235,8 @@ pub fn clear_placement(
             hi[a] = hi[a].max(v + half + margin[a]);
         }
     }
-    let crowd = poses.iter().fold(Vec2::zeros(), |a, p| a + p.position()) / n.max(1) as f64;
-    let goal_centre = goal
-        .poses
-        .iter()
-        .fold(Vec2::zeros(), |a, p| a + p.position())
-        / n.max(1) as f64;
+    let crowd = crate::order::centre(poses);
+    let goal_centre = crate::order::centre(&goal.poses);
     // Bound the work for very large swarms: every k-th candidate root.
     let stride = (candidates.len() * n * n / 50_000_000).max(1);
     let mut best: Option<(f64, f64, usize, usize, usize)> = None;

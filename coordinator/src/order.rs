@@ -427,12 +427,6 @@ pub fn first_walled_in(
     None
 }
 
-/// The goal's slot poses placed in the world so that slot `root` sits at `root_pose`.
-pub fn placed(goal: &Goal, root: usize, root_pose: &Pose) -> Vec<Pose> {
-    let frame = root_pose.compose(&goal.poses[root].inverse());
-    goal.poses.iter().map(|p| frame.compose(p)).collect()
-}
-
 /// Centre of a set of poses.
 pub fn centre(poses: &[Pose]) -> Vec2 {
     poses.iter().fold(Vec2::zeros(), |a, p| a + p.position()) / poses.len().max(1) as f64

@@ -9,14 +9,16 @@
 //! 2. A goal pair whose points are in C_conn is done, whether or not it was being executed:
 //!    every newly touching pair counts, not only the tree edge being aligned. Its robots leave
 //!    C_exec and become non-busy (Alg. 3's last loop). A done pair that falls apart is redone.
-//! 3. Goal pairs start in C_goal order when neither robot is busy (Alg. 3). Two changes from the
-//!    paper, both measured to matter (DESIGN.md): one side of the pair moves and the other holds
-//!    still ("one robot at a time toward an assembly"), and at most `max_parallel` pairs execute
-//!    at once (default 1), so a moving robot never meets another moving robot. The side that moves
-//!    is the one that can: a lone pilot never moves (§VII-B); a single robot is preferred over an
-//!    assembly, a smaller assembly over a larger one.
+//! 3. Goal pairs start in C_goal order, every one that may (Alg. 3's "all non-busy pairs"), with
+//!    changes from the paper measured in docs/formation.md: one side of a pair moves and the other
+//!    holds still (the root's side never moves; a lone pilot docks only once a helper holds it,
+//!    §VII-B); a pair waits for the pairs its slot would wall in (`Plan::after`, the build order
+//!    of `crate::order`); an assembly anchors any number of pairs and moves in at most one; two
+//!    movers' lanes never overlap; `max_parallel` caps the count.
 //! 4. The mover gets a `Dock` task toward its goal pose relative to its partner; the other members
-//!    of its assembly `Follow` it (leader mimic); everyone else holds still.
+//!    of its assembly `Follow` it (leader mimic); idle robots make room, spread out of crowds or
+//!    wait at their lane's entry; everyone else holds still. A mover that makes no progress is
+//!    re-planned and the stall recorded.
 
 use crate::assignment::Plan;
 use puzzle_shared::goal::coincident_points;
@@ -169,6 +171,9 @@ pub struct Schedule {
     clearing: Vec<Option<([f64; 2], u64)>>,
     /// Half the length of a lane strip: the goal's extent plus room to line up, metres.
     lane_reach: f64,
+    /// `pair_of_slot[s]`: the pair of the executed plan that places slot `s` (none: the root,
+    /// or a slot the plan leaves out).
+    pair_of_slot: Vec<Option<usize>>,
     /// Every pair that stopped without being done.
     stalls: Vec<Stall>,
 }
@@ -200,12 +205,15 @@ impl Schedule {
             blocked_until: vec![0; p],
             clearing: vec![None; n],
             lane_reach: 0.0,
+            pair_of_slot: Vec::new(),
             stalls: Vec::new(),
         }
-        .with_reach()
+        .with_derived()
     }
 
-    fn with_reach(mut self) -> Self {
+    /// What follows from the goal and the executed plan alone.
+    fn with_derived(mut self) -> Self {
+        self.index_pairs();
         let c = crate::order::centre(&self.goal.poses);
         let extent = self
             .goal
@@ -253,11 +261,6 @@ impl Schedule {
     /// Every pair that stopped without being done, in order.
     pub fn stalls(&self) -> &[Stall] {
         &self.stalls
-    }
-
-    /// Whether goal pair `k` is connected.
-    pub fn pair_done(&self, k: usize) -> bool {
-        self.done.get(k).copied().unwrap_or(false)
     }
 
     /// Goal pairs whose points are connected.
@@ -360,6 +363,7 @@ impl Schedule {
                 }
             }
         }
+        self.index_pairs();
         let p = self.plan.pairs.len();
         self.done = vec![false; p];
         self.retries = vec![0; p];
@@ -537,15 +541,7 @@ impl Schedule {
                 })
             })
             .collect();
-        // Slots placed now: the root's and those of done pairs.
-        let mut placed = vec![false; n];
-        placed[self.plan.root_slot] = true;
-        for (p, d) in self.plan.pairs.iter().zip(&self.done) {
-            if *d {
-                placed[p.slot_b] = true;
-                placed[p.slot_a] = true;
-            }
-        }
+        let placed = self.placed_slots();
         let mut order: Vec<(usize, bool)> = (0..self.plan.pairs.len())
             .flat_map(|k| [(k, false), (k, true)])
             .collect();
@@ -739,10 +735,7 @@ impl Schedule {
             // Placed together with the pilot, the helper's slot must be one the build order
             // allows right after the pilot's: every pair it waits for done, but the pilot's.
             .filter(|&t| {
-                self.plan
-                    .pairs
-                    .iter()
-                    .position(|q| q.slot_b == t)
+                self.pair_of_slot[t]
                     .is_some_and(|j| self.plan.after[j].iter().all(|&i| i == k || self.done[i]))
             })
             .filter_map(|t| {
@@ -776,6 +769,26 @@ impl Schedule {
                 relative: self.goal.poses[p].relative(&self.goal.poses[contact.a]),
             }),
         })
+    }
+
+    fn index_pairs(&mut self) {
+        self.pair_of_slot = vec![None; self.goal.len()];
+        for (k, p) in self.plan.pairs.iter().enumerate() {
+            self.pair_of_slot[p.slot_b] = Some(k);
+        }
+    }
+
+    /// Slots placed now: the root's and those of done pairs.
+    fn placed_slots(&self) -> Vec<bool> {
+        let mut placed = vec![false; self.goal.len()];
+        placed[self.plan.root_slot] = true;
+        for (p, d) in self.plan.pairs.iter().zip(&self.done) {
+            if *d {
+                placed[p.slot_a] = true;
+                placed[p.slot_b] = true;
+            }
+        }
+        placed
     }
 
     /// Where a pair's mover is headed: its slot's pose relative to its partner's, on the partner.
@@ -817,16 +830,10 @@ impl Schedule {
         }
         let slot = self.plan.slot_of[mover];
         let root_slot = self.plan.slot_of[root];
-        let target = crate::order::placed(&self.goal, root_slot, &poses[root])[slot];
-        let placed_slot = |s: usize| {
-            s == root_slot
-                || self
-                    .plan
-                    .pairs
-                    .iter()
-                    .zip(&self.done)
-                    .any(|(p, d)| *d && p.slot_b == s)
-        };
+        let target = poses[root]
+            .compose(&self.goal.poses[root_slot].inverse())
+            .compose(&self.goal.poses[slot]);
+        let placed = self.placed_slots();
         let other = (0..poses.len())
             .filter(|&r| {
                 r != mover
@@ -836,7 +843,7 @@ impl Schedule {
                     && self.in_goal[r]
                     && self.kinds[r] == self.kinds[mover]
                     && comp_size(comp, comp[r]) == 1
-                    && !placed_slot(self.plan.slot_of[r])
+                    && !placed[self.plan.slot_of[r]]
             })
             .min_by(|&a, &b| {
                 poses[a]
@@ -865,7 +872,7 @@ impl Schedule {
         poses: &[Pose],
     ) -> Option<puzzle_shared::Vec2> {
         let slot = self.plan.slot_of[r];
-        let k = self.plan.pairs.iter().position(|p| p.slot_b == slot)?;
+        let k = self.pair_of_slot[slot]?;
         let next = !self.done[k]
             && self.plan.after[k]
                 .iter()

@@ -4,19 +4,10 @@
 
 use proptest::prelude::*;
 use puzzle_coordinator::{PlanOptions, Schedule, ScheduleSettings, plan};
-use puzzle_shared::{BodyGeometry, Goal, GoalLayout, Pose, RobotKind, Task};
+use puzzle_shared::{Goal, GoalLayout, Pose, RobotKind, Task};
 
-fn body() -> BodyGeometry {
-    BodyGeometry::puzzlebot()
-}
-
-/// The goal's slot poses shifted far apart, so nothing is coupled yet: robot r starts near slot r.
-fn spread(goal: &Goal) -> Vec<Pose> {
-    goal.poses
-        .iter()
-        .map(|p| Pose::new(p.x * 6.0, p.y * 6.0, p.theta))
-        .collect()
-}
+mod common;
+use common::{body, spread};
 
 fn schedule_for(goal: &Goal, starts: &[Pose], kinds: Vec<RobotKind>) -> Schedule {
     let p = plan(

@@ -3,19 +3,10 @@
 //! re-planned (another robot takes its slot) and the stall is reported.
 
 use puzzle_coordinator::{PlanOptions, Schedule, ScheduleSettings, plan};
-use puzzle_shared::{BodyGeometry, Goal, GoalLayout, Pose, RobotKind, Task};
+use puzzle_shared::{Goal, GoalLayout, Pose, RobotKind, Task};
 
-fn body() -> BodyGeometry {
-    BodyGeometry::puzzlebot()
-}
-
-/// The goal's slot poses spread out six times, so nothing is coupled yet.
-fn spread(goal: &Goal) -> Vec<Pose> {
-    goal.poses
-        .iter()
-        .map(|p| Pose::new(p.x * 6.0, p.y * 6.0, p.theta))
-        .collect()
-}
+mod common;
+use common::{body, spread};
 
 fn schedule_with_root(goal: &Goal, starts: &[Pose], root: usize) -> Schedule {
     let p = plan(
