@@ -145,15 +145,48 @@ impl CoordinatorRole {
         conn: &[ConnPair],
         poses: &[Pose],
         u_hat: &[[f64; 2]],
+        tasks: &[Task],
     ) -> Vec<(usize, [f64; 2])> {
         let mut out = Vec::new();
         for members in assemblies {
+            if let Some(u) = self.pushed(members, u_hat, tasks) {
+                out.extend(members.iter().copied().zip(u));
+                continue;
+            }
             let commands = self
                 .solve_one(members, poses, u_hat, conn)
                 .commands(members.len());
             out.extend(members.iter().copied().zip(commands));
         }
         out
+    }
+
+    /// A pilot carried to its slot: a pilot and a non-pilot never roll together (the pilot's
+    /// slowest speed is above the non-pilot's fastest), so while the non-pilot docks the two,
+    /// the pilot's wheels stand still and the non-pilot pushes, its û made feasible (the agent's
+    /// push command already keeps the coupling within its play). The eq. 6 QP would instead hold
+    /// the pusher to what the pilot's polygon allows.
+    fn pushed(
+        &self,
+        members: &[usize],
+        u_hat: &[[f64; 2]],
+        tasks: &[Task],
+    ) -> Option<Vec<[f64; 2]>> {
+        let [a, b] = members[..] else {
+            return None;
+        };
+        let (pilot, pusher) = match (self.profiles[a].kind, self.profiles[b].kind) {
+            (RobotKind::Pilot, RobotKind::NonPilot) => (0, b),
+            (RobotKind::NonPilot, RobotKind::Pilot) => (1, a),
+            _ => return None,
+        };
+        if !matches!(tasks.get(pusher), Some(Task::Dock { .. })) {
+            return None;
+        }
+        let (v, w) = self.profiles[pusher].clamp_keep_speed(u_hat[pusher][0], u_hat[pusher][1]);
+        let mut u = vec![[v, w]; 2];
+        u[pilot] = [0.0, 0.0];
+        Some(u)
     }
 
     fn solve_one(

@@ -1116,7 +1116,7 @@ pub fn run_coordinator(
         let u_hat: Vec<[f64; 2]> = u_hat.into_iter().map(|u| u.unwrap_or([0.0; 2])).collect();
         // Each member's u* on its own topic: only members of assemblies wake for it.
         let mut sent = Vec::new();
-        for (r, u) in role.solve(&d.assemblies, &d.conn, poses, &u_hat) {
+        for (r, u) in role.solve(&d.assemblies, &d.conn, poses, &u_hat, &d.tasks) {
             let topic = names::agent_ustar(&cfg.swarm, ids[r]);
             let ustar = Message::UStar {
                 commands: vec![(r as u32, u)],

@@ -160,7 +160,7 @@ impl Simulation {
         let mut u_star: Vec<Option<[f64; 2]>> = vec![None; n];
         for (r, u) in self
             .coordinator
-            .solve(&d.assemblies, &d.conn, &poses, &u_hat)
+            .solve(&d.assemblies, &d.conn, &poses, &u_hat, &d.tasks)
         {
             u_star[r] = Some(u);
         }

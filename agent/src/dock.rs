@@ -68,6 +68,9 @@ pub struct DockParams {
     pub backoff_extra: f64,
     pub max_lateral_error: f64,
     pub max_heading_error: f64,
+    /// A leader that moved less than this in 100 ticks of the approach is pressed against
+    /// something (0.002; less for a slow assembly).
+    pub stuck_move: f64,
 }
 
 impl Default for DockParams {
@@ -93,6 +96,7 @@ impl Default for DockParams {
             backoff_extra: 0.04,
             max_lateral_error: 0.003,
             max_heading_error: 5f64.to_radians(),
+            stuck_move: 0.002,
         }
     }
 }
@@ -344,7 +348,7 @@ pub fn staged_command(
     // A robot that commands motion but has not moved is pressed against something: the world
     // (like a real body) refuses to interpenetrate. Back straight out of it.
     let moved = (me.position() - Vec2::new(state.anchor_pos[0], state.anchor_pos[1])).norm();
-    if moved > 0.002 {
+    if moved > params.stuck_move {
         state.anchor_pos = [me.x, me.y];
         state.still_ticks = 0;
     } else {

@@ -192,7 +192,7 @@ impl Agent {
                         profile: &view.profiles[k],
                     })
                     .collect();
-                let params = self.settings.dock;
+                let params = carrying_params(&self.settings.dock, &movers);
                 self.blocked_by.clear();
                 if self.dock.is_none_or(|(p, _)| p != pair) {
                     let search = dock::corridors(&target, &movers, &obstacles, &params);
@@ -231,7 +231,11 @@ impl Agent {
                 }
                 let (_, state) = self.dock.as_mut().expect("docking state was just set");
                 let normal = me.rotate(self.profile.body.points[my_point].normal());
-                dock::staged_command(state, &target, normal, &movers, &obstacles, &params)
+                let u = dock::staged_command(state, &target, normal, &movers, &obstacles, &params);
+                match carried_gains(&movers) {
+                    Some(g) => push_command(u, g, &self.profile),
+                    None => u,
+                }
             }
         }
     }
@@ -264,6 +268,101 @@ impl Agent {
             PwmWeights::for_profile(&self.profile),
         )
     }
+}
+
+/// The docking law's tuning for an assembly that holds a pilot. The slowest a pilot's wheels
+/// turn (k_v · M_min = 0.144 m/s) is faster than a non-pilot can drive at all (0.11 m/s), so the
+/// two can never roll together: the pilot's wheels stay below their dead band (stopped) and the
+/// non-pilot pushes it ([`push_command`]). The law then plans for the assembly's own, slower
+/// motion, and a slow approach is not taken for a stuck one.
+fn carrying_params(params: &DockParams, movers: &[MoverBody<'_>]) -> DockParams {
+    let Some([g_v, _]) = carried_gains(movers) else {
+        return *params;
+    };
+    let v = CARRY_SPEED * g_v;
+    DockParams {
+        v_cruise: params.v_cruise.min(v),
+        v_creep: params.v_creep.min(v),
+        v_transit: params.v_transit.min(v),
+        stuck_move: params.stuck_move * v / params.v_cruise,
+        // The axis-tracking law's ω grows as its speed falls (ω_n² e / v): slowed as much, it
+        // asks for turns the pushed assembly can make.
+        omega_n: params.omega_n * v / params.v_cruise,
+        ..*params
+    }
+}
+
+/// How fast a non-pilot pushes a pilot it holds, m/s, and how fast it may turn, rad/s: the push
+/// moves its contact with the pilot by less than the 0.05 m/s a coupling absorbs (the knob's
+/// play), and keeps the pilot's own command below its dead band.
+pub const CARRY_SPEED: f64 = 0.03;
+pub const CARRY_TURN: f64 = 1.0;
+
+/// Weight of a pilot's (four geared) wheels against a non-pilot's in the skid-steer model of a
+/// rigid assembly, and of sliding sideways against rolling: the world's own model.
+const PILOT_WHEEL_WEIGHT: f64 = 2.0;
+const LATERAL_WEIGHT: f64 = 1.0;
+/// Distance between a robot's two drive wheels, metres.
+const WHEEL_BASE: f64 = 0.04;
+
+/// For a leader (a non-pilot, `movers[0]`) pushing an assembly whose pilots' wheels stand still:
+/// how much of the leader's forward speed and of its turn rate the assembly takes on, by the
+/// skid-steer model (the assembly's twist is the weighted least-squares compromise of every
+/// wheel's rolling along its heading and not sliding across it). `None` when the assembly holds
+/// no pilot or the leader is one.
+pub fn carried_gains(movers: &[MoverBody<'_>]) -> Option<[f64; 2]> {
+    let leader = movers.first()?;
+    if movers.len() < 2
+        || leader.profile.kind == RobotKind::Pilot
+        || movers.iter().all(|m| m.profile.kind != RobotKind::Pilot)
+    {
+        return None;
+    }
+    let c = movers
+        .iter()
+        .fold(Vec2::zeros(), |a, m| a + m.pose.position())
+        / movers.len() as f64;
+    let half = WHEEL_BASE / 2.0;
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    // Right-hand sides for a unit forward speed and a unit turn rate of the leader.
+    let mut atb = nalgebra::Matrix3x2::<f64>::zeros();
+    for (k, m) in movers.iter().enumerate() {
+        let w = if m.profile.kind == RobotKind::Pilot {
+            PILOT_WHEEL_WEIGHT
+        } else {
+            1.0
+        };
+        let h = m.pose.heading();
+        let nrm = Vec2::new(-h.y, h.x);
+        for side in [1.0, -1.0] {
+            let r = m.pose.position() + nrm * (side * half) - c;
+            let perp = Vec2::new(-r.y, r.x);
+            let roll = nalgebra::Vector3::new(h.x, h.y, h.dot(&perp));
+            let slide = nalgebra::Vector3::new(nrm.x, nrm.y, nrm.dot(&perp));
+            ata += roll * roll.transpose() * w + slide * slide.transpose() * (w * LATERAL_WEIGHT);
+            if k == 0 {
+                // Wheel speed v − side·ω·half for the leader's (v, ω); the others stand still.
+                atb.column_mut(0).axpy(w, &roll, 1.0);
+                atb.column_mut(1).axpy(-w * side * half, &roll, 1.0);
+            }
+        }
+    }
+    let x = ata.lu().solve(&atb)?;
+    // The assembly's speed along the leader's heading and its turn rate, per unit of each.
+    let h = leader.pose.heading();
+    let g_v = x[(0, 0)] * h.x + x[(1, 0)] * h.y;
+    let g_w = x[(2, 1)];
+    (g_v > 1e-3 && g_w > 1e-3).then_some([g_v, g_w])
+}
+
+/// The leader's command that makes a pushed assembly move as the docking law asked, `u` =
+/// [v, ω] for the assembly: each part divided by the assembly's gain, within the push limits and
+/// the leader's polygon.
+pub fn push_command(u: [f64; 2], gains: [f64; 2], profile: &RobotProfile) -> [f64; 2] {
+    let v = (u[0] / gains[0]).clamp(-CARRY_SPEED, CARRY_SPEED);
+    let w = (u[1] / gains[1]).clamp(-CARRY_TURN, CARRY_TURN);
+    let (v, w) = profile.clamp_keep_speed(v, w);
+    [v, w]
 }
 
 /// Leader mimic (Alg. 3: û_j = û_i for a coupled, non-busy robot j). We transfer the leader's

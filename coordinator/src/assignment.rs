@@ -1,6 +1,6 @@
 //! Alg. 1 (find existing connection pairs) and Alg. 2 (connection-pair assignment).
 
-use crate::order::{LaneParams, build_order};
+use crate::order::{LaneParams, build_order, build_order_with_pilots};
 use puzzle_shared::geometry::BodyGeometry;
 use puzzle_shared::goal::coincident_points;
 use puzzle_shared::{Goal, Pose, Vec2};
@@ -42,6 +42,11 @@ pub struct Plan {
     pub lanes: Vec<[Vec<usize>; 2]>,
     #[serde(skip)]
     pub approach: Vec<i8>,
+    /// `unit_pair[k]`: pair k joins a pilot and the non-pilot that carries it, made wherever
+    /// the pilot stands before the two dock into the goal as one (its `after` is empty; the
+    /// unit's pair into the goal waits for it).
+    #[serde(skip)]
+    pub unit_pair: Vec<bool>,
 }
 
 /// Why a plan could not be made.
@@ -329,13 +334,30 @@ pub fn plan(
                 options.pilot_slots.is_empty() || options.pilot_slots.contains(&s) == root_is_pilot
             })
             .collect();
+        // Reserved pilot slots: a root from which every other pilot has a unit to arrive in;
+        // failing that, one from which the goal plans at all.
+        let reserved: Vec<bool> = (0..n).map(|s| options.pilot_slots.contains(&s)).collect();
+        let first_roots = roots.clone();
+        let mut with_units = reserved.iter().any(|r| *r);
         loop {
             let p = clear_placement(goal, poses, body, &candidates, PLACEMENT_MARGIN, &roots);
-            let buildable =
-                n < 2 || build_order(goal, body, p.root_slot, &LaneParams::default()).is_ok();
+            let params = LaneParams::default();
+            let buildable = n < 2
+                || if with_units {
+                    build_order_with_pilots(goal, body, p.root_slot, &reserved, &params).is_ok()
+                } else {
+                    build_order(goal, body, p.root_slot, &params).is_ok()
+                };
             roots[p.root_slot] = false;
-            if buildable || roots.iter().all(|r| !r) {
+            if buildable {
                 break p;
+            }
+            if roots.iter().all(|r| !r) {
+                if !with_units {
+                    break p;
+                }
+                with_units = false;
+                roots = first_roots.clone();
             }
         }
     });
@@ -397,7 +419,10 @@ pub fn plan(
                 .unwrap_or(0)
         }
     };
-    let o = order_pairs(goal, body, root_slot)?;
+    let pilot_slot: Vec<bool> = (0..n)
+        .map(|s| options.pilots.get(robot_of[s]).copied().unwrap_or(false))
+        .collect();
+    let o = order_pairs(goal, body, root_slot, &pilot_slot)?;
     Ok(Plan {
         slot_of,
         robot_of,
@@ -408,6 +433,7 @@ pub fn plan(
         after: o.after,
         lanes: o.lanes,
         approach: o.approach,
+        unit_pair: o.unit_pair,
     })
 }
 
@@ -455,9 +481,9 @@ impl Plan {
         };
         let sub_root = kept.iter().position(|&s| s == root).unwrap_or(0);
         let o = if kept.is_empty() {
-            order_pairs(&Goal { poses: Vec::new() }, body, 0)?
+            order_pairs(&Goal { poses: Vec::new() }, body, 0, &[])?
         } else {
-            order_pairs(&sub, body, sub_root).map_err(|e| match e {
+            order_pairs(&sub, body, sub_root, &[]).map_err(|e| match e {
                 PlanError::NoContact { a, b } => PlanError::NoContact {
                     a: kept[a],
                     b: kept[b],
@@ -481,7 +507,7 @@ impl Plan {
             lanes[kept[k]] = l.map(|v| v.into_iter().map(|t| kept[t]).collect());
             approach[kept[k]] = o.approach[k];
         }
-        let (mst_weight, after) = (o.weight, o.after);
+        let (mst_weight, after, unit_pair) = (o.weight, o.after, o.unit_pair);
         Ok((
             Plan {
                 pairs,
@@ -490,6 +516,7 @@ impl Plan {
                 after,
                 lanes,
                 approach,
+                unit_pair,
                 ..self.clone()
             },
             kept,
@@ -503,8 +530,15 @@ impl Plan {
 /// Alg. 2 sorts the MST's edges by length; on a lattice every edge ties, and an order that
 /// ignores how a robot reaches its slot walls slots in. The order is instead planned by
 /// disassembly ([`crate::order`]): each slot's pair joins it to a neighbour placed before it,
-/// and a pair waits for the pairs whose lanes its slot would obstruct.
-fn order_pairs(goal: &Goal, body: &BodyGeometry, root_slot: usize) -> Result<Ordered, PlanError> {
+/// and a pair waits for the pairs whose lanes its slot would obstruct. Where `pilot_slot` marks
+/// pilots beyond the root, each arrives in a unit with a non-pilot if the goal allows it
+/// ([`build_order_with_pilots`]), else on its own.
+fn order_pairs(
+    goal: &Goal,
+    body: &BodyGeometry,
+    root_slot: usize,
+    pilot_slot: &[bool],
+) -> Result<Ordered, PlanError> {
     let n = goal.len();
     if n < 2 {
         return Ok(Ordered {
@@ -513,9 +547,12 @@ fn order_pairs(goal: &Goal, body: &BodyGeometry, root_slot: usize) -> Result<Ord
             after: Vec::new(),
             lanes: vec![[Vec::new(), Vec::new()]; n],
             approach: vec![0; n],
+            unit_pair: Vec::new(),
         });
     }
-    let order = build_order(goal, body, root_slot, &LaneParams::default())
+    let params = LaneParams::default();
+    let order = build_order_with_pilots(goal, body, root_slot, pilot_slot, &params)
+        .or_else(|_| build_order(goal, body, root_slot, &params))
         .map_err(|e| PlanError::Unbuildable(e.to_string()))?;
     debug_assert_eq!(order.order[0], root_slot);
     // Pair k places slot order[k + 1].
@@ -539,20 +576,29 @@ fn order_pairs(goal: &Goal, body: &BodyGeometry, root_slot: usize) -> Result<Ord
             slot_distance: length,
         });
     }
+    // The second slot of a unit is placed by the pair inside the unit, made first; the unit's
+    // pair into the goal waits for it.
+    let second = |s: usize| order.unit[s].is_some_and(|o| order.parent[s] == o);
     let after = order.order[1..]
         .iter()
         .map(|&s| {
-            order.after[s]
+            let mut a: Vec<usize> = order.after[s]
                 .iter()
                 .filter(|&&t| t != root_slot)
                 .map(|&t| pair_of_slot[t])
-                .collect()
+                .collect();
+            if let Some(o) = order.unit[s].filter(|_| !second(s)) {
+                a.push(pair_of_slot[o]);
+            }
+            a
         })
         .collect();
+    let unit_pair = order.order[1..].iter().map(|&s| second(s)).collect();
     Ok(Ordered {
         pairs,
         weight: mst_weight,
         after,
+        unit_pair,
         approach: order.approach.iter().map(|&a| a as i8).collect(),
         lanes: order.lanes,
     })
@@ -560,6 +606,7 @@ fn order_pairs(goal: &Goal, body: &BodyGeometry, root_slot: usize) -> Result<Ord
 
 /// What [`order_pairs`] returns.
 struct Ordered {
+    unit_pair: Vec<bool>,
     pairs: Vec<GoalPair>,
     weight: f64,
     after: Vec<Vec<usize>>,

@@ -74,6 +74,11 @@ pub struct BuildOrder {
     /// reverse (k = 1).
     #[serde(skip)]
     pub lanes: Vec<[Vec<usize>; 2]>,
+    /// `unit[s]`: the other slot of the two-slot unit `s` arrives with, if any (a pilot's slot
+    /// and its helper's, see [`build_order_with_pilots`]). In `order` the unit's slot that docks
+    /// to the placed part comes first and its `parent` is placed; the other's parent is the
+    /// first, and its `after` is empty (that pair is made wherever the pilot stands).
+    pub unit: Vec<Option<usize>>,
 }
 
 /// Why no order could be found.
@@ -206,63 +211,178 @@ fn hops(adj: &[Vec<usize>], root: usize) -> Vec<usize> {
     dist
 }
 
-/// Whether every present slot but `without` is reached from `root` through present slots.
-fn connected_without(adj: &[Vec<usize>], present: &[bool], root: usize, without: usize) -> bool {
-    let want = present.iter().filter(|p| **p).count() - 1;
-    let mut seen = vec![false; adj.len()];
-    seen[root] = true;
-    seen[without] = true;
-    let mut stack = vec![root];
-    let mut count = 1;
-    while let Some(s) = stack.pop() {
-        for &t in &adj[s] {
-            if present[t] && !seen[t] {
-                seen[t] = true;
-                count += 1;
-                stack.push(t);
+/// What the disassembly sees of the goal: lanes, sides, touching neighbours, the root, and
+/// which slots hold pilots.
+struct Parts<'a> {
+    lanes: &'a [[Vec<usize>; 2]],
+    sides: &'a [[Vec<usize>; 2]],
+    adj: &'a [Vec<usize>],
+    root: usize,
+    pilot: &'a [bool],
+    poses: &'a [Pose],
+}
+
+impl Parts<'_> {
+    /// Whether the slots `cells` can leave together along lane `k` (0: forward, 1: reverse):
+    /// nothing present but themselves obstructs any of their lanes.
+    fn free(&self, cells: &[usize], k: usize, present: &[bool]) -> bool {
+        cells.iter().all(|&s| {
+            self.lanes[s][k]
+                .iter()
+                .all(|&o| !present[o] || cells.contains(&o))
+        })
+    }
+
+    /// Whether `cells` would arrive between a present slot on their left and one on their right.
+    fn notched(&self, cells: &[usize], present: &[bool]) -> bool {
+        (0..2).all(|side| {
+            cells.iter().any(|&s| {
+                self.sides[s][side]
+                    .iter()
+                    .any(|&t| present[t] && !cells.contains(&t))
+            })
+        })
+    }
+
+    /// Whether every present slot but `cells` is reached from the root through present slots.
+    fn connected_without(&self, present: &[bool], cells: &[usize]) -> bool {
+        let want = present.iter().filter(|p| **p).count() - cells.len();
+        let mut seen = vec![false; self.adj.len()];
+        for &c in cells {
+            seen[c] = true;
+        }
+        seen[self.root] = true;
+        let mut stack = vec![self.root];
+        let mut count = 1;
+        while let Some(s) = stack.pop() {
+            for &t in &self.adj[s] {
+                if present[t] && !seen[t] {
+                    seen[t] = true;
+                    count += 1;
+                    stack.push(t);
+                }
             }
         }
+        count == want
     }
-    count == want
+
+    /// The lane by which `cells` can leave now, if any.
+    fn leaves(&self, cells: &[usize], present: &[bool]) -> Option<f64> {
+        if self.notched(cells, present) || !self.connected_without(present, cells) {
+            return None;
+        }
+        [(0, 1.0), (1, -1.0)]
+            .into_iter()
+            .find(|&(k, _)| self.free(cells, k, present))
+            .map(|(_, dir)| dir)
+    }
+
+    /// The present non-pilot neighbours that could come out together with pilot slot `p`: in
+    /// front of it or behind it with its heading, so that pushing the pilot (whose wheels stay
+    /// below their dead band) drives the two straight rather than round (a neighbour at the
+    /// pilot's side would turn them about the pilot's stopped wheels).
+    fn helpers<'b>(&'b self, p: usize, present: &'b [bool]) -> impl Iterator<Item = usize> + 'b {
+        self.adj[p].iter().copied().filter(move |&h| {
+            let q = self.poses[p].relative(&self.poses[h]);
+            present[h]
+                && !self.pilot[h]
+                && h != self.root
+                && q.theta.abs() < 1e-9
+                && q.y.abs() < 0.25 * q.x.abs()
+        })
+    }
 }
 
-/// Takes the goal apart, slot by slot in `by_preference` order wherever one can leave: the
-/// slots in removal order and each one's lane (+1 forward, −1 reverse), or the slots left when
-/// none can.
+/// Takes the goal apart in `by_preference` order wherever a slot can leave: the slots in removal
+/// order and each one's lane (+1 forward, −1 reverse), or the slots left when none can. A pilot's
+/// slot (other than the root) leaves only together with a neighbouring non-pilot's (the pair of
+/// them arrives as one assembly), and a non-pilot that is the last such partner left for a pilot
+/// stays for it. A unit is recorded as (the slot that docks to the rest, then the other).
 fn peel(
     by_preference: &[usize],
-    lanes: &[[Vec<usize>; 2]],
-    sides: &[[Vec<usize>; 2]],
-    adj: &[Vec<usize>],
-    root: usize,
-) -> Result<(Vec<usize>, Vec<f64>), Vec<usize>> {
-    let n = adj.len();
+    parts: &Parts<'_>,
+) -> Result<(Vec<usize>, Vec<f64>, Vec<Option<usize>>), Vec<usize>> {
+    let n = parts.adj.len();
     let mut present = vec![true; n];
     let mut approach = vec![1.0; n];
+    let mut unit = vec![None; n];
     let mut removed = Vec::with_capacity(n);
-    let free = |s: usize, k: usize, present: &[bool]| lanes[s][k].iter().all(|&o| !present[o]);
-    for _ in 1..n {
-        let pick = by_preference.iter().copied().find(|&s| {
-            present[s]
-                && (free(s, 0, &present) || free(s, 1, &present))
-                && !notched(&sides[s], &present)
-                && connected_without(adj, &present, root, s)
-        });
-        let Some(s) = pick else {
-            return Err((0..n).filter(|&s| present[s] && s != root).collect());
+    while removed.len() + 1 < n {
+        let mut pick = None;
+        for &s in by_preference {
+            if !present[s] {
+                continue;
+            }
+            if parts.pilot[s] {
+                let found = parts
+                    .helpers(s, &present)
+                    .find_map(|h| parts.leaves(&[s, h], &present).map(|dir| (vec![s, h], dir)));
+                if found.is_some() {
+                    pick = found;
+                    break;
+                }
+                continue;
+            }
+            // The last partner a pilot still has stays until the pilot leaves with it.
+            let needed = parts.adj[s].iter().any(|&p| {
+                present[p]
+                    && parts.pilot[p]
+                    && p != parts.root
+                    && parts.helpers(p, &present).all(|h| h == s)
+            });
+            if needed {
+                continue;
+            }
+            if let Some(dir) = parts.leaves(&[s], &present) {
+                pick = Some((vec![s], dir));
+                break;
+            }
+        }
+        let Some((cells, dir)) = pick else {
+            return Err((0..n).filter(|&s| present[s] && s != parts.root).collect());
         };
-        approach[s] = if free(s, 0, &present) { 1.0 } else { -1.0 };
-        present[s] = false;
-        removed.push(s);
+        for &c in &cells {
+            present[c] = false;
+            approach[c] = dir;
+        }
+        if let [p, h] = cells[..] {
+            // The slot that docks to the rest: the non-pilot where it touches the rest.
+            let touches = |s: usize| parts.adj[s].iter().any(|&t| present[t]);
+            let (first, second) = if touches(h) { (h, p) } else { (p, h) };
+            unit[p] = Some(h);
+            unit[h] = Some(p);
+            // Removal order is the reverse of the build order.
+            removed.push(second);
+            removed.push(first);
+        } else {
+            removed.push(cells[0]);
+        }
     }
-    Ok((removed, approach))
+    Ok((removed, approach, unit))
 }
 
-/// Plans the build order of `goal` grown from `root` (module docs).
+/// Plans the build order of `goal` grown from `root` (module docs), every slot placed by one
+/// robot.
 pub fn build_order(
     goal: &Goal,
     body: &BodyGeometry,
     root: usize,
+    params: &LaneParams,
+) -> Result<BuildOrder, OrderError> {
+    build_order_with_pilots(goal, body, root, &vec![false; goal.len()], params)
+}
+
+/// Plans the build order of `goal` grown from `root` where `pilot[s]` says slot `s` holds a
+/// pilot. A pilot does not move on its own (§VII-B: its dead band and turning radius make fine
+/// alignment impossible), so every pilot's slot but the root's is placed together with a
+/// neighbouring non-pilot's as one unit: that robot first docks to the pilot wherever the pilot
+/// stands, and the two then dock into the goal as one assembly. The disassembly takes such a
+/// unit out only when both slots can leave along one lane together.
+pub fn build_order_with_pilots(
+    goal: &Goal,
+    body: &BodyGeometry,
+    root: usize,
+    pilot: &[bool],
     params: &LaneParams,
 ) -> Result<BuildOrder, OrderError> {
     let n = goal.len();
@@ -272,6 +392,17 @@ pub fn build_order(
     let adj = adjacency(goal, body);
     let lanes = lane_obstructions(goal, body, params);
     let sides = lateral_neighbours(goal, &adj);
+    let pilot: Vec<bool> = (0..n)
+        .map(|s| pilot.get(s).copied().unwrap_or(false))
+        .collect();
+    let parts = Parts {
+        lanes: &lanes,
+        sides: &sides,
+        adj: &adj,
+        root,
+        pilot: &pilot,
+        poses: &goal.poses,
+    };
     let dist = hops(&adj, root);
     let centre = goal.poses[root].position();
     let far = |s: usize| (goal.poses[s].position() - centre).norm();
@@ -291,7 +422,7 @@ pub fn build_order(
     for cmp in strategies {
         let mut by_preference: Vec<usize> = (0..n).filter(|&s| s != root).collect();
         by_preference.sort_by(|&a, &b| cmp(a, b).then(a.cmp(&b)));
-        match peel(&by_preference, &lanes, &sides, &adj, root) {
+        match peel(&by_preference, &parts) {
             Ok(p) => {
                 peeled = Some(p);
                 break;
@@ -301,7 +432,7 @@ pub fn build_order(
             }
         }
     }
-    let Some((mut removed, approach)) = peeled else {
+    let Some((mut removed, approach, unit)) = peeled else {
         return Err(first_error.expect("a strategy failed"));
     };
     removed.push(root);
@@ -311,42 +442,64 @@ pub fn build_order(
     for (k, &s) in order.iter().enumerate() {
         pos[s] = k;
     }
-    // Parent: a neighbour placed earlier, the one nearest the root (ties: the lower slot).
+    // The slot of a unit placed second is placed when the first is: constraints on it are the
+    // first's.
+    let second = |s: usize| unit[s].is_some_and(|o| pos[o] < pos[s]);
+    let rep = |s: usize| {
+        if second(s) {
+            unit[s].expect("a unit")
+        } else {
+            s
+        }
+    };
+    // Parent: a neighbour placed earlier, the one nearest the root (ties: the lower slot); the
+    // second slot of a unit docks to the first.
     let mut parent = vec![root; n];
     for &s in &order[1..] {
-        parent[s] = adj[s]
-            .iter()
-            .copied()
-            .filter(|&t| pos[t] < pos[s])
-            .min_by_key(|&t| (dist[t], t))
-            .expect("disassembly keeps every removed slot touching the rest");
+        parent[s] = if second(s) {
+            unit[s].expect("a unit")
+        } else {
+            adj[s]
+                .iter()
+                .copied()
+                .filter(|&t| pos[t] < pos[s] && unit[s] != Some(t))
+                .min_by_key(|&t| (dist[t], t))
+                .expect("disassembly keeps every removed slot touching the rest")
+        };
     }
     let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
+    let mut require = |s: usize, t: usize| {
+        let (s, t) = (rep(s), rep(t));
+        if s != t && pos[s] > pos[t] && !after[s].contains(&t) {
+            after[s].push(t);
+        }
+    };
     for &s in &order[1..] {
-        after[s].push(parent[s]);
+        if !second(s) {
+            require(s, parent[s]);
+        }
     }
     for t in 0..n {
         let k = if approach[t] > 0.0 { 0 } else { 1 };
         for &s in &lanes[t][k] {
-            if pos[s] > pos[t] && !after[s].contains(&t) {
-                after[s].push(t);
-            }
+            require(s, t);
         }
     }
     // Of a slot's two sides, the one filled later must wait for the slot (so both are never
     // present when it arrives).
     for s in 0..n {
-        let first = |side: &Vec<usize>| side.iter().map(|&t| pos[t]).min();
+        let first = |side: &Vec<usize>| side.iter().map(|&t| pos[rep(t)]).min();
         if let (Some(a), Some(b)) = (first(&sides[s][0]), first(&sides[s][1])) {
-            let later = order[a.max(b)];
-            if pos[later] > pos[s] && !after[later].contains(&s) {
-                after[later].push(s);
-            }
+            require(order[a.max(b)], s);
         }
     }
     let mut layer = vec![0; n];
     for &s in &order[1..] {
-        layer[s] = 1 + after[s].iter().map(|&t| layer[t]).max().unwrap_or(0);
+        layer[s] = if second(s) {
+            layer[parent[s]]
+        } else {
+            1 + after[s].iter().map(|&t| layer[t]).max().unwrap_or(0)
+        };
     }
     for a in &mut after {
         a.sort_unstable();
@@ -358,6 +511,7 @@ pub fn build_order(
         after,
         layer,
         lanes,
+        unit,
     })
 }
 

@@ -174,6 +174,9 @@ pub struct Schedule {
     /// `pair_of_slot[s]`: the pair of the executed plan that places slot `s` (none: the root,
     /// or a slot the plan leaves out).
     pair_of_slot: Vec<Option<usize>>,
+    /// `unit_partner[s]`: the slot that arrives together with slot `s` (a pilot's and its
+    /// carrier's), if any.
+    unit_partner: Vec<Option<usize>>,
     /// Every pair that stopped without being done.
     stalls: Vec<Stall>,
 }
@@ -206,6 +209,7 @@ impl Schedule {
             clearing: vec![None; n],
             lane_reach: 0.0,
             pair_of_slot: Vec::new(),
+            unit_partner: Vec::new(),
             stalls: Vec::new(),
         }
         .with_derived()
@@ -347,6 +351,7 @@ impl Schedule {
                         after: Vec::new(),
                         lanes: vec![[Vec::new(), Vec::new()]; n],
                         approach: vec![0; n],
+                        unit_pair: Vec::new(),
                         ..self.full_plan.clone()
                     };
                 }
@@ -358,6 +363,7 @@ impl Schedule {
                         after: Vec::new(),
                         lanes: vec![[Vec::new(), Vec::new()]; n],
                         approach: vec![0; n],
+                        unit_pair: Vec::new(),
                         ..self.full_plan.clone()
                     };
                 }
@@ -562,6 +568,12 @@ impl Schedule {
             if !self.plan.after[k].iter().all(|&j| self.done[j]) {
                 continue;
             }
+            if self.plan.unit_pair.get(k).copied().unwrap_or(false) {
+                if let Some(exec) = self.unit_dock(k, comp, tick) {
+                    self.exec.push(exec);
+                }
+                continue;
+            }
             if self.settings.grow_from_root && !anchored[comp[ra]] && !anchored[comp[rb]] {
                 continue;
             }
@@ -596,6 +608,9 @@ impl Schedule {
             if !assembly_ok && comp_size(comp, comp[mover]) > 1 {
                 continue;
             }
+            // A pilot is carried: the non-pilot holding it leads (it pushes, the pilot's wheels
+            // stand still).
+            let mover = self.carrier_of(mover, comp).unwrap_or(mover);
             let Some(approach) = self.choose_lane(self.plan.slot_of[mover], &placed) else {
                 continue;
             };
@@ -658,11 +673,14 @@ impl Schedule {
             }
             let p = self.plan.pairs[e.pair];
             let (ra, _) = self.pair_robots(e.pair);
-            let (mover_slot, mover_point, anchor_slot, anchor_point) = if e.mover == ra {
-                (p.slot_a, p.point_a, p.slot_b, p.point_b)
+            // The mover leads its assembly: its goal pose relative to the anchor's robot. (A
+            // carrier leads its pilot; the pair's own points share their sides' normals.)
+            let (mover_point, anchor_slot, anchor_point) = if comp[e.mover] == comp[ra] {
+                (p.point_a, p.slot_b, p.point_b)
             } else {
-                (p.slot_b, p.point_b, p.slot_a, p.point_a)
+                (p.point_b, p.slot_a, p.point_a)
             };
+            let mover_slot = self.plan.slot_of[e.mover];
             let relative = self.goal.poses[anchor_slot].relative(&self.goal.poses[mover_slot]);
             tasks[e.mover] = Task::Dock {
                 pair: e.pair,
@@ -688,33 +706,40 @@ impl Schedule {
         }
     }
 
-    /// The lane a mover into `slot` arrives by: one no placed slot obstructs, whose strip
-    /// overlaps no executing mover's, the build order's own lane first. `None`: none now.
+    /// The lane a mover into `slot` arrives by (with its unit's other slot, if any): one no
+    /// placed slot obstructs, whose strip overlaps no executing mover's, the build order's own
+    /// lane first. `None`: none now.
     fn choose_lane(&self, slot: usize, placed: &[bool]) -> Option<i8> {
         let half_body = self.body.side / 2.0;
         let half_w = half_body + self.settings.lane_margin;
-        let strip = |s: usize, a: i8| {
-            lane_strip(&self.goal.poses[s], a, self.lane_reach, half_body, half_w)
+        let strips = |s: usize, a: i8| -> Vec<Vec<puzzle_shared::Vec2>> {
+            self.cells_of(s)
+                .into_iter()
+                .map(|c| lane_strip(&self.goal.poses[c], a, self.lane_reach, half_body, half_w))
+                .collect()
         };
         let busy: Vec<Vec<puzzle_shared::Vec2>> = self
             .exec
             .iter()
             .filter(|e| e.helper.is_none())
-            .map(|e| strip(self.plan.slot_of[e.mover], e.approach))
+            .flat_map(|e| strips(self.plan.slot_of[e.mover], e.approach))
             .collect();
         let planned = self.plan.approach.get(slot).copied().unwrap_or(1);
         let planned = if planned == 0 { 1 } else { planned };
+        let cells = self.cells_of(slot);
         [planned, -planned].into_iter().find(|&a| {
             let k = if a > 0 { 0 } else { 1 };
-            let free = self
-                .plan
-                .lanes
-                .get(slot)
-                .is_none_or(|l| l[k].iter().all(|&t| !placed[t]));
-            let mine = strip(slot, a);
-            free && busy
-                .iter()
-                .all(|b| puzzle_shared::geometry::penetration(&mine, b).is_none_or(|d| d <= 1e-9))
+            let free = cells.iter().all(|&c| {
+                self.plan
+                    .lanes
+                    .get(c)
+                    .is_none_or(|l| l[k].iter().all(|&t| !placed[t] || cells.contains(&t)))
+            });
+            free && strips(slot, a).iter().all(|mine| {
+                busy.iter().all(|b| {
+                    puzzle_shared::geometry::penetration(mine, b).is_none_or(|d| d <= 1e-9)
+                })
+            })
         })
     }
 
@@ -773,18 +798,84 @@ impl Schedule {
 
     fn index_pairs(&mut self) {
         self.pair_of_slot = vec![None; self.goal.len()];
+        self.unit_partner = vec![None; self.goal.len()];
         for (k, p) in self.plan.pairs.iter().enumerate() {
             self.pair_of_slot[p.slot_b] = Some(k);
+            if self.plan.unit_pair.get(k).copied().unwrap_or(false) {
+                self.unit_partner[p.slot_a] = Some(p.slot_b);
+                self.unit_partner[p.slot_b] = Some(p.slot_a);
+            }
         }
+    }
+
+    /// The non-pilot that carries pilot `r`: the other member of its two-robot assembly.
+    fn carrier_of(&self, r: usize, comp: &[usize]) -> Option<usize> {
+        if self.kinds[r] != RobotKind::Pilot || comp_size(comp, comp[r]) != 2 {
+            return None;
+        }
+        (0..comp.len())
+            .find(|&o| o != r && comp[o] == comp[r] && self.kinds[o] == RobotKind::NonPilot)
+    }
+
+    /// The slots that arrive together with slot `s`: itself, and its unit's other slot.
+    fn cells_of(&self, s: usize) -> Vec<usize> {
+        std::iter::once(s)
+            .chain(self.unit_partner.get(s).copied().flatten())
+            .collect()
+    }
+
+    /// The pair inside a unit (`k`): the non-pilot docks to its lone pilot where the pilot
+    /// stands, as soon as both are free (they then wait as one for the unit's pair into the goal).
+    fn unit_dock(&self, k: usize, comp: &[usize], tick: u64) -> Option<Exec> {
+        let (ra, rb) = self.pair_robots(k);
+        let (pilot, carrier) = if self.kinds[ra] == RobotKind::Pilot {
+            (ra, rb)
+        } else {
+            (rb, ra)
+        };
+        let free = |r: usize| {
+            self.live[r]
+                && self.in_goal[r]
+                && comp_size(comp, comp[r]) == 1
+                && !self.exec.iter().any(|e| e.mover == r || e.anchor == r)
+        };
+        if self.kinds[carrier] == RobotKind::Pilot || !free(pilot) || !free(carrier) {
+            return None;
+        }
+        let (ps, cs) = (self.plan.slot_of[pilot], self.plan.slot_of[carrier]);
+        let c = *self.goal.contacts_between(&self.body, cs, ps).first()?;
+        Some(Exec {
+            pair: k,
+            mover: carrier,
+            anchor: pilot,
+            started_tick: tick,
+            mover_size: 1,
+            best_error: f64::INFINITY,
+            best_tick: tick,
+            approach: 0,
+            helper: Some(Helper {
+                slot: cs,
+                point: c.point_a,
+                pilot_point: c.point_b,
+                relative: self.goal.poses[ps].relative(&self.goal.poses[cs]),
+            }),
+        })
     }
 
     /// Slots placed now: the root's and those of done pairs.
     fn placed_slots(&self) -> Vec<bool> {
         let mut placed = vec![false; self.goal.len()];
         placed[self.plan.root_slot] = true;
-        for (p, d) in self.plan.pairs.iter().zip(&self.done) {
-            if *d {
+        let unit = |k: usize| self.plan.unit_pair.get(k).copied().unwrap_or(false);
+        for (k, (p, d)) in self.plan.pairs.iter().zip(&self.done).enumerate() {
+            if *d && !unit(k) {
                 placed[p.slot_a] = true;
+                placed[p.slot_b] = true;
+            }
+        }
+        // A unit is in the goal once its first slot is (its pair into the goal is done).
+        for (k, (p, d)) in self.plan.pairs.iter().zip(&self.done).enumerate() {
+            if *d && unit(k) && placed[p.slot_a] {
                 placed[p.slot_b] = true;
             }
         }

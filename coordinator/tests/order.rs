@@ -3,7 +3,8 @@
 
 use proptest::prelude::*;
 use puzzle_coordinator::order::{
-    BuildOrder, LaneParams, build_order, build_order_from_any, first_walled_in,
+    BuildOrder, LaneParams, adjacency, build_order, build_order_from_any, build_order_with_pilots,
+    first_walled_in, obstructs,
 };
 use puzzle_shared::{BodyGeometry, Goal, Pose};
 
@@ -161,4 +162,185 @@ fn the_brute_force_check_finds_a_walled_in_slot() {
     let params = LaneParams::default();
     let rows_first: Vec<usize> = (0..9).collect();
     assert!(first_walled_in(&goal, &body, &rows_first, &params).is_some());
+}
+
+/// Brute-force check of an order with pilot units: walking `sequence` (a slot of a unit stands
+/// for the whole unit; the unit's second slot, placed off the goal, is skipped), every arrival
+/// touches a placed slot, has a lane (one direction for all its slots) that no placed slot
+/// obstructs, and has no placed slot on both its sides. Every pilot but the root's arrives in a
+/// unit with a non-pilot in front of or behind it. Returns the first slot that fails.
+fn first_unit_walled_in(
+    goal: &Goal,
+    order: &BuildOrder,
+    pilot: &[bool],
+    sequence: &[usize],
+) -> Option<usize> {
+    let body = BodyGeometry::puzzlebot();
+    let params = LaneParams::default();
+    let n = goal.len();
+    let adj = adjacency(goal, &body);
+    let rel = |a: usize, b: usize| goal.poses[a].relative(&goal.poses[b]);
+    let mut placed = vec![false; n];
+    for (k, &s) in sequence.iter().enumerate() {
+        if k == 0 {
+            placed[s] = true;
+            continue;
+        }
+        // A unit's second slot is placed with its first.
+        if placed[s] || order.unit[s].is_some_and(|o| order.parent[s] == o) {
+            continue;
+        }
+        let cells: Vec<usize> = std::iter::once(s).chain(order.unit[s]).collect();
+        if let [a, b] = cells[..] {
+            let q = rel(a, b);
+            let fore_aft = q.y.abs() < 0.25 * q.x.abs();
+            if !(pilot[a] ^ pilot[b]) || !fore_aft {
+                return Some(s);
+            }
+        } else if pilot[s] {
+            return Some(s);
+        }
+        let touches = cells.iter().any(|&c| adj[c].iter().any(|&t| placed[t]));
+        let lane_free = [1.0, -1.0].iter().any(|&dir| {
+            cells.iter().all(|&c| {
+                (0..n).all(|o| {
+                    !placed[o]
+                        || !obstructs(&body, &goal.poses[c], dir, 3.0, &goal.poses[o], &params)
+                })
+            })
+        });
+        let notched = [1.0, -1.0].iter().all(|&side| {
+            cells.iter().any(|&c| {
+                adj[c].iter().any(|&t| {
+                    let q = rel(c, t);
+                    placed[t] && !cells.contains(&t) && q.y * side > 2.0 * q.x.abs()
+                })
+            })
+        });
+        if !touches || !lane_free || notched {
+            return Some(s);
+        }
+        for c in cells {
+            placed[c] = true;
+        }
+    }
+    None
+}
+
+/// Random pilot slots (about one in `every`), never the root's.
+fn pilots_of(n: usize, root: usize, every: u64, mut seed: u64) -> Vec<bool> {
+    (0..n)
+        .map(|s| {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            s == root || (seed >> 33) % every == 0
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// With pilots at random slots, every order the planner returns brings each pilot but the
+    /// root's in a unit with a non-pilot along its axis, and neither the order nor a random
+    /// schedule that keeps its constraints walls a unit or a slot in. Goals whose pilots cannot
+    /// all be carried are refused (the schedule then falls back on the order without units).
+    #[test]
+    fn pilot_units_never_wall_a_slot_in(n in 2usize..=64, seed in any::<u64>(), every in 3u64..=8) {
+        let cells = polyomino(n, seed);
+        let goal = goal_of(&cells);
+        let pilot = pilots_of(n, 0, every, seed);
+        let body = BodyGeometry::puzzlebot();
+        if let Ok(order) = build_order_with_pilots(&goal, &body, 0, &pilot, &LaneParams::default()) {
+            prop_assert_eq!(first_unit_walled_in(&goal, &order, &pilot, &order.order), None, "{:?}", order.order);
+            let mut state = seed | 1;
+            let schedule = random_schedule(&order, |k| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state % k as u64) as usize
+            });
+            prop_assert_eq!(first_unit_walled_in(&goal, &order, &pilot, &schedule), None, "{:?}", schedule);
+        }
+    }
+}
+
+#[test]
+fn a_pilot_at_the_end_of_a_line_arrives_with_its_neighbour() {
+    // Pilots at both ends, the root at one: the other pilot cannot dock alone, and once the
+    // middle slot were placed, nothing could carry it. Planned as a unit, the middle robot
+    // docks to the pilot first and the two arrive together.
+    let body = BodyGeometry::puzzlebot();
+    let goal = goal_of(&[(0, 0), (1, 0), (2, 0)]);
+    let pilot = [true, false, true];
+    let order = build_order_with_pilots(&goal, &body, 0, &pilot, &LaneParams::default()).unwrap();
+    assert_eq!(order.order, vec![0, 1, 2]);
+    assert_eq!(order.unit, vec![None, Some(2), Some(1)]);
+    assert_eq!(order.parent[1], 0, "the carrier docks to the placed root");
+    assert_eq!(
+        order.parent[2], 1,
+        "the pilot's pair is made inside the unit"
+    );
+    assert!(order.after[2].is_empty(), "made wherever the pilot stands");
+    assert_eq!(
+        first_unit_walled_in(&goal, &order, &pilot, &order.order),
+        None
+    );
+    // Without the unit the same pilot would have to arrive on its own.
+    assert_eq!(
+        first_unit_walled_in(
+            &goal,
+            &build_order(&goal, &body, 0, &LaneParams::default()).unwrap(),
+            &pilot,
+            &[0, 1, 2]
+        ),
+        Some(2)
+    );
+    // A pilot whose only neighbours are the root and a slot beside it has no carrier.
+    let corner = goal_of(&[(0, 0), (1, 0), (1, 1)]);
+    assert!(
+        build_order_with_pilots(
+            &corner,
+            &body,
+            0,
+            &[true, true, false],
+            &LaneParams::default()
+        )
+        .is_err()
+    );
+}
+
+/// How often random polyominoes with one pilot in eight (at random slots) plan with every pilot
+/// carried, over fixed seeds: a quarter (15 of 60 when measured). A pilot whose slot has no
+/// neighbour in front or behind cannot be carried, and one such pilot sends the whole goal back
+/// to the order without units; the floor here guards against that getting worse.
+#[test]
+fn most_goals_with_random_pilots_plan_with_units() {
+    let body = BodyGeometry::puzzlebot();
+    let (mut planned, mut total) = (0, 0);
+    for seed in 0..60u64 {
+        let n = 4 + (seed as usize * 7) % 61;
+        let goal = goal_of(&polyomino(n, seed));
+        let pilot = pilots_of(n, 0, 8, seed);
+        if build_order(&goal, &body, 0, &LaneParams::default()).is_err() {
+            continue;
+        }
+        total += 1;
+        if let Ok(order) = build_order_with_pilots(&goal, &body, 0, &pilot, &LaneParams::default())
+        {
+            assert_eq!(
+                first_unit_walled_in(&goal, &order, &pilot, &order.order),
+                None
+            );
+            planned += 1;
+        }
+    }
+    println!(
+        "{planned} of {total} buildable random polyominoes (4–64 cells, one pilot in eight) plan with every pilot carried"
+    );
+    assert!(
+        planned * 5 >= total,
+        "only {planned} of {total} plan with units"
+    );
 }
