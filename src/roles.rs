@@ -185,7 +185,14 @@ impl CoordinatorRole {
         }
         let (v, w) = self.profiles[pusher].clamp_keep_speed(u_hat[pusher][0], u_hat[pusher][1]);
         let mut u = vec![[v, w]; 2];
-        u[pilot] = [0.0, 0.0];
+        // Pushing (within the push speed): the pilot's wheels stand still. Driving (the pusher
+        // at its top speed, straight): the pilot just above its dead band.
+        let p = &self.profiles[members[pilot]];
+        u[pilot] = if v.abs() > puzzle_agent::CARRY_SPEED + 1e-9 && w == 0.0 {
+            [v.signum() * p.k_v * p.m_min * 1.02, 0.0]
+        } else {
+            [0.0, 0.0]
+        };
         Some(u)
     }
 

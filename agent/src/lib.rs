@@ -232,7 +232,19 @@ impl Agent {
                 let (_, state) = self.dock.as_mut().expect("docking state was just set");
                 let normal = me.rotate(self.profile.body.points[my_point].normal());
                 let u = dock::staged_command(state, &target, normal, &movers, &obstacles, &params);
+                let far = (target.position() - me.position()).norm() > DRIVE_FROM;
                 match carried_gains(&movers) {
+                    // Far out and heading straight for where the law steers: both drive.
+                    Some(_)
+                        if far
+                            && state.phase == Phase::Approach
+                            && u[1].abs() < 4.0 * DRIVE_AIM =>
+                    {
+                        let (v, w) = self
+                            .profile
+                            .clamp_keep_speed(u[0].signum() * self.profile.b_v, 0.0);
+                        [v, w]
+                    }
                     Some(g) => push_command(u, g, &self.profile),
                     None => u,
                 }
@@ -297,6 +309,15 @@ fn carrying_params(params: &DockParams, movers: &[MoverBody<'_>]) -> DockParams 
 /// play), and keeps the pilot's own command below its dead band.
 pub const CARRY_SPEED: f64 = 0.03;
 pub const CARRY_TURN: f64 = 1.0;
+
+/// A carried pilot's pair farther than this from its goal pose (metres), heading within
+/// `DRIVE_AIM` (radians) of where the docking law steers, drives instead of being pushed: the
+/// non-pilot at its top speed straight ahead and the pilot just above its dead band, their
+/// speeds close enough (0.034 m/s apart) for the coupling's play. Neither can turn so (the
+/// pilot's slower wheel would drop into the dead band, the non-pilot's polygon allows no turn at
+/// top speed), so it aims first, pushed, and then drives.
+pub const DRIVE_FROM: f64 = 0.2;
+pub const DRIVE_AIM: f64 = 0.05;
 
 /// Weight of a pilot's (four geared) wheels against a non-pilot's in the skid-steer model of a
 /// rigid assembly, and of sliding sideways against rolling: the world's own model.

@@ -568,7 +568,10 @@ impl Schedule {
             if !self.plan.after[k].iter().all(|&j| self.done[j]) {
                 continue;
             }
-            if self.plan.unit_pair.get(k).copied().unwrap_or(false) {
+            // A unit's own pair, made wherever its lone pilot stands; once the pilot is in the
+            // goal's assembly already (it started there, or coupled there), an ordinary dock.
+            let unit = self.plan.unit_pair.get(k).copied().unwrap_or(false);
+            if unit && !(comp[ra] == comp[root] || comp[rb] == comp[root]) {
                 if let Some(exec) = self.unit_dock(k, comp, tick) {
                     self.exec.push(exec);
                 }
