@@ -42,6 +42,9 @@ pub enum Command {
     Agent(AgentArgs),
     /// Ask a running swarm how it is doing (read off the bus from its coordinator).
     Status(StatusArgs),
+    /// Remove what killed processes left of a swarm's iceoryx2 files on this host (never a live
+    /// process's).
+    Clean(CleanArgs),
     /// Print a scenario file: a line or mesh goal and seeded random starts (for scale runs).
     Generate(GenerateArgs),
     /// Measure the pose → û → u* → PWM round trip of one tick over each transport.
@@ -239,6 +242,13 @@ pub struct StatusArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct CleanArgs {
+    /// The swarm to clean (default: every swarm with files on this host).
+    #[arg(long)]
+    pub swarm: Option<String>,
+}
+
+#[derive(Args, Debug)]
 pub struct AgentArgs {
     #[command(flatten)]
     pub process: ProcessArgs,
@@ -257,7 +267,8 @@ pub struct RunArgs {
     /// Print one JSON object instead of progress and a summary.
     #[arg(long)]
     pub json: bool,
-    /// Write the picture of the trajectories here (.svg or .png; default puzzle-run.svg).
+    /// Write the picture of the trajectories here (.svg or .png; default puzzle-run.svg in the
+    /// system's temporary directory).
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
     /// Do not write a picture.
@@ -362,6 +373,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Coordinator(a) => crate::procs::cmd_coordinator(&a, err),
         Command::Agent(a) => crate::procs::cmd_agent(&a, err),
         Command::Status(a) => crate::procs::cmd_status(&a, out),
+        Command::Clean(a) => crate::procs::cmd_clean(&a, out),
         Command::Generate(a) => cmd_generate(&a, out),
         Command::Bench(a) => crate::bench::cmd_bench(&a, out, err),
         Command::Experiment(ExperimentKind::Gap(a)) => cmd_gap(&a, out, err),

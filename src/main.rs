@@ -14,11 +14,13 @@ fn main() {
             std::process::exit(code);
         }
     };
-    // Diagnostics go to stderr, filtered by PUZZLE_LOG (default: warnings, and what the process loops report; PUZZLE_LOG=debug shows collisions).
+    // Diagnostics go to stderr, filtered by PUZZLE_LOG (default: warnings, and what the process
+    // loops and the transports report; PUZZLE_LOG=debug shows collisions). iceoryx2 logs on
+    // its own, errors only unless IOX2_LOG_LEVEL says otherwise.
     tracing_subscriber::fmt()
         .with_env_filter(
             EnvFilter::try_from_env("PUZZLE_LOG")
-                .unwrap_or_else(|_| EnvFilter::new("warn,puzzleswarm=info")),
+                .unwrap_or_else(|_| EnvFilter::new("warn,puzzleswarm=info,puzzle_transport=info")),
         )
         .with_writer(std::io::stderr)
         .init();

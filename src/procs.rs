@@ -2,7 +2,7 @@
 //! local swarm of them and collects the world's summary.
 
 use crate::cli::{
-    AgentArgs, Failure, ProcessArgs, RunArgs, StatusArgs, TransportArgs, WorldArgs, io,
+    AgentArgs, CleanArgs, Failure, ProcessArgs, RunArgs, StatusArgs, TransportArgs, WorldArgs, io,
     load_scenario, plan_failure, scenario_label,
 };
 use crate::plot;
@@ -142,6 +142,8 @@ pub fn cmd_world(a: &WorldArgs, out: &mut dyn Write, err: &mut dyn Write) -> Res
         }
     })
     .map_err(loop_failure)?;
+    drop(t);
+    remove_dead_nodes(&a.process.transport, err);
     if let Some(p) = &a.plot {
         plot::write(p, &s, &report.trajectory, &[]).map_err(|e| Failure {
             code: 1,
@@ -234,13 +236,13 @@ pub fn cmd_agent(a: &AgentArgs, err: &mut dyn Write) -> Result<i32, Failure> {
         err,
         "agent {}: {}; dropped {dropped:?}",
         a.id,
-        if exit == AgentExit::Formed {
-            "the goal formed"
-        } else {
-            "the world has stopped"
+        match exit {
+            AgentExit::Completed => "the sequence is done",
+            AgentExit::Failed => "the sequence ended NOT done (a step failed or timed out)",
+            AgentExit::Silent => "the world has stopped",
         }
     );
-    Ok(if exit == AgentExit::Formed { 0 } else { 1 })
+    Ok(exit.code())
 }
 
 /// Children that are killed and reaped however the run ends.
@@ -267,7 +269,7 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
         Some(
             a.plot
                 .clone()
-                .unwrap_or_else(|| PathBuf::from(DEFAULT_PICTURE)),
+                .unwrap_or_else(|| std::env::temp_dir().join(DEFAULT_PICTURE)),
         )
     };
     if let Some(p) = &picture {
@@ -432,6 +434,7 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
     if a.json {
         let mut v = summary.clone();
         v["processes"] = serde_json::json!(processes);
+        v["picture"] = serde_json::json!(picture.as_ref().map(|p| p.display().to_string()));
         for key in [
             "clock",
             "missed_commands",
@@ -512,8 +515,62 @@ pub fn cmd_run(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<
     Ok(if completed { 0 } else { 1 })
 }
 
-/// Where `run` draws the trajectories unless told otherwise.
+/// The picture `run` draws unless told otherwise, in the system's temporary directory (not
+/// the working directory: a run from a checkout would leave it there).
 pub const DEFAULT_PICTURE: &str = "puzzle-run.svg";
+
+/// `puzzle clean`: removes the iceoryx2 files that killed processes of a swarm left on this host
+/// (of every swarm with files here without `--swarm`); a live process's files stay.
+pub fn cmd_clean(a: &CleanArgs, out: &mut dyn Write) -> Result<i32, Failure> {
+    let swarms = match &a.swarm {
+        Some(swarm) if !names::valid_swarm(swarm) => {
+            return Err(Failure::bad_input(format!(
+                "--swarm: {swarm:?} is not a valid swarm name (letters, digits, - and _, at most 64)"
+            )));
+        }
+        Some(swarm) => vec![swarm.clone()],
+        None => IceConfig::local_swarms().map_err(transport_failure)?,
+    };
+    if swarms.is_empty() {
+        writeln!(out, "no swarm has iceoryx2 files on this host").map_err(io)?;
+    }
+    for swarm in &swarms {
+        let cleaned = IceConfig::for_swarm(swarm)
+            .remove_dead()
+            .map_err(transport_failure)?;
+        writeln!(
+            out,
+            "swarm {swarm}: removed {} dead process nodes; {}",
+            cleaned.removed,
+            if cleaned.alive == 0 {
+                "none alive, its files are gone".to_string()
+            } else {
+                format!("{} live nodes left alone", cleaned.alive)
+            }
+        )
+        .map_err(io)?;
+    }
+    Ok(0)
+}
+
+/// Removes what dead processes left of the swarm's iceoryx2 files (the world does it as it
+/// ends, so a killed agent's or coordinator's files do not outlive the run).
+fn remove_dead_nodes(a: &TransportArgs, err: &mut dyn Write) {
+    if a.transport != "iceoryx2" {
+        return;
+    }
+    match IceConfig::for_swarm(&a.swarm).remove_dead() {
+        Ok(c) if c.removed > 0 => {
+            let _ = writeln!(
+                err,
+                "world: removed the files of {} dead process nodes of swarm {}",
+                c.removed, a.swarm
+            );
+        }
+        Ok(_) => {}
+        Err(e) => tracing::warn!(swarm = %a.swarm, "cannot remove dead nodes' files: {e}"),
+    }
+}
 
 /// `puzzle status`: the swarm as its coordinator sees it, read off the bus.
 pub fn cmd_status(a: &StatusArgs, out: &mut dyn Write) -> Result<i32, Failure> {

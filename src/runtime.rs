@@ -1137,10 +1137,22 @@ fn coordinator_reads_uhat(task: &Task, member: bool) -> bool {
 /// Why an agent process stopped.
 #[derive(Debug, PartialEq, Eq)]
 pub enum AgentExit {
-    /// The goal formed.
-    Formed,
+    /// The sequence is over and every step of it was done (without steps: the goal formed).
+    Completed,
+    /// The sequence is over but a step of it failed or ran out of time.
+    Failed,
     /// The world went silent or away.
     Silent,
+}
+
+impl AgentExit {
+    /// The process's exit code: 0 only when the sequence was done.
+    pub fn code(&self) -> i32 {
+        match self {
+            AgentExit::Completed => 0,
+            AgentExit::Failed | AgentExit::Silent => 1,
+        }
+    }
 }
 
 /// One agent process: its robot's control, tick by tick. An agent reads only the coordinator's
@@ -1206,13 +1218,19 @@ pub fn run_agent(
             assemblies,
             conn,
             over,
+            completed,
             ..
         } = directive
         else {
             continue;
         };
         if over {
-            return Ok((AgentExit::Formed, ep.dropped));
+            let exit = if completed {
+                AgentExit::Completed
+            } else {
+                AgentExit::Failed
+            };
+            return Ok((exit, ep.dropped));
         }
         if poses.len() != ids.len() {
             ep.dropped.foreign += 1;

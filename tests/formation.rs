@@ -56,9 +56,19 @@ fn check_default_law(name: &str) {
         r.trials
     );
     assert_eq!(r.breaks, 0, "{name}: couplings broke");
-    // The paper's law is reported for comparison, not required to succeed.
+    // The paper's law is not required to succeed, but the staged law is a departure from it
+    // (README: eq. 2 rarely couples a pair), which holds only while it forms far more often
+    // from the same starts: here at most half as often.
     let paper = rate(name, AlignLaw::Paper, 50);
-    assert!(paper.formed <= paper.trials);
+    assert!(
+        paper.formed * 2 <= r.formed,
+        "{name}: the paper's law formed {}/{}, the staged law {}/{}: the departure no longer \
+         pays for itself",
+        paper.formed,
+        paper.trials,
+        r.formed,
+        r.trials
+    );
 }
 
 #[test]

@@ -548,3 +548,73 @@ fn processes_that_poll_before_blocking_end_as_simulate_does() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--spin-us"), "{}", stderr(&o));
 }
+
+/// The node monitors (one per iceoryx2 node, two per process) and the `/dev/shm` segments under
+/// a swarm's root.
+fn ice_files(swarm: &str) -> (usize, usize) {
+    fn walk(dir: &std::path::Path, monitors: &mut usize) {
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                walk(&path, monitors);
+            } else if path.extension().is_some_and(|e| e == "node_monitor") {
+                *monitors += 1;
+            }
+        }
+    }
+    let config = IceConfig::for_swarm(swarm);
+    let mut monitors = 0;
+    walk(&config.root, &mut monitors);
+    let prefix = config.file_prefix().expect("prefix");
+    let segments = std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .count();
+    (monitors, segments)
+}
+
+/// A process killed by a signal leaves its files; `puzzle clean` removes them and never a live
+/// process's, and once no process is left, nothing of the swarm stays.
+#[test]
+fn clean_removes_a_killed_process_s_files_and_keeps_a_live_one_s() {
+    let mut swarm = Swarm::new("clean-killed", "mesh4");
+    let clean = || {
+        let o = puzzle(&["clean", "--swarm", "clean-killed"]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        stdout(&o)
+    };
+    swarm.start("agent 1", "agent", &["--id", "1"]);
+    swarm.start("agent 2", "agent", &["--id", "2"]);
+    let start = Instant::now();
+    while ice_files("clean-killed").0 < 4 {
+        assert!(start.elapsed() < PATIENCE, "the agents never came up");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    swarm.kill("agent 1");
+    assert_eq!(ice_files("clean-killed").0, 4, "SIGKILL leaves the files");
+    let said = clean();
+    assert!(said.contains("removed 2 dead"), "{said}");
+    assert_eq!(
+        ice_files("clean-killed").0,
+        2,
+        "the live agent's nodes stay"
+    );
+    let mut t = IceTransport::new(&IceConfig::for_swarm("clean-killed")).expect("transport");
+    assert_eq!(
+        t.alive().expect("alive"),
+        vec![names::alive_agent("clean-killed", 2)],
+        "the live agent is still alive"
+    );
+    drop(t);
+    swarm.kill("agent 2");
+    let said = clean();
+    assert!(said.contains("none alive"), "{said}");
+    assert_eq!(
+        ice_files("clean-killed"),
+        (0, 0),
+        "nothing of the swarm is left"
+    );
+    assert!(!IceConfig::for_swarm("clean-killed").root.exists());
+}

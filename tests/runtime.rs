@@ -1,50 +1,84 @@
 //! The process loops, run as threads over the in-memory transport: the lock-step protocol forms
 //! the goal and gives exactly the in-process closed loop's result.
 
-use crate::util::shipped;
+use crate::util::{scenario_path, shipped};
+use puzzle_coordinator::Outcome;
+use puzzle_shared::Scenario;
 use puzzle_transport::memory::MemoryBus;
 use puzzle_transport::{Transport, TransportError};
 use puzzleswarm::runtime::{
-    AgentExit, LoopError, LoopSettings, run_agent, run_coordinator, run_world,
+    AgentExit, LoopError, LoopSettings, WorldReport, run_agent, run_coordinator, run_world,
 };
 use puzzleswarm::sim::Simulation;
 use std::time::Duration;
+
+/// Runs the world on this thread and the coordinator and every agent on threads of their own,
+/// all over one in-memory bus; returns the world's report and each agent's exit.
+fn run_threads(s: &Scenario, cfg: &LoopSettings) -> (WorldReport, Vec<AgentExit>) {
+    let bus = MemoryBus::new();
+    std::thread::scope(|scope| {
+        let mut agents = Vec::new();
+        for k in 0..s.robots.len() {
+            let mut t = bus.endpoint();
+            agents.push(scope.spawn(move || run_agent(s, k, &mut t, cfg).map(|r| r.0)));
+        }
+        let coordinator = {
+            let mut t = bus.endpoint();
+            scope.spawn(move || run_coordinator(s, &mut t, cfg))
+        };
+        let mut t = bus.endpoint();
+        let report = run_world(s, &mut t, cfg, |_, _, _| {}).expect("world runs");
+        drop(t);
+        let exits = agents
+            .into_iter()
+            .map(|a| a.join().unwrap().expect("agent runs"))
+            .collect();
+        assert!(coordinator.join().unwrap().is_ok());
+        (report, exits)
+    })
+}
 
 #[test]
 fn lockstep_threads_match_the_closed_loop() {
     let s = shipped("mesh4");
     let expected = Simulation::new(&s).unwrap().run(|_| {});
-    let bus = MemoryBus::new();
     let cfg = LoopSettings {
         swarm: "t1".into(),
         tick_timeout: Duration::from_secs(5),
         ..LoopSettings::default()
     };
-    std::thread::scope(|scope| {
-        let mut agents = Vec::new();
-        for k in 0..s.robots.len() {
-            let mut t = bus.endpoint();
-            let (s, cfg) = (&s, &cfg);
-            agents.push(scope.spawn(move || run_agent(s, k, &mut t, cfg).map(|r| r.0)));
-        }
-        let coordinator = {
-            let mut t = bus.endpoint();
-            let (s, cfg) = (&s, &cfg);
-            scope.spawn(move || run_coordinator(s, &mut t, cfg))
-        };
-        let mut t = bus.endpoint();
-        let report = run_world(&s, &mut t, &cfg, |_, _, _| {}).expect("world runs");
-        drop(t);
-        assert_eq!(
-            report.summary, expected,
-            "processes and the closed loop must agree bit for bit"
-        );
-        assert_eq!(report.missed_commands, 0);
-        for a in agents {
-            assert_eq!(a.join().unwrap().unwrap(), AgentExit::Formed);
-        }
-        assert!(coordinator.join().unwrap().is_ok());
-    });
+    let (report, exits) = run_threads(&s, &cfg);
+    assert_eq!(
+        report.summary, expected,
+        "processes and the closed loop must agree bit for bit"
+    );
+    assert_eq!(report.missed_commands, 0);
+    for exit in exits {
+        assert_eq!(exit, AgentExit::Completed);
+        assert_eq!(exit.code(), 0);
+    }
+}
+
+/// A sequence whose `form` step runs out of time ends there, not done: every agent says so and
+/// its process exits non-zero (it used to report the goal formed).
+#[test]
+fn agents_report_a_sequence_that_was_not_done() {
+    let text = std::fs::read_to_string(scenario_path("mesh4")).unwrap()
+        + "\n[[step]]\ndo = \"form\"\ntime_limit_s = 0.2\n\n[[step]]\ndo = \"drive\"\nto = [0.5, 0.5]\n";
+    let s = Scenario::from_toml(&text, "mesh4 with a short form").expect("loads");
+    let cfg = LoopSettings {
+        swarm: "t3".into(),
+        tick_timeout: Duration::from_secs(5),
+        ..LoopSettings::default()
+    };
+    let (report, exits) = run_threads(&s, &cfg);
+    assert!(!report.summary.completed, "{:?}", report.summary.steps);
+    assert_eq!(report.summary.steps[0].outcome, Outcome::TimedOut);
+    assert_eq!(exits.len(), s.robots.len());
+    for exit in exits {
+        assert_eq!(exit, AgentExit::Failed);
+        assert_ne!(exit.code(), 0);
+    }
 }
 
 #[test]

@@ -149,9 +149,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{
-    AllocationStrategy, BackpressureStrategy, CallbackProgression, Config, FileName, Node,
-    NodeBuilder, NodeName, NodeState, SemanticString, ServiceName, SignalHandlingMode, WaitSet,
-    WaitSetBuilder, WaitSetGuard, ipc,
+    AllocationStrategy, BackpressureStrategy, CallbackProgression, Config, FileName, LogLevel,
+    Node, NodeBuilder, NodeName, NodeState, SemanticString, ServiceName, SignalHandlingMode,
+    WaitSet, WaitSetBuilder, WaitSetGuard, ipc,
 };
 use iceoryx2::service::builder::event::EventCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
@@ -209,6 +209,25 @@ const SHM_DIR: &str = "/dev/shm";
 /// How long `declare_alive` waits for another cleaner of a dead holder of the same name.
 const STALE_CLEANUP_TIMEOUT: Duration = Duration::from_millis(500);
 
+/// The parent of the per-swarm roots on this host: [`DEFAULT_BASE`], or [`FALLBACK_BASE`] where
+/// there is no `/dev/shm`.
+fn base() -> &'static str {
+    if std::path::Path::new(SHM_DIR).is_dir() {
+        DEFAULT_BASE
+    } else {
+        FALLBACK_BASE
+    }
+}
+
+/// What [`IceConfig::remove_dead`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Cleaned {
+    /// Dead nodes whose files were removed.
+    pub removed: usize,
+    /// Live nodes left alone.
+    pub alive: usize,
+}
+
 /// Where a swarm's iceoryx2 files live.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct IceConfig {
@@ -220,14 +239,25 @@ impl IceConfig {
     /// The default root of `swarm`: `/dev/shm/puzzleswarm-iox2/<swarm>/` ([`DEFAULT_BASE`]),
     /// or under [`FALLBACK_BASE`] where there is no `/dev/shm`.
     pub fn for_swarm(swarm: &str) -> IceConfig {
-        let base = if std::path::Path::new(SHM_DIR).is_dir() {
-            DEFAULT_BASE
-        } else {
-            FALLBACK_BASE
-        };
         IceConfig {
-            root: PathBuf::from(format!("{base}/{swarm}/")),
+            root: PathBuf::from(format!("{}/{swarm}/", base())),
         }
+    }
+
+    /// The swarms that have a root under this host's base directory, sorted.
+    pub fn local_swarms() -> Result<Vec<String>, TransportError> {
+        let entries = match std::fs::read_dir(base()) {
+            Ok(entries) => entries,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(backend(format!("list {}: {e}", base()))),
+        };
+        let mut swarms: Vec<String> = entries
+            .flatten()
+            .filter(|e| e.path().is_dir())
+            .filter_map(|e| e.file_name().to_str().map(str::to_string))
+            .collect();
+        swarms.sort();
+        Ok(swarms)
     }
 
     /// The root as iceoryx2 sees it: absolute, UTF-8, ending with '/'.
@@ -286,6 +316,25 @@ impl IceConfig {
         Ok(())
     }
 
+    /// Removes what dead processes left under this root (a process killed by a signal cannot
+    /// clean up after itself): the files of every dead node, never a live node's; and, when no
+    /// node is left alive, the whole root and its `/dev/shm` segments ([`IceConfig::remove_all`]).
+    /// Returns how many dead nodes it removed and how many live ones it left.
+    pub fn remove_dead(&self) -> Result<Cleaned, TransportError> {
+        if !std::path::Path::new(&self.root_string()?).exists() {
+            return Ok(Cleaned::default());
+        }
+        let listing = list_nodes(&self.iceoryx2()?, None)?;
+        let cleaned = Cleaned {
+            removed: listing.removed,
+            alive: listing.live_nodes,
+        };
+        if cleaned.alive == 0 && !self.in_use()? {
+            self.remove_all()?;
+        }
+        Ok(cleaned)
+    }
+
     /// Whether a live process still has a node under this root (an observer, a `puzzle status`,
     /// a process of the swarm that has not exited yet): then [`IceConfig::remove_all`] must wait.
     pub fn in_use(&self) -> Result<bool, TransportError> {
@@ -308,6 +357,7 @@ impl IceConfig {
 
     /// The iceoryx2 configuration: defaults with this root and prefix.
     fn iceoryx2(&self) -> Result<Config, TransportError> {
+        quiet_iceoryx2();
         let root = self.root_string()?;
         std::fs::create_dir_all(&root).map_err(|e| backend(format!("create {root}: {e}")))?;
         let mut config = Config::default();
@@ -324,6 +374,15 @@ impl IceConfig {
         config.global.node.cleanup_dead_nodes_on_destruction = false;
         Ok(config)
     }
+}
+
+/// iceoryx2's own log level, set once per process: errors only unless `IOX2_LOG_LEVEL` says
+/// otherwise. At its default (info) every warning about a dead process's ports printed a dump
+/// of iceoryx2's internals of about 4 KB into every process's log; [`scan`] logs one line of its
+/// own per dead process instead.
+fn quiet_iceoryx2() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(LogLevel::Error));
 }
 
 type Service = ipc::Service;
@@ -446,6 +505,8 @@ pub struct IceTransport {
     queued: Vec<bool>,
     /// When every subscriber is polled again, notified or not (the safety net).
     full_poll_at: Instant,
+    /// Messages that only that safety net found (no notification had marked their topic).
+    fallback_deliveries: u64,
     liveness: HashMap<String, Liveness>,
     /// The background listing `alive` answers from, started once it is asked twice within
     /// [`SCANNER_IDLE`].
@@ -541,23 +602,47 @@ fn open_topic_events(node: &Node<Service>, topic: &str) -> Result<TopicEvents, T
 /// the stale resources of the dead ones. Dead holders of `waiting_for` are cleaned blocking
 /// (bounded), so that name can be taken right after.
 fn scan(config: &Config, waiting_for: Option<&str>) -> Result<Vec<String>, TransportError> {
+    Ok(list_nodes(config, waiting_for)?.names)
+}
+
+/// What one listing of a root's nodes found.
+struct Listing {
+    /// The liveness names of the live nodes, sorted, without duplicates.
+    names: Vec<String>,
+    /// Live nodes of any kind.
+    live_nodes: usize,
+    /// Dead nodes whose files this listing removed.
+    removed: usize,
+}
+
+/// Lists the nodes under `config`'s root, removing the files of every dead one (see [`scan`]).
+fn list_nodes(config: &Config, waiting_for: Option<&str>) -> Result<Listing, TransportError> {
     let mut names = Vec::new();
+    let (mut live_nodes, mut removed_nodes) = (0, 0);
     Node::<Service>::list(config, |state| {
         match state {
             NodeState::Alive(view) => {
+                live_nodes += 1;
                 if let Some(name) = liveness_name(&view) {
                     names.push(name.to_string());
                 }
             }
             NodeState::Dead(view) => {
-                let holds_wanted = waiting_for.is_some() && liveness_name(&view) == waiting_for;
+                let node = liveness_name(&view)
+                    .unwrap_or(TRANSPORT_NODE_NAME)
+                    .to_string();
+                let holds_wanted = waiting_for.is_some() && Some(node.as_str()) == waiting_for;
                 // Failures are ignored: another process may be cleaning the same node, and
                 // the next scan tries again.
-                let _ = if holds_wanted {
+                let removed = if holds_wanted {
                     view.blocking_remove_stale_resources(STALE_CLEANUP_TIMEOUT)
                 } else {
                     view.try_remove_stale_resources()
                 };
+                if removed.is_ok() {
+                    removed_nodes += 1;
+                    tracing::info!(node, "removed the files of a dead process's iceoryx2 node");
+                }
             }
             NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
         }
@@ -566,7 +651,11 @@ fn scan(config: &Config, waiting_for: Option<&str>) -> Result<Vec<String>, Trans
     .map_err(|e| backend(format!("list nodes: {e:?}")))?;
     names.sort();
     names.dedup();
-    Ok(names)
+    Ok(Listing {
+        names,
+        live_nodes,
+        removed: removed_nodes,
+    })
 }
 
 /// The node listing of `alive`, kept fresh by a thread of its own: a listing reads every node's
@@ -692,12 +781,19 @@ impl IceTransport {
             ready: VecDeque::new(),
             queued: Vec::new(),
             full_poll_at: Instant::now(),
+            fallback_deliveries: 0,
             liveness: HashMap::new(),
             scanner: None,
             asked: None,
             node,
             config,
         })
+    }
+
+    /// How many received messages only the periodic poll of every subscriber ([`FALLBACK_POLL`])
+    /// found, because no notification had woken the receiver for them: zero when wake-ups work.
+    pub fn fallback_deliveries(&self) -> u64 {
+        self.fallback_deliveries
     }
 
     /// The topic entry, opening its service on first use.
@@ -856,6 +952,7 @@ impl Transport for IceTransport {
                     self.mark_ready(index);
                 }
                 if let Some(message) = self.poll_ready()? {
+                    self.fallback_deliveries += 1;
                     return Ok(Some(message));
                 }
             }

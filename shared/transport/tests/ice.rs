@@ -289,6 +289,7 @@ fn a_blocked_recv_wakes_when_another_thread_publishes() {
         t.recv(Duration::from_millis(200)).expect("recv").is_some()
     });
     while t.recv(Duration::from_millis(50)).expect("recv").is_some() {}
+    let fallback_before = t.fallback_deliveries();
     let mut rtts = Vec::new();
     for k in 1..40u8 {
         let start = Instant::now();
@@ -306,9 +307,14 @@ fn a_blocked_recv_wakes_when_another_thread_publishes() {
         "ping-pong round trip: median {median:?}, max {:?}",
         rtts[rtts.len() - 1]
     );
+    // Woken by the ponger's notifications, not found by the periodic poll of every subscriber
+    // (a poll that runs just as a pong lands may take one now and then; without wake-ups it
+    // would take every one).
+    let trips = rtts.len() as u64;
+    let fallback = t.fallback_deliveries() - fallback_before;
     assert!(
-        median < Duration::from_millis(20),
-        "median round trip {median:?}"
+        fallback * 10 <= trips,
+        "{fallback} of {trips} pongs were found only by the fallback poll"
     );
 }
 

@@ -18,6 +18,11 @@ const CHILD_NAME_ENV: &str = "PUZZLE_ZENOH_TEST_CHILD_NAME";
 const CHILD_TEST: &str = "child_holds_a_token_until_killed";
 /// How long an orphaned child lives at most, should the parent itself die without killing it.
 const CHILD_MAX_LIFE: Duration = Duration::from_secs(60);
+/// The child's lease, ms: far longer than [`TOKEN_GONE_WAIT`], so only the closed link can end
+/// its token within the wait.
+const CHILD_LEASE_MS: u64 = 3_600_000;
+/// How long the parent waits for the killed child's token to go.
+const TOKEN_GONE_WAIT: Duration = Duration::from_secs(30);
 
 /// A port that was free a moment ago on 127.0.0.1.
 fn free_port() -> u16 {
@@ -175,14 +180,14 @@ fn killed_peer_token_disappears() {
     child.0.kill().expect("SIGKILL child");
     child.0.wait().expect("reap child");
     let reaped = killed.elapsed();
-    let gone = wait_for(&mut parent, &name, false, Duration::from_secs(5));
+    let gone = wait_for(&mut parent, &name, false, TOKEN_GONE_WAIT);
     let gone = gone.map(|d| d + reaped);
     println!("child token gone {gone:?} after SIGKILL (reaped after {reaped:?})");
-    let gone = gone.expect("killed child's token still alive 5 s after SIGKILL");
-    // Far below the 2 s lease: the closed TCP link, not the lease, ended the token.
+    // The child announces a lease far longer than this wait: the closed TCP link, not the
+    // lease, ended the token.
     assert!(
-        gone < Duration::from_secs(1),
-        "token took {gone:?} to vanish after SIGKILL"
+        gone.is_some(),
+        "killed child's token still alive {TOKEN_GONE_WAIT:?} after SIGKILL (lease {CHILD_LEASE_MS} ms)"
     );
 }
 
@@ -196,6 +201,7 @@ fn child_holds_a_token_until_killed() {
     let name = std::env::var(CHILD_NAME_ENV).expect("child needs a liveness name");
     let config = ZenohConfig {
         connect: vec![endpoint],
+        lease_ms: CHILD_LEASE_MS,
         ..ZenohConfig::default()
     };
     let mut transport = ZenohTransport::new(&config).expect("child: open zenoh session");
