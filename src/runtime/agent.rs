@@ -1,0 +1,315 @@
+//! One agent process's loop: its robot's control, tick by tick. For each directive it computes
+//! û (after its leader's, when it follows one), sends it where it is read, waits for its u*
+//! while it is a member of an assembly, and sends its wheel command to the world.
+
+use super::common::{
+    Dropped, Endpoint, LoopError, LoopSettings, Sent, Waited, coordinator_reads_uhat,
+    next_directive, robot_ids, scenario_hash, wait_for,
+};
+use crate::roles::{AgentRole, assembly_members};
+use puzzle_shared::{ConnPair, Pose, Scenario, Task};
+use puzzle_transport::codec::{Header, Message};
+use puzzle_transport::{Transport, names};
+use std::time::{Duration, Instant};
+
+/// Why an agent process stopped.
+#[derive(Debug, PartialEq, Eq)]
+pub enum AgentExit {
+    /// The sequence is over and every step of it was done (without steps: the goal formed).
+    Completed,
+    /// The sequence is over but a step of it failed or ran out of time.
+    Failed,
+    /// The world went silent or away.
+    Silent,
+}
+
+impl AgentExit {
+    /// The process's exit code: 0 only when the sequence was done.
+    pub fn code(&self) -> i32 {
+        match self {
+            AgentExit::Completed => 0,
+            AgentExit::Failed | AgentExit::Silent => 1,
+        }
+    }
+}
+
+/// The tick's directive as an agent reads it.
+struct Directive {
+    tick: u64,
+    lockstep: bool,
+    /// When it came (real time: the tick's command is due one period later).
+    at: Instant,
+    poses: Vec<Pose>,
+    tasks: Vec<Task>,
+    assemblies: Vec<Vec<usize>>,
+    conn: Vec<ConnPair>,
+}
+
+/// What an agent does with a directive.
+enum Next {
+    /// Wait for the next directive.
+    Wait,
+    /// Stop: the sequence is over.
+    Exit(AgentExit),
+}
+
+/// The agent process's state between directives.
+struct AgentLoop<'a, 't> {
+    cfg: &'a LoopSettings,
+    ep: Endpoint<'t>,
+    role: AgentRole,
+    ids: Vec<u32>,
+    index: usize,
+    id: u32,
+    uhat_topic: String,
+    lead_topic: String,
+    command_topic: String,
+    period: Duration,
+    /// The last tick worked on and what was sent for it.
+    last: Option<(u64, Sent)>,
+    /// Messages that arrive early (for the tick being worked on) are kept here.
+    inbox: Vec<(Header, Message)>,
+}
+
+/// One agent process: its robot's control, tick by tick. An agent reads only the coordinator's
+/// directives (which carry the tick's poses), u* while it is a member of an assembly, and the û
+/// of a leader it follows: one wake-up per tick for a free robot. A robot whose agent stops
+/// commanding is stopped by the world's command watchdog.
+pub fn run_agent(
+    s: &Scenario,
+    index: usize,
+    t: &mut dyn Transport,
+    cfg: &LoopSettings,
+) -> Result<(AgentExit, Dropped), LoopError> {
+    let mut a = AgentLoop::new(s, index, t, cfg)?;
+    let world = names::alive_world(&cfg.swarm);
+    loop {
+        // The world's liveness is checked while waiting, so a long patience only means that a
+        // coordinator may be restarted at leisure.
+        let Some((tick, at, directive)) = next_directive(
+            &mut a.ep,
+            &world,
+            a.ids.len() as u32,
+            a.last.as_ref().map(|l| l.0),
+            cfg.startup_patience,
+            &mut a.inbox,
+            |for_| tracing::info!(robot = a.id, swarm = %cfg.swarm, waited_s = for_.as_secs(), "agent waiting for the world and the coordinator"),
+        )?
+        else {
+            return Ok((AgentExit::Silent, a.ep.dropped));
+        };
+        if let Next::Exit(exit) = a.on_directive(tick, at, directive)? {
+            return Ok((exit, a.ep.dropped));
+        }
+    }
+}
+
+impl<'a, 't> AgentLoop<'a, 't> {
+    fn new(
+        s: &Scenario,
+        index: usize,
+        t: &'t mut dyn Transport,
+        cfg: &'a LoopSettings,
+    ) -> Result<Self, LoopError> {
+        let ids = robot_ids(s);
+        let id = ids[index];
+        // Alive means ready: subscriptions first, so the world's start waits for them.
+        t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
+        t.subscribe(&names::agent_ustar(&cfg.swarm, id))?;
+        t.declare_alive(&names::alive_agent(&cfg.swarm, id))?;
+        // A leader's û is read only while following it: its lead topic is subscribed when a
+        // Follow task first names it (lock-step re-sends cover the tick that subscription may
+        // miss), so N agents hold O(N) subscriptions, not N².
+        Ok(Self {
+            cfg,
+            ep: Endpoint::new(t, id, scenario_hash(s), cfg.spin),
+            role: AgentRole::new(s, index),
+            ids,
+            index,
+            id,
+            uhat_topic: names::agent_uhat(&cfg.swarm, id),
+            lead_topic: names::agent_lead(&cfg.swarm, id),
+            command_topic: names::agent_command(&cfg.swarm, id),
+            period: Duration::from_secs_f64(s.dt()),
+            last: None,
+            inbox: Vec::new(),
+        })
+    }
+
+    /// One directive: the tick's û, u* and command.
+    fn on_directive(&mut self, tick: u64, at: Instant, msg: Message) -> Result<Next, LoopError> {
+        if let Some((lt, sent)) = &self.last
+            && *lt == tick
+        {
+            // The same tick's directive again: the world or the coordinator asks again.
+            for (topic, m) in sent.clone() {
+                self.ep.send(&topic, tick, &m)?;
+            }
+            return Ok(Next::Wait);
+        }
+        self.inbox.retain(|(h, _)| h.tick >= tick);
+        let Message::Directive {
+            lockstep,
+            poses,
+            tasks,
+            assemblies,
+            conn,
+            over,
+            completed,
+            ..
+        } = msg
+        else {
+            return Ok(Next::Wait);
+        };
+        if over {
+            return Ok(Next::Exit(if completed {
+                AgentExit::Completed
+            } else {
+                AgentExit::Failed
+            }));
+        }
+        if poses.len() != self.ids.len() {
+            self.ep.dropped.foreign += 1;
+            return Ok(Next::Wait);
+        }
+        let d = Directive {
+            tick,
+            lockstep,
+            at,
+            poses,
+            tasks,
+            assemblies: assemblies
+                .iter()
+                .map(|a| a.iter().map(|&r| r as usize).collect())
+                .collect(),
+            conn,
+        };
+        self.act(&d)
+    }
+
+    /// û, u* and the wheel command for the directive `d`.
+    fn act(&mut self, d: &Directive) -> Result<Next, LoopError> {
+        let deadline = if d.lockstep {
+            Instant::now() + self.cfg.tick_timeout_at(d.tick)
+        } else {
+            d.at + self.period
+        };
+        let task = d.tasks.get(self.index).copied().unwrap_or(Task::Idle);
+        let target = self.role.target(&task, &d.poses, &d.assemblies, &d.conn);
+        let leader_target = match task {
+            Task::Follow { leader } if leader < self.ids.len() => {
+                match self.leader_target(d.tick, self.ids[leader], deadline)? {
+                    Some(t) => t,
+                    None => return Ok(Next::Wait), // pre-empted
+                }
+            }
+            _ => None,
+        };
+        let u = self.role.finish(
+            &task,
+            target,
+            leader_target,
+            &d.poses,
+            &d.assemblies,
+            &d.conn,
+        );
+        let member = assembly_members(&d.assemblies, self.index).len() > 1;
+        let mut sent = self.send_uhat(d, &task, member, u, target)?;
+        let u_star = if member {
+            match wait_for(
+                &mut self.ep,
+                &mut self.inbox,
+                d.tick,
+                deadline,
+                &sent,
+                |m| matches!(m, Message::UStar { .. }),
+            )? {
+                Waited::Got(Message::UStar { commands }) => commands
+                    .iter()
+                    .find(|c| c.0 as usize == self.index)
+                    .map(|c| c.1),
+                Waited::Preempted => return Ok(Next::Wait),
+                // No u*: a member of an assembly stops rather than act alone.
+                _ => Some([0.0, 0.0]),
+            }
+        } else {
+            None
+        };
+        let pwm = self.role.wheels(u, u_star);
+        let cmd = Message::Command {
+            robot: self.id,
+            pwm: [pwm.left, pwm.right],
+        };
+        self.ep.send(&self.command_topic, d.tick, &cmd)?;
+        sent.push((self.command_topic.clone(), cmd));
+        self.last = Some((d.tick, sent));
+        Ok(Next::Wait)
+    }
+
+    /// The own target of the leader `lid` this tick (subscribing to its lead topic first); None
+    /// inside when it did not come in time, None outside when a newer directive pre-empted it.
+    fn leader_target(
+        &mut self,
+        tick: u64,
+        lid: u32,
+        deadline: Instant,
+    ) -> Result<Option<Option<[f64; 2]>>, LoopError> {
+        self.ep
+            .t
+            .subscribe(&names::agent_lead(&self.cfg.swarm, lid))?;
+        Ok(
+            match wait_for(
+                &mut self.ep,
+                &mut self.inbox,
+                tick,
+                deadline,
+                &Vec::new(),
+                |m| matches!(m, Message::UHat { robot, .. } if *robot == lid),
+            )? {
+                Waited::Got(Message::UHat { target, .. }) => Some(Some(target)),
+                Waited::Preempted => None,
+                _ => Some(None),
+            },
+        )
+    }
+
+    /// Sends û where it is read: the coordinator reads it only where it acts on it (an
+    /// assembly's QP, eq. 6, and a mover's report of who blocks it), so other robots spare it a
+    /// message a tick; followers read it on the lead topic. Returns what was sent.
+    fn send_uhat(
+        &mut self,
+        d: &Directive,
+        task: &Task,
+        member: bool,
+        u: [f64; 2],
+        target: [f64; 2],
+    ) -> Result<Sent, LoopError> {
+        let blocked_by = self
+            .role
+            .agent
+            .blocked_by()
+            .iter()
+            .map(|&b| b as u32)
+            .collect();
+        let uhat = Message::UHat {
+            robot: self.id,
+            u,
+            target,
+            blocked_by,
+        };
+        let mut sent = Vec::new();
+        if coordinator_reads_uhat(task, member) {
+            self.ep.send(&self.uhat_topic, d.tick, &uhat)?;
+            sent.push((self.uhat_topic.clone(), uhat.clone()));
+        }
+        let leads = d
+            .tasks
+            .iter()
+            .any(|t| matches!(t, Task::Follow { leader } if *leader == self.index));
+        if leads {
+            self.ep.send(&self.lead_topic, d.tick, &uhat)?;
+            sent.push((self.lead_topic.clone(), uhat));
+        }
+        Ok(sent)
+    }
+}

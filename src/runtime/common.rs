@@ -1,0 +1,536 @@
+//! What the role loops share: the [`Endpoint`] (a transport with the process's identity:
+//! sequence numbers, decoding, the scenario check, drop counters), the events and waits, which
+//! agents are alive, the loop settings and the scenario hash.
+
+use puzzle_shared::{Pose, Scenario, Task};
+use puzzle_transport::codec::{Header, Message, decode, encode};
+use puzzle_transport::{Transport, TransportError, names};
+use std::time::{Duration, Instant};
+
+/// A stable hash of a scenario, carried in frames and directives: processes started on different
+/// scenario files refuse each other's messages (FNV-1a over its canonical JSON).
+pub fn scenario_hash(s: &Scenario) -> u64 {
+    let text = serde_json::to_string(s).expect("a scenario serialises");
+    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// Why a process loop stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError {
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// Another process of the swarm runs a different scenario.
+    #[error(
+        "the swarm runs another scenario (its hash {theirs:016x}, this process's {ours:016x}): \
+         start every process of a swarm on the same scenario file"
+    )]
+    ForeignScenario { ours: u64, theirs: u64 },
+    /// The scenario cannot be planned.
+    #[error("{0}")]
+    Plan(String),
+}
+
+/// Counters of what a loop dropped.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Dropped {
+    /// Undecodable bytes (including non-finite numbers).
+    pub garbage: u64,
+    /// Messages of another tick (late duplicates, or stale after a restart).
+    pub stale: u64,
+    /// Messages about a robot the scenario lacks.
+    pub foreign: u64,
+}
+
+/// How the world's clock runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Clock {
+    /// Tick k → k+1 once every live agent has answered tick k.
+    LockStep,
+    /// One tick per control period on the wall clock.
+    RealTime,
+}
+
+/// Settings shared by the loops.
+#[derive(Debug, Clone)]
+pub struct LoopSettings {
+    pub swarm: String,
+    /// The world's mode of time (the other processes follow the frames).
+    pub clock: Clock,
+    /// How long a lock-step wait lasts before it counts as a miss.
+    pub tick_timeout: Duration,
+    /// How long each receive polls before it blocks (zero: blocks at once; see
+    /// `Transport::recv_spinning`).
+    pub spin: Duration,
+    /// How often a waiting lock-step process re-sends its last message.
+    pub resend_every: Duration,
+    /// How long an agent or the coordinator waits for the world's first frame, and the world
+    /// for a coordinator when none is alive.
+    pub startup_patience: Duration,
+    /// How long the world waits at the start for the missing processes while none of them
+    /// appears (every arrival restarts the wait): then it starts with whoever came.
+    pub quorum_patience: Duration,
+    /// Real time: a command older than this no longer drives its robot (the world stops it).
+    pub stale_after: Duration,
+    /// How often the coordinator publishes the swarm's status.
+    pub status_every: Duration,
+}
+
+/// Lock-step ticks that wait up to [`WARM_UP_TIMEOUT`] rather than the tick timeout: a process's
+/// first messages to each peer set up the shared memory between them, which with 256 agents on
+/// two cores took the coordinator more than 2 s for the first two ticks.
+pub const WARM_UP_TICKS: u64 = 10;
+/// How long a lock-step tick of the warm-up waits for a live process.
+pub const WARM_UP_TIMEOUT: Duration = Duration::from_secs(30);
+
+impl LoopSettings {
+    /// How long lock-step tick `tick` waits for a live process before it counts a miss.
+    pub fn tick_timeout_at(&self, tick: u64) -> Duration {
+        if tick < WARM_UP_TICKS {
+            self.tick_timeout.max(WARM_UP_TIMEOUT)
+        } else {
+            self.tick_timeout
+        }
+    }
+}
+
+impl Default for LoopSettings {
+    fn default() -> Self {
+        Self {
+            swarm: "default".into(),
+            clock: Clock::LockStep,
+            tick_timeout: Duration::from_secs(2),
+            spin: Duration::ZERO,
+            resend_every: Duration::from_millis(100),
+            startup_patience: Duration::from_secs(600),
+            quorum_patience: Duration::from_secs(60),
+            stale_after: Duration::from_millis(100),
+            status_every: Duration::from_millis(200),
+        }
+    }
+}
+
+/// A pose frame as received.
+#[derive(Debug, Clone)]
+pub(crate) struct Frame {
+    pub(crate) tick: u64,
+    pub(crate) lockstep: bool,
+    pub(crate) poses: Vec<Pose>,
+    pub(crate) live: Vec<bool>,
+    pub(crate) fallen: Vec<bool>,
+    pub(crate) at: Instant,
+}
+
+/// What a wait ended with.
+pub(crate) enum Waited {
+    Got(Message),
+    /// A newer frame came first (kept in [`Endpoint::pending`]).
+    Preempted,
+    TimedOut,
+}
+
+/// One received item.
+pub(crate) enum Event {
+    Frame(Frame),
+    Msg(Header, Message),
+}
+
+/// A transport with the process's identity: sequence numbers, decoding, the scenario check,
+/// drop counters and a frame that arrived while something else was awaited.
+pub(crate) struct Endpoint<'t> {
+    pub(crate) t: &'t mut dyn Transport,
+    pub(crate) sender: u32,
+    pub(crate) seq: u64,
+    pub(crate) hash: u64,
+    pub(crate) dropped: Dropped,
+    pub(crate) pending: Option<Frame>,
+    /// When this process last checked that the world is alive, and how long it waits between
+    /// checks (kept across waits: see [`await_event`]).
+    pub(crate) world_checked: Instant,
+    pub(crate) world_check_every: Duration,
+    /// How long each receive polls before it blocks.
+    pub(crate) spin: Duration,
+}
+
+impl<'t> Endpoint<'t> {
+    pub(crate) fn new(t: &'t mut dyn Transport, sender: u32, hash: u64, spin: Duration) -> Self {
+        Self {
+            t,
+            sender,
+            seq: 0,
+            hash,
+            dropped: Dropped::default(),
+            pending: None,
+            world_checked: Instant::now(),
+            world_check_every: WORLD_CHECK_MIN,
+            spin,
+        }
+    }
+
+    pub(crate) fn send(
+        &mut self,
+        topic: &str,
+        tick: u64,
+        msg: &Message,
+    ) -> Result<(), TransportError> {
+        self.seq += 1;
+        self.t.publish(
+            topic,
+            &encode(
+                &Header {
+                    sender: self.sender,
+                    seq: self.seq,
+                    tick,
+                },
+                msg,
+            ),
+        )
+    }
+
+    /// The next decodable message before `deadline` (None when it passes).
+    pub(crate) fn next(&mut self, deadline: Instant) -> Result<Option<Event>, LoopError> {
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let Some(r) = self.t.recv_spinning(self.spin, left)? else {
+                return Ok(None);
+            };
+            let at = Instant::now();
+            match decode(&r.bytes) {
+                Ok((
+                    h,
+                    Message::PoseFrame {
+                        scenario_hash,
+                        lockstep,
+                        poses,
+                        live,
+                        fallen,
+                    },
+                )) => {
+                    self.check(scenario_hash)?;
+                    return Ok(Some(Event::Frame(Frame {
+                        tick: h.tick,
+                        lockstep,
+                        poses,
+                        live,
+                        fallen,
+                        at,
+                    })));
+                }
+                Ok((h, m)) => {
+                    if let Message::Directive { scenario_hash, .. } = &m {
+                        self.check(*scenario_hash)?;
+                    }
+                    return Ok(Some(Event::Msg(h, m)));
+                }
+                Err(_) => self.dropped.garbage += 1,
+            }
+            if Instant::now() >= deadline {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn check(&self, theirs: u64) -> Result<(), LoopError> {
+        if theirs == self.hash {
+            Ok(())
+        } else {
+            Err(LoopError::ForeignScenario {
+                ours: self.hash,
+                theirs,
+            })
+        }
+    }
+}
+
+pub(crate) fn robot_ids(s: &Scenario) -> Vec<u32> {
+    s.robots.iter().map(|r| r.id.0).collect()
+}
+
+/// Which robots (scenario order) have a live agent, and whether a coordinator is alive.
+pub(crate) fn live_agents(
+    t: &mut dyn Transport,
+    swarm: &str,
+    ids: &[u32],
+) -> Result<(Vec<bool>, bool), TransportError> {
+    let alive = t.alive()?;
+    let coordinator = names::alive_coordinator(swarm);
+    let mut live = vec![false; ids.len()];
+    let mut has_coordinator = false;
+    for name in &alive {
+        if let Some(id) = names::agent_of_alive(swarm, name)
+            && let Some(k) = ids.iter().position(|&i| i == id)
+        {
+            live[k] = true;
+        }
+        has_coordinator |= *name == coordinator;
+    }
+    Ok((live, has_coordinator))
+}
+
+/// Which robots have a live agent (and whether the coordinator is alive), re-read from the
+/// transport at most every 100 ms while a wait lasts.
+pub(crate) struct LiveAgents {
+    pub(crate) live: Vec<bool>,
+    pub(crate) coordinator: bool,
+    pub(crate) read: Instant,
+}
+
+impl LiveAgents {
+    pub(crate) fn new(
+        t: &mut dyn Transport,
+        swarm: &str,
+        ids: &[u32],
+    ) -> Result<Self, TransportError> {
+        let (live, coordinator) = live_agents(t, swarm, ids)?;
+        Ok(Self {
+            live,
+            coordinator,
+            read: Instant::now(),
+        })
+    }
+
+    pub(crate) fn refresh(
+        &mut self,
+        t: &mut dyn Transport,
+        swarm: &str,
+        ids: &[u32],
+    ) -> Result<(), TransportError> {
+        if self.read.elapsed() > Duration::from_millis(100) {
+            (self.live, self.coordinator) = live_agents(t, swarm, ids)?;
+            self.read = Instant::now();
+        }
+        Ok(())
+    }
+}
+
+impl std::ops::Index<usize> for LiveAgents {
+    type Output = bool;
+    fn index(&self, k: usize) -> &bool {
+        &self.live[k]
+    }
+}
+
+/// Percentiles of a set of durations, microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Latency {
+    pub p50: u64,
+    pub p99: u64,
+    pub max: u64,
+    pub samples: u64,
+}
+
+impl Latency {
+    pub fn of(mut us: Vec<u64>) -> Self {
+        if us.is_empty() {
+            return Self::default();
+        }
+        us.sort_unstable();
+        let at = |q: f64| us[((us.len() - 1) as f64 * q).round() as usize];
+        Self {
+            p50: at(0.5),
+            p99: at(0.99),
+            max: us[us.len() - 1],
+            samples: us.len() as u64,
+        }
+    }
+}
+
+/// Waits for the pose frame of a tick after `after` (or, in lock-step, a re-sent frame of `after`
+/// itself, which asks for the last message again). Returns None when the world stays silent for
+/// `patience`, or soon after a world that was running stops being alive. `waiting` is called
+/// every few seconds while nothing comes.
+pub(crate) fn next_frame(
+    ep: &mut Endpoint<'_>,
+    world_name: &str,
+    after: Option<u64>,
+    patience: Duration,
+    waiting: impl FnMut(Duration),
+    mut other: impl FnMut(&mut Endpoint<'_>, Header, Message),
+) -> Result<Option<Frame>, LoopError> {
+    if let Some(f) = ep.pending.take()
+        && after.is_none_or(|a| f.tick > a)
+    {
+        return Ok(Some(f));
+    }
+    await_event(
+        ep,
+        world_name,
+        after.map(|_| 1),
+        patience,
+        waiting,
+        |ep, ev| match ev {
+            Event::Frame(f) if after.is_none_or(|a| f.tick >= a) => Some(f),
+            Event::Frame(_) => {
+                ep.dropped.stale += 1;
+                None
+            }
+            Event::Msg(h, m) => {
+                other(ep, h, m);
+                None
+            }
+        },
+    )
+}
+
+/// How long a wait lasts before a process checks that the world is alive, and the shortest
+/// time between two checks.
+pub(crate) const WORLD_CHECK_MIN: Duration = Duration::from_millis(200);
+
+/// The waiting both loops share: events until `take` accepts one, or `patience` passes, or —
+/// once the world has been running (`watchers` is the number of processes that watch it like
+/// this one) — soon after it stops being alive (checked every 200 ms or, with hundreds of
+/// watchers, less often). `waiting` is called every few seconds while nothing is taken.
+pub(crate) fn await_event<T>(
+    ep: &mut Endpoint<'_>,
+    world_name: &str,
+    watchers: Option<u32>,
+    patience: Duration,
+    mut waiting: impl FnMut(Duration),
+    mut take: impl FnMut(&mut Endpoint<'_>, Event) -> Option<T>,
+) -> Result<Option<T>, LoopError> {
+    let begun = Instant::now();
+    let deadline = begun + patience;
+    // A check lists every node of the host's swarm (55 ms for 500 nodes), and `watchers`
+    // processes check alike: together they spend at most a tenth of one core on it, however
+    // slow the ticks get (and at least 200 ms pass between two checks of one process). The
+    // interval lasts across waits: reset each wait, 256 agents listed at once on every slow
+    // tick, which made every tick slow.
+    let mut said = Instant::now();
+    while Instant::now() < deadline {
+        // A world that was running and is no longer alive will not start another tick.
+        if let Some(watchers) = watchers
+            && begun.elapsed() > WORLD_CHECK_MIN
+            && ep.world_checked.elapsed() > ep.world_check_every
+        {
+            let start = Instant::now();
+            let world_alive = ep.t.alive()?.iter().any(|n| n == world_name);
+            ep.world_checked = Instant::now();
+            ep.world_check_every = ep
+                .world_check_every
+                .max(start.elapsed() * 10 * watchers.max(1));
+            if !world_alive {
+                return Ok(None);
+            }
+        }
+        if said.elapsed() > Duration::from_secs(5) {
+            waiting(begun.elapsed());
+            said = Instant::now();
+        }
+        // Block until a message or the next of these checks: no wake-ups in between (with
+        // hundreds of agents on one host, timer wake-ups are a cost of their own).
+        let mut until = deadline.min(said + Duration::from_secs(5));
+        if watchers.is_some() {
+            until =
+                until.min((ep.world_checked + ep.world_check_every).max(begun + WORLD_CHECK_MIN));
+        }
+        if let Some(ev) = ep.next(until)?
+            && let Some(t) = take(ep, ev)
+        {
+            return Ok(Some(t));
+        }
+    }
+    Ok(None)
+}
+
+/// Waits until `deadline` for a message of `tick` that `want` accepts, keeping other messages of
+/// the tick (or later) in `inbox`. A newer frame or directive ends the wait
+/// ([`Waited::Preempted`]).
+pub(crate) fn wait_for(
+    ep: &mut Endpoint<'_>,
+    inbox: &mut Vec<(Header, Message)>,
+    tick: u64,
+    deadline: Instant,
+    resend: &Sent,
+    want: impl Fn(&Message) -> bool,
+) -> Result<Waited, LoopError> {
+    if let Some(k) = inbox.iter().position(|(h, m)| h.tick == tick && want(m)) {
+        return Ok(Waited::Got(inbox.remove(k).1));
+    }
+    loop {
+        let Some(ev) = ep.next(deadline)? else {
+            return Ok(Waited::TimedOut);
+        };
+        match ev {
+            Event::Frame(f) if f.tick > tick => {
+                ep.pending = Some(f);
+                return Ok(Waited::Preempted);
+            }
+            Event::Frame(_) => {} // the same tick's frame again: nothing new
+            Event::Msg(h, m) => {
+                if h.tick == tick && want(&m) {
+                    return Ok(Waited::Got(m));
+                }
+                if h.tick == tick && matches!(m, Message::Directive { .. }) {
+                    // The tick's directive again: someone misses what this process already
+                    // sent for it (a follower that subscribed to its leader this tick).
+                    for (topic, msg) in resend {
+                        ep.send(topic, tick, msg)?;
+                    }
+                    continue;
+                }
+                if h.tick > tick && matches!(m, Message::Directive { .. }) {
+                    // The coordinator has moved on to a later tick: so has the world.
+                    inbox.push((h, m));
+                    return Ok(Waited::Preempted);
+                }
+                if h.tick >= tick {
+                    inbox.push((h, m));
+                } else {
+                    ep.dropped.stale += 1;
+                }
+            }
+        }
+    }
+}
+
+/// Messages a process sent for a tick, as (topic, message), to send again when asked.
+pub(crate) type Sent = Vec<(String, Message)>;
+
+/// Whether the coordinator waits for a robot's û this tick: a member of an assembly (its QP
+/// needs every member's) or a mover (only a `Dock` task reports robots in the way).
+pub(crate) fn coordinator_reads_uhat(task: &Task, member: bool) -> bool {
+    member || matches!(task, Task::Dock { .. })
+}
+
+/// Waits for the directive of a tick after `after` (or a re-sent one of `after` itself, which
+/// asks for the last messages again), with when it came. None when nothing comes for `patience`,
+/// or soon after a world that was running stops being alive. Other messages go to `inbox`.
+pub(crate) fn next_directive(
+    ep: &mut Endpoint<'_>,
+    world_name: &str,
+    watchers: u32,
+    after: Option<u64>,
+    patience: Duration,
+    inbox: &mut Vec<(Header, Message)>,
+    waiting: impl FnMut(Duration),
+) -> Result<Option<(u64, Instant, Message)>, LoopError> {
+    let newer = |h: &Header| after.is_none_or(|a| h.tick >= a);
+    if let Some(k) = inbox.iter().position(|(h, m)| {
+        matches!(m, Message::Directive { .. }) && after.is_none_or(|a| h.tick > a)
+    }) {
+        let (h, m) = inbox.remove(k);
+        return Ok(Some((h.tick, Instant::now(), m)));
+    }
+    await_event(
+        ep,
+        world_name,
+        after.map(|_| watchers),
+        patience,
+        waiting,
+        |ep, ev| match ev {
+            Event::Msg(h, m @ Message::Directive { .. }) if newer(&h) => {
+                Some((h.tick, Instant::now(), m))
+            }
+            Event::Msg(h, m) if newer(&h) => {
+                inbox.push((h, m));
+                None
+            }
+            _ => {
+                ep.dropped.stale += 1;
+                None
+            }
+        },
+    )
+}

@@ -1,0 +1,349 @@
+//! The coordinator process's loop: Alg. 3 and one QP per assembly per tick. For each pose frame
+//! it publishes the directive (and, every `status_every`, the swarm's status), collects the û it
+//! acts on and sends each member of an assembly its u*.
+
+use super::common::{
+    Dropped, Endpoint, Event, Frame, LiveAgents, LoopError, LoopSettings, Sent,
+    coordinator_reads_uhat, next_frame, robot_ids, scenario_hash,
+};
+use crate::roles::CoordinatorRole;
+use puzzle_coordinator::{Decision, Outcome};
+use puzzle_shared::{RobotKind, Scenario};
+use puzzle_transport::codec::{Message, RobotStatus};
+use puzzle_transport::{Transport, names};
+use std::time::{Duration, Instant};
+
+/// The coordinator process's state between frames.
+struct CoordinatorLoop<'a, 't> {
+    s: &'a Scenario,
+    cfg: &'a LoopSettings,
+    ep: Endpoint<'t>,
+    role: CoordinatorRole,
+    ids: Vec<u32>,
+    directive_topic: String,
+    status_topic: String,
+    period: Duration,
+    /// The movers that reported robots in their way last tick.
+    blocked: Vec<(usize, Vec<usize>)>,
+    /// The last tick's directive and the u* messages sent for it.
+    last: Option<(u64, Message, Sent)>,
+    last_status: Instant,
+    live_before: Option<Vec<bool>>,
+    /// Steps already logged as having ended the sequence (by start time).
+    logged_ends: Vec<u64>,
+    last_step: Option<&'static str>,
+}
+
+/// The coordinator process: Alg. 3 and one QP per assembly per tick.
+pub fn run_coordinator(
+    s: &Scenario,
+    t: &mut dyn Transport,
+    cfg: &LoopSettings,
+) -> Result<Dropped, LoopError> {
+    let mut c = CoordinatorLoop::new(s, t, cfg)?;
+    let world = names::alive_world(&cfg.swarm);
+    loop {
+        let wait = if c.last.is_none() {
+            cfg.startup_patience
+        } else {
+            cfg.tick_timeout * 5
+        };
+        let Some(frame) = next_frame(
+            &mut c.ep,
+            &world,
+            c.last.as_ref().map(|l| l.0),
+            wait,
+            |for_| tracing::info!(swarm = %cfg.swarm, waited_s = for_.as_secs(), "coordinator waiting for the world"),
+            |ep, _, _| ep.dropped.stale += 1,
+        )?
+        else {
+            return Ok(c.ep.dropped); // the world is gone
+        };
+        c.on_frame(frame)?;
+    }
+}
+
+impl<'a, 't> CoordinatorLoop<'a, 't> {
+    fn new(
+        s: &'a Scenario,
+        t: &'t mut dyn Transport,
+        cfg: &'a LoopSettings,
+    ) -> Result<Self, LoopError> {
+        let ids = robot_ids(s);
+        // Alive means ready: subscriptions first, so the world's start waits for them.
+        t.subscribe(&names::world_poses(&cfg.swarm))?;
+        for &id in &ids {
+            t.subscribe(&names::agent_uhat(&cfg.swarm, id))?;
+        }
+        t.declare_alive(&names::alive_coordinator(&cfg.swarm))?;
+        // The plan is a function of the scenario (Alg. 2 on its start poses), so a restarted
+        // coordinator makes the same assignment; C_conn, and so every pair already done, comes
+        // from the poses of each frame (Alg. 1), never from memory.
+        let role = CoordinatorRole::new(s).map_err(|e| LoopError::Plan(e.to_string()))?;
+        Ok(Self {
+            s,
+            cfg,
+            ep: Endpoint::new(t, u32::MAX - 1, scenario_hash(s), cfg.spin),
+            role,
+            ids,
+            directive_topic: names::coordinator_directive(&cfg.swarm),
+            status_topic: names::coordinator_status(&cfg.swarm),
+            period: Duration::from_secs_f64(s.dt()),
+            blocked: Vec::new(),
+            last: None,
+            last_status: Instant::now() - cfg.status_every,
+            live_before: None,
+            logged_ends: Vec::new(),
+            last_step: None,
+        })
+    }
+
+    /// One pose frame: the tick's directive, status, û and u*.
+    fn on_frame(&mut self, frame: Frame) -> Result<(), LoopError> {
+        let (tick, n) = (frame.tick, self.ids.len());
+        if let Some((lt, d, u)) = &self.last
+            && *lt == tick
+        {
+            // The world asks again: re-send what this tick produced.
+            let (d, u) = (d.clone(), u.clone());
+            self.ep.send(&self.directive_topic, tick, &d)?;
+            for (topic, m) in u {
+                self.ep.send(&topic, tick, &m)?;
+            }
+            return Ok(());
+        }
+        if frame.poses.len() != n || frame.live.len() != n {
+            self.ep.dropped.foreign += 1;
+            return Ok(());
+        }
+        self.log_liveness(&frame);
+        let fallen = if frame.fallen.len() == n {
+            frame.fallen.clone()
+        } else {
+            vec![false; n]
+        };
+        let stalls_before = self.role.schedule.stalls().len();
+        let decision = self
+            .role
+            .directive(&frame.poses, tick, &self.blocked, &frame.live, &fallen);
+        for st in &self.role.schedule.stalls()[stalls_before..] {
+            tracing::info!(tick = st.tick, pair = st.pair, mover = st.mover, reason = st.reason, swapped_with = ?st.swapped_with, "pair stalled; re-planned");
+        }
+        self.log_steps(tick);
+        let msg = self.directive_message(&frame, &decision);
+        self.ep.send(&self.directive_topic, tick, &msg)?;
+        let over = self.role.sequence.is_over();
+        if self.last_status.elapsed() >= self.cfg.status_every || over {
+            self.publish_status(&frame, &decision, tick)?;
+        }
+        if over {
+            self.last = Some((tick, msg, Vec::new()));
+            return Ok(());
+        }
+        let Some(u_hat) = self.collect_uhat(&frame, &decision, &msg)? else {
+            self.last = Some((tick, msg, Vec::new()));
+            return Ok(());
+        };
+        // Each member's u* on its own topic: only members of assemblies wake for it.
+        let d = &decision.directive;
+        let mut sent = Vec::new();
+        for (r, u) in self
+            .role
+            .solve(&d.assemblies, &d.conn, &frame.poses, &u_hat)
+        {
+            let topic = names::agent_ustar(&self.cfg.swarm, self.ids[r]);
+            let ustar = Message::UStar {
+                commands: vec![(r as u32, u)],
+            };
+            self.ep.send(&topic, tick, &ustar)?;
+            sent.push((topic, ustar));
+        }
+        self.last = Some((tick, msg, sent));
+        Ok(())
+    }
+
+    /// Logs the agents lost and back since the last frame.
+    fn log_liveness(&mut self, frame: &Frame) {
+        if self.live_before.as_ref() == Some(&frame.live) {
+            return;
+        }
+        for k in 0..self.ids.len() {
+            let was = self.live_before.as_ref().is_none_or(|l| l[k]);
+            if was != frame.live[k] {
+                tracing::info!(
+                    robot = self.ids[k],
+                    alive = frame.live[k],
+                    tick = frame.tick,
+                    "agent {}; re-planning",
+                    if frame.live[k] { "back" } else { "lost" }
+                );
+            }
+        }
+        self.live_before = Some(frame.live.clone());
+    }
+
+    /// Logs a step that ended the sequence, and every change of step.
+    fn log_steps(&mut self, tick: u64) {
+        let sequence = &self.role.sequence;
+        for r in sequence.reports() {
+            if r.outcome != Outcome::Done && !self.logged_ends.contains(&r.started_s.to_bits()) {
+                self.logged_ends.push(r.started_s.to_bits());
+                tracing::warn!(step = r.step, outcome = ?r.outcome, note = %r.note, "step ended the sequence");
+            }
+        }
+        let now_step = sequence.current().map(|st| st.action.name());
+        if now_step != self.last_step {
+            tracing::info!(tick, from = ?self.last_step, to = ?now_step, "step");
+            self.last_step = now_step;
+        }
+    }
+
+    /// The directive answering `frame`.
+    fn directive_message(&self, frame: &Frame, decision: &Decision) -> Message {
+        let d = &decision.directive;
+        let (schedule, sequence, ids) = (&self.role.schedule, &self.role.sequence, &self.ids);
+        Message::Directive {
+            scenario_hash: self.ep.hash,
+            lockstep: frame.lockstep,
+            poses: frame.poses.clone(),
+            formed: schedule.is_formed(),
+            pairs_done: schedule.pairs_done() as u32,
+            pairs_goal: schedule.plan().pairs.len() as u32,
+            tasks: d.tasks.clone(),
+            assemblies: d
+                .assemblies
+                .iter()
+                .map(|a| a.iter().map(|&r| r as u32).collect())
+                .collect(),
+            conn: d.conn.clone(),
+            left_out: schedule.left_out().iter().map(|&r| ids[r]).collect(),
+            release: decision.release.iter().map(|&r| r as u32).collect(),
+            over: sequence.is_over(),
+            completed: sequence.is_complete(),
+            steps: sequence
+                .reports()
+                .iter()
+                .map(|r| {
+                    let code = match r.outcome {
+                        Outcome::Done => 0,
+                        Outcome::TimedOut => 1,
+                        Outcome::Failed => 2,
+                    };
+                    (code, r.started_s, r.duration_s)
+                })
+                .collect(),
+        }
+    }
+
+    /// The swarm's status for `puzzle status`.
+    fn publish_status(
+        &mut self,
+        frame: &Frame,
+        decision: &Decision,
+        tick: u64,
+    ) -> Result<(), LoopError> {
+        let (d, schedule, ids) = (&decision.directive, &self.role.schedule, &self.ids);
+        let robots = (0..ids.len())
+            .map(|r| RobotStatus {
+                id: ids[r],
+                pilot: self.s.robots[r].kind == RobotKind::Pilot,
+                alive: frame.live[r],
+                busy: schedule.busy()[r],
+                assembly: d.assembly_of[r].map(|a| a as u32),
+                pairs: d.conn.iter().filter(|c| c.a == r || c.b == r).count() as u32,
+            })
+            .collect();
+        let status = Message::Status {
+            formed: schedule.is_formed(),
+            pairs_done: schedule.pairs_done() as u32,
+            pairs_goal: schedule.plan().pairs.len() as u32,
+            left_out: schedule.left_out().iter().map(|&r| ids[r]).collect(),
+            robots,
+        };
+        self.ep.send(&self.status_topic, tick, &status)?;
+        self.last_status = Instant::now();
+        Ok(())
+    }
+
+    /// Collects the û of this tick that the coordinator acts on (a robot without one: û = 0),
+    /// keeping the movers' reports of robots in their way. None when a newer frame came first.
+    fn collect_uhat(
+        &mut self,
+        frame: &Frame,
+        decision: &Decision,
+        msg: &Message,
+    ) -> Result<Option<Vec<[f64; 2]>>, LoopError> {
+        let (cfg, tick, n) = (self.cfg, frame.tick, self.ids.len());
+        let d = &decision.directive;
+        let mut u_hat: Vec<Option<[f64; 2]>> = vec![None; n];
+        let mut reported: Vec<(usize, Vec<usize>)> = Vec::new();
+        let mut last_send = Instant::now();
+        let deadline = if frame.lockstep {
+            Instant::now() + cfg.tick_timeout_at(tick)
+        } else {
+            // Leave the agents of assemblies half a period to act on u*.
+            frame.at + self.period / 2
+        };
+        let mut live = LiveAgents::new(&mut *self.ep.t, &cfg.swarm, &self.ids)?;
+        let mut preempted = false;
+        let reads: Vec<bool> = (0..n)
+            .map(|k| coordinator_reads_uhat(&d.tasks[k], d.assembly_of[k].is_some()))
+            .collect();
+        let awaited = |k: usize, live: &LiveAgents, u_hat: &[Option<[f64; 2]>]| {
+            reads[k] && frame.live[k] && live[k] && u_hat[k].is_none()
+        };
+        while (0..n).any(|k| awaited(k, &live, &u_hat)) && Instant::now() < deadline {
+            if frame.lockstep && last_send.elapsed() > cfg.resend_every {
+                self.ep.send(&self.directive_topic, tick, msg)?;
+                last_send = Instant::now();
+            }
+            live.refresh(&mut *self.ep.t, &cfg.swarm, &self.ids)?;
+            let until = deadline.min(Instant::now() + Duration::from_millis(10));
+            let Some(ev) = self.ep.next(until)? else {
+                continue;
+            };
+            match ev {
+                Event::Frame(f) if f.tick > tick => {
+                    self.ep.pending = Some(f);
+                    preempted = true;
+                    break;
+                }
+                Event::Msg(
+                    h,
+                    Message::UHat {
+                        robot,
+                        u,
+                        blocked_by,
+                        ..
+                    },
+                ) if h.tick == tick => {
+                    if let Some(k) = self.ids.iter().position(|&i| i == robot) {
+                        u_hat[k] = Some(u);
+                        if !blocked_by.is_empty() {
+                            reported.push((k, blocked_by.iter().map(|&b| b as usize).collect()));
+                        }
+                    } else {
+                        self.ep.dropped.foreign += 1;
+                    }
+                }
+                Event::Frame(_) => {}
+                _ => self.ep.dropped.stale += 1,
+            }
+        }
+        if frame.lockstep && !preempted && Instant::now() >= deadline {
+            let late: Vec<u32> = (0..n)
+                .filter(|&k| awaited(k, &live, &u_hat))
+                .map(|k| self.ids[k])
+                .collect();
+            tracing::warn!(tick, robots = ?late, "lock-step û timed out: these robots count as û = 0");
+        }
+        reported.sort_by_key(|r| r.0);
+        self.blocked = reported;
+        if preempted {
+            return Ok(None);
+        }
+        Ok(Some(
+            u_hat.into_iter().map(|u| u.unwrap_or([0.0; 2])).collect(),
+        ))
+    }
+}

@@ -1,0 +1,44 @@
+//! The runtime loops of the separate processes — world, coordinator, agent — over any
+//! [`Transport`]. Each loop is the only code of its process that touches the transport and the
+//! clock; the tick's work is done by [`crate::roles`], exactly as in the in-process closed loop.
+//!
+//! Protocol, tick k:
+//! 1. world → coordinator: `PoseFrame(k)` (poses, which agents are alive, the mode of time);
+//! 2. coordinator → agents and world: `Directive(k)` (the frame's poses and mode of time, tasks,
+//!    assemblies, C_conn, formed, robots left out) — an agent needs nothing else to act;
+//! 3. each agent → coordinator and followers: `UHat(k)` (a follower first waits for its leader's);
+//! 4. coordinator → each member of an assembly: `UStar(k)` (its u* of the assembly's QP);
+//! 5. each agent → world: `Command(k)` (wheel PWM).
+//!
+//! Modes of time (the world chooses; frames and directives say which):
+//! - **lock-step**: the world steps once it has the command of every live agent (one missing
+//!   after the timeout counts as a miss and drives zero PWM) and holds its clock while no
+//!   coordinator is alive. Deterministic: the same scenario gives `simulate`'s result bit for bit.
+//!   The world re-sends the tick's frame while it waits and the coordinator re-sends the tick's
+//!   directive (then, and while û are missing); whoever sees its tick's message again re-sends
+//!   its own, so a message lost while subscriptions were still being discovered costs a retry,
+//!   not a deadlock.
+//! - **real-time**: the world steps every control period on the wall clock with the commands that
+//!   came for the tick. A robot whose newest command is older than `stale_after` gets zero PWM
+//!   (the firmware's command watchdog): with the coordinator gone, agents get no directive and
+//!   send nothing, so every robot stops. A newer frame (coordinator) or directive (agent)
+//!   pre-empts whatever was still awaited.
+//!
+//! Messages of other ticks or undecodable are dropped and counted; a frame or directive of
+//! another scenario (hash) stops the process with [`LoopError::ForeignScenario`].
+//!
+//! Each role's loop is a module of its own (`world`, `coordinator`, `agent`) that reads as
+//! handlers of what it receives; `common` holds what they share: the endpoint (a transport with
+//! the process's identity), events and waits, live agents, loop settings and the scenario hash.
+
+mod agent;
+mod common;
+mod coordinator;
+mod world;
+
+pub use agent::{AgentExit, run_agent};
+pub use common::{
+    Clock, Dropped, Latency, LoopError, LoopSettings, WARM_UP_TICKS, WARM_UP_TIMEOUT, scenario_hash,
+};
+pub use coordinator::run_coordinator;
+pub use world::{WorldReport, run_world};
