@@ -106,46 +106,12 @@ impl Agent {
                 let (v, w) = self.profile.clamp_keep_speed(speed, 0.0);
                 return [v, w];
             }
+            Task::Clear { goal } | Task::Goto { goal } => {
+                self.dock = None;
+                self.blocked_by.clear();
+                return self.goto_command(Vec2::new(goal[0], goal[1]), view);
+            }
             _ => {}
-        }
-        if let Task::Clear { goal } | Task::Goto { goal } = *task {
-            self.dock = None;
-            self.blocked_by.clear();
-            let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
-                .filter(|&k| k != self.index)
-                .map(|k| Obstacle {
-                    index: k,
-                    pose: view.poses[k],
-                    profile: &view.profiles[k],
-                })
-                .collect();
-            let body = MoverBody {
-                pose: me,
-                profile: &self.profile,
-            };
-            let goal = Vec2::new(goal[0], goal[1]);
-            // Among others (a crowd), the dynamic window; in the open, pure pursuit.
-            if let Some(u) =
-                avoid::window_command(&body, goal, &obstacles, &avoid::AvoidParams::default())
-            {
-                return u;
-            }
-            let [v, w] = dock::goto_command(
-                &mut self.goto,
-                &body,
-                goal,
-                &obstacles,
-                0.02,
-                &self.settings.dock,
-            );
-            // A wheel below M_min does not turn (§V): a slower approach would stall short of
-            // the goal. This matters for a pilot, whose slowest straight speed is 0.144 m/s.
-            let v_min = self.profile.k_v * self.profile.m_min;
-            if v != 0.0 && v.abs() < v_min {
-                let (v, w) = self.profile.clamp_keep_speed(v.signum() * v_min, w);
-                return [v, w];
-            }
-            return [v, w];
         }
         self.goto = dock::GotoState::default();
         let Task::Dock {
@@ -176,64 +142,114 @@ impl Agent {
                 self.settings.theta_bias,
             ),
             AlignLaw::Staged => {
-                let target = partner_pose.compose(&relative);
-                let movers: Vec<MoverBody<'_>> = std::iter::once(self.index)
-                    .chain(view.assembly.iter().copied().filter(|&m| m != self.index))
-                    .map(|m| MoverBody {
-                        pose: view.poses[m],
-                        profile: &view.profiles[m],
-                    })
-                    .collect();
-                let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
-                    .filter(|k| !view.assembly.contains(k) && *k != self.index)
-                    .map(|k| Obstacle {
-                        index: k,
-                        pose: view.poses[k],
-                        profile: &view.profiles[k],
-                    })
-                    .collect();
-                let params = self.settings.dock;
-                self.blocked_by.clear();
-                if self.dock.is_none_or(|(p, _)| p != pair) {
-                    let search = dock::corridors(&target, &movers, &obstacles, &params);
-                    // The coordinator's lane, where it chose one.
-                    let best = search
-                        .usable
-                        .iter()
-                        .find(|c| approach == 0 || c.dir == f64::from(approach))
-                        .copied();
-                    let Some(best) = best else {
-                        // Both corridors blocked: stand still and tell the coordinator who is in
-                        // the way; it tries another pair or moves the obstruction aside.
-                        self.dock = None;
-                        self.blocked_by = search.obstructions;
-                        if self.blocked_by.is_empty() {
-                            self.blocked_by.push(partner);
-                        }
-                        return [0.0, 0.0];
-                    };
-                    self.dock = Some((
-                        pair,
-                        DockState {
-                            dir: best.dir,
-                            stage: best.stage,
-                            room: best.room,
-                            phase: Phase::Approach,
-                            best_along: f64::NEG_INFINITY,
-                            stall_ticks: 0,
-                            rejoin: false,
-                            anchor_pos: [me.x, me.y],
-                            still_ticks: 0,
-                            last_sign: 1.0,
-                            last_v_sign: 1.0,
-                        },
-                    ));
-                }
-                let (_, state) = self.dock.as_mut().expect("docking state was just set");
-                let normal = me.rotate(self.profile.body.points[my_point].normal());
-                dock::staged_command(state, &target, normal, &movers, &obstacles, &params)
+                let dock = StagedDock {
+                    pair,
+                    partner,
+                    my_point,
+                    target: partner_pose.compose(&relative),
+                    approach,
+                };
+                self.staged_command(&dock, view)
             }
         }
+    }
+
+    /// To `goal` (Clear, Goto): among others (a crowd) by the dynamic window, in the open by
+    /// pure pursuit, never slower than the dead band lets a wheel turn.
+    fn goto_command(&mut self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
+        let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
+            .filter(|&k| k != self.index)
+            .map(|k| Obstacle {
+                index: k,
+                pose: view.poses[k],
+                profile: &view.profiles[k],
+            })
+            .collect();
+        let body = MoverBody {
+            pose: view.poses[self.index],
+            profile: &self.profile,
+        };
+        if let Some(u) =
+            avoid::window_command(&body, goal, &obstacles, &avoid::AvoidParams::default())
+        {
+            return u;
+        }
+        let [v, w] = dock::goto_command(
+            &mut self.goto,
+            &body,
+            goal,
+            &obstacles,
+            0.02,
+            &self.settings.dock,
+        );
+        // A wheel below M_min does not turn (§V): a slower approach would stall short of
+        // the goal. This matters for a pilot, whose slowest straight speed is 0.144 m/s.
+        let v_min = self.profile.k_v * self.profile.m_min;
+        if v != 0.0 && v.abs() < v_min {
+            let (v, w) = self.profile.clamp_keep_speed(v.signum() * v_min, w);
+            return [v, w];
+        }
+        [v, w]
+    }
+
+    /// The staged docking law for a `Dock` task: the corridor is chosen when the pair starts
+    /// (the coordinator's lane, where it chose one), then followed tick by tick.
+    fn staged_command(&mut self, d: &StagedDock, view: &View<'_>) -> [f64; 2] {
+        let me = view.poses[self.index];
+        let movers: Vec<MoverBody<'_>> = std::iter::once(self.index)
+            .chain(view.assembly.iter().copied().filter(|&m| m != self.index))
+            .map(|m| MoverBody {
+                pose: view.poses[m],
+                profile: &view.profiles[m],
+            })
+            .collect();
+        let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
+            .filter(|k| !view.assembly.contains(k) && *k != self.index)
+            .map(|k| Obstacle {
+                index: k,
+                pose: view.poses[k],
+                profile: &view.profiles[k],
+            })
+            .collect();
+        let params = self.settings.dock;
+        self.blocked_by.clear();
+        if self.dock.is_none_or(|(p, _)| p != d.pair) {
+            let search = dock::corridors(&d.target, &movers, &obstacles, &params);
+            let best = search
+                .usable
+                .iter()
+                .find(|c| d.approach == 0 || c.dir == f64::from(d.approach))
+                .copied();
+            let Some(best) = best else {
+                // Both corridors blocked: stand still and tell the coordinator who is in the
+                // way; it tries another pair or moves the obstruction aside.
+                self.dock = None;
+                self.blocked_by = search.obstructions;
+                if self.blocked_by.is_empty() {
+                    self.blocked_by.push(d.partner);
+                }
+                return [0.0, 0.0];
+            };
+            self.dock = Some((
+                d.pair,
+                DockState {
+                    dir: best.dir,
+                    stage: best.stage,
+                    room: best.room,
+                    phase: Phase::Approach,
+                    best_along: f64::NEG_INFINITY,
+                    stall_ticks: 0,
+                    rejoin: false,
+                    anchor_pos: [me.x, me.y],
+                    still_ticks: 0,
+                    last_sign: 1.0,
+                    last_v_sign: 1.0,
+                },
+            ));
+        }
+        let (_, state) = self.dock.as_mut().expect("docking state was just set");
+        let normal = me.rotate(self.profile.body.points[d.my_point].normal());
+        dock::staged_command(state, &d.target, normal, &movers, &obstacles, &params)
     }
 
     /// Alg. 3's connection bias and blend: û ← (1 − k_bias) û + k_bias u_bias for a robot in an assembly.
@@ -297,4 +313,14 @@ pub fn connection_bias(me: usize, profile: &RobotProfile, view: &View<'_>, gain:
         sum[1] += u[1];
     }
     sum
+}
+
+/// A `Dock` task as the staged law needs it.
+struct StagedDock {
+    pair: usize,
+    partner: usize,
+    my_point: usize,
+    /// The goal pose: the partner's pose composed with the goal's relative pose.
+    target: Pose,
+    approach: i8,
 }

@@ -37,7 +37,7 @@
 //!
 //! Every error names the file and the field, so a user can fix it without reading code.
 
-use crate::geometry::penetration;
+use crate::geometry::{BodyGeometry, penetration};
 use crate::goal::{Goal, GoalLayout};
 use crate::ids::RobotId;
 use crate::math::{Pose, Vec2};
@@ -295,253 +295,19 @@ impl Scenario {
             field: field.to_string(),
             message,
         };
-        let count = |field: &str, v: Option<i64>| -> Result<usize, ScenarioError> {
-            match v {
-                None => Err(invalid(
-                    field,
-                    format!("is required for layout \"{}\"", raw.goal.layout),
-                )),
-                Some(k) if k < 1 => Err(invalid(field, format!("must be at least 1, got {k}"))),
-                Some(k) if k > 4096 => {
-                    Err(invalid(field, format!("must be at most 4096, got {k}")))
-                }
-                Some(k) => Ok(k as usize),
-            }
-        };
-        let layout = match raw.goal.layout.as_str() {
-            "line" => GoalLayout::Line {
-                n: count("goal.n", raw.goal.n)?,
-            },
-            "mesh" => GoalLayout::Mesh {
-                rows: count("goal.rows", raw.goal.rows)?,
-                cols: count("goal.cols", raw.goal.cols)?,
-            },
-            "poses" => {
-                let poses = raw.goal.poses.as_ref().ok_or_else(|| {
-                    invalid("goal.poses", "is required for layout \"poses\"".into())
-                })?;
-                for (k, p) in poses.iter().enumerate() {
-                    if p.iter().any(|v| !v.is_finite()) {
-                        return Err(invalid(
-                            &format!("goal.poses[{k}]"),
-                            format!("must be finite numbers, got {p:?}"),
-                        ));
-                    }
-                }
-                GoalLayout::Poses(poses.iter().map(|p| Pose::from_array(*p)).collect())
-            }
-            other => {
-                return Err(invalid(
-                    "goal.layout",
-                    format!("unknown layout \"{other}\"; expected \"line\", \"mesh\" or \"poses\""),
-                ));
-            }
-        };
+        let layout = goal_layout(&raw.goal, &invalid)?;
         let body = RobotProfile::non_pilot().body;
         let goal = Goal::generate(&layout, body.side);
-
-        let mut world = WorldSettings::default();
-        let mut terrain = Terrain::default();
-        if let Some(w) = raw.world {
-            for (k, p) in w.platform.iter().flatten().enumerate() {
-                terrain.platforms.push(platform(p, &|m| {
-                    invalid(&format!("world.platform[{k}]"), m)
-                })?);
-            }
-            for a in 0..terrain.platforms.len() {
-                for b in a + 1..terrain.platforms.len() {
-                    let (p, q) = (terrain.platforms[a], terrain.platforms[b]);
-                    if p.x[0] < q.x[1] && q.x[0] < p.x[1] && p.y[0] < q.y[1] && q.y[0] < p.y[1] {
-                        return Err(invalid(
-                            &format!("world.platform[{b}]"),
-                            format!("overlaps world.platform[{a}]"),
-                        ));
-                    }
-                }
-            }
-            if let Some(s) = w.seed {
-                world.seed = s;
-            }
-            if let Some(t) = w.time_limit_s {
-                if !t.is_finite() || t <= 0.0 {
-                    return Err(invalid(
-                        "world.time_limit_s",
-                        format!("must be a positive finite number of seconds, got {t}"),
-                    ));
-                }
-                world.time_limit_s = t;
-            }
-            if let Some(r) = w.control_rate_hz {
-                if !r.is_finite() || !(1.0..=10_000.0).contains(&r) {
-                    return Err(invalid(
-                        "world.control_rate_hz",
-                        format!("must be between 1 and 10000 Hz, got {r}"),
-                    ));
-                }
-                world.control_rate_hz = r;
-            }
-            if let Some(n) = w.noise {
-                world.noise = n;
-            }
-            if let Some(l) = w.noise_level {
-                if !l.is_finite() || !(0.0..=0.5).contains(&l) {
-                    return Err(invalid(
-                        "world.noise_level",
-                        format!("must be between 0 and 0.5, got {l}"),
-                    ));
-                }
-                world.noise_level = l;
-            }
-        }
-        let mut control = ControlSettings::default();
-        if let Some(c) = raw.control {
-            if let Some(l) = c.law {
-                control.law = l;
-            }
-            if let Some(k) = c.k_bias {
-                if !k.is_finite() || !(0.0..1.0).contains(&k) {
-                    return Err(invalid(
-                        "control.k_bias",
-                        format!("must be in [0, 1), got {k}"),
-                    ));
-                }
-                control.k_bias = k;
-            }
-            if let Some(t) = c.theta_bias {
-                if !t.is_finite() || t.abs() > std::f64::consts::FRAC_PI_2 {
-                    return Err(invalid(
-                        "control.theta_bias",
-                        format!("must be a finite angle within ±π/2, got {t}"),
-                    ));
-                }
-                control.theta_bias = t;
-            }
-        }
-
-        let mut robots = Vec::with_capacity(raw.robot.len());
-        let mut seen = HashSet::new();
-        for (k, r) in raw.robot.iter().enumerate() {
-            if r.id < 0 || r.id > u32::MAX as i64 {
-                return Err(invalid(
-                    &format!("robot[{k}].id"),
-                    format!("must be a non-negative 32-bit integer, got {}", r.id),
-                ));
-            }
-            let id = RobotId(r.id as u32);
-            if !seen.insert(id) {
-                return Err(invalid(
-                    &format!("robot[{k}].id"),
-                    format!("duplicate robot id {id}"),
-                ));
-            }
-            let kind = match r.kind.as_str() {
-                "non-pilot" => RobotKind::NonPilot,
-                "pilot" => RobotKind::Pilot,
-                other => {
-                    return Err(invalid(
-                        &format!("robot[{k}].kind"),
-                        format!("unknown kind \"{other}\"; expected \"non-pilot\" or \"pilot\""),
-                    ));
-                }
-            };
-            if r.start.iter().any(|v| !v.is_finite()) {
-                return Err(invalid(
-                    &format!("robot[{k}].start"),
-                    format!("must be finite numbers [x, y, θ], got {:?}", r.start),
-                ));
-            }
-            robots.push(RobotSpec {
-                id,
-                kind,
-                start: Pose::from_array(r.start),
-            });
-        }
-        if robots.is_empty() {
-            return Err(invalid(
-                "robot",
-                "at least one [[robot]] is required".into(),
-            ));
-        }
-        if robots.len() != goal.len() {
-            return Err(invalid(
-                "robot",
-                format!(
-                    "{} robots but the goal has {} slots; they must match",
-                    robots.len(),
-                    goal.len()
-                ),
-            ));
-        }
-        let defects = goal.defects(&body);
-        if let Some(s) = defects.isolated.first() {
-            return Err(invalid(
-                "goal",
-                format!(
-                    "slot {s} has no connection pair with any other slot; every robot of a goal must couple"
-                ),
-            ));
-        }
-        if let Some((a, b)) = defects.overlapping.first() {
-            return Err(invalid("goal", format!("slots {a} and {b} overlap")));
-        }
-        let starts: Vec<Pose> = robots.iter().map(|r| r.start).collect();
-        for (a, b) in crate::goal::near_pairs(&starts, &body) {
-            {
-                let pa = body.outline_world(&robots[a].start);
-                let pb = body.outline_world(&robots[b].start);
-                if penetration(&pa, &pb).is_some_and(|d| d > 1e-9) {
-                    return Err(invalid(
-                        &format!("robot[{b}].start"),
-                        format!(
-                            "robot {} starts overlapping robot {} (robot[{a}])",
-                            robots[b].id, robots[a].id
-                        ),
-                    ));
-                }
-            }
-        }
+        let (world, terrain) = world_settings(raw.world.as_ref(), &invalid)?;
+        let control = control_settings(raw.control.as_ref(), &invalid)?;
+        let robots = robot_specs(&raw.robot, &invalid)?;
+        check_goal_and_starts(&goal, &body, &robots, &invalid)?;
         let pilots = robots.iter().filter(|r| r.kind == RobotKind::Pilot).count();
-        let mut pilot_slots = Vec::new();
-        if let Some(slots) = &raw.goal.pilot_slots {
-            for (k, &slot) in slots.iter().enumerate() {
-                if slot < 0 || slot as usize >= goal.len() {
-                    return Err(invalid(
-                        &format!("goal.pilot_slots[{k}]"),
-                        format!("slot {slot} is not in the goal (0..{})", goal.len()),
-                    ));
-                }
-                if pilot_slots.contains(&(slot as usize)) {
-                    return Err(invalid(
-                        &format!("goal.pilot_slots[{k}]"),
-                        format!("slot {slot} is listed twice"),
-                    ));
-                }
-                pilot_slots.push(slot as usize);
-            }
-            if pilot_slots.len() != pilots {
-                return Err(invalid(
-                    "goal.pilot_slots",
-                    format!(
-                        "{} slots reserved for {} pilots; they must match",
-                        pilot_slots.len(),
-                        pilots
-                    ),
-                ));
-            }
-        }
-        if !terrain.is_flat() {
-            for (k, r) in robots.iter().enumerate() {
-                if terrain.height_at(r.start.position()).is_none() {
-                    return Err(invalid(
-                        &format!("robot[{k}].start"),
-                        format!(
-                            "robot {} starts over a gap: no world.platform holds ({}, {})",
-                            r.id, r.start.x, r.start.y
-                        ),
-                    ));
-                }
-            }
-        }
+        let pilot_slots = match &raw.goal.pilot_slots {
+            Some(slots) => pilot_slots(slots, goal.len(), pilots, &invalid)?,
+            None => Vec::new(),
+        };
+        check_starts_on_platforms(&robots, &terrain, &invalid)?;
         let steps = steps(
             raw.step.as_deref().unwrap_or_default(),
             robots.len(),
@@ -596,6 +362,304 @@ impl Scenario {
     }
 }
 
+/// Builds the error of a field of the scenario file.
+type Invalid<'a> = &'a dyn Fn(&str, String) -> ScenarioError;
+
+/// The validated goal layout.
+fn goal_layout(raw: &RawGoal, invalid: Invalid<'_>) -> Result<GoalLayout, ScenarioError> {
+    let count = |field: &str, v: Option<i64>| -> Result<usize, ScenarioError> {
+        match v {
+            None => Err(invalid(
+                field,
+                format!("is required for layout \"{}\"", raw.layout),
+            )),
+            Some(k) if k < 1 => Err(invalid(field, format!("must be at least 1, got {k}"))),
+            Some(k) if k > 4096 => Err(invalid(field, format!("must be at most 4096, got {k}"))),
+            Some(k) => Ok(k as usize),
+        }
+    };
+    Ok(match raw.layout.as_str() {
+        "line" => GoalLayout::Line {
+            n: count("goal.n", raw.n)?,
+        },
+        "mesh" => GoalLayout::Mesh {
+            rows: count("goal.rows", raw.rows)?,
+            cols: count("goal.cols", raw.cols)?,
+        },
+        "poses" => {
+            let poses = raw
+                .poses
+                .as_ref()
+                .ok_or_else(|| invalid("goal.poses", "is required for layout \"poses\"".into()))?;
+            for (k, p) in poses.iter().enumerate() {
+                if p.iter().any(|v| !v.is_finite()) {
+                    return Err(invalid(
+                        &format!("goal.poses[{k}]"),
+                        format!("must be finite numbers, got {p:?}"),
+                    ));
+                }
+            }
+            GoalLayout::Poses(poses.iter().map(|p| Pose::from_array(*p)).collect())
+        }
+        other => {
+            return Err(invalid(
+                "goal.layout",
+                format!("unknown layout \"{other}\"; expected \"line\", \"mesh\" or \"poses\""),
+            ));
+        }
+    })
+}
+
+/// The validated `[world]` table and its platforms.
+fn world_settings(
+    raw: Option<&RawWorld>,
+    invalid: Invalid<'_>,
+) -> Result<(WorldSettings, Terrain), ScenarioError> {
+    let mut world = WorldSettings::default();
+    let mut terrain = Terrain::default();
+    let Some(w) = raw else {
+        return Ok((world, terrain));
+    };
+    for (k, p) in w.platform.iter().flatten().enumerate() {
+        terrain.platforms.push(platform(p, &|m| {
+            invalid(&format!("world.platform[{k}]"), m)
+        })?);
+    }
+    for a in 0..terrain.platforms.len() {
+        for b in a + 1..terrain.platforms.len() {
+            let (p, q) = (terrain.platforms[a], terrain.platforms[b]);
+            if p.x[0] < q.x[1] && q.x[0] < p.x[1] && p.y[0] < q.y[1] && q.y[0] < p.y[1] {
+                return Err(invalid(
+                    &format!("world.platform[{b}]"),
+                    format!("overlaps world.platform[{a}]"),
+                ));
+            }
+        }
+    }
+    if let Some(s) = w.seed {
+        world.seed = s;
+    }
+    if let Some(t) = w.time_limit_s {
+        if !t.is_finite() || t <= 0.0 {
+            return Err(invalid(
+                "world.time_limit_s",
+                format!("must be a positive finite number of seconds, got {t}"),
+            ));
+        }
+        world.time_limit_s = t;
+    }
+    if let Some(r) = w.control_rate_hz {
+        if !r.is_finite() || !(1.0..=10_000.0).contains(&r) {
+            return Err(invalid(
+                "world.control_rate_hz",
+                format!("must be between 1 and 10000 Hz, got {r}"),
+            ));
+        }
+        world.control_rate_hz = r;
+    }
+    if let Some(n) = w.noise {
+        world.noise = n;
+    }
+    if let Some(l) = w.noise_level {
+        if !l.is_finite() || !(0.0..=0.5).contains(&l) {
+            return Err(invalid(
+                "world.noise_level",
+                format!("must be between 0 and 0.5, got {l}"),
+            ));
+        }
+        world.noise_level = l;
+    }
+    Ok((world, terrain))
+}
+
+/// The validated `[control]` table.
+fn control_settings(
+    raw: Option<&RawControl>,
+    invalid: Invalid<'_>,
+) -> Result<ControlSettings, ScenarioError> {
+    let mut control = ControlSettings::default();
+    let Some(c) = raw else {
+        return Ok(control);
+    };
+    if let Some(l) = c.law {
+        control.law = l;
+    }
+    if let Some(k) = c.k_bias {
+        if !k.is_finite() || !(0.0..1.0).contains(&k) {
+            return Err(invalid(
+                "control.k_bias",
+                format!("must be in [0, 1), got {k}"),
+            ));
+        }
+        control.k_bias = k;
+    }
+    if let Some(t) = c.theta_bias {
+        if !t.is_finite() || t.abs() > std::f64::consts::FRAC_PI_2 {
+            return Err(invalid(
+                "control.theta_bias",
+                format!("must be a finite angle within ±π/2, got {t}"),
+            ));
+        }
+        control.theta_bias = t;
+    }
+    Ok(control)
+}
+
+/// The validated `[[robot]]` entries (at least one, ids unique).
+fn robot_specs(raw: &[RawRobot], invalid: Invalid<'_>) -> Result<Vec<RobotSpec>, ScenarioError> {
+    let mut robots = Vec::with_capacity(raw.len());
+    let mut seen = HashSet::new();
+    for (k, r) in raw.iter().enumerate() {
+        if r.id < 0 || r.id > u32::MAX as i64 {
+            return Err(invalid(
+                &format!("robot[{k}].id"),
+                format!("must be a non-negative 32-bit integer, got {}", r.id),
+            ));
+        }
+        let id = RobotId(r.id as u32);
+        if !seen.insert(id) {
+            return Err(invalid(
+                &format!("robot[{k}].id"),
+                format!("duplicate robot id {id}"),
+            ));
+        }
+        let kind = match r.kind.as_str() {
+            "non-pilot" => RobotKind::NonPilot,
+            "pilot" => RobotKind::Pilot,
+            other => {
+                return Err(invalid(
+                    &format!("robot[{k}].kind"),
+                    format!("unknown kind \"{other}\"; expected \"non-pilot\" or \"pilot\""),
+                ));
+            }
+        };
+        if r.start.iter().any(|v| !v.is_finite()) {
+            return Err(invalid(
+                &format!("robot[{k}].start"),
+                format!("must be finite numbers [x, y, θ], got {:?}", r.start),
+            ));
+        }
+        robots.push(RobotSpec {
+            id,
+            kind,
+            start: Pose::from_array(r.start),
+        });
+    }
+    if robots.is_empty() {
+        return Err(invalid(
+            "robot",
+            "at least one [[robot]] is required".into(),
+        ));
+    }
+    Ok(robots)
+}
+
+/// The goal has a slot per robot, every slot couples and none overlaps, and no two robots start
+/// overlapping.
+fn check_goal_and_starts(
+    goal: &Goal,
+    body: &BodyGeometry,
+    robots: &[RobotSpec],
+    invalid: Invalid<'_>,
+) -> Result<(), ScenarioError> {
+    if robots.len() != goal.len() {
+        return Err(invalid(
+            "robot",
+            format!(
+                "{} robots but the goal has {} slots; they must match",
+                robots.len(),
+                goal.len()
+            ),
+        ));
+    }
+    let defects = goal.defects(body);
+    if let Some(s) = defects.isolated.first() {
+        return Err(invalid(
+            "goal",
+            format!(
+                "slot {s} has no connection pair with any other slot; every robot of a goal must couple"
+            ),
+        ));
+    }
+    if let Some((a, b)) = defects.overlapping.first() {
+        return Err(invalid("goal", format!("slots {a} and {b} overlap")));
+    }
+    let starts: Vec<Pose> = robots.iter().map(|r| r.start).collect();
+    for (a, b) in crate::goal::near_pairs(&starts, body) {
+        let pa = body.outline_world(&robots[a].start);
+        let pb = body.outline_world(&robots[b].start);
+        if penetration(&pa, &pb).is_some_and(|d| d > 1e-9) {
+            return Err(invalid(
+                &format!("robot[{b}].start"),
+                format!(
+                    "robot {} starts overlapping robot {} (robot[{a}])",
+                    robots[b].id, robots[a].id
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The validated `goal.pilot_slots`: slots of the goal, each once, one per pilot.
+fn pilot_slots(
+    slots: &[i64],
+    goal_len: usize,
+    pilots: usize,
+    invalid: Invalid<'_>,
+) -> Result<Vec<usize>, ScenarioError> {
+    let mut out = Vec::new();
+    for (k, &slot) in slots.iter().enumerate() {
+        if slot < 0 || slot as usize >= goal_len {
+            return Err(invalid(
+                &format!("goal.pilot_slots[{k}]"),
+                format!("slot {slot} is not in the goal (0..{goal_len})"),
+            ));
+        }
+        if out.contains(&(slot as usize)) {
+            return Err(invalid(
+                &format!("goal.pilot_slots[{k}]"),
+                format!("slot {slot} is listed twice"),
+            ));
+        }
+        out.push(slot as usize);
+    }
+    if out.len() != pilots {
+        return Err(invalid(
+            "goal.pilot_slots",
+            format!(
+                "{} slots reserved for {} pilots; they must match",
+                out.len(),
+                pilots
+            ),
+        ));
+    }
+    Ok(out)
+}
+
+/// With platforms, every robot starts on one.
+fn check_starts_on_platforms(
+    robots: &[RobotSpec],
+    terrain: &Terrain,
+    invalid: Invalid<'_>,
+) -> Result<(), ScenarioError> {
+    if terrain.is_flat() {
+        return Ok(());
+    }
+    for (k, r) in robots.iter().enumerate() {
+        if terrain.height_at(r.start.position()).is_none() {
+            return Err(invalid(
+                &format!("robot[{k}].start"),
+                format!(
+                    "robot {} starts over a gap: no world.platform holds ({}, {})",
+                    r.id, r.start.x, r.start.y
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// A validated platform; `invalid` builds the error for its field.
 fn platform(
     p: &RawPlatform,
@@ -630,75 +694,35 @@ fn steps(
     robots: usize,
     form_limit_s: f64,
     terrain: &Terrain,
-    invalid: &dyn Fn(&str, String) -> ScenarioError,
+    invalid: Invalid<'_>,
 ) -> Result<Vec<Step>, ScenarioError> {
     let mut out = Vec::with_capacity(raw.len());
     // Whether the robots are coupled into the goal at this point of the sequence.
     let mut formed = false;
     let mut decoupled = false;
     for (k, r) in raw.iter().enumerate() {
-        let field = |name: &str| format!("step[{k}].{name}");
-        let unused = |name: &str, present: bool| {
-            if present {
-                Err(invalid(
-                    &field(name),
-                    format!("is not used by do = \"{}\"", r.action),
-                ))
-            } else {
-                Ok(())
-            }
-        };
-        let finite_point = |name: &str, p: [f64; 2]| {
-            if p.iter().all(|v| v.is_finite()) {
-                Ok(p)
-            } else {
-                Err(invalid(&field(name), format!("must be finite, got {p:?}")))
-            }
-        };
-        let to = |required_on_platform: bool| -> Result<[f64; 2], ScenarioError> {
-            let p = r.to.ok_or_else(|| {
-                invalid(
-                    &field("to"),
-                    format!("is required for do = \"{}\"", r.action),
-                )
-            })?;
-            let p = finite_point("to", p)?;
-            if required_on_platform && terrain.height_at(Vec2::new(p[0], p[1])).is_none() {
-                return Err(invalid(
-                    &field("to"),
-                    format!("({}, {}) is not on a world.platform", p[0], p[1]),
-                ));
-            }
-            Ok(p)
-        };
-        let speed = || -> Result<f64, ScenarioError> {
-            match r.speed {
-                None => Ok(ASSEMBLY_SPEED),
-                Some(v) if v.is_finite() && v > 0.0 && v <= 0.11 => Ok(v),
-                Some(v) => Err(invalid(
-                    &field("speed"),
-                    format!("must be in (0, 0.11] m/s (a non-pilot's top speed), got {v}"),
-                )),
-            }
+        let c = StepCheck {
+            k,
+            r,
+            terrain,
+            invalid,
         };
         let needs_assembly = |what: &str| {
             if formed {
                 Ok(())
             } else {
-                Err(invalid(
-                    &field("do"),
+                Err(c.invalid(
+                    "do",
                     format!("\"{what}\" needs the assembly: put a \"form\" step before it"),
                 ))
             }
         };
         let action = match r.action.as_str() {
             "form" => {
-                unused("to", r.to.is_some())?;
-                unused("speed", r.speed.is_some())?;
-                unused("goals", r.goals.is_some())?;
+                c.unused(&["to", "speed", "goals"])?;
                 if decoupled || formed {
-                    return Err(invalid(
-                        &field("do"),
+                    return Err(c.invalid(
+                        "do",
                         "only one \"form\" step, before any \"decouple\", is supported".into(),
                     ));
                 }
@@ -706,94 +730,166 @@ fn steps(
                 StepAction::Form
             }
             "drive" => {
-                unused("goals", r.goals.is_some())?;
+                c.unused(&["goals"])?;
                 needs_assembly("drive")?;
                 StepAction::Drive {
-                    to: to(false)?,
-                    speed: speed()?,
+                    to: c.to(false)?,
+                    speed: c.speed()?,
                 }
             }
             "cross" => {
-                unused("goals", r.goals.is_some())?;
+                c.unused(&["goals"])?;
                 needs_assembly("cross")?;
                 if terrain.is_flat() {
-                    return Err(invalid(
-                        &field("do"),
+                    return Err(c.invalid(
+                        "do",
                         "\"cross\" needs platforms: add [[world.platform]] entries".into(),
                     ));
                 }
                 StepAction::Cross {
-                    to: to(true)?,
-                    speed: speed()?,
+                    to: c.to(true)?,
+                    speed: c.speed()?,
                 }
             }
             "decouple" => {
-                unused("to", r.to.is_some())?;
-                unused("speed", r.speed.is_some())?;
-                unused("goals", r.goals.is_some())?;
+                c.unused(&["to", "speed", "goals"])?;
                 needs_assembly("decouple")?;
                 formed = false;
                 decoupled = true;
                 StepAction::Decouple
             }
             "go" => {
-                unused("to", r.to.is_some())?;
-                unused("speed", r.speed.is_some())?;
+                c.unused(&["to", "speed"])?;
                 if formed {
-                    return Err(invalid(
-                        &field("do"),
+                    return Err(c.invalid(
+                        "do",
                         "\"go\" moves robots one by one: put a \"decouple\" step before it".into(),
                     ));
                 }
-                let goals = r.goals.clone().ok_or_else(|| {
-                    invalid(&field("goals"), "is required for do = \"go\"".into())
-                })?;
-                if goals.len() != robots {
-                    return Err(invalid(
-                        &field("goals"),
-                        format!(
-                            "{} goals for {robots} robots: one [x, y] per [[robot]], in order",
-                            goals.len()
-                        ),
-                    ));
+                StepAction::Go {
+                    goals: c.goals(robots)?,
                 }
-                for (g, p) in goals.iter().enumerate() {
-                    finite_point(&format!("goals[{g}]"), *p)?;
-                    if terrain.height_at(Vec2::new(p[0], p[1])).is_none() {
-                        return Err(invalid(
-                            &field(&format!("goals[{g}]")),
-                            format!("({}, {}) is over a gap", p[0], p[1]),
-                        ));
-                    }
-                }
-                StepAction::Go { goals }
             }
             other => {
-                return Err(invalid(
-                    &field("do"),
+                return Err(c.invalid(
+                    "do",
                     format!(
                         "unknown step \"{other}\"; expected \"form\", \"drive\", \"cross\", \"decouple\" or \"go\""
                     ),
                 ));
             }
         };
-        let time_limit_s = match r.time_limit_s {
-            None if action == StepAction::Form => form_limit_s,
-            None => STEP_TIME_LIMIT_S,
-            Some(t) if t.is_finite() && t > 0.0 => t,
-            Some(t) => {
-                return Err(invalid(
-                    &field("time_limit_s"),
-                    format!("must be a positive finite number of seconds, got {t}"),
-                ));
-            }
-        };
         out.push(Step {
+            time_limit_s: c.time_limit(&action, form_limit_s)?,
             action,
-            time_limit_s,
         });
     }
     Ok(out)
+}
+
+/// The checks of one `[[step]]` entry, each error naming its field.
+struct StepCheck<'a> {
+    k: usize,
+    r: &'a RawStep,
+    terrain: &'a Terrain,
+    invalid: Invalid<'a>,
+}
+
+impl StepCheck<'_> {
+    fn invalid(&self, name: &str, message: String) -> ScenarioError {
+        (self.invalid)(&format!("step[{}].{name}", self.k), message)
+    }
+
+    /// Fails on the first of `names` the entry gives although its action does not use it.
+    fn unused(&self, names: &[&str]) -> Result<(), ScenarioError> {
+        for &name in names {
+            let present = match name {
+                "to" => self.r.to.is_some(),
+                "speed" => self.r.speed.is_some(),
+                _ => self.r.goals.is_some(),
+            };
+            if present {
+                return Err(
+                    self.invalid(name, format!("is not used by do = \"{}\"", self.r.action))
+                );
+            }
+        }
+        Ok(())
+    }
+
+    fn finite_point(&self, name: &str, p: [f64; 2]) -> Result<[f64; 2], ScenarioError> {
+        if p.iter().all(|v| v.is_finite()) {
+            Ok(p)
+        } else {
+            Err(self.invalid(name, format!("must be finite, got {p:?}")))
+        }
+    }
+
+    /// `to`, required; with `on_platform`, on a platform.
+    fn to(&self, on_platform: bool) -> Result<[f64; 2], ScenarioError> {
+        let p = self.r.to.ok_or_else(|| {
+            self.invalid("to", format!("is required for do = \"{}\"", self.r.action))
+        })?;
+        let p = self.finite_point("to", p)?;
+        if on_platform && self.terrain.height_at(Vec2::new(p[0], p[1])).is_none() {
+            return Err(self.invalid(
+                "to",
+                format!("({}, {}) is not on a world.platform", p[0], p[1]),
+            ));
+        }
+        Ok(p)
+    }
+
+    fn speed(&self) -> Result<f64, ScenarioError> {
+        match self.r.speed {
+            None => Ok(ASSEMBLY_SPEED),
+            Some(v) if v.is_finite() && v > 0.0 && v <= 0.11 => Ok(v),
+            Some(v) => Err(self.invalid(
+                "speed",
+                format!("must be in (0, 0.11] m/s (a non-pilot's top speed), got {v}"),
+            )),
+        }
+    }
+
+    /// `goals` of `go`: one point per robot, none over a gap.
+    fn goals(&self, robots: usize) -> Result<Vec<[f64; 2]>, ScenarioError> {
+        let goals = self
+            .r
+            .goals
+            .clone()
+            .ok_or_else(|| self.invalid("goals", "is required for do = \"go\"".into()))?;
+        if goals.len() != robots {
+            return Err(self.invalid(
+                "goals",
+                format!(
+                    "{} goals for {robots} robots: one [x, y] per [[robot]], in order",
+                    goals.len()
+                ),
+            ));
+        }
+        for (g, p) in goals.iter().enumerate() {
+            self.finite_point(&format!("goals[{g}]"), *p)?;
+            if self.terrain.height_at(Vec2::new(p[0], p[1])).is_none() {
+                return Err(self.invalid(
+                    &format!("goals[{g}]"),
+                    format!("({}, {}) is over a gap", p[0], p[1]),
+                ));
+            }
+        }
+        Ok(goals)
+    }
+
+    fn time_limit(&self, action: &StepAction, form_limit_s: f64) -> Result<f64, ScenarioError> {
+        match self.r.time_limit_s {
+            None if *action == StepAction::Form => Ok(form_limit_s),
+            None => Ok(STEP_TIME_LIMIT_S),
+            Some(t) if t.is_finite() && t > 0.0 => Ok(t),
+            Some(t) => Err(self.invalid(
+                "time_limit_s",
+                format!("must be a positive finite number of seconds, got {t}"),
+            )),
+        }
+    }
 }
 
 /// Seeded random start poses: `n` robots in the square [−half_extent, half_extent]², centres at

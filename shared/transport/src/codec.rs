@@ -158,54 +158,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
                 }
             }
         }
-        Message::Directive {
-            scenario_hash,
-            formed,
-            pairs_done,
-            pairs_goal,
-            tasks,
-            assemblies,
-            conn,
-            left_out,
-            lockstep,
-            poses,
-            release,
-            over,
-            completed,
-            steps,
-        } => {
-            w.u64(*scenario_hash);
-            w.u8(*lockstep as u8);
-            w.poses(poses);
-            w.u8(*formed as u8);
-            w.u32(*pairs_done);
-            w.u32(*pairs_goal);
-            w.u32(tasks.len() as u32);
-            for t in tasks {
-                w.task(t);
-            }
-            w.u32(assemblies.len() as u32);
-            for a in assemblies {
-                w.u32s(a);
-            }
-            w.u32(conn.len() as u32);
-            for c in conn {
-                w.u32(c.a as u32);
-                w.u8(c.point_a as u8);
-                w.u32(c.b as u32);
-                w.u8(c.point_b as u8);
-            }
-            w.u32s(left_out);
-            w.u32s(release);
-            w.u8(*over as u8);
-            w.u8(*completed as u8);
-            w.u32(steps.len() as u32);
-            for (outcome, start, duration) in steps {
-                w.u8(*outcome);
-                w.f64(*start);
-                w.f64(*duration);
-            }
-        }
+        Message::Directive { .. } => w.directive(msg),
         Message::UHat {
             robot,
             u,
@@ -232,27 +185,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             w.f64(pwm[0]);
             w.f64(pwm[1]);
         }
-        Message::Status {
-            formed,
-            pairs_done,
-            pairs_goal,
-            left_out,
-            robots,
-        } => {
-            w.u8(*formed as u8);
-            w.u32(*pairs_done);
-            w.u32(*pairs_goal);
-            w.u32s(left_out);
-            w.u32(robots.len() as u32);
-            for r in robots {
-                w.u32(r.id);
-                w.u8(r.pilot as u8);
-                w.u8(r.alive as u8);
-                w.u8(r.busy as u8);
-                w.u32(r.assembly.unwrap_or(u32::MAX));
-                w.u32(r.pairs);
-            }
-        }
+        Message::Status { .. } => w.status(msg),
     }
     w.0
 }
@@ -276,80 +209,8 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
     };
     debug_assert_eq!(r.at, HEADER);
     let msg = match kind {
-        1 => {
-            let scenario_hash = r.u64()?;
-            let lockstep = r.flag("pose frame")?;
-            let poses = r.poses("pose frame")?;
-            let nl = r.count(1)?;
-            let live = (0..nl)
-                .map(|_| r.flag("pose frame"))
-                .collect::<Result<_, _>>()?;
-            let nf = r.count(1)?;
-            let fallen = (0..nf)
-                .map(|_| r.flag("pose frame"))
-                .collect::<Result<_, _>>()?;
-            Message::PoseFrame {
-                scenario_hash,
-                lockstep,
-                poses,
-                live,
-                fallen,
-            }
-        }
-        2 => {
-            let scenario_hash = r.u64()?;
-            let lockstep = r.flag("directive")?;
-            let poses = r.poses("directive")?;
-            let formed = r.flag("directive")?;
-            let pairs_done = r.u32()?;
-            let pairs_goal = r.u32()?;
-            let n = r.count(1)?;
-            let tasks = (0..n).map(|_| r.task()).collect::<Result<_, _>>()?;
-            let na = r.count(4)?;
-            let mut assemblies = Vec::with_capacity(na);
-            for _ in 0..na {
-                assemblies.push(r.u32s()?);
-            }
-            let nc = r.count(10)?;
-            let mut conn = Vec::with_capacity(nc);
-            for _ in 0..nc {
-                conn.push(ConnPair {
-                    a: r.u32()? as usize,
-                    point_a: r.u8()? as usize,
-                    b: r.u32()? as usize,
-                    point_b: r.u8()? as usize,
-                });
-            }
-            let left_out = r.u32s()?;
-            let release = r.u32s()?;
-            let over = r.flag("directive")?;
-            let completed = r.flag("directive")?;
-            let ns = r.count(17)?;
-            let mut steps = Vec::with_capacity(ns);
-            for _ in 0..ns {
-                let outcome = r.u8()?;
-                if outcome > 2 {
-                    return Err(DecodeError::Invalid("directive"));
-                }
-                steps.push((outcome, r.finite("directive")?, r.finite("directive")?));
-            }
-            Message::Directive {
-                scenario_hash,
-                lockstep,
-                poses,
-                formed,
-                pairs_done,
-                pairs_goal,
-                tasks,
-                assemblies,
-                conn,
-                left_out,
-                release,
-                over,
-                completed,
-                steps,
-            }
-        }
+        1 => r.pose_frame()?,
+        2 => r.directive()?,
         3 => {
             let robot = r.u32()?;
             let u = [r.finite("û")?, r.finite("û")?];
@@ -374,37 +235,207 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
             robot: r.u32()?,
             pwm: [r.finite("PWM")?, r.finite("PWM")?],
         },
-        6 => {
-            let formed = r.flag("status")?;
-            let pairs_done = r.u32()?;
-            let pairs_goal = r.u32()?;
-            let left_out = r.u32s()?;
-            let n = r.count(15)?;
-            let mut robots = Vec::with_capacity(n);
-            for _ in 0..n {
-                robots.push(RobotStatus {
-                    id: r.u32()?,
-                    pilot: r.flag("status")?,
-                    alive: r.flag("status")?,
-                    busy: r.flag("status")?,
-                    assembly: Some(r.u32()?).filter(|&a| a != u32::MAX),
-                    pairs: r.u32()?,
-                });
-            }
-            Message::Status {
-                formed,
-                pairs_done,
-                pairs_goal,
-                left_out,
-                robots,
-            }
-        }
+        6 => r.status()?,
         k => return Err(DecodeError::UnknownKind(k)),
     };
     if r.at != bytes.len() {
         return Err(DecodeError::Trailing(bytes.len() - r.at));
     }
     Ok((header, msg))
+}
+
+impl Writer {
+    /// The body of a [`Message::Directive`].
+    fn directive(&mut self, msg: &Message) {
+        let Message::Directive {
+            scenario_hash,
+            formed,
+            pairs_done,
+            pairs_goal,
+            tasks,
+            assemblies,
+            conn,
+            left_out,
+            lockstep,
+            poses,
+            release,
+            over,
+            completed,
+            steps,
+        } = msg
+        else {
+            return;
+        };
+        self.u64(*scenario_hash);
+        self.u8(*lockstep as u8);
+        self.poses(poses);
+        self.u8(*formed as u8);
+        self.u32(*pairs_done);
+        self.u32(*pairs_goal);
+        self.u32(tasks.len() as u32);
+        for t in tasks {
+            self.task(t);
+        }
+        self.u32(assemblies.len() as u32);
+        for a in assemblies {
+            self.u32s(a);
+        }
+        self.u32(conn.len() as u32);
+        for c in conn {
+            self.u32(c.a as u32);
+            self.u8(c.point_a as u8);
+            self.u32(c.b as u32);
+            self.u8(c.point_b as u8);
+        }
+        self.u32s(left_out);
+        self.u32s(release);
+        self.u8(*over as u8);
+        self.u8(*completed as u8);
+        self.u32(steps.len() as u32);
+        for (outcome, start, duration) in steps {
+            self.u8(*outcome);
+            self.f64(*start);
+            self.f64(*duration);
+        }
+    }
+
+    /// The body of a [`Message::Status`].
+    fn status(&mut self, msg: &Message) {
+        let Message::Status {
+            formed,
+            pairs_done,
+            pairs_goal,
+            left_out,
+            robots,
+        } = msg
+        else {
+            return;
+        };
+        self.u8(*formed as u8);
+        self.u32(*pairs_done);
+        self.u32(*pairs_goal);
+        self.u32s(left_out);
+        self.u32(robots.len() as u32);
+        for r in robots {
+            self.u32(r.id);
+            self.u8(r.pilot as u8);
+            self.u8(r.alive as u8);
+            self.u8(r.busy as u8);
+            self.u32(r.assembly.unwrap_or(u32::MAX));
+            self.u32(r.pairs);
+        }
+    }
+}
+
+impl Reader<'_> {
+    /// The body of a [`Message::PoseFrame`].
+    fn pose_frame(&mut self) -> Result<Message, DecodeError> {
+        let scenario_hash = self.u64()?;
+        let lockstep = self.flag("pose frame")?;
+        let poses = self.poses("pose frame")?;
+        let nl = self.count(1)?;
+        let live = (0..nl)
+            .map(|_| self.flag("pose frame"))
+            .collect::<Result<_, _>>()?;
+        let nf = self.count(1)?;
+        let fallen = (0..nf)
+            .map(|_| self.flag("pose frame"))
+            .collect::<Result<_, _>>()?;
+        Ok(Message::PoseFrame {
+            scenario_hash,
+            lockstep,
+            poses,
+            live,
+            fallen,
+        })
+    }
+
+    /// The body of a [`Message::Directive`].
+    fn directive(&mut self) -> Result<Message, DecodeError> {
+        let scenario_hash = self.u64()?;
+        let lockstep = self.flag("directive")?;
+        let poses = self.poses("directive")?;
+        let formed = self.flag("directive")?;
+        let pairs_done = self.u32()?;
+        let pairs_goal = self.u32()?;
+        let n = self.count(1)?;
+        let tasks = (0..n).map(|_| self.task()).collect::<Result<_, _>>()?;
+        let na = self.count(4)?;
+        let mut assemblies = Vec::with_capacity(na);
+        for _ in 0..na {
+            assemblies.push(self.u32s()?);
+        }
+        let nc = self.count(10)?;
+        let mut conn = Vec::with_capacity(nc);
+        for _ in 0..nc {
+            conn.push(ConnPair {
+                a: self.u32()? as usize,
+                point_a: self.u8()? as usize,
+                b: self.u32()? as usize,
+                point_b: self.u8()? as usize,
+            });
+        }
+        let left_out = self.u32s()?;
+        let release = self.u32s()?;
+        let over = self.flag("directive")?;
+        let completed = self.flag("directive")?;
+        let ns = self.count(17)?;
+        let mut steps = Vec::with_capacity(ns);
+        for _ in 0..ns {
+            let outcome = self.u8()?;
+            if outcome > 2 {
+                return Err(DecodeError::Invalid("directive"));
+            }
+            steps.push((
+                outcome,
+                self.finite("directive")?,
+                self.finite("directive")?,
+            ));
+        }
+        Ok(Message::Directive {
+            scenario_hash,
+            lockstep,
+            poses,
+            formed,
+            pairs_done,
+            pairs_goal,
+            tasks,
+            assemblies,
+            conn,
+            left_out,
+            release,
+            over,
+            completed,
+            steps,
+        })
+    }
+
+    /// The body of a [`Message::Status`].
+    fn status(&mut self) -> Result<Message, DecodeError> {
+        let formed = self.flag("status")?;
+        let pairs_done = self.u32()?;
+        let pairs_goal = self.u32()?;
+        let left_out = self.u32s()?;
+        let n = self.count(15)?;
+        let mut robots = Vec::with_capacity(n);
+        for _ in 0..n {
+            robots.push(RobotStatus {
+                id: self.u32()?,
+                pilot: self.flag("status")?,
+                alive: self.flag("status")?,
+                busy: self.flag("status")?,
+                assembly: Some(self.u32()?).filter(|&a| a != u32::MAX),
+                pairs: self.u32()?,
+            });
+        }
+        Ok(Message::Status {
+            formed,
+            pairs_done,
+            pairs_goal,
+            left_out,
+            robots,
+        })
+    }
 }
 
 struct Writer(Vec<u8>);

@@ -271,9 +271,38 @@ impl World {
 
     /// Advances the world by `dt` seconds under the given wheel commands (one per body).
     pub fn step(&mut self, pwm: &[Pwm], dt: f64) -> StepEvents {
-        let n = self.poses.len();
         let mut events = StepEvents::default();
-        for k in 0..n {
+        self.actuate_all(pwm);
+        self.strain_couplings(dt, &mut events);
+        let (group, members, mut next) = self.tentative_motion(dt);
+        // Steps: a group with a contact that cannot get up the step in front of it stays.
+        if !self.config.terrain.is_flat() {
+            self.stop_at_steps(&members, &mut next);
+        }
+        let new_contacts = self.revert_contacts(&group, &mut next);
+        self.poses = next;
+        self.ride_contacts();
+        self.latch_all(&mut events);
+        // A new contact that did not end in a coupling is a collision.
+        let group = self.groups();
+        for (a, b) in new_contacts {
+            if group[a] != group[b] {
+                self.stats.collisions += 1;
+                events.collisions.push((a, b));
+            }
+        }
+        // What holds each group up.
+        if !self.config.terrain.is_flat() {
+            self.check_support(&mut events);
+        }
+        self.forget_separated();
+        events
+    }
+
+    /// Every body's twist from its wheel command, with the actuation noise (drawn for every
+    /// body, fallen or not, so the noise sequence does not depend on falls).
+    fn actuate_all(&mut self, pwm: &[Pwm]) {
+        for k in 0..self.poses.len() {
             let noise = if self.config.noise {
                 let a: f64 = StandardNormal.sample(&mut self.rng);
                 let b: f64 = StandardNormal.sample(&mut self.rng);
@@ -288,8 +317,11 @@ impl World {
                 Self::actuate(&self.profiles[k], cmd, noise)
             };
         }
+    }
 
-        // Strain and breaking.
+    /// Strain and breaking: each coupling accumulates the relative velocity of its contact
+    /// points beyond the relaxation speed, and breaks past the strain limit.
+    fn strain_couplings(&mut self, dt: f64, events: &mut StepEvents) {
         let relax = self.config.break_relax_mps;
         let limit = self.config.break_strain_m;
         let mut broken = Vec::new();
@@ -304,9 +336,13 @@ impl World {
                 broken.push(c.pair);
             }
         }
-        self.break_couplings(broken, &mut events);
+        self.break_couplings(broken, events);
+    }
 
-        // Tentative motion per group.
+    /// Tentative motion per group: each body's group, each group's members, and the poses
+    /// after `dt` if nothing stopped them.
+    fn tentative_motion(&self, dt: f64) -> (Vec<usize>, Vec<Vec<usize>>, Vec<Pose>) {
+        let n = self.poses.len();
         let group = self.groups();
         let mut next = self.poses.clone();
         let mut members: Vec<Vec<usize>> = vec![Vec::new(); n];
@@ -328,13 +364,13 @@ impl World {
                 _ => self.move_rigid(group_members, dt, &mut next),
             }
         }
+        (group, members, next)
+    }
 
-        // Steps: a group with a contact that cannot get up the step in front of it stays.
-        if !self.config.terrain.is_flat() {
-            self.stop_at_steps(&members, &mut next);
-        }
-
-        // Contacts: revert groups that would interpenetrate, latching first where a pair captures.
+    /// Contacts: reverts the groups that would interpenetrate at `next` to where they are,
+    /// until none does; returns the pairs that touched and did not before.
+    fn revert_contacts(&mut self, group: &[usize], next: &mut [Pose]) -> Vec<(usize, usize)> {
+        let n = self.poses.len();
         let mut reverted = vec![false; n];
         let mut new_contacts = Vec::new();
         for _round in 0..n + 1 {
@@ -351,38 +387,45 @@ impl World {
                     if next[a].distance(&next[b]) > 2.0 * self.reach[a] + 1e-3 {
                         continue;
                     }
-                    let oa = self.profiles[a].body.outline_world(&next[a]);
-                    let ob = self.profiles[b].body.outline_world(&next[b]);
-                    // Bodies just released slide out of each other's knobs: the knobs' play
-                    // lets them wobble that much while they part.
-                    let allowance = if self.separated_since_break.contains(&(a, b)) {
-                        RELEASE_PLAY_M
-                    } else {
-                        1e-9
-                    };
-                    if penetration(&oa, &ob).is_some_and(|d| d > allowance) {
-                        if self.touching.insert((a, b)) {
-                            new_contacts.push((a, b));
-                        }
-                        for k in 0..n {
-                            if group[k] == group[a] || group[k] == group[b] {
-                                next[k] = self.poses[k];
-                            }
-                        }
-                        reverted[group[a]] = true;
-                        reverted[group[b]] = true;
-                        changed = true;
+                    if !self.interpenetrate(a, b, next) {
+                        continue;
                     }
+                    if self.touching.insert((a, b)) {
+                        new_contacts.push((a, b));
+                    }
+                    for k in 0..n {
+                        if group[k] == group[a] || group[k] == group[b] {
+                            next[k] = self.poses[k];
+                        }
+                    }
+                    reverted[group[a]] = true;
+                    reverted[group[b]] = true;
+                    changed = true;
                 }
             }
             if !changed {
                 break;
             }
         }
-        self.poses = next;
-        self.ride_contacts();
+        new_contacts
+    }
 
-        // Latching between bodies of different groups.
+    /// Whether bodies `a` and `b` overlap at `poses`, beyond the knobs' play while bodies just
+    /// released slide out of each other's knobs.
+    fn interpenetrate(&self, a: usize, b: usize, poses: &[Pose]) -> bool {
+        let oa = self.profiles[a].body.outline_world(&poses[a]);
+        let ob = self.profiles[b].body.outline_world(&poses[b]);
+        let allowance = if self.separated_since_break.contains(&(a, b)) {
+            RELEASE_PLAY_M
+        } else {
+            1e-9
+        };
+        penetration(&oa, &ob).is_some_and(|d| d > allowance)
+    }
+
+    /// Latching between bodies of different groups, one capture at a time, until none latches.
+    fn latch_all(&mut self, events: &mut StepEvents) {
+        let n = self.poses.len();
         loop {
             let group = self.groups();
             let mut latched_any = false;
@@ -409,22 +452,11 @@ impl World {
                 break;
             }
         }
+    }
 
-        // A new contact that did not end in a coupling is a collision.
-        let group = self.groups();
-        for (a, b) in new_contacts {
-            if group[a] != group[b] {
-                self.stats.collisions += 1;
-                events.collisions.push((a, b));
-            }
-        }
-
-        // What holds each group up.
-        if !self.config.terrain.is_flat() {
-            self.check_support(&mut events);
-        }
-
-        // Forget contacts of bodies that have separated.
+    /// Forgets the contacts of bodies that have separated, and lets released pairs latch again
+    /// once they are apart.
+    fn forget_separated(&mut self) {
         let poses = &self.poses;
         let profiles = &self.profiles;
         let gap = |&(a, b): &(usize, usize)| {
@@ -436,7 +468,6 @@ impl World {
         let latch_gap = self.config.latch_gap;
         self.separated_since_break
             .retain(|p| gap(p) <= 2.0 * latch_gap);
-        events
     }
 
     /// Wheel weight of a body's wheels: a pilot's four geared wheels against a non-pilot's two.
