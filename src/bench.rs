@@ -1,8 +1,10 @@
 //! `puzzle bench transport`: the pose → û → u* → PWM round trip of one tick between an agent and
 //! the world + coordinator side, over the in-memory bus (two threads), iceoryx2 and zenoh on
 //! loopback (two processes: this one and an agent side it starts). The messages are the real
-//! encodings of one tick of an N-robot swarm.
+//! encodings of one tick of an N-robot swarm. It takes plain options ([`BenchOptions`]).
 
+use crate::input::{Failure, io};
+use crate::procs::{TransportKind, TransportOptions, free_loopback_port, make_transport};
 use crate::runtime::Latency;
 use puzzle_shared::Pose;
 use puzzle_transport::codec::{Header, Message, decode, encode};
@@ -212,18 +214,60 @@ pub fn memory(
     })
 }
 
-/// `puzzle bench transport`.
+/// A transport `bench` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchTransport {
+    /// The in-memory bus, two threads.
+    Memory,
+    /// A process transport: this process and an agent side it starts.
+    Process(TransportKind),
+}
+
+impl BenchTransport {
+    /// Every transport, in the order of the table.
+    pub const ALL: [BenchTransport; 3] = [
+        BenchTransport::Memory,
+        BenchTransport::Process(TransportKind::Iceoryx2),
+        BenchTransport::Process(TransportKind::Zenoh),
+    ];
+
+    fn name(self) -> &'static str {
+        match self {
+            BenchTransport::Memory => "memory",
+            BenchTransport::Process(k) => k.name(),
+        }
+    }
+}
+
+/// What `bench` is asked.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    /// The transports to measure, in order.
+    pub transports: Vec<BenchTransport>,
+    /// Robots in the pose frame.
+    pub robots: usize,
+    pub round_trips: u64,
+    /// One JSON array instead of a table.
+    pub json: bool,
+    /// How long every receive polls before it blocks, µs.
+    pub spin_us: u64,
+    /// Be the agent side (of the one transport in `transports`), on this swarm, connecting to
+    /// these zenoh endpoints.
+    pub agent_side: bool,
+    pub swarm: String,
+    pub connect: Vec<String>,
+}
+
+fn bench_failure(e: TransportError) -> Failure {
+    Failure::failed(format!("bench: {e}"))
+}
+
+/// `puzzle bench`.
 pub fn cmd_bench(
-    a: &crate::cli::BenchArgs,
+    a: &BenchOptions,
     out: &mut dyn std::io::Write,
     err: &mut dyn std::io::Write,
-) -> Result<i32, crate::cli::Failure> {
-    use crate::cli::{Failure, TransportArgs, io};
-    use crate::procs::make_transport;
-    let failure = |e: TransportError| Failure {
-        code: 1,
-        message: format!("bench: {e}"),
-    };
+) -> Result<i32, Failure> {
     if a.robots == 0 || a.robots > 2000 {
         return Err(Failure::bad_input(format!(
             "--robots: {} robots; between 1 and 2000 (a pose frame must fit in 64 KiB)",
@@ -238,111 +282,135 @@ pub fn cmd_bench(
     }
     let spin = Duration::from_micros(a.spin_us);
     if a.agent_side {
-        let mut t = make_transport(&TransportArgs {
-            transport: a.transport.clone(),
+        let Some(&BenchTransport::Process(kind)) = a.transports.first() else {
+            return Err(Failure::bad_input(
+                "--agent-side: needs --transport iceoryx2 or zenoh",
+            ));
+        };
+        let mut t = make_transport(&TransportOptions {
+            kind,
             swarm: a.swarm.clone(),
             listen: vec!["tcp/127.0.0.1:0".into()],
             connect: a.connect.clone(),
             multicast: false,
         })?;
-        agent_side(t.as_mut(), &a.swarm, Duration::from_secs(10), spin).map_err(failure)?;
+        agent_side(t.as_mut(), &a.swarm, Duration::from_secs(10), spin).map_err(bench_failure)?;
         return Ok(0);
     }
-    let which: Vec<&str> = match a.transport.as_str() {
-        "all" => vec!["memory", "iceoryx2", "zenoh"],
-        t => vec![t],
-    };
-    let exe = std::env::current_exe().map_err(|e| Failure {
-        code: 1,
-        message: format!("cannot find the puzzle binary: {e}"),
-    })?;
     let mut results = Vec::new();
-    for transport in which {
+    for &transport in &a.transports {
         if !a.json {
             let _ = writeln!(
                 err,
-                "{transport}: {} round trips of a {}-robot tick…",
-                a.round_trips, a.robots
+                "{}: {} round trips of a {}-robot tick…",
+                transport.name(),
+                a.round_trips,
+                a.robots
             );
         }
-        let r = if transport == "memory" {
-            memory(a.robots, a.round_trips, spin).map_err(failure)?
-        } else {
-            let swarm = format!("bench{}{transport}", std::process::id());
-            let mut listen = Vec::new();
-            let mut child_args: Vec<String> = vec![
-                "bench".into(),
-                "--agent-side".into(),
-                "--transport".into(),
-                transport.into(),
-                "--swarm".into(),
-                swarm.clone(),
-                "--spin-us".into(),
-                a.spin_us.to_string(),
-            ];
-            if transport == "zenoh" {
-                let port = crate::procs::free_loopback_port()?;
-                listen.push(format!("tcp/127.0.0.1:{port}"));
-                child_args.extend(["--connect".into(), format!("tcp/127.0.0.1:{port}")]);
+        results.push(match transport {
+            BenchTransport::Memory => {
+                memory(a.robots, a.round_trips, spin).map_err(bench_failure)?
             }
-            let mut t = make_transport(&TransportArgs {
-                transport: transport.into(),
-                swarm: swarm.clone(),
-                listen,
-                connect: Vec::new(),
-                multicast: false,
-            })?;
-            let mut child = std::process::Command::new(&exe)
-                .args(&child_args)
-                .stdin(std::process::Stdio::null())
-                .stdout(std::process::Stdio::null())
-                .stderr(std::process::Stdio::null())
-                .spawn()
-                .map_err(|e| Failure {
-                    code: 1,
-                    message: format!("cannot start the agent side: {e}"),
-                })?;
-            let r = measure(t.as_mut(), &swarm, transport, a.robots, a.round_trips, spin);
-            let _ = child.kill();
-            let _ = child.wait();
-            drop(t);
-            if transport == "iceoryx2" {
-                let _ = puzzle_transport::ice::IceConfig::for_swarm(&swarm).remove_all();
-            }
-            r.map_err(failure)?
-        };
-        results.push(r);
+            BenchTransport::Process(kind) => two_processes(a, kind, spin)?,
+        });
     }
-    if a.json {
+    print_results(out, &results, a.json)
+}
+
+/// One process transport: this process is the world + coordinator side, a child process of the
+/// same binary the agent side.
+fn two_processes(
+    a: &BenchOptions,
+    kind: TransportKind,
+    spin: Duration,
+) -> Result<TransportResult, Failure> {
+    let exe = std::env::current_exe()
+        .map_err(|e| Failure::failed(format!("cannot find the puzzle binary: {e}")))?;
+    let swarm = format!("bench{}{}", std::process::id(), kind.name());
+    let mut listen = Vec::new();
+    let mut child_args: Vec<String> = vec![
+        "bench".into(),
+        "--agent-side".into(),
+        "--transport".into(),
+        kind.name().into(),
+        "--swarm".into(),
+        swarm.clone(),
+        "--spin-us".into(),
+        a.spin_us.to_string(),
+    ];
+    if kind == TransportKind::Zenoh {
+        let port = free_loopback_port()?;
+        listen.push(format!("tcp/127.0.0.1:{port}"));
+        child_args.extend(["--connect".into(), format!("tcp/127.0.0.1:{port}")]);
+    }
+    let mut t = make_transport(&TransportOptions {
+        kind,
+        swarm: swarm.clone(),
+        listen,
+        connect: Vec::new(),
+        multicast: false,
+    })?;
+    let mut child = std::process::Command::new(&exe)
+        .args(&child_args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .map_err(|e| Failure::failed(format!("cannot start the agent side: {e}")))?;
+    let r = measure(
+        t.as_mut(),
+        &swarm,
+        kind.name(),
+        a.robots,
+        a.round_trips,
+        spin,
+    );
+    let _ = child.kill();
+    let _ = child.wait();
+    drop(t);
+    if kind == TransportKind::Iceoryx2 {
+        let _ = puzzle_transport::ice::IceConfig::for_swarm(&swarm).remove_all();
+    }
+    r.map_err(bench_failure)
+}
+
+/// The results as a table, or one JSON array.
+fn print_results(
+    out: &mut dyn std::io::Write,
+    results: &[TransportResult],
+    json: bool,
+) -> Result<i32, Failure> {
+    if json {
         writeln!(
             out,
             "{}",
             serde_json::to_string(&results).expect("results serialise")
         )
         .map_err(io)?;
-    } else {
+        return Ok(0);
+    }
+    writeln!(
+        out,
+        "transport   robots  frame B  round trips  lost  spin µs   p50 µs   p99 µs   max µs   messages/s"
+    )
+    .map_err(io)?;
+    for r in results {
         writeln!(
             out,
-            "transport   robots  frame B  round trips  lost  spin µs   p50 µs   p99 µs   max µs   messages/s"
+            "{:<10}  {:>6}  {:>7}  {:>11}  {:>4}  {:>7}  {:>7}  {:>7}  {:>7}  {:>11.0}",
+            r.transport,
+            r.robots,
+            r.frame_bytes,
+            r.round_trips,
+            r.lost,
+            r.spin_us,
+            r.round_trip_us.p50,
+            r.round_trip_us.p99,
+            r.round_trip_us.max,
+            r.messages_per_s
         )
         .map_err(io)?;
-        for r in &results {
-            writeln!(
-                out,
-                "{:<10}  {:>6}  {:>7}  {:>11}  {:>4}  {:>7}  {:>7}  {:>7}  {:>7}  {:>11.0}",
-                r.transport,
-                r.robots,
-                r.frame_bytes,
-                r.round_trips,
-                r.lost,
-                r.spin_us,
-                r.round_trip_us.p50,
-                r.round_trip_us.p99,
-                r.round_trip_us.max,
-                r.messages_per_s
-            )
-            .map_err(io)?;
-        }
     }
     Ok(0)
 }

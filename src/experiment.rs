@@ -471,86 +471,23 @@ pub fn figure_svg(rows: &[MaxGap]) -> String {
     ];
     for (k, (title, layout, frac)) in panels.iter().enumerate() {
         let (ox, oy) = ((k % 2) as f64 * W, (k / 2) as f64 * H);
-        let (l, r, t, b) = (ox + 50.0, ox + W - 15.0, oy + 25.0, oy + H - 35.0);
-        let top = if *frac { max_frac } else { max_mm };
-        let x = |n: f64| l + (n / max_n) * (r - l);
-        let y = |v: f64| b - (v / top) * (b - t);
-        let _ = writeln!(
-            s,
-            r#"<text x="{}" y="{}" font-weight="bold">{title}</text>"#,
-            l,
-            oy + 15.0
-        );
-        let _ = writeln!(
-            s,
-            r##"<path d="M{l} {t} V{b} H{r}" fill="none" stroke="#333"/>"##
-        );
-        for tick in 0..=5 {
-            let v = top * tick as f64 / 5.0;
-            let label = if *frac {
-                format!("{:.0}%", v * 100.0)
-            } else {
-                format!("{v:.0}")
-            };
-            let _ = writeln!(
-                s,
-                r##"<text x="{}" y="{}" text-anchor="end">{label}</text><path d="M{} {} H{}" stroke="#ddd"/>"##,
-                l - 4.0,
-                y(v) + 4.0,
-                l,
-                y(v),
-                r
-            );
-        }
-        for n in 1..=max_n as usize {
-            let _ = writeln!(
-                s,
-                r#"<text x="{}" y="{}" text-anchor="middle">{n}</text>"#,
-                x(n as f64),
-                b + 14.0
-            );
-        }
-        let _ = writeln!(
-            s,
-            r#"<text x="{}" y="{}" text-anchor="middle">robots</text>"#,
-            (l + r) / 2.0,
-            b + 28.0
-        );
+        let panel = Panel {
+            l: ox + 50.0,
+            r: ox + W - 15.0,
+            t: oy + 25.0,
+            b: oy + H - 35.0,
+            top: if *frac { max_frac } else { max_mm },
+            max_n,
+            frac: *frac,
+        };
+        panel.axes(&mut s, title, oy);
         for (p, color) in colors {
             let series: Vec<&MaxGap> = rows
                 .iter()
                 .filter(|m| m.layout == *layout && m.pilots == p)
                 .collect();
-            if series.is_empty() {
-                continue;
-            }
-            let value = |m: &MaxGap, v: f64| if *frac { v / m.length_mm } else { v };
-            let path: Vec<String> = series
-                .iter()
-                .enumerate()
-                .map(|(i, m)| {
-                    format!(
-                        "{}{:.1} {:.1}",
-                        if i == 0 { "M" } else { "L" },
-                        x(m.robots as f64),
-                        y(value(m, m.mean_mm))
-                    )
-                })
-                .collect();
-            let _ = writeln!(
-                s,
-                r#"<path d="{}" fill="none" stroke="{color}" stroke-width="1.5"/>"#,
-                path.join(" ")
-            );
-            for m in &series {
-                let cx = x(m.robots as f64);
-                let _ = writeln!(
-                    s,
-                    r#"<path d="M{cx:.1} {:.1} V{:.1}" stroke="{color}"/><circle cx="{cx:.1}" cy="{:.1}" r="3" fill="{color}"/>"#,
-                    y(value(m, m.min_mm)),
-                    y(value(m, m.max_mm)),
-                    y(value(m, m.mean_mm))
-                );
+            if !series.is_empty() {
+                panel.series(&mut s, &series, color);
             }
         }
     }
@@ -568,4 +505,111 @@ pub fn figure_svg(rows: &[MaxGap]) -> String {
     }
     s.push_str("</svg>\n");
     s
+}
+
+/// One panel of Fig. 7: its plot area (left, right, top, bottom, pixels) and what its axes
+/// span.
+struct Panel {
+    l: f64,
+    r: f64,
+    t: f64,
+    b: f64,
+    /// The largest value on the vertical axis.
+    top: f64,
+    /// The largest number of robots.
+    max_n: f64,
+    /// Gaps as a fraction of the assembly's length rather than in millimetres.
+    frac: bool,
+}
+
+impl Panel {
+    fn x(&self, n: f64) -> f64 {
+        self.l + (n / self.max_n) * (self.r - self.l)
+    }
+
+    fn y(&self, v: f64) -> f64 {
+        self.b - (v / self.top) * (self.b - self.t)
+    }
+
+    fn value(&self, m: &MaxGap, v: f64) -> f64 {
+        if self.frac { v / m.length_mm } else { v }
+    }
+
+    /// The title, the axes, their ticks and labels.
+    fn axes(&self, s: &mut String, title: &str, oy: f64) {
+        let (l, r, b) = (self.l, self.r, self.b);
+        let t = self.t;
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}" font-weight="bold">{title}</text>"#,
+            l,
+            oy + 15.0
+        );
+        let _ = writeln!(
+            s,
+            r##"<path d="M{l} {t} V{b} H{r}" fill="none" stroke="#333"/>"##
+        );
+        for tick in 0..=5 {
+            let v = self.top * tick as f64 / 5.0;
+            let label = if self.frac {
+                format!("{:.0}%", v * 100.0)
+            } else {
+                format!("{v:.0}")
+            };
+            let _ = writeln!(
+                s,
+                r##"<text x="{}" y="{}" text-anchor="end">{label}</text><path d="M{} {} H{}" stroke="#ddd"/>"##,
+                l - 4.0,
+                self.y(v) + 4.0,
+                l,
+                self.y(v),
+                r
+            );
+        }
+        for n in 1..=self.max_n as usize {
+            let _ = writeln!(
+                s,
+                r#"<text x="{}" y="{}" text-anchor="middle">{n}</text>"#,
+                self.x(n as f64),
+                b + 14.0
+            );
+        }
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}" text-anchor="middle">robots</text>"#,
+            (l + r) / 2.0,
+            b + 28.0
+        );
+    }
+
+    /// One pilot placement's series: the mean as a line, each trial's range as a bar.
+    fn series(&self, s: &mut String, series: &[&MaxGap], color: &str) {
+        let path: Vec<String> = series
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                format!(
+                    "{}{:.1} {:.1}",
+                    if i == 0 { "M" } else { "L" },
+                    self.x(m.robots as f64),
+                    self.y(self.value(m, m.mean_mm))
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            r#"<path d="{}" fill="none" stroke="{color}" stroke-width="1.5"/>"#,
+            path.join(" ")
+        );
+        for m in series {
+            let cx = self.x(m.robots as f64);
+            let _ = writeln!(
+                s,
+                r#"<path d="M{cx:.1} {:.1} V{:.1}" stroke="{color}"/><circle cx="{cx:.1}" cy="{:.1}" r="3" fill="{color}"/>"#,
+                self.y(self.value(m, m.min_mm)),
+                self.y(self.value(m, m.max_mm)),
+                self.y(self.value(m, m.mean_mm))
+            );
+        }
+    }
 }

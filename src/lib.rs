@@ -1,13 +1,25 @@
-//! The `puzzle` front command's library: the per-process tick functions ([`roles`]), the
-//! in-process closed loop over them ([`sim`]), the process loops over a transport ([`runtime`]),
-//! the process subcommands and the local swarm launcher ([`procs`]), pictures ([`plot`]), the
-//! experiments ([`experiment`]: gap crossing; [`formation`]: formation at scale), the
-//! transport benchmark ([`bench`]) and argument parsing ([`cli`]). Integration tests drive the same functions.
+//! The `puzzle` front command's library. The control core lives in the workspace's other
+//! crates; this one runs it:
+//!
+//! - [`roles`]: what each process does in one tick, as plain functions; [`sim`] runs them all
+//!   in one process (the closed loop), [`runtime`] as one loop per role over a transport;
+//! - [`procs`]: the process subcommands (`world`, `coordinator`, `agent`, `status`, `clean`);
+//!   [`launch`]: `run`, the local swarm launcher; [`bench`]: the transport benchmark;
+//! - [`plot`]: pictures; [`experiment`] (gap crossing) and [`formation`] (formation at scale);
+//! - [`cli`]: the arguments; [`commands`]: each subcommand's arguments turned into the plain
+//!   options of the module that runs it; [`input`]: the scenario and the failure every
+//!   subcommand shares.
+//!
+//! Modules import downwards only (`commands` → the runners → `runtime` / `sim` → `roles`); no
+//! runner imports the CLI. Integration tests drive the same functions.
 
 pub mod bench;
 pub mod cli;
+pub mod commands;
 pub mod experiment;
 pub mod formation;
+pub mod input;
+pub mod launch;
 pub mod plot;
 pub mod procs;
 pub mod roles;

@@ -1,7 +1,8 @@
 //! `puzzle`: parse, start logging, run, exit with the command's code.
 
 use clap::Parser;
-use puzzleswarm::cli::{Cli, run_cli};
+use puzzleswarm::cli::Cli;
+use puzzleswarm::commands::run_cli;
 use tracing_subscriber::EnvFilter;
 
 fn main() {

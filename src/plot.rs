@@ -2,7 +2,6 @@
 //! heading tick), latched couplings, a legend. Written as SVG, or rasterised to PNG (shapes only;
 //! the PNG has no text, the SVG carries the labels).
 
-use crate::cli::picture_kind;
 use crate::sim::Trajectory;
 use puzzle_shared::{Pose, RobotKind, Scenario, Vec2};
 use puzzle_world::Coupling;
@@ -427,4 +426,18 @@ fn png(
     }
     pm.save_png(path)
         .map_err(|e| std::io::Error::other(e.to_string()))
+}
+
+/// Whether `path` names a picture format this build can write.
+pub fn picture_kind(path: &Path) -> Option<&'static str> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
+        Some("svg") => Some("svg"),
+        Some("png") => Some("png"),
+        _ => None,
+    }
 }

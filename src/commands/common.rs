@@ -1,0 +1,55 @@
+//! What the subcommands share: the arguments turned into plain options, and the output files
+//! of the experiments.
+
+use crate::cli::{LawArg, ProcessArgs, TransportArg, TransportArgs};
+use crate::input::Failure;
+use crate::procs::{ProcessOptions, TransportKind, TransportOptions};
+use puzzle_shared::AlignLaw;
+
+pub fn transport_kind(t: TransportArg) -> TransportKind {
+    match t {
+        TransportArg::Iceoryx2 => TransportKind::Iceoryx2,
+        TransportArg::Zenoh => TransportKind::Zenoh,
+    }
+}
+
+pub fn transport_options(a: TransportArgs) -> TransportOptions {
+    TransportOptions {
+        kind: transport_kind(a.transport),
+        swarm: a.swarm,
+        listen: a.listen,
+        connect: a.connect,
+        multicast: a.multicast,
+    }
+}
+
+pub fn process_options(a: ProcessArgs) -> ProcessOptions {
+    ProcessOptions {
+        scenario: a.scenario.scenario,
+        transport: transport_options(a.transport),
+        spin_us: a.spin_us,
+    }
+}
+
+pub fn align_law(l: LawArg) -> AlignLaw {
+    match l {
+        LawArg::Staged => AlignLaw::Staged,
+        LawArg::Paper => AlignLaw::Paper,
+    }
+}
+
+/// Creates an experiment's output directory (and its parents).
+pub fn create_out_dir(dir: &std::path::Path) -> Result<(), Failure> {
+    std::fs::create_dir_all(dir).map_err(|e| {
+        Failure::failed(format!(
+            "{}: cannot create the output directory: {e}",
+            dir.display()
+        ))
+    })
+}
+
+/// Writes one output file of an experiment.
+pub fn write_out(path: &std::path::Path, text: String) -> Result<(), Failure> {
+    std::fs::write(path, text)
+        .map_err(|e| Failure::failed(format!("{}: cannot write: {e}", path.display())))
+}

@@ -1,0 +1,92 @@
+//! What each subcommand does with its arguments: [`run_cli`] turns the parsed [`Cli`] into the
+//! plain options of the module that does the work (`procs`, `launch`, `bench`, `sim`, the
+//! experiments) and calls it. The modules below own the subcommands that have no module of
+//! their own; none of the modules they call imports the CLI.
+
+mod common;
+mod experiment;
+mod generate;
+mod plan;
+mod simulate;
+
+use crate::bench::{BenchOptions, BenchTransport};
+use crate::cli::{BenchTransportArg, Cli, Command, ExperimentKind};
+use crate::launch::RunOptions;
+use crate::procs::{StatusOptions, TransportKind, WorldOptions};
+use common::{process_options, transport_kind, transport_options};
+use std::io::Write;
+
+/// Runs one parsed command; returns the exit code, having printed its output (a failure as
+/// `error: …` on `err`).
+pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
+    let result = match cli.command {
+        Command::Plan(a) => plan::run(&a, out),
+        Command::Simulate(a) => simulate::run(&a, out, err),
+        Command::Run(a) => crate::launch::cmd_run(
+            &RunOptions {
+                scenario: a.scenario.scenario,
+                transport: transport_kind(a.transport),
+                json: a.json,
+                plot: a.plot,
+                no_plot: a.no_plot,
+                lockstep: a.lockstep,
+                swarm: a.swarm,
+                random_starts: a.random_starts,
+            },
+            out,
+            err,
+        ),
+        Command::World(a) => crate::procs::cmd_world(
+            &WorldOptions {
+                process: process_options(a.process),
+                json: a.json,
+                plot: a.plot,
+                lockstep: a.lockstep,
+            },
+            out,
+            err,
+        ),
+        Command::Coordinator(a) => crate::procs::cmd_coordinator(&process_options(a), err),
+        Command::Agent(a) => crate::procs::cmd_agent(&process_options(a.process), a.id, err),
+        Command::Status(a) => crate::procs::cmd_status(
+            &StatusOptions {
+                transport: transport_options(a.transport),
+                json: a.json,
+                wait_s: a.wait,
+            },
+            out,
+        ),
+        Command::Clean(a) => crate::procs::cmd_clean(a.swarm.as_deref(), out),
+        Command::Generate(a) => generate::run(&a, out),
+        Command::Bench(a) => crate::bench::cmd_bench(
+            &BenchOptions {
+                transports: match a.transport {
+                    BenchTransportArg::All => BenchTransport::ALL.to_vec(),
+                    BenchTransportArg::Memory => vec![BenchTransport::Memory],
+                    BenchTransportArg::Iceoryx2 => {
+                        vec![BenchTransport::Process(TransportKind::Iceoryx2)]
+                    }
+                    BenchTransportArg::Zenoh => vec![BenchTransport::Process(TransportKind::Zenoh)],
+                },
+                robots: a.robots,
+                round_trips: a.round_trips,
+                json: a.json,
+                spin_us: a.spin_us,
+                agent_side: a.agent_side,
+                swarm: a.swarm,
+                connect: a.connect,
+            },
+            out,
+            err,
+        ),
+        Command::Experiment(ExperimentKind::Gap(a)) => experiment::gap(&a, out, err),
+        Command::Experiment(ExperimentKind::Formation(a)) => experiment::formation(&a, out, err),
+    };
+    match result {
+        Ok(code) => code,
+        Err(f) => {
+            let _ = writeln!(err, "error: {}", f.message);
+            f.code
+        }
+    }
+}
