@@ -1,6 +1,6 @@
 //! The arguments of `puzzle`: one `Args` struct per subcommand, a `ValueEnum` for every closed
 //! set of words. Nothing here runs anything: `main` parses them and hands them to
-//! [`crate::commands::run_cli`], which turns them into the plain options of the modules that do
+//! `commands::run_cli`, which turns them into the plain options of the modules that do
 //! the work. Exit codes: 0 done (formed; with a behaviour sequence, every step done), 1 not done
 //! within the time limit, 2 bad input.
 

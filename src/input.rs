@@ -1,45 +1,17 @@
 //! What every subcommand shares: the scenario it reads (a file, or the built-in one) and the
 //! failure that ends a command with its exit code (1: not done or a run-time failure, 2: bad
-//! input). A leaf: it imports no other module of this crate.
+//! input; the type is `puzzle-process`'s, which the lean agent binary shares). A leaf: it
+//! imports no other module of this crate.
 
 use puzzle_coordinator::PlanError;
-use puzzle_shared::{Scenario, ScenarioError};
+use puzzle_shared::Scenario;
 use std::path::Path;
 
 /// The built-in default scenario: a 2×2 mesh of three non-pilots and one pilot, unaligned.
 pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/mesh4.toml");
 const DEFAULT_NAME: &str = "built-in mesh4";
 
-/// A failure that ends the command, with its exit code.
-#[derive(Debug)]
-pub struct Failure {
-    pub code: i32,
-    pub message: String,
-}
-
-impl Failure {
-    /// Bad input: exit code 2.
-    pub fn bad_input(message: impl Into<String>) -> Self {
-        Self {
-            code: 2,
-            message: message.into(),
-        }
-    }
-
-    /// A run-time failure: exit code 1.
-    pub fn failed(message: impl Into<String>) -> Self {
-        Self {
-            code: 1,
-            message: message.into(),
-        }
-    }
-}
-
-impl From<ScenarioError> for Failure {
-    fn from(e: ScenarioError) -> Self {
-        Failure::bad_input(e.to_string())
-    }
-}
+pub use puzzle_process::Failure;
 
 /// An output that could not be written ends the command with 1.
 pub fn io(e: std::io::Error) -> Failure {

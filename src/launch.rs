@@ -8,7 +8,6 @@ use crate::plot;
 use crate::procs::{TransportKind, formed_word, free_loopback_port, left_out_note};
 use crate::runtime::Latency;
 use puzzle_transport::ice::IceConfig;
-use puzzle_transport::names;
 use std::io::{Read, Write};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -227,11 +226,7 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
         .swarm
         .clone()
         .unwrap_or_else(|| format!("run{}", std::process::id()));
-    if !names::valid_swarm(&swarm) {
-        return Err(Failure::bad_input(format!(
-            "--swarm: {swarm:?} is not a valid swarm name (letters, digits, - and _, at most 64)"
-        )));
-    }
+    puzzle_process::check_swarm(&swarm)?;
     let exe = std::env::current_exe().map_err(|e| Failure {
         code: 1,
         message: format!("cannot find the puzzle binary: {e}"),

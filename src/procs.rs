@@ -5,48 +5,16 @@
 
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label};
 use crate::plot;
-use crate::runtime::{
-    AgentExit, Clock, LoopError, LoopSettings, run_agent, run_coordinator, run_world,
-};
+use crate::runtime::{Clock, LoopSettings, run_coordinator, run_world};
+use puzzle_process::{check_swarm, process_settings};
 use puzzle_transport::codec::{Message, decode};
-use puzzle_transport::ice::{IceConfig, IceTransport};
-use puzzle_transport::zenoh_backend::{ZenohConfig, ZenohTransport};
-use puzzle_transport::{Transport, TransportError, names};
+use puzzle_transport::ice::IceConfig;
+use puzzle_transport::names;
 use std::io::Write;
+
+pub use puzzle_process::{TransportKind, TransportOptions, open_transport as make_transport};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-/// Which transport a process uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TransportKind {
-    /// Shared memory, this host.
-    Iceoryx2,
-    /// TCP, across hosts.
-    Zenoh,
-}
-
-impl TransportKind {
-    /// Its name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            TransportKind::Iceoryx2 => "iceoryx2",
-            TransportKind::Zenoh => "zenoh",
-        }
-    }
-}
-
-/// How a process reaches the others.
-#[derive(Debug, Clone)]
-pub struct TransportOptions {
-    pub kind: TransportKind,
-    /// Processes of different swarms ignore each other.
-    pub swarm: String,
-    /// zenoh: endpoints to listen on and to connect to.
-    pub listen: Vec<String>,
-    pub connect: Vec<String>,
-    /// zenoh: find peers by multicast scouting as well.
-    pub multicast: bool,
-}
 
 /// What every process subcommand is told.
 #[derive(Debug, Clone)]
@@ -78,26 +46,6 @@ pub struct StatusOptions {
     pub wait_s: f64,
 }
 
-fn transport_failure(e: TransportError) -> Failure {
-    match e {
-        TransportError::NameTaken { name } => Failure::bad_input(format!(
-            "{name} is already held by a running process; refusing to start a second one"
-        )),
-        e => Failure {
-            code: 1,
-            message: format!("transport: {e}"),
-        },
-    }
-}
-
-fn loop_failure(e: LoopError) -> Failure {
-    match e {
-        LoopError::Transport(e) => transport_failure(e),
-        e @ LoopError::ForeignScenario { .. } => Failure::bad_input(e.to_string()),
-        LoopError::Plan(m) => Failure::bad_input(m),
-    }
-}
-
 /// A TCP port on 127.0.0.1 that is free now (for a zenoh endpoint of a local swarm).
 pub fn free_loopback_port() -> Result<u16, Failure> {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -109,46 +57,10 @@ pub fn free_loopback_port() -> Result<u16, Failure> {
         })
 }
 
-/// Builds the transport the flags ask for.
-pub fn make_transport(a: &TransportOptions) -> Result<Box<dyn Transport>, Failure> {
-    if !names::valid_swarm(&a.swarm) {
-        return Err(Failure::bad_input(format!(
-            "--swarm: {:?} is not a valid swarm name (letters, digits, - and _, at most 64)",
-            a.swarm
-        )));
-    }
-    Ok(match a.kind {
-        TransportKind::Zenoh => {
-            let cfg = ZenohConfig {
-                listen: a.listen.clone(),
-                connect: a.connect.clone(),
-                multicast_scouting: a.multicast,
-                ..ZenohConfig::default()
-            };
-            Box::new(ZenohTransport::new(&cfg).map_err(transport_failure)?)
-        }
-        TransportKind::Iceoryx2 => {
-            Box::new(IceTransport::new(&IceConfig::for_swarm(&a.swarm)).map_err(transport_failure)?)
-        }
-    })
-}
-
+/// The loop settings of a process.
 fn settings(a: &ProcessOptions) -> Result<LoopSettings, Failure> {
-    if a.spin_us > MAX_SPIN_US {
-        return Err(Failure::bad_input(format!(
-            "--spin-us: {} µs; at most {MAX_SPIN_US} (a tick at 100 Hz is 10 000)",
-            a.spin_us
-        )));
-    }
-    Ok(LoopSettings {
-        swarm: a.transport.swarm.clone(),
-        spin: Duration::from_micros(a.spin_us),
-        ..LoopSettings::default()
-    })
+    process_settings(&a.transport.swarm, a.spin_us)
 }
-
-/// The longest poll before a receive blocks that a process may ask for, µs.
-const MAX_SPIN_US: u64 = 10_000;
 
 fn clock_name(c: Clock) -> &'static str {
     match c {
@@ -205,7 +117,7 @@ pub fn cmd_world(
             );
         }
     })
-    .map_err(loop_failure)?;
+    .map_err(Failure::from)?;
     drop(t);
     remove_dead_nodes(&a.process.transport, err);
     if let Some(p) = &a.plot {
@@ -269,7 +181,7 @@ pub fn cmd_coordinator(a: &ProcessOptions, err: &mut dyn Write) -> Result<i32, F
         s.robots.len(),
         a.transport.swarm
     );
-    let dropped = run_coordinator(&s, t.as_mut(), &settings(a)?).map_err(loop_failure)?;
+    let dropped = run_coordinator(&s, t.as_mut(), &settings(a)?).map_err(Failure::from)?;
     let _ = writeln!(
         err,
         "coordinator: the world has stopped; dropped {dropped:?}"
@@ -277,47 +189,28 @@ pub fn cmd_coordinator(a: &ProcessOptions, err: &mut dyn Write) -> Result<i32, F
     Ok(0)
 }
 
-/// The agent process of robot `id`.
+/// The agent process of robot `id` (the same as the lean `puzzle-agent` binary's).
 pub fn cmd_agent(a: &ProcessOptions, id: u32, err: &mut dyn Write) -> Result<i32, Failure> {
     let s = scenario_of(a, false)?;
-    let Some(index) = s.robots.iter().position(|r| r.id.0 == id) else {
-        let ids: Vec<String> = s.robots.iter().map(|r| r.id.to_string()).collect();
-        return Err(Failure::bad_input(format!(
-            "{}: --id: the scenario has no robot {id} (it has {})",
-            scenario_label(a.scenario.as_deref()),
-            ids.join(", ")
-        )));
-    };
-    let mut t = make_transport(&a.transport)?;
-    let _ = writeln!(
+    puzzle_agent_process::agent_process(
+        &s,
+        &scenario_label(a.scenario.as_deref()),
+        id,
+        &a.transport,
+        a.spin_us,
         err,
-        "agent {id} waiting for the world and coordinator on swarm {}",
-        a.transport.swarm
-    );
-    let (exit, dropped) = run_agent(&s, index, t.as_mut(), &settings(a)?).map_err(loop_failure)?;
-    let _ = writeln!(
-        err,
-        "agent {id}: {}; dropped {dropped:?}",
-        match exit {
-            AgentExit::Completed => "the sequence is done",
-            AgentExit::Failed => "the sequence ended NOT done (a step failed or timed out)",
-            AgentExit::Silent => "the world has stopped",
-        }
-    );
-    Ok(exit.code())
+    )
 }
 
 /// `puzzle clean`: removes the iceoryx2 files that killed processes of a swarm left on this host
 /// (of every swarm with files here without `--swarm`); a live process's files stay.
 pub fn cmd_clean(swarm: Option<&str>, out: &mut dyn Write) -> Result<i32, Failure> {
     let swarms = match swarm {
-        Some(swarm) if !names::valid_swarm(swarm) => {
-            return Err(Failure::bad_input(format!(
-                "--swarm: {swarm:?} is not a valid swarm name (letters, digits, - and _, at most 64)"
-            )));
+        Some(swarm) => {
+            check_swarm(swarm)?;
+            vec![swarm.to_string()]
         }
-        Some(swarm) => vec![swarm.to_string()],
-        None => IceConfig::local_swarms().map_err(transport_failure)?,
+        None => IceConfig::local_swarms().map_err(Failure::from)?,
     };
     if swarms.is_empty() {
         writeln!(out, "no swarm has iceoryx2 files on this host").map_err(io)?;
@@ -325,7 +218,7 @@ pub fn cmd_clean(swarm: Option<&str>, out: &mut dyn Write) -> Result<i32, Failur
     for swarm in &swarms {
         let cleaned = IceConfig::for_swarm(swarm)
             .remove_dead()
-            .map_err(transport_failure)?;
+            .map_err(Failure::from)?;
         writeln!(
             out,
             "swarm {swarm}: removed {} dead process nodes; {}",
@@ -364,7 +257,7 @@ fn remove_dead_nodes(a: &TransportOptions, err: &mut dyn Write) {
 pub fn cmd_status(a: &StatusOptions, out: &mut dyn Write) -> Result<i32, Failure> {
     let mut t = make_transport(&a.transport)?;
     let topic = names::coordinator_status(&a.transport.swarm);
-    t.subscribe(&topic).map_err(transport_failure)?;
+    t.subscribe(&topic).map_err(Failure::from)?;
     let deadline = Instant::now() + Duration::from_secs_f64(a.wait_s.max(0.0));
     let mut garbage = 0;
     let status = loop {
@@ -372,7 +265,7 @@ pub fn cmd_status(a: &StatusOptions, out: &mut dyn Write) -> Result<i32, Failure
         if left.is_zero() {
             break None;
         }
-        match t.recv(left).map_err(transport_failure)? {
+        match t.recv(left).map_err(Failure::from)? {
             Some(r) => match decode(&r.bytes) {
                 Ok((h, m @ Message::Status { .. })) => break Some((h.tick, m)),
                 Ok(_) => {}

@@ -1,13 +1,13 @@
 //! What each process does in one tick, as plain functions of its inputs. The in-process closed
 //! loop (`sim`) and the separate processes (`runtime`) call exactly these.
 
-use puzzle_agent::{Agent, AgentSettings, View, mimic};
+pub use puzzle_agent_process::{AgentRole, assembly_members};
 use puzzle_coordinator::qp::{Member, PairConstraint, QpOutcome, QpSettings, solve_assembly};
 use puzzle_coordinator::{
     Decision, Plan, PlanError, PlanOptions, Schedule, ScheduleSettings, Sequence, SequenceSetup,
     plan,
 };
-use puzzle_shared::{ConnPair, Pose, RobotKind, RobotProfile, Scenario, Task};
+use puzzle_shared::{ConnPair, Pose, RobotKind, RobotProfile, Scenario};
 use puzzle_world::{Pwm, World, WorldConfig};
 
 /// Alg. 2 on a scenario's start poses: the goal is placed where the robots are not, rooted at
@@ -34,15 +34,6 @@ pub fn profiles(scenario: &Scenario) -> Vec<RobotProfile> {
     (0..scenario.robots.len())
         .map(|k| scenario.profile(k))
         .collect()
-}
-
-/// The members of robot `r`'s assembly (itself alone when free).
-pub fn assembly_members(assemblies: &[Vec<usize>], r: usize) -> Vec<usize> {
-    assemblies
-        .iter()
-        .find(|a| a.contains(&r))
-        .cloned()
-        .unwrap_or_else(|| vec![r])
 }
 
 /// The world process's part: the bodies.
@@ -190,89 +181,5 @@ impl CoordinatorRole {
             })
             .collect();
         solve_assembly(&qp_members, &pairs, &self.qp)
-    }
-}
-
-/// One agent process's part: its robot's target command, mimic, bias and wheel mapping.
-pub struct AgentRole {
-    pub agent: Agent,
-    profiles: Vec<RobotProfile>,
-}
-
-impl AgentRole {
-    pub fn new(scenario: &Scenario, index: usize) -> Self {
-        let settings = AgentSettings {
-            law: scenario.control.law,
-            k_bias: scenario.control.k_bias,
-            theta_bias: scenario.control.theta_bias,
-            ..AgentSettings::default()
-        };
-        Self {
-            agent: Agent::new(index, scenario.profile(index), settings),
-            profiles: profiles(scenario),
-        }
-    }
-
-    fn view<'a>(
-        &'a self,
-        poses: &'a [Pose],
-        members: &'a [usize],
-        conn: &'a [ConnPair],
-    ) -> View<'a> {
-        View {
-            poses,
-            profiles: &self.profiles,
-            assembly: members,
-            conn,
-        }
-    }
-
-    /// û from the robot's own task, before leader mimic and bias.
-    pub fn target(
-        &mut self,
-        task: &Task,
-        poses: &[Pose],
-        assemblies: &[Vec<usize>],
-        conn: &[ConnPair],
-    ) -> [f64; 2] {
-        let members = assembly_members(assemblies, self.agent.index);
-        let profiles = std::mem::take(&mut self.profiles);
-        let view = View {
-            poses,
-            profiles: &profiles,
-            assembly: &members,
-            conn,
-        };
-        let u = self.agent.target_command(task, &view);
-        self.profiles = profiles;
-        u
-    }
-
-    /// The final û: the leader's û transferred to this robot when it follows (Alg. 3's mimic),
-    /// then blended with the connection bias.
-    pub fn finish(
-        &self,
-        task: &Task,
-        own: [f64; 2],
-        leader_target: Option<[f64; 2]>,
-        poses: &[Pose],
-        assemblies: &[Vec<usize>],
-        conn: &[ConnPair],
-    ) -> [f64; 2] {
-        let r = self.agent.index;
-        let u = match (task, leader_target) {
-            (Task::Follow { leader }, Some(lu)) => mimic(&poses[*leader], lu, &poses[r]),
-            _ => own,
-        };
-        let members = assembly_members(assemblies, r);
-        self.agent.blend_bias(u, &self.view(poses, &members, conn))
-    }
-
-    /// Wheel PWM: u* from the coordinator for a member of an assembly, the robot's own projection
-    /// of û when free.
-    pub fn wheels(&self, u_hat: [f64; 2], u_star: Option<[f64; 2]>) -> Pwm {
-        let u = u_star.unwrap_or_else(|| self.agent.free_command(u_hat));
-        let (left, right) = self.agent.wheels(u);
-        Pwm { left, right }
     }
 }

@@ -165,7 +165,10 @@ impl Simulation {
             u_star[r] = Some(u);
         }
         let pwm: Vec<Pwm> = (0..n)
-            .map(|r| self.agents[r].wheels(u_hat[r], u_star[r]))
+            .map(|r| {
+                let (left, right) = self.agents[r].wheels(u_hat[r], u_star[r]);
+                Pwm { left, right }
+            })
             .collect();
         let events = self.world.step(&pwm);
         for (a, b) in &events.collisions {

@@ -53,3 +53,16 @@ pub fn write_out(path: &std::path::Path, text: String) -> Result<(), Failure> {
     std::fs::write(path, text)
         .map_err(|e| Failure::failed(format!("{}: cannot write: {e}", path.display())))
 }
+
+/// Prints `rows` as one line of JSON (an experiment's `--json`).
+pub fn print_json(
+    out: &mut dyn std::io::Write,
+    rows: &impl serde::Serialize,
+) -> Result<(), Failure> {
+    writeln!(
+        out,
+        "{}",
+        serde_json::to_string(rows).expect("rows serialise")
+    )
+    .map_err(crate::input::io)
+}

@@ -1,7 +1,7 @@
 //! `puzzle experiment gap` and `puzzle experiment formation`: the sweeps, their progress on
 //! stderr and their output files.
 
-use super::common::{align_law, create_out_dir, write_out};
+use super::common::{align_law, create_out_dir, print_json, write_out};
 use crate::cli::{FormationArgs, GapArgs, LayoutArg, PilotsArg, ShapeArg};
 use crate::experiment::{self, Layout, Pilots, Sweep};
 use crate::formation::{self, Case, Shape};
@@ -65,12 +65,7 @@ pub fn gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32,
     write_out(&a.out.join("max_gap.csv"), experiment::max_gaps_csv(&rows))?;
     write_out(&a.out.join("fig7.svg"), experiment::figure_svg(&rows))?;
     if a.json {
-        writeln!(
-            out,
-            "{}",
-            serde_json::to_string(&rows).expect("rows serialise")
-        )
-        .map_err(io)?;
+        print_json(out, &rows)?;
     } else {
         write!(out, "{}", experiment::max_gaps_table(&rows)).map_err(io)?;
         writeln!(
@@ -180,12 +175,7 @@ pub fn formation(
     write_out(&a.out.join("table.md"), table.clone())?;
     write_out(&a.out.join("formation.svg"), formation::figure_svg(&rows))?;
     if a.json {
-        writeln!(
-            out,
-            "{}",
-            serde_json::to_string(&rows).expect("rows serialise")
-        )
-        .map_err(io)?;
+        print_json(out, &rows)?;
     } else {
         write!(out, "{table}").map_err(io)?;
         writeln!(

@@ -2,12 +2,12 @@
 //! it publishes the directive (and, every `status_every`, the swarm's status), collects the û it
 //! acts on and sends each member of an assembly its u*.
 
-use super::common::{
+use crate::roles::CoordinatorRole;
+use puzzle_coordinator::{Decision, Outcome};
+use puzzle_process::loops::{
     Dropped, Endpoint, Event, Frame, LiveAgents, LoopError, LoopSettings, Sent,
     coordinator_reads_uhat, next_frame, robot_ids, scenario_hash,
 };
-use crate::roles::CoordinatorRole;
-use puzzle_coordinator::{Decision, Outcome};
 use puzzle_shared::{RobotKind, Scenario};
 use puzzle_transport::codec::{Message, RobotStatus};
 use puzzle_transport::{Transport, names};

@@ -27,18 +27,18 @@
 //! Messages of other ticks or undecodable are dropped and counted; a frame or directive of
 //! another scenario (hash) stops the process with [`LoopError::ForeignScenario`].
 //!
-//! Each role's loop is a module of its own (`world`, `coordinator`, `agent`) that reads as
-//! handlers of what it receives; `common` holds what they share: the endpoint (a transport with
-//! the process's identity), events and waits, live agents, loop settings and the scenario hash.
+//! Each role's loop reads as handlers of what it receives: the world's and the coordinator's
+//! are the modules `world` and `coordinator` here, the agent's lives beside the agent in
+//! `agent/process` (the crate `puzzle-agent-process`, re-exported here), and what the loops
+//! share — the endpoint (a transport with the process's identity), events and waits, live
+//! agents, loop settings and the scenario hash — next to the transport in `shared/process`.
 
-mod agent;
-mod common;
 mod coordinator;
 mod world;
 
-pub use agent::{AgentExit, run_agent};
-pub use common::{
+pub use coordinator::run_coordinator;
+pub use puzzle_agent_process::{AgentExit, run_agent};
+pub use puzzle_process::{
     Clock, Dropped, Latency, LoopError, LoopSettings, WARM_UP_TICKS, WARM_UP_TIMEOUT, scenario_hash,
 };
-pub use coordinator::run_coordinator;
 pub use world::{WorldReport, run_world};

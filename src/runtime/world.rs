@@ -2,13 +2,13 @@
 //! frame, collects the tick's commands and directive — [`LockStep`] waits for every live
 //! agent, [`RealTime`] takes what came within the control period — and steps the bodies.
 
-use super::common::{
-    Clock, Dropped, Endpoint, Event, Latency, LiveAgents, LoopError, LoopSettings, live_agents,
-    robot_ids, scenario_hash,
-};
 use crate::roles::WorldRole;
 use crate::sim::{Summary, Trajectory};
 use puzzle_coordinator::{Outcome, StepReport};
+use puzzle_process::loops::{
+    Clock, Dropped, Endpoint, Event, Latency, LiveAgents, LoopError, LoopSettings, live_agents,
+    robot_ids, scenario_hash,
+};
 use puzzle_shared::{Scenario, Step};
 use puzzle_transport::codec::{Header, Message};
 use puzzle_transport::{Transport, names};

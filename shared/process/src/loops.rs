@@ -1,6 +1,6 @@
 //! What the role loops share: the [`Endpoint`] (a transport with the process's identity:
 //! sequence numbers, decoding, the scenario check, drop counters), the events and waits, which
-//! agents are alive, the loop settings and the scenario hash.
+//! agents are alive, the loop settings and the scenario hash. Only the role loops use it.
 
 use puzzle_shared::{Pose, Scenario, Task};
 use puzzle_transport::codec::{Header, Message, decode, encode};
@@ -114,17 +114,17 @@ impl Default for LoopSettings {
 
 /// A pose frame as received.
 #[derive(Debug, Clone)]
-pub(crate) struct Frame {
-    pub(crate) tick: u64,
-    pub(crate) lockstep: bool,
-    pub(crate) poses: Vec<Pose>,
-    pub(crate) live: Vec<bool>,
-    pub(crate) fallen: Vec<bool>,
-    pub(crate) at: Instant,
+pub struct Frame {
+    pub tick: u64,
+    pub lockstep: bool,
+    pub poses: Vec<Pose>,
+    pub live: Vec<bool>,
+    pub fallen: Vec<bool>,
+    pub at: Instant,
 }
 
 /// What a wait ended with.
-pub(crate) enum Waited {
+pub enum Waited {
     Got(Message),
     /// A newer frame came first (kept in [`Endpoint::pending`]).
     Preempted,
@@ -132,30 +132,30 @@ pub(crate) enum Waited {
 }
 
 /// One received item.
-pub(crate) enum Event {
+pub enum Event {
     Frame(Frame),
     Msg(Header, Message),
 }
 
 /// A transport with the process's identity: sequence numbers, decoding, the scenario check,
 /// drop counters and a frame that arrived while something else was awaited.
-pub(crate) struct Endpoint<'t> {
-    pub(crate) t: &'t mut dyn Transport,
-    pub(crate) sender: u32,
-    pub(crate) seq: u64,
-    pub(crate) hash: u64,
-    pub(crate) dropped: Dropped,
-    pub(crate) pending: Option<Frame>,
+pub struct Endpoint<'t> {
+    pub t: &'t mut dyn Transport,
+    pub sender: u32,
+    pub seq: u64,
+    pub hash: u64,
+    pub dropped: Dropped,
+    pub pending: Option<Frame>,
     /// When this process last checked that the world is alive, and how long it waits between
     /// checks (kept across waits: see [`await_event`]).
-    pub(crate) world_checked: Instant,
-    pub(crate) world_check_every: Duration,
+    pub world_checked: Instant,
+    pub world_check_every: Duration,
     /// How long each receive polls before it blocks.
-    pub(crate) spin: Duration,
+    pub spin: Duration,
 }
 
 impl<'t> Endpoint<'t> {
-    pub(crate) fn new(t: &'t mut dyn Transport, sender: u32, hash: u64, spin: Duration) -> Self {
+    pub fn new(t: &'t mut dyn Transport, sender: u32, hash: u64, spin: Duration) -> Self {
         Self {
             t,
             sender,
@@ -169,12 +169,7 @@ impl<'t> Endpoint<'t> {
         }
     }
 
-    pub(crate) fn send(
-        &mut self,
-        topic: &str,
-        tick: u64,
-        msg: &Message,
-    ) -> Result<(), TransportError> {
+    pub fn send(&mut self, topic: &str, tick: u64, msg: &Message) -> Result<(), TransportError> {
         self.seq += 1;
         self.t.publish(
             topic,
@@ -190,7 +185,7 @@ impl<'t> Endpoint<'t> {
     }
 
     /// The next decodable message before `deadline` (None when it passes).
-    pub(crate) fn next(&mut self, deadline: Instant) -> Result<Option<Event>, LoopError> {
+    pub fn next(&mut self, deadline: Instant) -> Result<Option<Event>, LoopError> {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             let Some(r) = self.t.recv_spinning(self.spin, left)? else {
@@ -244,12 +239,12 @@ impl<'t> Endpoint<'t> {
     }
 }
 
-pub(crate) fn robot_ids(s: &Scenario) -> Vec<u32> {
+pub fn robot_ids(s: &Scenario) -> Vec<u32> {
     s.robots.iter().map(|r| r.id.0).collect()
 }
 
 /// Which robots (scenario order) have a live agent, and whether a coordinator is alive.
-pub(crate) fn live_agents(
+pub fn live_agents(
     t: &mut dyn Transport,
     swarm: &str,
     ids: &[u32],
@@ -271,18 +266,14 @@ pub(crate) fn live_agents(
 
 /// Which robots have a live agent (and whether the coordinator is alive), re-read from the
 /// transport at most every 100 ms while a wait lasts.
-pub(crate) struct LiveAgents {
-    pub(crate) live: Vec<bool>,
-    pub(crate) coordinator: bool,
-    pub(crate) read: Instant,
+pub struct LiveAgents {
+    pub live: Vec<bool>,
+    pub coordinator: bool,
+    pub read: Instant,
 }
 
 impl LiveAgents {
-    pub(crate) fn new(
-        t: &mut dyn Transport,
-        swarm: &str,
-        ids: &[u32],
-    ) -> Result<Self, TransportError> {
+    pub fn new(t: &mut dyn Transport, swarm: &str, ids: &[u32]) -> Result<Self, TransportError> {
         let (live, coordinator) = live_agents(t, swarm, ids)?;
         Ok(Self {
             live,
@@ -291,7 +282,7 @@ impl LiveAgents {
         })
     }
 
-    pub(crate) fn refresh(
+    pub fn refresh(
         &mut self,
         t: &mut dyn Transport,
         swarm: &str,
@@ -341,7 +332,7 @@ impl Latency {
 /// itself, which asks for the last message again). Returns None when the world stays silent for
 /// `patience`, or soon after a world that was running stops being alive. `waiting` is called
 /// every few seconds while nothing comes.
-pub(crate) fn next_frame(
+pub fn next_frame(
     ep: &mut Endpoint<'_>,
     world_name: &str,
     after: Option<u64>,
@@ -376,13 +367,13 @@ pub(crate) fn next_frame(
 
 /// How long a wait lasts before a process checks that the world is alive, and the shortest
 /// time between two checks.
-pub(crate) const WORLD_CHECK_MIN: Duration = Duration::from_millis(200);
+pub const WORLD_CHECK_MIN: Duration = Duration::from_millis(200);
 
 /// The waiting both loops share: events until `take` accepts one, or `patience` passes, or —
 /// once the world has been running (`watchers` is the number of processes that watch it like
 /// this one) — soon after it stops being alive (checked every 200 ms or, with hundreds of
 /// watchers, less often). `waiting` is called every few seconds while nothing is taken.
-pub(crate) fn await_event<T>(
+pub fn await_event<T>(
     ep: &mut Endpoint<'_>,
     world_name: &str,
     watchers: Option<u32>,
@@ -437,7 +428,7 @@ pub(crate) fn await_event<T>(
 /// Waits until `deadline` for a message of `tick` that `want` accepts, keeping other messages of
 /// the tick (or later) in `inbox`. A newer frame or directive ends the wait
 /// ([`Waited::Preempted`]).
-pub(crate) fn wait_for(
+pub fn wait_for(
     ep: &mut Endpoint<'_>,
     inbox: &mut Vec<(Header, Message)>,
     tick: u64,
@@ -486,18 +477,18 @@ pub(crate) fn wait_for(
 }
 
 /// Messages a process sent for a tick, as (topic, message), to send again when asked.
-pub(crate) type Sent = Vec<(String, Message)>;
+pub type Sent = Vec<(String, Message)>;
 
 /// Whether the coordinator waits for a robot's û this tick: a member of an assembly (its QP
 /// needs every member's) or a mover (only a `Dock` task reports robots in the way).
-pub(crate) fn coordinator_reads_uhat(task: &Task, member: bool) -> bool {
+pub fn coordinator_reads_uhat(task: &Task, member: bool) -> bool {
     member || matches!(task, Task::Dock { .. })
 }
 
 /// Waits for the directive of a tick after `after` (or a re-sent one of `after` itself, which
 /// asks for the last messages again), with when it came. None when nothing comes for `patience`,
 /// or soon after a world that was running stops being alive. Other messages go to `inbox`.
-pub(crate) fn next_directive(
+pub fn next_directive(
     ep: &mut Endpoint<'_>,
     world_name: &str,
     watchers: u32,

@@ -2,11 +2,11 @@
 //! û (after its leader's, when it follows one), sends it where it is read, waits for its u*
 //! while it is a member of an assembly, and sends its wheel command to the world.
 
-use super::common::{
+use crate::role::{AgentRole, assembly_members};
+use puzzle_process::loops::{
     Dropped, Endpoint, LoopError, LoopSettings, Sent, Waited, coordinator_reads_uhat,
     next_directive, robot_ids, scenario_hash, wait_for,
 };
-use crate::roles::{AgentRole, assembly_members};
 use puzzle_shared::{ConnPair, Pose, Scenario, Task};
 use puzzle_transport::codec::{Header, Message};
 use puzzle_transport::{Transport, names};
@@ -235,10 +235,10 @@ impl<'a, 't> AgentLoop<'a, 't> {
         } else {
             None
         };
-        let pwm = self.role.wheels(u, u_star);
+        let (left, right) = self.role.wheels(u, u_star);
         let cmd = Message::Command {
             robot: self.id,
-            pwm: [pwm.left, pwm.right],
+            pwm: [left, right],
         };
         self.ep.send(&self.command_topic, d.tick, &cmd)?;
         sent.push((self.command_topic.clone(), cmd));

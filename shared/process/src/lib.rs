@@ -1,0 +1,17 @@
+//! What every PuzzleSwarm process shares around its role's loop, next to the transport: the
+//! loop machinery ([`loops`]: the endpoint, events and waits, live agents, loop settings, the
+//! scenario hash) and how a process opens its transport and ends with an exit code ([`open`]).
+//! The role loops live beside their roles: the agent's in `agent/process`, the coordinator's
+//! and the world's in the `puzzle` front command (`src/runtime/`). The control core does not
+//! depend on this crate.
+
+pub mod loops;
+pub mod open;
+
+pub use loops::{
+    Clock, Dropped, Latency, LoopError, LoopSettings, WARM_UP_TICKS, WARM_UP_TIMEOUT, scenario_hash,
+};
+pub use open::{
+    Failure, MAX_SPIN_US, TransportKind, TransportOptions, check_swarm, open_transport,
+    process_settings,
+};
