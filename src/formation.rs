@@ -418,10 +418,60 @@ pub fn table(rows: &[Row]) -> String {
     s
 }
 
+/// Width and height of one panel of the formation figure, px.
+const FIGURE_PANEL: [f64; 2] = [420.0, 300.0];
+
+/// One shape's series in one panel (0: success rate, 1: median time) of the formation figure,
+/// with its legend entry under the first panel; `x` and `y` map robots and the value to the page.
+fn draw_series(
+    s: &mut String,
+    rows: &[Row],
+    (panel, k): (usize, usize),
+    (shape, color): (Shape, &str),
+    x: &dyn Fn(f64) -> f64,
+    y: &dyn Fn(f64) -> f64,
+) {
+    let pts: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.shape == shape)
+        .filter_map(|r| {
+            let v = if panel == 0 {
+                r.successes as f64 / r.runs.max(1) as f64
+            } else {
+                r.median_time_s?
+            };
+            Some((x(r.robots as f64), y(v)))
+        })
+        .collect();
+    let path: Vec<String> = pts.iter().map(|(a, b)| format!("{a:.1},{b:.1}")).collect();
+    let _ = writeln!(
+        s,
+        r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"/>"#,
+        path.join(" ")
+    );
+    for (a, b) in &pts {
+        let _ = writeln!(
+            s,
+            r#"<circle cx="{a:.1}" cy="{b:.1}" r="3" fill="{color}"/>"#
+        );
+    }
+    if panel == 0 {
+        let _ = writeln!(
+            s,
+            r#"<rect x="{}" y="{}" width="10" height="10" fill="{color}"/><text x="{}" y="{}">{}</text>"#,
+            60.0 + 100.0 * k as f64,
+            FIGURE_PANEL[1] + 12.0,
+            74.0 + 100.0 * k as f64,
+            FIGURE_PANEL[1] + 21.0,
+            shape.name()
+        );
+    }
+}
+
 /// Two panels: success rate and median time to form against N (log scale), one series per shape.
 pub fn figure_svg(rows: &[Row]) -> String {
-    const W: f64 = 420.0;
-    const H: f64 = 300.0;
+    const W: f64 = FIGURE_PANEL[0];
+    const H: f64 = FIGURE_PANEL[1];
     let shapes = [
         (Shape::Line, "#1f77b4"),
         (Shape::Mesh, "#ff7f0e"),
@@ -501,42 +551,9 @@ pub fn figure_svg(rows: &[Row]) -> String {
                 x0 + W - 20.0
             );
         }
-        for (k, (shape, color)) in shapes.iter().enumerate() {
-            let pts: Vec<(f64, f64)> = rows
-                .iter()
-                .filter(|r| r.shape == *shape)
-                .filter_map(|r| {
-                    let v = if panel == 0 {
-                        r.successes as f64 / r.runs.max(1) as f64
-                    } else {
-                        r.median_time_s?
-                    };
-                    Some((x(r.robots as f64, x0), y(v)))
-                })
-                .collect();
-            let path: Vec<String> = pts.iter().map(|(a, b)| format!("{a:.1},{b:.1}")).collect();
-            let _ = writeln!(
-                s,
-                r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"/>"#,
-                path.join(" ")
-            );
-            for (a, b) in &pts {
-                let _ = writeln!(
-                    s,
-                    r#"<circle cx="{a:.1}" cy="{b:.1}" r="3" fill="{color}"/>"#
-                );
-            }
-            if panel == 0 {
-                let _ = writeln!(
-                    s,
-                    r#"<rect x="{}" y="{}" width="10" height="10" fill="{color}"/><text x="{}" y="{}">{}</text>"#,
-                    60.0 + 100.0 * k as f64,
-                    H + 12.0,
-                    74.0 + 100.0 * k as f64,
-                    H + 21.0,
-                    shape.name()
-                );
-            }
+        for (k, &(shape, color)) in shapes.iter().enumerate() {
+            let at = |n: f64| x(n, x0);
+            draw_series(&mut s, rows, (panel, k), (shape, color), &at, &y);
         }
     }
     s.push_str("</svg>\n");

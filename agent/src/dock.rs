@@ -303,32 +303,7 @@ pub fn staged_command(
     let profile = movers[0].profile;
     let dir = state.dir;
     let h = target.heading();
-    // The point aimed at: T backed off `standoff` from the partner along the side normal, and
-    // from every other body the goal pose sits flush against, so the last centimetres of a
-    // corner docking slide past the side neighbour without rubbing it.
-    let mut aim = target.position() - side_normal * params.standoff;
-    let outline = profile.body.outline_world(target);
-    for o in obstacles {
-        if o.pose.distance(target) > 2.0 * o.profile.body.circumradius() + 0.005 {
-            continue;
-        }
-        let oo = o.profile.body.outline_world(&o.pose);
-        if polygon_distance(&outline, &oo) > 1e-3 {
-            continue;
-        }
-        // The target-frame axis that points away from the neighbour.
-        let away = target
-            .inverse_transform_point(target.position() + (target.position() - o.pose.position()));
-        let axis = if away.x.abs() >= away.y.abs() {
-            Vec2::new(away.x.signum(), 0.0)
-        } else {
-            Vec2::new(0.0, away.y.signum())
-        };
-        let n = target.rotate(axis);
-        if n.dot(&side_normal) > -0.5 {
-            aim += n * params.standoff;
-        }
-    }
+    let aim = aim_point(target, side_normal, profile, obstacles, params);
     let travel_axis = h * dir;
     let lateral_axis = Vec2::new(-travel_axis.y, travel_axis.x);
     let d = me.position() - aim;
@@ -345,8 +320,56 @@ pub fn staged_command(
         && lateral.abs() <= 0.02 + 0.1 * (-along).max(0.0)
         && psi.abs() < 1.2;
 
-    // A robot that commands motion but has not moved is pressed against something: the world
-    // (like a real body) refuses to interpenetrate. Back straight out of it.
+    watch_stuck(state, &me, params);
+
+    advance_phase(state, along, lateral, psi, in_corridor, params);
+
+    let (v_travel, omega) = match state.phase {
+        Phase::Unstick => unstick_command(state, &me, profile, obstacles, dir),
+        Phase::Final | Phase::Backoff => {
+            let backing = state.phase == Phase::Backoff;
+            let speed = if backing {
+                params.v_cruise * 0.6
+            } else if along < -state.stage {
+                params.v_cruise
+            } else {
+                params.v_creep
+            };
+            if backing {
+                // Straight back out along the way in: steering now would swing the body into
+                // the neighbour it is close to.
+                (-speed, 0.0)
+            } else {
+                let w = -2.0 * params.zeta * params.omega_n * psi
+                    - params.omega_n * params.omega_n * lateral / speed;
+                (speed, w)
+            }
+        }
+        Phase::Approach => {
+            let frame = AxisFrame {
+                aim,
+                travel_axis,
+                along,
+                lateral,
+                travel_heading,
+                entry_dist,
+                rejoin_dist,
+            };
+            match approach_command(state, &frame, movers, obstacles, params) {
+                Ok(u) => u,
+                Err(u) => return u,
+            }
+        }
+    };
+    let (v, w) = profile.clamp_keep_speed(v_travel * dir, omega);
+    if v != 0.0 && state.phase != Phase::Unstick {
+        state.last_v_sign = v.signum();
+    }
+    [v, w]
+}
+/// A robot that commands motion but has not moved is pressed against something: the world
+/// (like a real body) refuses to interpenetrate. Back straight out of it for a moment.
+fn watch_stuck(state: &mut DockState, me: &Pose, params: &DockParams) {
     let moved = (me.position() - Vec2::new(state.anchor_pos[0], state.anchor_pos[1])).norm();
     if moved > params.stuck_move {
         state.anchor_pos = [me.x, me.y];
@@ -368,7 +391,18 @@ pub fn staged_command(
             state.stall_ticks = 0;
         }
     }
+}
 
+/// The phase transitions of the staged law (module docs): onto the final approach once on the
+/// axis behind the staging pose, back off when misaligned close in or stalled, and back.
+fn advance_phase(
+    state: &mut DockState,
+    along: f64,
+    lateral: f64,
+    psi: f64,
+    in_corridor: bool,
+    params: &DockParams,
+) {
     match state.phase {
         Phase::Approach
             if in_corridor
@@ -425,124 +459,174 @@ pub fn staged_command(
         }
         Phase::Approach | Phase::Unstick => {}
     }
+}
 
-    let (v_travel, omega) = match state.phase {
-        Phase::Unstick => {
-            // Straight out the way it came if that is free, else straight on, else wait.
-            let free = |sign: f64| {
-                let probe = Pose::new(
-                    me.x + sign * 0.02 * me.theta.cos(),
-                    me.y + sign * 0.02 * me.theta.sin(),
-                    me.theta,
-                );
-                let outline = profile.body.outline_world(&probe);
-                obstacles.iter().all(|o| {
-                    o.pose.distance(&probe) > 0.1
-                        || penetration(&outline, &o.profile.body.outline_world(&o.pose))
-                            .is_none_or(|d| d < 1e-4)
-                })
-            };
-            let back = -state.last_v_sign;
-            let actual = if free(back) {
-                back
-            } else if free(-back) {
-                -back
-            } else {
-                0.0
-            };
-            // v_travel is multiplied by dir below.
-            (actual * dir * profile.a_v, 0.0)
+/// Where the docking axis runs, seen from the leader: the point aimed at, the direction of
+/// travel along the axis, the leader's offsets along it (negative before the target) and across
+/// it, its travel heading, and how far out the corridor's entry and rejoin points sit.
+struct AxisFrame {
+    aim: Vec2,
+    travel_axis: Vec2,
+    along: f64,
+    lateral: f64,
+    travel_heading: f64,
+    entry_dist: f64,
+    rejoin_dist: f64,
+}
+
+/// The approach phase: to the corridor's entry (or a rejoin point behind it) by the dynamic
+/// window in a crowd, by pursuit around bodies, or onto the axis by a guidance field. Returns
+/// (v along the travel direction, ω), or `Err` with the window's command as it is.
+fn approach_command(
+    state: &mut DockState,
+    f: &AxisFrame,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+    params: &DockParams,
+) -> Result<(f64, f64), [f64; 2]> {
+    let me = movers[0].pose;
+    let profile = movers[0].profile;
+    let AxisFrame {
+        aim,
+        travel_axis,
+        along,
+        lateral,
+        travel_heading,
+        entry_dist,
+        rejoin_dist,
+    } = *f;
+    // A robot level with or past the staging pose first heads for a rejoin point well
+    // behind it (by pure pursuit, around other bodies), so it joins the axis from behind
+    // instead of orbiting the entry: a unicycle orbits any point inside its turning circle.
+    if along > -(state.stage + 0.01) {
+        state.rejoin = true;
+    } else if along < -(rejoin_dist - 0.02) {
+        state.rejoin = false;
+    }
+    let entry = aim - travel_axis * entry_dist;
+    let rejoin_point = aim - travel_axis * rejoin_dist;
+    let target_point = if state.rejoin { rejoin_point } else { entry };
+    // A lone robot in a crowd picks its way out by the dynamic window.
+    let crowd = (movers.len() == 1)
+        .then(|| {
+            crate::avoid::window_command(
+                &movers[0],
+                target_point,
+                obstacles,
+                &crate::avoid::AvoidParams::default(),
+            )
+        })
+        .flatten();
+    if let Some([v, w]) = crowd {
+        if v != 0.0 {
+            state.last_v_sign = v.signum();
         }
-        Phase::Final | Phase::Backoff => {
-            let backing = state.phase == Phase::Backoff;
-            let speed = if backing {
-                params.v_cruise * 0.6
-            } else if along < -state.stage {
-                params.v_cruise
-            } else {
-                params.v_creep
-            };
-            if backing {
-                // Straight back out along the way in: steering now would swing the body into
-                // the neighbour it is close to.
-                (-speed, 0.0)
-            } else {
-                let w = -2.0 * params.zeta * params.omega_n * psi
-                    - params.omega_n * params.omega_n * lateral / speed;
-                (speed, w)
-            }
-        }
-        Phase::Approach => {
-            // A robot level with or past the staging pose first heads for a rejoin point well
-            // behind it (by pure pursuit, around other bodies), so it joins the axis from behind
-            // instead of orbiting the entry: a unicycle orbits any point inside its turning circle.
-            if along > -(state.stage + 0.01) {
-                state.rejoin = true;
-            } else if along < -(rejoin_dist - 0.02) {
-                state.rejoin = false;
-            }
-            let entry = aim - travel_axis * entry_dist;
-            let rejoin_point = aim - travel_axis * rejoin_dist;
-            let target_point = if state.rejoin { rejoin_point } else { entry };
-            // A lone robot in a crowd picks its way out by the dynamic window.
-            let crowd = (movers.len() == 1)
-                .then(|| {
-                    crate::avoid::window_command(
-                        &movers[0],
-                        target_point,
-                        obstacles,
-                        &crate::avoid::AvoidParams::default(),
-                    )
-                })
-                .flatten();
-            if let Some([v, w]) = crowd {
-                if v != 0.0 {
-                    state.last_v_sign = v.signum();
-                }
-                return [v, w];
-            }
-            let detour = waypoint(me.position(), target_point, movers, obstacles, params);
-            let pursuing = state.rejoin || detour != target_point;
-            let heading_wanted = if pursuing {
-                let to = detour - me.position();
-                to.y.atan2(to.x)
-            } else {
-                // Behind the entry with a clear way: a guidance field onto the axis line,
-                // χ = χ_axis − χ∞ (2/π) atan(k e), which converges onto the line from any offset.
-                let chi_axis = travel_axis.y.atan2(travel_axis.x);
-                chi_axis
-                    - params.approach_angle * (2.0 / PI) * (lateral / params.approach_width).atan()
-            };
-            let err = wrap_angle(heading_wanted - travel_heading);
-            // Pursuing a point (rejoin point or detour) the robot may back up to it rather than
-            // turn round in a tight spot, with hysteresis on the choice; on the guidance field
-            // it always travels in the corridor's direction.
-            let far = (target_point - me.position()).norm() > params.transit_from;
-            let transit = |(v, w): (f64, f64)| {
-                if far && v.abs() == params.v_cruise {
-                    (v.signum() * params.v_transit, w)
-                } else {
-                    (v, w)
-                }
-            };
-            if pursuing {
-                transit(pursue(&mut state.last_sign, err, profile, params))
-            } else {
-                state.last_sign = 1.0;
-                let speed = if err.abs() > 0.3 {
-                    profile.a_v
-                } else {
-                    params.v_cruise
-                };
-                (speed, 4.0 * err)
-            }
+        return Err([v, w]);
+    }
+    let detour = waypoint(me.position(), target_point, movers, obstacles, params);
+    let pursuing = state.rejoin || detour != target_point;
+    let heading_wanted = if pursuing {
+        let to = detour - me.position();
+        to.y.atan2(to.x)
+    } else {
+        // Behind the entry with a clear way: a guidance field onto the axis line,
+        // χ = χ_axis − χ∞ (2/π) atan(k e), which converges onto the line from any offset.
+        let chi_axis = travel_axis.y.atan2(travel_axis.x);
+        chi_axis - params.approach_angle * (2.0 / PI) * (lateral / params.approach_width).atan()
+    };
+    let err = wrap_angle(heading_wanted - travel_heading);
+    // Pursuing a point (rejoin point or detour) the robot may back up to it rather than
+    // turn round in a tight spot, with hysteresis on the choice; on the guidance field
+    // it always travels in the corridor's direction.
+    let far = (target_point - me.position()).norm() > params.transit_from;
+    let transit = |(v, w): (f64, f64)| {
+        if far && v.abs() == params.v_cruise {
+            (v.signum() * params.v_transit, w)
+        } else {
+            (v, w)
         }
     };
-    let (v, w) = profile.clamp_keep_speed(v_travel * dir, omega);
-    if v != 0.0 && state.phase != Phase::Unstick {
-        state.last_v_sign = v.signum();
+    if pursuing {
+        Ok(transit(pursue(&mut state.last_sign, err, profile, params)))
+    } else {
+        state.last_sign = 1.0;
+        let speed = if err.abs() > 0.3 {
+            profile.a_v
+        } else {
+            params.v_cruise
+        };
+        Ok((speed, 4.0 * err))
     }
-    [v, w]
+}
+
+/// The point aimed at: T backed off `standoff` from the partner along the side normal, and from
+/// every other body the goal pose sits flush against, so the last centimetres of a corner
+/// docking slide past the side neighbour without rubbing it.
+fn aim_point(
+    target: &Pose,
+    side_normal: Vec2,
+    profile: &RobotProfile,
+    obstacles: &[Obstacle<'_>],
+    params: &DockParams,
+) -> Vec2 {
+    let mut aim = target.position() - side_normal * params.standoff;
+    let outline = profile.body.outline_world(target);
+    for o in obstacles {
+        if o.pose.distance(target) > 2.0 * o.profile.body.circumradius() + 0.005 {
+            continue;
+        }
+        let oo = o.profile.body.outline_world(&o.pose);
+        if polygon_distance(&outline, &oo) > 1e-3 {
+            continue;
+        }
+        // The target-frame axis that points away from the neighbour.
+        let away = target
+            .inverse_transform_point(target.position() + (target.position() - o.pose.position()));
+        let axis = if away.x.abs() >= away.y.abs() {
+            Vec2::new(away.x.signum(), 0.0)
+        } else {
+            Vec2::new(0.0, away.y.signum())
+        };
+        let n = target.rotate(axis);
+        if n.dot(&side_normal) > -0.5 {
+            aim += n * params.standoff;
+        }
+    }
+    aim
+}
+
+/// Stuck against a body during the approach: straight out the way it came if that is free,
+/// else straight on, else wait. Returns (v along the travel direction, ω).
+fn unstick_command(
+    state: &DockState,
+    me: &Pose,
+    profile: &RobotProfile,
+    obstacles: &[Obstacle<'_>],
+    dir: f64,
+) -> (f64, f64) {
+    let free = |sign: f64| {
+        let probe = Pose::new(
+            me.x + sign * 0.02 * me.theta.cos(),
+            me.y + sign * 0.02 * me.theta.sin(),
+            me.theta,
+        );
+        let outline = profile.body.outline_world(&probe);
+        obstacles.iter().all(|o| {
+            o.pose.distance(&probe) > 0.1
+                || penetration(&outline, &o.profile.body.outline_world(&o.pose))
+                    .is_none_or(|d| d < 1e-4)
+        })
+    };
+    let back = -state.last_v_sign;
+    let actual = if free(back) {
+        back
+    } else if free(-back) {
+        -back
+    } else {
+        0.0
+    };
+    // Along the travel direction: the caller multiplies by dir.
+    (actual * dir * profile.a_v, 0.0)
 }
 
 /// Steering toward a point `err` radians off the heading: forward, or backing up to it when it

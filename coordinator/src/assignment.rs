@@ -286,6 +286,64 @@ const RESERVED_PENALTY: f64 = 1e6;
 /// `keep_out` is the same.
 pub const PLACEMENT_MARGIN: [f64; 2] = [0.22, 0.08];
 
+/// Where a goal placed clear of the robots grows from (see [`clear_placement`]): the given root
+/// robot, else a pilot (it cannot move on its own), else any robot; a root slot of the root's
+/// kind where slots are reserved, from which the goal can be built — with every reserved pilot
+/// carried in a unit where possible, else at all.
+fn place_goal(
+    goal: &Goal,
+    poses: &[Pose],
+    body: &BodyGeometry,
+    options: &PlanOptions,
+) -> Placement {
+    let n = goal.len();
+    let root_robot = options.root_robot;
+    let candidates: Vec<usize> = match root_robot {
+        Some(r) if r < n => vec![r],
+        _ if options.pilots.iter().any(|p| *p) => (0..n)
+            .filter(|&r| options.pilots.get(r).copied().unwrap_or(false))
+            .collect(),
+        _ => (0..n).collect(),
+    };
+    // The best placement whose root slot the goal can be built from (and, where slots are
+    // reserved for pilots, one of the kind of the root: the candidates are all pilots or
+    // all robots).
+    let root_is_pilot = candidates
+        .first()
+        .is_some_and(|&r| options.pilots.get(r).copied().unwrap_or(false));
+    let mut roots: Vec<bool> = (0..n)
+        .map(|s| {
+            options.pilot_slots.is_empty() || options.pilot_slots.contains(&s) == root_is_pilot
+        })
+        .collect();
+    // Reserved pilot slots: a root from which every other pilot has a unit to arrive in;
+    // failing that, one from which the goal plans at all.
+    let reserved: Vec<bool> = (0..n).map(|s| options.pilot_slots.contains(&s)).collect();
+    let first_roots = roots.clone();
+    let mut with_units = reserved.iter().any(|r| *r);
+    loop {
+        let p = clear_placement(goal, poses, body, &candidates, PLACEMENT_MARGIN, &roots);
+        let params = LaneParams::default();
+        let buildable = n < 2
+            || if with_units {
+                build_order_with_pilots(goal, body, p.root_slot, &reserved, &params).is_ok()
+            } else {
+                build_order(goal, body, p.root_slot, &params).is_ok()
+            };
+        roots[p.root_slot] = false;
+        if buildable {
+            break p;
+        }
+        if roots.iter().all(|r| !r) {
+            if !with_units {
+                break p;
+            }
+            with_units = false;
+            roots = first_roots.clone();
+        }
+    }
+}
+
 /// Alg. 2: align the goal's centre with the robots', assign robots to slots by the Hungarian
 /// algorithm on d_ij = ‖p′_gi − p_j‖², and order the goal pairs.
 ///
@@ -315,52 +373,9 @@ pub fn plan(
     {
         return Err(PlanError::NonFinite { index });
     }
-    let placement = options.place_clear.then(|| {
-        let candidates: Vec<usize> = match root_robot {
-            Some(r) if r < n => vec![r],
-            _ if options.pilots.iter().any(|p| *p) => (0..n)
-                .filter(|&r| options.pilots.get(r).copied().unwrap_or(false))
-                .collect(),
-            _ => (0..n).collect(),
-        };
-        // The best placement whose root slot the goal can be built from (and, where slots are
-        // reserved for pilots, one of the kind of the root: the candidates are all pilots or
-        // all robots).
-        let root_is_pilot = candidates
-            .first()
-            .is_some_and(|&r| options.pilots.get(r).copied().unwrap_or(false));
-        let mut roots: Vec<bool> = (0..n)
-            .map(|s| {
-                options.pilot_slots.is_empty() || options.pilot_slots.contains(&s) == root_is_pilot
-            })
-            .collect();
-        // Reserved pilot slots: a root from which every other pilot has a unit to arrive in;
-        // failing that, one from which the goal plans at all.
-        let reserved: Vec<bool> = (0..n).map(|s| options.pilot_slots.contains(&s)).collect();
-        let first_roots = roots.clone();
-        let mut with_units = reserved.iter().any(|r| *r);
-        loop {
-            let p = clear_placement(goal, poses, body, &candidates, PLACEMENT_MARGIN, &roots);
-            let params = LaneParams::default();
-            let buildable = n < 2
-                || if with_units {
-                    build_order_with_pilots(goal, body, p.root_slot, &reserved, &params).is_ok()
-                } else {
-                    build_order(goal, body, p.root_slot, &params).is_ok()
-                };
-            roots[p.root_slot] = false;
-            if buildable {
-                break p;
-            }
-            if roots.iter().all(|r| !r) {
-                if !with_units {
-                    break p;
-                }
-                with_units = false;
-                roots = first_roots.clone();
-            }
-        }
-    });
+    let placement = options
+        .place_clear
+        .then(|| place_goal(goal, poses, body, options));
     let shifted = match &placement {
         Some(p) => p.poses.clone(),
         None => align_center(goal, poses),

@@ -361,6 +361,103 @@ fn peel(
     Ok((removed, approach, unit))
 }
 
+/// A taken-apart goal, for deriving the build order's constraints.
+struct Built<'a> {
+    adj: &'a [Vec<usize>],
+    lanes: &'a [[Vec<usize>; 2]],
+    sides: &'a [[Vec<usize>; 2]],
+    dist: &'a [usize],
+    unit: &'a [Option<usize>],
+    approach: &'a [f64],
+}
+
+impl Built<'_> {
+    /// Each slot's parent, its `after` (the slots that must be placed before it starts) and its
+    /// layer, for the build order `order` grown from `root` (see [`BuildOrder`]).
+    fn constraints(
+        &self,
+        order: &[usize],
+        root: usize,
+    ) -> (Vec<usize>, Vec<Vec<usize>>, Vec<usize>) {
+        let (adj, lanes, sides, dist, unit, approach) = (
+            self.adj,
+            self.lanes,
+            self.sides,
+            self.dist,
+            self.unit,
+            self.approach,
+        );
+        let n = order.len();
+        let mut pos = vec![0; n];
+        for (k, &s) in order.iter().enumerate() {
+            pos[s] = k;
+        }
+        // The slot of a unit placed second is placed when the first is: constraints on it are the
+        // first's.
+        let second = |s: usize| unit[s].is_some_and(|o| pos[o] < pos[s]);
+        let rep = |s: usize| {
+            if second(s) {
+                unit[s].expect("a unit")
+            } else {
+                s
+            }
+        };
+        // Parent: a neighbour placed earlier, the one nearest the root (ties: the lower slot); the
+        // second slot of a unit docks to the first.
+        let mut parent = vec![root; n];
+        for &s in &order[1..] {
+            parent[s] = if second(s) {
+                unit[s].expect("a unit")
+            } else {
+                adj[s]
+                    .iter()
+                    .copied()
+                    .filter(|&t| pos[t] < pos[s] && unit[s] != Some(t))
+                    .min_by_key(|&t| (dist[t], t))
+                    .expect("disassembly keeps every removed slot touching the rest")
+            };
+        }
+        let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut require = |s: usize, t: usize| {
+            let (s, t) = (rep(s), rep(t));
+            if s != t && pos[s] > pos[t] && !after[s].contains(&t) {
+                after[s].push(t);
+            }
+        };
+        for &s in &order[1..] {
+            if !second(s) {
+                require(s, parent[s]);
+            }
+        }
+        for t in 0..n {
+            let k = if approach[t] > 0.0 { 0 } else { 1 };
+            for &s in &lanes[t][k] {
+                require(s, t);
+            }
+        }
+        // Of a slot's two sides, the one filled later must wait for the slot (so both are never
+        // present when it arrives).
+        for s in 0..n {
+            let first = |side: &Vec<usize>| side.iter().map(|&t| pos[rep(t)]).min();
+            if let (Some(a), Some(b)) = (first(&sides[s][0]), first(&sides[s][1])) {
+                require(order[a.max(b)], s);
+            }
+        }
+        let mut layer = vec![0; n];
+        for &s in &order[1..] {
+            layer[s] = if second(s) {
+                layer[parent[s]]
+            } else {
+                1 + after[s].iter().map(|&t| layer[t]).max().unwrap_or(0)
+            };
+        }
+        for a in &mut after {
+            a.sort_unstable();
+        }
+        (parent, after, layer)
+    }
+}
+
 /// Plans the build order of `goal` grown from `root` (module docs), every slot placed by one
 /// robot.
 pub fn build_order(
@@ -438,72 +535,15 @@ pub fn build_order_with_pilots(
     removed.push(root);
     removed.reverse();
     let order = removed;
-    let mut pos = vec![0; n];
-    for (k, &s) in order.iter().enumerate() {
-        pos[s] = k;
-    }
-    // The slot of a unit placed second is placed when the first is: constraints on it are the
-    // first's.
-    let second = |s: usize| unit[s].is_some_and(|o| pos[o] < pos[s]);
-    let rep = |s: usize| {
-        if second(s) {
-            unit[s].expect("a unit")
-        } else {
-            s
-        }
+    let parts = Built {
+        adj: &adj,
+        lanes: &lanes,
+        sides: &sides,
+        dist: &dist,
+        unit: &unit,
+        approach: &approach,
     };
-    // Parent: a neighbour placed earlier, the one nearest the root (ties: the lower slot); the
-    // second slot of a unit docks to the first.
-    let mut parent = vec![root; n];
-    for &s in &order[1..] {
-        parent[s] = if second(s) {
-            unit[s].expect("a unit")
-        } else {
-            adj[s]
-                .iter()
-                .copied()
-                .filter(|&t| pos[t] < pos[s] && unit[s] != Some(t))
-                .min_by_key(|&t| (dist[t], t))
-                .expect("disassembly keeps every removed slot touching the rest")
-        };
-    }
-    let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
-    let mut require = |s: usize, t: usize| {
-        let (s, t) = (rep(s), rep(t));
-        if s != t && pos[s] > pos[t] && !after[s].contains(&t) {
-            after[s].push(t);
-        }
-    };
-    for &s in &order[1..] {
-        if !second(s) {
-            require(s, parent[s]);
-        }
-    }
-    for t in 0..n {
-        let k = if approach[t] > 0.0 { 0 } else { 1 };
-        for &s in &lanes[t][k] {
-            require(s, t);
-        }
-    }
-    // Of a slot's two sides, the one filled later must wait for the slot (so both are never
-    // present when it arrives).
-    for s in 0..n {
-        let first = |side: &Vec<usize>| side.iter().map(|&t| pos[rep(t)]).min();
-        if let (Some(a), Some(b)) = (first(&sides[s][0]), first(&sides[s][1])) {
-            require(order[a.max(b)], s);
-        }
-    }
-    let mut layer = vec![0; n];
-    for &s in &order[1..] {
-        layer[s] = if second(s) {
-            layer[parent[s]]
-        } else {
-            1 + after[s].iter().map(|&t| layer[t]).max().unwrap_or(0)
-        };
-    }
-    for a in &mut after {
-        a.sort_unstable();
-    }
+    let (parent, after, layer) = parts.constraints(&order, root);
     Ok(BuildOrder {
         order,
         parent,
