@@ -1,8 +1,10 @@
 //! The `puzzle` front command's library. The control core lives in the workspace's other
 //! crates; this one runs it:
 //!
-//! - [`roles`]: what each process does in one tick, as plain functions; [`sim`] runs them all
-//!   in one process (the closed loop), [`runtime`] as one loop per role over a transport;
+//! - [`roles`]: what each process does in one tick, as plain functions, and [`runtime`]: one
+//!   loop per role over a transport, both re-exported from the role's process crate
+//!   (`puzzle-agent-process`, `puzzle-coordinator-process`, `puzzle-world-process`); [`sim`]
+//!   runs the ticks all in one process (the closed loop);
 //! - [`procs`]: the process subcommands (`world`, `coordinator`, `agent`, `status`, `clean`);
 //!   [`launch`]: `run`, the local swarm launcher; [`bench`]: the transport benchmark;
 //! - [`plot`]: pictures; [`experiment`] (gap crossing) and [`formation`] (formation at scale);

@@ -338,6 +338,11 @@ impl Scenario {
         RobotProfile::for_kind(self.robots[k].kind)
     }
 
+    /// Every robot's profile, scenario order.
+    pub fn profiles(&self) -> Vec<RobotProfile> {
+        (0..self.robots.len()).map(|k| self.profile(k)).collect()
+    }
+
     /// The behaviour sequence: the steps of the file, or one `form` step within
     /// `world.time_limit_s` when it has none.
     pub fn sequence(&self) -> Vec<Step> {

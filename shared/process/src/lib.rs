@@ -2,7 +2,7 @@
 //! loop machinery ([`loops`]: the endpoint, events and waits, live agents, loop settings, the
 //! scenario hash) and how a process opens its transport and ends with an exit code ([`open`]).
 //! The role loops live beside their roles: the agent's in `agent/process`, the coordinator's
-//! and the world's in the `puzzle` front command (`src/runtime/`). The control core does not
+//! in `coordinator/process`, the world's in `shared/world/process`. The control core does not
 //! depend on this crate.
 
 pub mod loops;

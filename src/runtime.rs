@@ -1,6 +1,6 @@
 //! The runtime loops of the separate processes — world, coordinator, agent — over any
 //! [`Transport`]. Each loop is the only code of its process that touches the transport and the
-//! clock; the tick's work is done by [`crate::roles`], exactly as in the in-process closed loop.
+//! clock; the tick's work is done by the roles ([`crate::roles`]), exactly as in the in-process closed loop.
 //!
 //! Protocol, tick k:
 //! 1. world → coordinator: `PoseFrame(k)` (poses, which agents are alive, the mode of time);
@@ -27,18 +27,16 @@
 //! Messages of other ticks or undecodable are dropped and counted; a frame or directive of
 //! another scenario (hash) stops the process with [`LoopError::ForeignScenario`].
 //!
-//! Each role's loop reads as handlers of what it receives: the world's and the coordinator's
-//! are the modules `world` and `coordinator` here, the agent's lives beside the agent in
-//! `agent/process` (the crate `puzzle-agent-process`, re-exported here), and what the loops
-//! share — the endpoint (a transport with the process's identity), events and waits, live
-//! agents, loop settings and the scenario hash — next to the transport in `shared/process`.
+//! Each role's loop reads as handlers of what it receives and lives beside its role: the
+//! world's in `shared/world/process` (`puzzle-world-process`), the coordinator's in
+//! `coordinator/process` (`puzzle-coordinator-process`), the agent's in `agent/process`
+//! (`puzzle-agent-process`), all re-exported here; what the loops share — the endpoint (a
+//! transport with the process's identity), events and waits, live agents, loop settings and the
+//! scenario hash — sits next to the transport in `shared/process`.
 
-mod coordinator;
-mod world;
-
-pub use coordinator::run_coordinator;
 pub use puzzle_agent_process::{AgentExit, run_agent};
+pub use puzzle_coordinator_process::run_coordinator;
 pub use puzzle_process::{
     Clock, Dropped, Latency, LoopError, LoopSettings, WARM_UP_TICKS, WARM_UP_TIMEOUT, scenario_hash,
 };
-pub use world::{WorldReport, run_world};
+pub use puzzle_world_process::{WorldReport, run_world};

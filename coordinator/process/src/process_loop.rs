@@ -2,7 +2,7 @@
 //! it publishes the directive (and, every `status_every`, the swarm's status), collects the û it
 //! acts on and sends each member of an assembly its u*.
 
-use crate::roles::CoordinatorRole;
+use crate::role::CoordinatorRole;
 use puzzle_coordinator::{Decision, Outcome};
 use puzzle_process::loops::{
     Dropped, Endpoint, Event, Frame, LiveAgents, LoopError, LoopSettings, Sent,

@@ -2,8 +2,8 @@
 //! frame, collects the tick's commands and directive — [`LockStep`] waits for every live
 //! agent, [`RealTime`] takes what came within the control period — and steps the bodies.
 
-use crate::roles::WorldRole;
-use crate::sim::{Summary, Trajectory};
+use crate::role::WorldRole;
+use crate::summary::{Summary, Trajectory};
 use puzzle_coordinator::{Outcome, StepReport};
 use puzzle_process::loops::{
     Clock, Dropped, Endpoint, Event, Latency, LiveAgents, LoopError, LoopSettings, live_agents,

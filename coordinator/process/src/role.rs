@@ -1,0 +1,184 @@
+//! The coordinator's part of a tick: the behaviour sequence's directive and u* of eq. 6 for
+//! every assembly, and Alg. 2 on a scenario's start poses.
+
+use puzzle_coordinator::qp::{Member, PairConstraint, QpOutcome, QpSettings, solve_assembly};
+use puzzle_coordinator::{
+    Decision, Plan, PlanError, PlanOptions, Schedule, ScheduleSettings, Sequence, SequenceSetup,
+    plan,
+};
+use puzzle_shared::{ConnPair, Pose, RobotKind, RobotProfile, Scenario, Task};
+use puzzle_world::WorldConfig;
+
+/// Alg. 2 on a scenario's start poses: the goal is placed where the robots are not, rooted at
+/// a pilot if there is one (it cannot move on its own), and the goal's reserved pilot slots, if
+/// any, take the pilots.
+pub fn plan_scenario(scenario: &Scenario) -> Result<Plan, PlanError> {
+    let starts: Vec<Pose> = scenario.robots.iter().map(|r| r.start).collect();
+    let pilots: Vec<bool> = scenario
+        .robots
+        .iter()
+        .map(|r| r.kind == RobotKind::Pilot)
+        .collect();
+    let options = PlanOptions {
+        root_robot: None,
+        pilot_slots: scenario.pilot_slots.clone(),
+        pilots,
+        place_clear: true,
+    };
+    plan(&scenario.goal, &starts, &scenario.profile(0).body, &options)
+}
+
+/// The coordinator process's part: the behaviour sequence (Alg. 3's schedule for `form`) and
+/// one QP per assembly.
+pub struct CoordinatorRole {
+    pub schedule: Schedule,
+    pub sequence: Sequence,
+    profiles: Vec<RobotProfile>,
+    qp: QpSettings,
+}
+
+impl CoordinatorRole {
+    pub fn new(scenario: &Scenario) -> Result<Self, PlanError> {
+        let plan = plan_scenario(scenario)?;
+        let kinds: Vec<RobotKind> = scenario.robots.iter().map(|r| r.kind).collect();
+        let mut settings = ScheduleSettings::default();
+        // Staging sends waiting robots to lane entries past the goal's footprint: on a flat
+        // floor only (with platforms, that ground may be a gap).
+        if !scenario.terrain.is_flat() {
+            settings.stage_out = 0.0;
+        }
+        let sequence = Sequence::new(
+            scenario.sequence(),
+            SequenceSetup {
+                kinds: kinds.clone(),
+                body: scenario.profile(0).body,
+                terrain: scenario.terrain.clone(),
+                wheel_base: WorldConfig::default().wheel_base,
+                rate_hz: scenario.world.control_rate_hz,
+                epsilon_conn: settings.epsilon_conn,
+            },
+        );
+        let schedule = Schedule::new(
+            scenario.goal.clone(),
+            plan,
+            kinds,
+            scenario.profile(0).body,
+            settings,
+        );
+        Ok(Self {
+            schedule,
+            sequence,
+            profiles: scenario.profiles(),
+            qp: QpSettings::default(),
+        })
+    }
+
+    /// The sequence's step on this tick's poses (Alg. 3 while forming); `blocked` is what the
+    /// agents reported last tick, `live` which robots have a live agent, `fallen` which robots
+    /// the world reports in a gap.
+    pub fn directive(
+        &mut self,
+        poses: &[Pose],
+        tick: u64,
+        blocked: &[(usize, Vec<usize>)],
+        live: &[bool],
+        fallen: &[bool],
+    ) -> Decision {
+        self.sequence
+            .update(&mut self.schedule, poses, tick, blocked, live, fallen)
+    }
+
+    /// u* of eq. 6 for every member of every assembly, given each robot's û.
+    pub fn solve(
+        &self,
+        assemblies: &[Vec<usize>],
+        conn: &[ConnPair],
+        poses: &[Pose],
+        u_hat: &[[f64; 2]],
+        tasks: &[Task],
+    ) -> Vec<(usize, [f64; 2])> {
+        let mut out = Vec::new();
+        for members in assemblies {
+            if let Some(u) = self.pushed(members, u_hat, tasks) {
+                out.extend(members.iter().copied().zip(u));
+                continue;
+            }
+            let commands = self
+                .solve_one(members, poses, u_hat, conn)
+                .commands(members.len());
+            out.extend(members.iter().copied().zip(commands));
+        }
+        out
+    }
+
+    /// A pilot carried to its slot: a pilot and a non-pilot never roll together (the pilot's
+    /// slowest speed is above the non-pilot's fastest), so while the non-pilot docks the two,
+    /// the pilot's wheels stand still and the non-pilot pushes, its û made feasible (the agent's
+    /// push command already keeps the coupling within its play). The eq. 6 QP would instead hold
+    /// the pusher to what the pilot's polygon allows.
+    fn pushed(
+        &self,
+        members: &[usize],
+        u_hat: &[[f64; 2]],
+        tasks: &[Task],
+    ) -> Option<Vec<[f64; 2]>> {
+        let [a, b] = members[..] else {
+            return None;
+        };
+        let (pilot, pusher) = match (self.profiles[a].kind, self.profiles[b].kind) {
+            (RobotKind::Pilot, RobotKind::NonPilot) => (0, b),
+            (RobotKind::NonPilot, RobotKind::Pilot) => (1, a),
+            _ => return None,
+        };
+        if !matches!(tasks.get(pusher), Some(Task::Dock { .. })) {
+            return None;
+        }
+        let (v, w) = self.profiles[pusher].clamp_keep_speed(u_hat[pusher][0], u_hat[pusher][1]);
+        let mut u = vec![[v, w]; 2];
+        // Pushing (within the push speed): the pilot's wheels stand still. Driving (the pusher
+        // at its top speed, straight): the pilot just above its dead band.
+        let p = &self.profiles[members[pilot]];
+        u[pilot] = if v.abs() > puzzle_agent::CARRY_SPEED + 1e-9 && w == 0.0 {
+            [v.signum() * p.k_v * p.m_min * 1.02, 0.0]
+        } else {
+            [0.0, 0.0]
+        };
+        Some(u)
+    }
+
+    fn solve_one(
+        &self,
+        members: &[usize],
+        poses: &[Pose],
+        u_hat: &[[f64; 2]],
+        conn: &[ConnPair],
+    ) -> QpOutcome {
+        if members.iter().all(|&r| u_hat[r] == [0.0, 0.0]) {
+            return QpOutcome::Solved {
+                u: vec![[0.0; 2]; members.len()],
+                iterations: 0,
+            };
+        }
+        let qp_members: Vec<Member<'_>> = members
+            .iter()
+            .map(|&r| Member {
+                pose: poses[r],
+                profile: &self.profiles[r],
+                u_hat: u_hat[r],
+            })
+            .collect();
+        let index = |r: usize| members.iter().position(|&m| m == r);
+        let pairs: Vec<PairConstraint> = conn
+            .iter()
+            .filter_map(|c| {
+                Some(PairConstraint {
+                    i: index(c.a)?,
+                    point_i: c.point_a,
+                    j: index(c.b)?,
+                    point_j: c.point_b,
+                })
+            })
+            .collect();
+        solve_assembly(&qp_members, &pairs, &self.qp)
+    }
+}
