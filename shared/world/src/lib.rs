@@ -100,13 +100,16 @@ pub const RELEASE_PLAY_M: f64 = 0.001;
 /// Left and right wheel PWM of one robot, counts (sign = direction).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Pwm {
+    /// The left wheel's PWM, counts.
     pub left: f64,
+    /// The right wheel's PWM, counts.
     pub right: f64,
 }
 
 /// A latched coupling.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Coupling {
+    /// The two bodies and their connection points.
     pub pair: ConnPair,
     /// Accumulated strain, metres.
     pub strain: f64,
@@ -115,11 +118,14 @@ pub struct Coupling {
 /// Counters over the whole run.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct WorldStats {
+    /// Couplings latched.
     pub latches: u64,
+    /// Couplings broken by strain.
     pub breaks: u64,
     /// Couplings undone on command ([`World::release`]); never counted as breaks.
     #[serde(default)]
     pub releases: u64,
+    /// Body pairs that started touching without latching.
     pub collisions: u64,
     /// Robots that fell into a gap.
     #[serde(default)]
@@ -132,7 +138,9 @@ pub struct WorldStats {
 /// What happened in one step.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct StepEvents {
+    /// Couplings latched this step.
     pub latched: Vec<ConnPair>,
+    /// Couplings broken by strain this step.
     pub broken: Vec<ConnPair>,
     /// Body pairs (a < b) that started touching without latching.
     pub collisions: Vec<(usize, usize)>,
@@ -168,6 +176,12 @@ pub struct World {
 }
 
 impl World {
+    /// A world of bodies at `poses` with one profile each (scenario order), at rest and
+    /// uncoupled.
+    ///
+    /// # Panics
+    ///
+    /// If `poses` and `profiles` differ in length.
     pub fn new(poses: Vec<Pose>, profiles: Vec<RobotProfile>, config: WorldConfig) -> Self {
         assert_eq!(poses.len(), profiles.len(), "one profile per body");
         let rng = ChaCha8Rng::seed_from_u64(config.seed);
@@ -208,22 +222,27 @@ impl World {
         }
     }
 
+    /// Every body's pose, body order.
     pub fn poses(&self) -> &[Pose] {
         &self.poses
     }
 
+    /// The couplings latched now.
     pub fn couplings(&self) -> &[Coupling] {
         &self.couplings
     }
 
+    /// The counters since the world was made.
     pub fn stats(&self) -> WorldStats {
         self.stats
     }
 
+    /// The configuration the world was made with.
     pub fn config(&self) -> &WorldConfig {
         &self.config
     }
 
+    /// Every body's velocity `[v, ω]` (m/s, rad/s) of the last step, body order.
     pub fn velocities(&self) -> &[[f64; 2]] {
         &self.velocities
     }
@@ -373,7 +392,7 @@ impl World {
         let n = self.poses.len();
         let mut reverted = vec![false; n];
         let mut new_contacts = Vec::new();
-        for _round in 0..n + 1 {
+        for _round in 0..=n {
             let mut changed = false;
             for a in 0..n {
                 for b in a + 1..n {

@@ -148,6 +148,7 @@ pub fn distance_to_hull(q: Vec2, points: &[Vec2]) -> f64 {
 pub struct Member {
     /// Body index in the world.
     pub body: usize,
+    /// World position of the body's centre.
     pub centre: Vec2,
     /// World positions of the contacts that bear.
     pub bearing: Vec<Vec2>,
@@ -156,8 +157,11 @@ pub struct Member {
 /// A coupling of the group: the two bodies and the world position of its contact point.
 #[derive(Debug, Clone, Copy)]
 pub struct Link {
+    /// One body of the coupling (its index in the world).
     pub a: usize,
+    /// The other body.
     pub b: usize,
+    /// World position of the coupling's contact point.
     pub point: Vec2,
 }
 
