@@ -13,23 +13,29 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Gender {
+    /// A passive knob that enters a hole.
     Knob,
+    /// A hole that receives a knob.
     Hole,
 }
 
 /// One connection point in the body frame (x forward, y left), metres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ConnectionPoint {
+    /// Position in the body frame, metres.
     pub offset: [f64; 2],
     /// Outward unit normal of the side the point sits on.
     pub normal: [f64; 2],
+    /// Knob or hole.
     pub gender: Gender,
 }
 
 impl ConnectionPoint {
+    /// [`Self::offset`] as a vector.
     pub fn offset(&self) -> Vec2 {
         Vec2::new(self.offset[0], self.offset[1])
     }
+    /// [`Self::normal`] as a vector.
     pub fn normal(&self) -> Vec2 {
         Vec2::new(self.normal[0], self.normal[1])
     }
@@ -40,7 +46,9 @@ impl ConnectionPoint {
 pub struct BodyGeometry {
     /// Side length of the square body, metres (the paper's L; 0.05 for a PuzzleBot).
     pub side: f64,
+    /// The outline's vertices, counter-clockwise, body frame, metres.
     pub outline: Vec<[f64; 2]>,
+    /// The connection points, in the order their indices name them.
     pub points: Vec<ConnectionPoint>,
 }
 
@@ -71,6 +79,7 @@ impl BodyGeometry {
         }
     }
 
+    /// A PuzzleBot's body: [`Self::square`] of side 0.05 m.
     pub fn puzzlebot() -> Self {
         Self::square(0.05)
     }

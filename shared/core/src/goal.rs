@@ -8,9 +8,17 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum GoalLayout {
     /// `n` robots front to back along the heading.
-    Line { n: usize },
+    Line {
+        /// How many robots.
+        n: usize,
+    },
     /// A rows × cols grid; rows run across the heading, columns along it.
-    Mesh { rows: usize, cols: usize },
+    Mesh {
+        /// Rows, across the heading.
+        rows: usize,
+        /// Columns, along the heading.
+        cols: usize,
+    },
     /// Explicit relative poses.
     Poses(Vec<Pose>),
 }
@@ -18,16 +26,22 @@ pub enum GoalLayout {
 /// Two connection points that coincide in a goal: point `point_a` of slot `a`, `point_b` of `b`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GoalContact {
+    /// One slot.
     pub a: usize,
+    /// Its connection point.
     pub point_a: usize,
+    /// The other slot.
     pub b: usize,
+    /// The other slot's connection point.
     pub point_b: usize,
+    /// How far apart the two points are in the goal, metres (under [`COINCIDENT_TOL`]).
     pub distance: f64,
 }
 
 /// A goal configuration: slot poses, relative, metres and radians.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Goal {
+    /// Each slot's pose, relative to the goal's frame.
     pub poses: Vec<Pose>,
 }
 
@@ -53,10 +67,12 @@ impl Goal {
         Self { poses }
     }
 
+    /// How many slots.
     pub fn len(&self) -> usize {
         self.poses.len()
     }
 
+    /// The goal has no slot.
     pub fn is_empty(&self) -> bool {
         self.poses.is_empty()
     }
@@ -112,7 +128,9 @@ impl Goal {
 /// What makes a goal impossible to form.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GoalDefects {
+    /// Slots with no connection pair to any other slot.
     pub isolated: Vec<usize>,
+    /// Pairs of slots (a < b) whose bodies overlap.
     pub overlapping: Vec<(usize, usize)>,
 }
 

@@ -18,16 +18,21 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// A planar pose: position in metres, heading in radians (the paper's p_i = [x_i, y_i, θ_i]).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Pose {
+    /// Position along the world's x axis, metres.
     pub x: f64,
+    /// Position along the world's y axis, metres.
     pub y: f64,
+    /// Heading, radians from the x axis, counter-clockwise.
     pub theta: f64,
 }
 
 impl Pose {
+    /// The pose at (`x`, `y`) with heading `theta`.
     pub const fn new(x: f64, y: f64, theta: f64) -> Self {
         Self { x, y, theta }
     }
 
+    /// The position, metres.
     pub fn position(&self) -> Vec2 {
         Vec2::new(self.x, self.y)
     }
@@ -77,18 +82,22 @@ impl Pose {
         self.inverse().compose(other)
     }
 
+    /// Distance between the two positions, metres.
     pub fn distance(&self, other: &Pose) -> f64 {
         (self.position() - other.position()).norm()
     }
 
+    /// Every component is finite.
     pub fn is_finite(&self) -> bool {
         self.x.is_finite() && self.y.is_finite() && self.theta.is_finite()
     }
 
+    /// `[x, y, θ]`.
     pub fn to_array(&self) -> [f64; 3] {
         [self.x, self.y, self.theta]
     }
 
+    /// The pose of `[x, y, θ]`.
     pub fn from_array(a: [f64; 3]) -> Self {
         Self::new(a[0], a[1], a[2])
     }

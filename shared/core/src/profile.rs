@@ -14,6 +14,7 @@ pub enum RobotKind {
 }
 
 impl RobotKind {
+    /// The kind's name in scenario files and messages (`non-pilot`, `pilot`).
     pub fn as_str(&self) -> &'static str {
         match self {
             RobotKind::NonPilot => "non-pilot",
@@ -25,6 +26,7 @@ impl RobotKind {
 /// A convex polygon in the (v, ω) plane as half-planes gᵀu ≤ h.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Polygon {
+    /// Each half-plane as (g, h): the points u with gᵀu ≤ h.
     pub halfplanes: Vec<([f64; 2], f64)>,
 }
 
@@ -51,6 +53,7 @@ impl Polygon {
         Self { halfplanes }
     }
 
+    /// `u` is inside, or outside by at most `tol` (distance to each half-plane's line).
     pub fn contains(&self, u: [f64; 2], tol: f64) -> bool {
         self.halfplanes.iter().all(|(g, h)| {
             let norm = (g[0] * g[0] + g[1] * g[1]).sqrt();
@@ -62,6 +65,7 @@ impl Polygon {
 /// Calibrated description of one robot kind. Velocities in m/s and rad/s, PWM in counts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotProfile {
+    /// Pilot or non-pilot.
     pub kind: RobotKind,
     /// Eq. 7: v = k_v (M_r + M_l) / 2, m/s per PWM count.
     pub k_v: f64,
@@ -69,6 +73,7 @@ pub struct RobotProfile {
     pub k_omega: f64,
     /// Calibration point A = (a_v, −a_ω) of §VI-A; the polygon is O, A, B, A' (A' = (a_v, a_ω)).
     pub a_v: f64,
+    /// The ω of calibration point A' (A has −a_ω), rad/s.
     pub a_omega: f64,
     /// Calibration point B = (b_v, 0): the top speed.
     pub b_v: f64,
@@ -80,7 +85,9 @@ pub struct RobotProfile {
     pub m_max: f64,
     /// Box limits on the command, |v| ≤ v_max, |ω| ≤ omega_max (the QP's box).
     pub v_max: f64,
+    /// See [`Self::v_max`].
     pub omega_max: f64,
+    /// The body's outline and connection points.
     pub body: BodyGeometry,
 }
 
@@ -121,6 +128,7 @@ impl RobotProfile {
         }
     }
 
+    /// The calibrated profile of `kind` ([`Self::non_pilot`] or [`Self::pilot`]).
     pub fn for_kind(kind: RobotKind) -> Self {
         match kind {
             RobotKind::NonPilot => Self::non_pilot(),

@@ -52,15 +52,28 @@ use std::path::Path;
 pub enum ScenarioError {
     /// The file could not be read.
     #[error("{file}: cannot read: {message}")]
-    Read { file: String, message: String },
+    Read {
+        /// The file's path.
+        file: String,
+        /// What the system said.
+        message: String,
+    },
     /// The text is not valid TOML, or a field has the wrong type or an unknown name.
     #[error("{file}: {message}")]
-    Parse { file: String, message: String },
+    Parse {
+        /// The file's path.
+        file: String,
+        /// What the parser said.
+        message: String,
+    },
     /// A field is well-formed but its value is unusable.
     #[error("{file}: {field}: {message}")]
     Invalid {
+        /// The file's path.
         file: String,
+        /// The field, as a path in the file (`world.control_rate_hz`).
         field: String,
+        /// What is wrong with its value.
         message: String,
     },
 }
@@ -77,6 +90,7 @@ pub enum AlignLaw {
 }
 
 impl AlignLaw {
+    /// The law's name in scenario files (`staged`, `paper`).
     pub fn as_str(&self) -> &'static str {
         match self {
             AlignLaw::Staged => "staged",
@@ -115,6 +129,7 @@ impl Default for WorldSettings {
 /// Control settings of a scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ControlSettings {
+    /// The single-pair alignment law.
     pub law: AlignLaw,
     /// Weight of the connection bias of Alg. 3 (0 ≤ k_bias < 1).
     pub k_bias: f64,
@@ -135,8 +150,11 @@ impl Default for ControlSettings {
 /// One robot of a scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotSpec {
+    /// The robot's id (what its agent is started with).
     pub id: RobotId,
+    /// Pilot or non-pilot.
     pub kind: RobotKind,
+    /// Where it starts, world frame.
     pub start: Pose,
 }
 
@@ -147,19 +165,33 @@ pub enum StepAction {
     Form,
     /// Drive the whole assembly until its centre is within 2 cm of `to` (metres), every
     /// connection pair kept (§IV-B's pair maintenance with a target û for the assembly).
-    Drive { to: [f64; 2], speed: f64 },
+    Drive {
+        /// Where the assembly's centre goes, metres.
+        to: [f64; 2],
+        /// The assembly's speed, m/s.
+        speed: f64,
+    },
     /// Drive the whole assembly across a gap until its centre is within 2 cm of `to`, where
     /// every robot must stand on the platform under `to`.
-    Cross { to: [f64; 2], speed: f64 },
+    Cross {
+        /// Where the assembly's centre goes, metres.
+        to: [f64; 2],
+        /// The assembly's speed, m/s.
+        speed: f64,
+    },
     /// Release every pair; each robot backs away from the assembly. Done when nothing is
     /// latched and no two robots touch.
     Decouple,
     /// Each robot to its own goal position (metres, scenario order). Done when all are within
     /// 2 cm of theirs.
-    Go { goals: Vec<[f64; 2]> },
+    Go {
+        /// Each robot's goal position, metres, scenario order.
+        goals: Vec<[f64; 2]>,
+    },
 }
 
 impl StepAction {
+    /// The step's name in scenario files and reports (`form`, `drive`, …).
     pub fn name(&self) -> &'static str {
         match self {
             StepAction::Form => "form",
@@ -174,7 +206,9 @@ impl StepAction {
 /// One step of a behaviour sequence, with the time it may take.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Step {
+    /// What the step does.
     pub action: StepAction,
+    /// How long it may take, simulated seconds.
     pub time_limit_s: f64,
 }
 
@@ -189,13 +223,19 @@ pub const STEP_TIME_LIMIT_S: f64 = 60.0;
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
+    /// The scenario's name (the file's, when it gives none).
     pub name: String,
+    /// How the goal was described.
     pub layout: GoalLayout,
+    /// The goal's slot poses.
     pub goal: Goal,
     /// Goal slots reserved for pilots (empty: any robot may take any slot).
     pub pilot_slots: Vec<usize>,
+    /// The robots, scenario order (their indices on the wire and in C_conn).
     pub robots: Vec<RobotSpec>,
+    /// The world's settings: rate, time limit, noise, seed.
     pub world: WorldSettings,
+    /// The control law's settings.
     pub control: ControlSettings,
     /// Platforms and gaps (no platforms: a flat floor).
     pub terrain: Terrain,
@@ -362,6 +402,7 @@ impl Scenario {
         (total * self.world.control_rate_hz).ceil() as u64
     }
 
+    /// The control period, seconds (1 / rate).
     pub fn dt(&self) -> f64 {
         1.0 / self.world.control_rate_hz
     }
@@ -952,7 +993,7 @@ impl Scenario {
             }
         }
         if !self.pilot_slots.is_empty() {
-            let slots: Vec<String> = self.pilot_slots.iter().map(|s| s.to_string()).collect();
+            let slots: Vec<String> = self.pilot_slots.iter().map(ToString::to_string).collect();
             let _ = writeln!(t, "pilot_slots = [{}]", slots.join(", "));
         }
         let w = &self.world;

@@ -7,9 +7,13 @@ use serde::{Deserialize, Serialize};
 /// `point_b` of robot `b` (an element of C_conn). Robots are scenario indices.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct ConnPair {
+    /// One robot of the pair.
     pub a: usize,
+    /// Its connection point (an index into its body's points).
     pub point_a: usize,
+    /// The other robot.
     pub b: usize,
+    /// The other robot's connection point.
     pub point_b: usize,
 }
 
@@ -36,10 +40,15 @@ pub enum Task {
     /// Align `my_point` with `partner_point` of robot `partner` (busy in Alg. 3): drive to the pose
     /// `relative` expressed in the partner's frame (the goal's relative pose of the two slots).
     Dock {
+        /// The goal pair being docked (its index in the plan's pair list).
         pair: usize,
+        /// The robot docked to.
         partner: usize,
+        /// The own connection point to bring to the partner's.
         my_point: usize,
+        /// The partner's connection point.
         partner_point: usize,
+        /// The pose to reach, in the partner's frame.
         relative: Pose,
         /// The lane to arrive by: +1 driving forward (from behind the goal pose), −1 in reverse
         /// (from in front), 0 either (the mover picks). The coordinator fixes it so that two
@@ -47,20 +56,36 @@ pub enum Task {
         approach: i8,
     },
     /// Member of a moving assembly: mimic robot `leader` (Alg. 3's û_j = û_i).
-    Follow { leader: usize },
+    Follow {
+        /// The robot whose û to take.
+        leader: usize,
+    },
     /// A free robot in the way of another's docking corridor: drive to `goal` (metres) and wait.
-    Clear { goal: [f64; 2] },
+    Clear {
+        /// Where to wait, metres.
+        goal: [f64; 2],
+    },
     /// Leader of an assembly that drives as one (the `drive` and `cross` steps): this û, which
     /// the coordinator chose for the whole assembly; the others follow it (Alg. 3's mimic).
-    Steer { u: [f64; 2] },
+    Steer {
+        /// The assembly's û, `[v, ω]` (m/s, rad/s).
+        u: [f64; 2],
+    },
     /// Decoupling: the pairs are released; drive straight along the own heading at `speed`
     /// (m/s, negative: in reverse) until the coordinator says the robot is clear.
-    Release { speed: f64 },
+    Release {
+        /// Speed along the own heading, m/s (negative: in reverse).
+        speed: f64,
+    },
     /// A free robot's individual goal (the `go` step): drive to `goal` (metres) and stop there.
-    Goto { goal: [f64; 2] },
+    Goto {
+        /// Where to stop, metres.
+        goal: [f64; 2],
+    },
 }
 
 impl Task {
+    /// The task drives the robot (everything but `Idle` and `Hold`).
     pub fn is_moving(&self) -> bool {
         matches!(
             self,

@@ -21,6 +21,7 @@ pub struct Platform {
 }
 
 impl Platform {
+    /// `p` lies on the platform's top (edges included).
     pub fn contains(&self, p: Vec2) -> bool {
         (self.x[0]..=self.x[1]).contains(&p.x) && (self.y[0]..=self.y[1]).contains(&p.y)
     }
@@ -29,6 +30,7 @@ impl Platform {
 /// Platforms and gaps. Platforms must not overlap (the scenario checks it).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Terrain {
+    /// The platforms; the ground between them is a gap.
     pub platforms: Vec<Platform>,
 }
 
@@ -44,10 +46,12 @@ pub enum Ground {
 }
 
 impl Terrain {
+    /// No platforms: a flat floor everywhere.
     pub fn is_flat(&self) -> bool {
         self.platforms.is_empty()
     }
 
+    /// What is under `p`.
     pub fn ground_at(&self, p: Vec2) -> Ground {
         if self.is_flat() {
             return Ground::Floor;
@@ -111,6 +115,7 @@ pub enum ContactKind {
 }
 
 impl ContactKind {
+    /// The contact is a driven wheel.
     pub fn drives(&self) -> bool {
         matches!(self, ContactKind::Wheel | ContactKind::PilotWheel)
     }
@@ -119,7 +124,9 @@ impl ContactKind {
 /// A ground contact in the robot's frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
+    /// Position in the robot's frame, metres.
     pub offset: Vec2,
+    /// Wheel, caster or pilot wheel.
     pub kind: ContactKind,
 }
 
