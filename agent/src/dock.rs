@@ -486,25 +486,16 @@ fn approach_command(
 ) -> Result<(f64, f64), [f64; 2]> {
     let me = movers[0].pose;
     let profile = movers[0].profile;
-    let AxisFrame {
-        aim,
-        travel_axis,
-        along,
-        lateral,
-        travel_heading,
-        entry_dist,
-        rejoin_dist,
-    } = *f;
     // A robot level with or past the staging pose first heads for a rejoin point well
     // behind it (by pure pursuit, around other bodies), so it joins the axis from behind
     // instead of orbiting the entry: a unicycle orbits any point inside its turning circle.
-    if along > -(state.stage + 0.01) {
+    if f.along > -(state.stage + 0.01) {
         state.rejoin = true;
-    } else if along < -(rejoin_dist - 0.02) {
+    } else if f.along < -(f.rejoin_dist - 0.02) {
         state.rejoin = false;
     }
-    let entry = aim - travel_axis * entry_dist;
-    let rejoin_point = aim - travel_axis * rejoin_dist;
+    let entry = f.aim - f.travel_axis * f.entry_dist;
+    let rejoin_point = f.aim - f.travel_axis * f.rejoin_dist;
     let target_point = if state.rejoin { rejoin_point } else { entry };
     // A lone robot in a crowd picks its way out by the dynamic window.
     let crowd = (movers.len() == 1)
@@ -531,10 +522,10 @@ fn approach_command(
     } else {
         // Behind the entry with a clear way: a guidance field onto the axis line,
         // χ = χ_axis − χ∞ (2/π) atan(k e), which converges onto the line from any offset.
-        let chi_axis = travel_axis.y.atan2(travel_axis.x);
-        chi_axis - params.approach_angle * (2.0 / PI) * (lateral / params.approach_width).atan()
+        let chi_axis = f.travel_axis.y.atan2(f.travel_axis.x);
+        chi_axis - params.approach_angle * (2.0 / PI) * (f.lateral / params.approach_width).atan()
     };
-    let err = wrap_angle(heading_wanted - travel_heading);
+    let err = wrap_angle(heading_wanted - f.travel_heading);
     // Pursuing a point (rejoin point or detour) the robot may back up to it rather than
     // turn round in a tight spot, with hysteresis on the choice; on the guidance field
     // it always travels in the corridor's direction.

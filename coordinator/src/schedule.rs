@@ -781,9 +781,23 @@ impl Schedule {
                     .distance(&poses[pilot])
                     .total_cmp(&poses[b.0].distance(&poses[pilot]))
             })?;
-        Some(Exec {
+        Some(self.dock_to_pilot(k, r, pilot, &contact, tick))
+    }
+
+    /// Robot `mover` docking to the lone `pilot` where it stands (pair `k` of the plan), by the
+    /// goal contact `c` between their slots (`c.a` the mover's).
+    fn dock_to_pilot(
+        &self,
+        k: usize,
+        mover: usize,
+        pilot: usize,
+        c: &puzzle_shared::goal::GoalContact,
+        tick: u64,
+    ) -> Exec {
+        let ps = self.plan.slot_of[pilot];
+        Exec {
             pair: k,
-            mover: r,
+            mover,
             anchor: pilot,
             started_tick: tick,
             mover_size: 1,
@@ -791,12 +805,12 @@ impl Schedule {
             best_tick: tick,
             approach: 0,
             helper: Some(Helper {
-                slot: contact.a,
-                point: contact.point_a,
-                pilot_point: contact.point_b,
-                relative: self.goal.poses[p].relative(&self.goal.poses[contact.a]),
+                slot: c.a,
+                point: c.point_a,
+                pilot_point: c.point_b,
+                relative: self.goal.poses[ps].relative(&self.goal.poses[c.a]),
             }),
-        })
+        }
     }
 
     fn index_pairs(&mut self) {
@@ -847,22 +861,7 @@ impl Schedule {
         }
         let (ps, cs) = (self.plan.slot_of[pilot], self.plan.slot_of[carrier]);
         let c = *self.goal.contacts_between(&self.body, cs, ps).first()?;
-        Some(Exec {
-            pair: k,
-            mover: carrier,
-            anchor: pilot,
-            started_tick: tick,
-            mover_size: 1,
-            best_error: f64::INFINITY,
-            best_tick: tick,
-            approach: 0,
-            helper: Some(Helper {
-                slot: cs,
-                point: c.point_a,
-                pilot_point: c.point_b,
-                relative: self.goal.poses[ps].relative(&self.goal.poses[cs]),
-            }),
-        })
+        Some(self.dock_to_pilot(k, carrier, pilot, &c, tick))
     }
 
     /// Slots placed now: the root's and those of done pairs.
