@@ -46,6 +46,47 @@ pub enum Command {
     /// Run one of the paper's experiments and write its table and plots.
     #[command(subcommand)]
     Experiment(ExperimentKind),
+    /// Print what a recording (`--record FILE.mcap`) holds: the run, its summary, its channels.
+    Inspect(InspectArgs),
+    /// Re-run a recording's scenario from its start and compare every tick with the recording.
+    Replay(ReplayArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct InspectArgs {
+    /// The recording (.mcap).
+    pub file: PathBuf,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ReplayArgs {
+    /// The recording (.mcap).
+    pub file: PathBuf,
+    /// Stop at this simulated time, seconds (default: the recording's end).
+    #[arg(long, value_name = "T")]
+    pub until: Option<f64>,
+    /// Draw the swarm as replayed up to where the replay stopped (.svg or .png).
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
+}
+
+/// What watches a run besides its summary: a recording and a live view.
+#[derive(Args, Debug, Clone)]
+pub struct ObserveArgs {
+    /// Record every message of the swarm (pose frames, directives, û, u*, commands, status) and
+    /// Foxglove scene entities to this MCAP file.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// Serve the running swarm to Foxglove over its WebSocket protocol, on this port (8765
+    /// without one; `--view=PORT` before a scenario file).
+    #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
+    pub view: Option<u16>,
+    /// The address the live view listens on.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1")]
+    pub view_address: std::net::IpAddr,
 }
 
 #[derive(Subcommand, Debug)]
@@ -221,6 +262,8 @@ pub struct WorldArgs {
     /// instead of on the wall clock at the scenario's control rate.
     #[arg(long)]
     pub lockstep: bool,
+    #[command(flatten)]
+    pub observe: ObserveArgs,
 }
 
 #[derive(Args, Debug)]
@@ -278,6 +321,9 @@ pub struct RunArgs {
     /// Replace the start poses with seeded random ones, as `simulate --random-starts` does.
     #[arg(long, value_name = "SEED")]
     pub random_starts: Option<u64>,
+    /// The world process records and serves the view.
+    #[command(flatten)]
+    pub observe: ObserveArgs,
 }
 
 #[derive(Args, Debug)]
@@ -314,6 +360,8 @@ pub struct SimulateArgs {
     /// Override the scenario's alignment law.
     #[arg(long, value_enum)]
     pub law: Option<LawArg>,
+    #[command(flatten)]
+    pub observe: ObserveArgs,
 }
 
 /// How the processes of a swarm reach each other.

@@ -4,6 +4,7 @@
 //! summary. It takes plain options ([`RunOptions`]).
 
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label, with_random_starts};
+use crate::observe::{ObserveOptions, check_record_path};
 use crate::plot;
 use crate::procs::{TransportKind, formed_word, free_loopback_port, left_out_note};
 use crate::runtime::Latency;
@@ -34,6 +35,8 @@ pub struct RunOptions {
     pub swarm: Option<String>,
     /// Seeded random starts instead of the scenario's.
     pub random_starts: Option<u64>,
+    /// The world records the swarm's messages and serves them live.
+    pub observe: ObserveOptions,
 }
 
 /// Children that are killed and reaped however the run ends.
@@ -117,25 +120,32 @@ impl Launch {
             })
     }
 
-    /// Starts the world (its report on a pipe, its progress on this stderr unless `quiet`), the
+    /// Starts the world (its report on a pipe, its progress on this stderr unless `--json`), the
     /// coordinator and one agent per robot.
     fn start(
         &self,
         s: &puzzle_shared::Scenario,
-        lockstep: bool,
+        a: &RunOptions,
         picture: Option<&PathBuf>,
-        quiet: bool,
     ) -> Result<Children, Failure> {
         let mut children = Children(Vec::new());
         let mut world = self.args_for("world");
         world.extend(self.world_endpoints.iter().cloned());
         world.push("--json".into());
-        if lockstep {
+        if a.lockstep {
             world.push("--lockstep".into());
         }
         if let Some(p) = picture {
             world.extend(["--plot".to_string(), p.display().to_string()]);
         }
+        if let Some(p) = &a.observe.record {
+            world.extend(["--record".to_string(), p.display().to_string()]);
+        }
+        if let Some(addr) = a.observe.view {
+            world.push(format!("--view={}", addr.port()));
+            world.extend(["--view-address".to_string(), addr.ip().to_string()]);
+        }
+        let quiet = a.json;
         // The world's progress lines are the run's progress.
         let world_err = if quiet {
             Stdio::null()
@@ -222,6 +232,9 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
     crate::roles::plan_scenario(&s)
         .map_err(|e| plan_failure(&scenario_label(a.scenario.as_deref()), e))?;
     let picture = run_picture(a)?;
+    if let Some(p) = &a.observe.record {
+        check_record_path(p)?;
+    }
     let swarm = a
         .swarm
         .clone()
@@ -255,7 +268,7 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
             a.transport.name()
         );
     }
-    let mut children = launch.start(&s, a.lockstep, picture.as_ref(), a.json)?;
+    let mut children = launch.start(&s, a, picture.as_ref())?;
     let processes = children.0.len();
     let (report_text, world_status) = await_world(&mut children)?;
     drop(children);

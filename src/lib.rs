@@ -8,6 +8,8 @@
 //! - [`procs`]: the process subcommands (`world`, `coordinator`, `agent`, `status`, `clean`);
 //!   [`launch`]: `run`, the local swarm launcher; [`bench`]: the transport benchmark;
 //! - [`plot`]: pictures; [`experiment`] (gap crossing) and [`formation`] (formation at scale);
+//! - [`record`]: MCAP recordings, reading them back and replaying them; [`view`]: the live
+//!   Foxglove view; [`observe`]: both as the taps of a run (`--record`, `--view`);
 //! - [`cli`]: the arguments; [`commands`]: each subcommand's arguments turned into the plain
 //!   options of the module that runs it; [`input`]: the scenario and the failure every
 //!   subcommand shares.
@@ -22,8 +24,11 @@ pub mod experiment;
 pub mod formation;
 pub mod input;
 pub mod launch;
+pub mod observe;
 pub mod plot;
 pub mod procs;
+pub mod record;
 pub mod roles;
 pub mod runtime;
 pub mod sim;
+pub mod view;

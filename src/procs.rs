@@ -4,8 +4,10 @@
 //! transport and run the role's loop of [`crate::runtime`].
 
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label};
+use crate::observe::{ObserveOptions, Observers, check_record_path};
 use crate::plot;
-use crate::runtime::{Clock, LoopSettings, run_coordinator, run_world};
+use crate::record::RecordingInfo;
+use crate::runtime::{Clock, LoopSettings, run_coordinator, run_world_tapped};
 use puzzle_process::{check_swarm, process_settings};
 use puzzle_shared::RobotId;
 use puzzle_transport::codec::decode;
@@ -37,6 +39,8 @@ pub struct WorldOptions {
     /// Where to draw the trajectories.
     pub plot: Option<PathBuf>,
     pub lockstep: bool,
+    /// Record the swarm's messages, serve them live.
+    pub observe: ObserveOptions,
 }
 
 /// `status`'s options.
@@ -91,6 +95,9 @@ pub fn cmd_world(
     if let Some(p) = &a.plot {
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
+    if let Some(p) = &a.observe.record {
+        check_record_path(p)?;
+    }
     let mut t = make_transport(&a.process.transport)?;
     let cfg = LoopSettings {
         clock: if a.lockstep {
@@ -108,19 +115,46 @@ pub fn cmd_world(
         clock_name(cfg.clock),
         cfg.swarm
     );
+    let info = RecordingInfo {
+        source: "world",
+        clock: match cfg.clock {
+            Clock::LockStep => "lock-step",
+            Clock::RealTime => "real-time",
+        },
+    };
+    let mut observers = Observers::start(&a.observe, &s, info, err)?;
     // Progress goes to stderr (the report, JSON or not, to stdout), every 5 s simulated.
     let every = (5.0 * s.world.control_rate_hz).round().max(1.0) as u64;
-    let report = run_world(&s, t.as_mut(), &cfg, |tick, done, goal| {
-        if tick % every == 0 {
-            let _ = writeln!(
-                err,
-                "  t = {:>6.1} s   pairs formed {done}/{goal}",
-                tick as f64 * s.dt()
-            );
-        }
-    })
+    let tap = observers.tap();
+    let report = run_world_tapped(
+        &s,
+        t.as_mut(),
+        &cfg,
+        |tick, done, goal| {
+            if tick % every == 0 {
+                let _ = writeln!(
+                    err,
+                    "  t = {:>6.1} s   pairs formed {done}/{goal}",
+                    tick as f64 * s.dt()
+                );
+            }
+        },
+        tap,
+    )
     .map_err(Failure::from)?;
     drop(t);
+    let report_json = serde_json::to_string(&report).expect("report serialises");
+    if let Some(w) = observers.finish(Some(report_json))?
+        && let Some(p) = &a.observe.record
+    {
+        let _ = writeln!(
+            err,
+            "world: recorded {} messages ({} bytes) to {}",
+            w.messages,
+            w.bytes,
+            p.display()
+        );
+    }
     remove_dead_nodes(&a.process.transport, err);
     if let Some(p) = &a.plot {
         plot::write(p, &s, &report.trajectory, &[]).map_err(|e| Failure {

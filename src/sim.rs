@@ -4,9 +4,13 @@
 use puzzle_agent_process::AgentRole;
 use puzzle_coordinator::{Plan, PlanError};
 use puzzle_coordinator_process::CoordinatorRole;
-use puzzle_shared::{Scenario, StepKind, Task, Twist};
+use puzzle_process::loops::{robot_ids, scenario_hash};
+use puzzle_shared::{RobotId, RobotIndex, Scenario, StepKind, Task, Twist};
+use puzzle_transport::wire::{
+    COORDINATOR_SENDER, Command, Header, Message, PoseFrame, UHat, UStar, WORLD_SENDER,
+};
 use puzzle_world::{Pwm, World};
-use puzzle_world_process::WorldRole;
+use puzzle_world_process::{Tap, WorldRole};
 
 pub use puzzle_coordinator_process::plan_scenario;
 pub use puzzle_world_process::{Summary, Trajectory};
@@ -34,6 +38,9 @@ pub struct Simulation {
     sample_every: u64,
     /// Movers whose corridors were blocked this tick, and by whom (reported to the next update).
     blocked: Vec<(usize, Vec<usize>)>,
+    /// The robots' ids and the scenario's hash, for the messages a tap is handed.
+    ids: Vec<RobotId>,
+    hash: u64,
 }
 
 impl Simulation {
@@ -53,6 +60,8 @@ impl Simulation {
             trajectory: Trajectory::default(),
             sample_every,
             blocked: Vec::new(),
+            ids: robot_ids(scenario),
+            hash: scenario_hash(scenario),
         })
     }
 
@@ -80,6 +89,13 @@ impl Simulation {
     /// One control tick. Returns whether the sequence is over (checked on the poses before
     /// acting).
     pub fn step(&mut self) -> bool {
+        self.step_tapped(None)
+    }
+
+    /// [`Simulation::step`], handing `tap` the messages the separate processes would send for
+    /// the tick: the pose frame, the directive, every robot's û, each member's u* and every
+    /// command (all built only when there is a tap).
+    pub fn step_tapped(&mut self, mut tap: Option<&mut (dyn Tap + '_)>) -> bool {
         self.record();
         let poses = self.world.poses();
         let n = poses.len();
@@ -90,6 +106,9 @@ impl Simulation {
             &vec![true; n],
             self.world.world.fallen(),
         );
+        if let Some(tap) = tap.as_deref_mut() {
+            self.hand_frame(tap, &poses, &decision);
+        }
         if self.coordinator.sequence.is_over() {
             return true;
         }
@@ -133,6 +152,9 @@ impl Simulation {
         let pwm: Vec<Pwm> = (0..n)
             .map(|r| self.agents[r].wheels(u_hat[r], u_star[r]))
             .collect();
+        if let Some(tap) = tap {
+            self.hand_actions(tap, &targets, &u_hat, &u_star, &pwm);
+        }
         let events = self.world.step(&pwm);
         for (a, b) in &events.collisions {
             tracing::debug!(tick = self.tick, a = %self.scenario.robots[*a].id, b = %self.scenario.robots[*b].id, "collision");
@@ -144,12 +166,85 @@ impl Simulation {
         false
     }
 
+    /// The tick's pose frame and directive, as the world and the coordinator send them.
+    fn hand_frame(
+        &self,
+        tap: &mut dyn Tap,
+        poses: &[puzzle_shared::Pose],
+        decision: &puzzle_coordinator::Decision,
+    ) {
+        let header = |sender| Header {
+            sender,
+            seq: 0,
+            tick: self.tick,
+        };
+        let frame = Message::from(PoseFrame {
+            scenario_hash: self.hash,
+            lockstep: true,
+            poses: poses.to_vec(),
+            live: vec![true; poses.len()],
+            fallen: self.world.world.fallen().to_vec(),
+        });
+        tap.message(&header(WORLD_SENDER), &frame);
+        let directive = self
+            .coordinator
+            .directive_message(self.hash, true, poses, decision, &self.ids);
+        tap.message(&header(COORDINATOR_SENDER), &Message::from(directive));
+    }
+
+    /// The tick's û of every robot, u* of every member of an assembly and every command.
+    fn hand_actions(
+        &self,
+        tap: &mut dyn Tap,
+        targets: &[Twist],
+        u_hat: &[Twist],
+        u_star: &[Option<Twist>],
+        pwm: &[Pwm],
+    ) {
+        let header = |sender| Header {
+            sender,
+            seq: 0,
+            tick: self.tick,
+        };
+        for (r, &robot) in self.ids.iter().enumerate() {
+            let blocked_by = self.agents[r].agent.blocked_by();
+            let uhat = UHat {
+                robot,
+                u: u_hat[r],
+                target: targets[r],
+                blocked_by: blocked_by.iter().map(|&b| RobotIndex::of(b)).collect(),
+            };
+            tap.message(&header(robot.0), &Message::from(uhat));
+        }
+        for (r, u) in u_star.iter().enumerate() {
+            if let Some(u) = *u {
+                let ustar = UStar {
+                    commands: vec![(RobotIndex::of(r), u)],
+                };
+                tap.message(&header(COORDINATOR_SENDER), &Message::from(ustar));
+            }
+        }
+        for (r, &robot) in self.ids.iter().enumerate() {
+            let cmd = Command { robot, pwm: pwm[r] };
+            tap.message(&header(robot.0), &Message::from(cmd));
+        }
+    }
+
     /// Runs until formed or out of time, calling `progress` about once per simulated second.
-    pub fn run(&mut self, mut progress: impl FnMut(&Progress)) -> Summary {
+    pub fn run(&mut self, progress: impl FnMut(&Progress)) -> Summary {
+        self.run_tapped(progress, None)
+    }
+
+    /// [`Simulation::run`], handing `tap` every tick's messages.
+    pub fn run_tapped(
+        &mut self,
+        mut progress: impl FnMut(&Progress),
+        mut tap: Option<&mut dyn Tap>,
+    ) -> Summary {
         let max_ticks = self.scenario.max_ticks();
         let per_second = self.scenario.world.control_rate_hz.round().max(1.0) as u64;
         while self.tick <= max_ticks {
-            if self.step() {
+            if self.step_tapped(tap.as_deref_mut()) {
                 break;
             }
             if self.tick.is_multiple_of(per_second) {
@@ -160,7 +255,8 @@ impl Simulation {
         self.summary()
     }
 
-    fn record_final(&mut self) {
+    /// Samples the poses now, as the trajectory's last point (a run does it as it ends).
+    pub fn record_final(&mut self) {
         self.trajectory
             .times
             .push(self.tick as f64 * self.scenario.dt());

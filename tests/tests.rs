@@ -4,6 +4,7 @@ mod cli;
 mod formation;
 mod pilots;
 mod processes;
+mod record;
 mod recovery;
 mod runtime;
 mod scenarios;

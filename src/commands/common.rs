@@ -1,8 +1,9 @@
 //! What the subcommands share: the arguments turned into plain options, and the output files
 //! of the experiments.
 
-use crate::cli::{LawArg, ProcessArgs, TransportArg, TransportArgs};
+use crate::cli::{LawArg, ObserveArgs, ProcessArgs, TransportArg, TransportArgs};
 use crate::input::Failure;
+use crate::observe::ObserveOptions;
 use crate::procs::{ProcessOptions, TransportKind, TransportOptions};
 use puzzle_shared::AlignLaw;
 
@@ -28,6 +29,15 @@ pub fn process_options(a: ProcessArgs) -> ProcessOptions {
         scenario: a.scenario.scenario,
         transport: transport_options(a.transport),
         spin_us: a.spin_us,
+    }
+}
+
+pub fn observe_options(a: &ObserveArgs) -> ObserveOptions {
+    ObserveOptions {
+        record: a.record.clone(),
+        view: a
+            .view
+            .map(|port| std::net::SocketAddr::new(a.view_address, port)),
     }
 }
 

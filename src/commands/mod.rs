@@ -6,14 +6,16 @@
 mod common;
 mod experiment;
 mod generate;
+mod inspect;
 mod plan;
+mod replay;
 mod simulate;
 
 use crate::bench::{BenchOptions, BenchTransport};
 use crate::cli::{BenchTransportArg, Cli, Command, ExperimentKind};
 use crate::launch::RunOptions;
 use crate::procs::{StatusOptions, TransportKind, WorldOptions};
-use common::{process_options, transport_kind, transport_options};
+use common::{observe_options, process_options, transport_kind, transport_options};
 use std::io::Write;
 
 /// Runs one parsed command; returns the exit code, having printed its output (a failure as
@@ -32,6 +34,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 lockstep: a.lockstep,
                 swarm: a.swarm,
                 random_starts: a.random_starts,
+                observe: observe_options(&a.observe),
             },
             out,
             err,
@@ -42,6 +45,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 json: a.json,
                 plot: a.plot,
                 lockstep: a.lockstep,
+                observe: observe_options(&a.observe),
             },
             out,
             err,
@@ -81,6 +85,8 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         ),
         Command::Experiment(ExperimentKind::Gap(a)) => experiment::gap(&a, out, err),
         Command::Experiment(ExperimentKind::Formation(a)) => experiment::formation(&a, out, err),
+        Command::Inspect(a) => inspect::run(&a, out),
+        Command::Replay(a) => replay::run(&a, out, err),
     };
     match result {
         Ok(code) => code,

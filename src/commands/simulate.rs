@@ -1,10 +1,12 @@
 //! `puzzle simulate`: the whole closed loop in one process, with progress on stderr and a
 //! summary (or one JSON object) on stdout.
 
-use super::common::align_law;
+use super::common::{align_law, observe_options};
 use crate::cli::SimulateArgs;
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label, with_random_starts};
+use crate::observe::{Observers, check_record_path};
 use crate::plot;
+use crate::record::RecordingInfo;
 use crate::sim::{Progress, Simulation, Summary};
 use puzzle_shared::{Scenario, StepKind};
 use std::io::Write;
@@ -16,7 +18,16 @@ pub fn run(a: &SimulateArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result
     if let Some(p) = &a.plot {
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
+    let observe = observe_options(&a.observe);
+    if let Some(p) = &observe.record {
+        check_record_path(p)?;
+    }
     let mut sim = Simulation::new(&s).map_err(|e| plan_failure(&scenario_label(path), e))?;
+    let info = RecordingInfo {
+        source: "simulate",
+        clock: "lock-step",
+    };
+    let mut observers = Observers::start(&observe, &s, info, err)?;
     if !a.json {
         let _ = writeln!(
             err,
@@ -29,21 +40,36 @@ pub fn run(a: &SimulateArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result
         );
     }
     let json = a.json;
-    let summary = sim.run(|p: &Progress| {
-        if !json
-            && p.tick
-                .is_multiple_of(((10.0 * s.world.control_rate_hz) as u64).max(1))
-        {
-            let _ = writeln!(
-                err,
-                "  t = {:>6.1} s   {:<8}  pairs formed {}/{}",
-                p.sim_time_s,
-                p.step.map_or("-", StepKind::name),
-                p.pairs_formed,
-                p.pairs_goal
-            );
-        }
-    });
+    let summary = sim.run_tapped(
+        |p: &Progress| {
+            if !json
+                && p.tick
+                    .is_multiple_of(((10.0 * s.world.control_rate_hz) as u64).max(1))
+            {
+                let _ = writeln!(
+                    err,
+                    "  t = {:>6.1} s   {:<8}  pairs formed {}/{}",
+                    p.sim_time_s,
+                    p.step.map_or("-", StepKind::name),
+                    p.pairs_formed,
+                    p.pairs_goal
+                );
+            }
+        },
+        observers.tap(),
+    );
+    let summary_json = serde_json::to_string(&summary).expect("summary serialises");
+    if let Some(w) = observers.finish(Some(summary_json))?
+        && let Some(p) = &observe.record
+    {
+        let _ = writeln!(
+            err,
+            "recorded {} messages ({} bytes) to {}",
+            w.messages,
+            w.bytes,
+            p.display()
+        );
+    }
     if let Some(path) = &a.plot {
         plot::write(path, &s, sim.trajectory(), sim.world().couplings()).map_err(|e| {
             Failure::failed(format!("{}: cannot write picture: {e}", path.display()))

@@ -8,10 +8,8 @@ use puzzle_process::loops::{
     Dropped, Endpoint, Event, Frame, LiveAgents, LoopError, LoopSettings, Sent,
     coordinator_reads_uhat, next_frame, robot_ids, scenario_hash,
 };
-use puzzle_shared::{RobotId, RobotIndex, RobotKind, Scenario, StepKind, StepOutcome, Twist};
-use puzzle_transport::wire::{
-    COORDINATOR_SENDER, Directive, Message, RobotStatus, Status, StepRecord, UHat, UStar,
-};
+use puzzle_shared::{RobotId, RobotKind, Scenario, StepKind, StepOutcome, Twist};
+use puzzle_transport::wire::{COORDINATOR_SENDER, Message, RobotStatus, Status, UHat, UStar};
 use puzzle_transport::{Transport, names};
 use std::time::{Duration, Instant};
 
@@ -203,41 +201,13 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
 
     /// The directive answering `frame`.
     fn directive_message(&self, frame: &Frame, decision: &Decision) -> Message {
-        let d = &decision.directive;
-        let (schedule, sequence, ids) = (&self.role.schedule, &self.role.sequence, &self.ids);
-        Message::from(Directive {
-            scenario_hash: self.ep.hash,
-            lockstep: frame.lockstep,
-            poses: frame.poses.clone(),
-            formed: schedule.is_formed(),
-            pairs_done: schedule.pairs_done() as u32,
-            pairs_goal: schedule.plan().pairs.len() as u32,
-            tasks: d.tasks.clone(),
-            assemblies: d
-                .assemblies
-                .iter()
-                .map(|a| a.iter().map(|&r| RobotIndex::of(r)).collect())
-                .collect(),
-            conn: d.conn.clone(),
-            left_out: schedule.left_out().iter().map(|&r| ids[r]).collect(),
-            release: decision
-                .release
-                .iter()
-                .map(|&r| RobotIndex::of(r))
-                .collect(),
-            over: sequence.is_over(),
-            completed: sequence.is_complete(),
-            steps: sequence
-                .reports()
-                .iter()
-                .map(|r| StepRecord {
-                    kind: r.step,
-                    outcome: r.outcome,
-                    started_s: r.started_s,
-                    duration_s: r.duration_s,
-                })
-                .collect(),
-        })
+        Message::from(self.role.directive_message(
+            self.ep.hash,
+            frame.lockstep,
+            &frame.poses,
+            decision,
+            &self.ids,
+        ))
     }
 
     /// The swarm's status for `puzzle status`.

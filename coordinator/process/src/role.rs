@@ -6,7 +6,10 @@ use puzzle_coordinator::{
     Decision, Plan, PlanError, PlanOptions, Schedule, ScheduleSettings, Sequence, SequenceSetup,
     plan,
 };
-use puzzle_shared::{ConnPair, Pose, RobotIndex, RobotKind, RobotProfile, Scenario, Task, Twist};
+use puzzle_shared::{
+    ConnPair, Pose, RobotId, RobotIndex, RobotKind, RobotProfile, Scenario, Task, Twist,
+};
+use puzzle_transport::wire::{Directive, StepRecord};
 use puzzle_world::WorldConfig;
 
 /// Alg. 2 on a scenario's start poses: the goal is placed where the robots are not, rooted at
@@ -86,6 +89,53 @@ impl CoordinatorRole {
     ) -> Decision {
         self.sequence
             .update(&mut self.schedule, poses, tick, blocked, live, fallen)
+    }
+
+    /// The directive on the wire for `decision` (the one [`CoordinatorRole::directive`] just
+    /// returned): the process loop sends it, and `puzzle simulate` records the same message.
+    pub fn directive_message(
+        &self,
+        scenario_hash: u64,
+        lockstep: bool,
+        poses: &[Pose],
+        decision: &Decision,
+        ids: &[RobotId],
+    ) -> Directive {
+        let d = &decision.directive;
+        let (schedule, sequence) = (&self.schedule, &self.sequence);
+        Directive {
+            scenario_hash,
+            lockstep,
+            poses: poses.to_vec(),
+            formed: schedule.is_formed(),
+            pairs_done: schedule.pairs_done() as u32,
+            pairs_goal: schedule.plan().pairs.len() as u32,
+            tasks: d.tasks.clone(),
+            assemblies: d
+                .assemblies
+                .iter()
+                .map(|a| a.iter().map(|&r| RobotIndex::of(r)).collect())
+                .collect(),
+            conn: d.conn.clone(),
+            left_out: schedule.left_out().iter().map(|&r| ids[r]).collect(),
+            release: decision
+                .release
+                .iter()
+                .map(|&r| RobotIndex::of(r))
+                .collect(),
+            over: sequence.is_over(),
+            completed: sequence.is_complete(),
+            steps: sequence
+                .reports()
+                .iter()
+                .map(|r| StepRecord {
+                    kind: r.step,
+                    outcome: r.outcome,
+                    started_s: r.started_s,
+                    duration_s: r.duration_s,
+                })
+                .collect(),
+        }
     }
 
     /// u* of eq. 6 for every member of every assembly, given each robot's û (scenario order).

@@ -4,6 +4,7 @@
 
 use crate::role::WorldRole;
 use crate::summary::{Summary, Trajectory};
+use crate::tap::{Seen, Tap};
 use puzzle_coordinator::StepReport;
 use puzzle_process::loops::{
     Clock, Dropped, Endpoint, Event, Latency, LiveAgents, LoopError, LoopSettings, live_agents,
@@ -123,6 +124,9 @@ struct WorldLoop<'a, 't> {
     /// Since when no coordinator has been alive (lock-step holds its clock meanwhile).
     coordinator_gone: Option<Instant>,
     trajectory: Trajectory,
+    /// With a tap: what came since it was last handed the messages (None: no tap).
+    tapped: Option<Vec<(Header, Message)>>,
+    handed: Seen,
 }
 
 /// The world process: owns the bodies and the clock.
@@ -130,10 +134,23 @@ pub fn run_world(
     s: &Scenario,
     t: &mut dyn Transport,
     cfg: &LoopSettings,
+    progress: impl FnMut(u64, u32, u32),
+) -> Result<WorldReport, LoopError> {
+    run_world_tapped(s, t, cfg, progress, None)
+}
+
+/// [`run_world`], handing every message of the swarm the world sees to `tap` (its pose
+/// frames, and with a tap it also listens to every agent's û and u* and the coordinator's
+/// status).
+pub fn run_world_tapped(
+    s: &Scenario,
+    t: &mut dyn Transport,
+    cfg: &LoopSettings,
     mut progress: impl FnMut(u64, u32, u32),
+    mut tap: Option<&mut dyn Tap>,
 ) -> Result<WorldReport, LoopError> {
     let started_at = Instant::now();
-    let mut w = WorldLoop::new(s, t, cfg)?;
+    let mut w = WorldLoop::new(s, t, cfg, tap.is_some())?;
     w.await_quorum()?;
     let startup = started_at.elapsed();
     let max_ticks = s.max_ticks();
@@ -149,6 +166,9 @@ pub fn run_world(
         match cfg.clock {
             Clock::LockStep => LockStep::collect(&mut w, &mut inbox)?,
             Clock::RealTime => real_time.collect(&mut w, &mut inbox)?,
+        }
+        if let Some(tap) = tap.as_deref_mut() {
+            w.hand_over(tap, tick);
         }
         if w.seen.over
             || w.coordinator_gone
@@ -181,13 +201,22 @@ impl<'a, 't> WorldLoop<'a, 't> {
         s: &'a Scenario,
         t: &'t mut dyn Transport,
         cfg: &'a LoopSettings,
+        tapping: bool,
     ) -> Result<Self, LoopError> {
         let ids = robot_ids(s);
         t.declare_alive(&names::alive_world(&cfg.swarm))?;
         for &id in &ids {
             t.subscribe(&names::agent_command(&cfg.swarm, id))?;
+            if tapping {
+                t.subscribe(&names::agent_uhat(&cfg.swarm, id))?;
+                t.subscribe(&names::agent_lead(&cfg.swarm, id))?;
+                t.subscribe(&names::agent_ustar(&cfg.swarm, id))?;
+            }
         }
         t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
+        if tapping {
+            t.subscribe(&names::coordinator_status(&cfg.swarm))?;
+        }
         let n = ids.len();
         Ok(Self {
             s,
@@ -203,7 +232,28 @@ impl<'a, 't> WorldLoop<'a, 't> {
             newest: vec![None; n],
             coordinator_gone: None,
             trajectory: Trajectory::default(),
+            tapped: tapping.then(Vec::new),
+            handed: Seen::default(),
         })
+    }
+
+    /// Hands the tap what came since the last time, and forgets re-sends older than `tick`.
+    fn hand_over(&mut self, tap: &mut dyn Tap, tick: u64) {
+        if let Some(tapped) = self.tapped.as_mut() {
+            for (h, m) in tapped.drain(..) {
+                tap.message(&h, &m);
+            }
+        }
+        self.handed.advance(tick);
+    }
+
+    /// Keeps a message for the tap, the first time it comes.
+    fn keep(&mut self, h: &Header, m: &Message) {
+        if let Some(tapped) = self.tapped.as_mut()
+            && self.handed.first(h, m)
+        {
+            tapped.push((*h, m.clone()));
+        }
     }
 
     /// A run starts when every agent and the coordinator are there, or when none of the missing
@@ -259,6 +309,12 @@ impl<'a, 't> WorldLoop<'a, 't> {
             fallen: self.world.world.fallen().to_vec(),
         });
         self.ep.send(&self.frames, tick, &frame)?;
+        let header = Header {
+            sender: WORLD_SENDER,
+            seq: self.ep.seq,
+            tick,
+        };
+        self.keep(&header, &frame);
         Ok(TickInbox {
             tick,
             frame,
@@ -271,10 +327,19 @@ impl<'a, 't> WorldLoop<'a, 't> {
 
     /// Takes one received item; true when it was a command of one of the scenario's robots.
     fn on_event(&mut self, inbox: &mut TickInbox, ev: Event) -> bool {
+        if let Event::Msg(h, m) = &ev {
+            self.keep(h, m);
+        }
         match ev {
             Event::Msg(h, Message::Command(c)) => self.on_command(inbox, &h, c),
             Event::Msg(h, Message::Directive(d)) if h.tick == inbox.tick => {
                 self.on_directive(inbox, d);
+                false
+            }
+            // Subscribed only for the tap.
+            Event::Msg(_, Message::UHat(_) | Message::UStar(_) | Message::Status(_))
+                if self.tapped.is_some() =>
+            {
                 false
             }
             _ => {
