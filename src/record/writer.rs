@@ -1,7 +1,8 @@
 //! [`Recorder`]: the `--record FILE.mcap` of `simulate` and of the world process. The loop
-//! hands it each message (a clone, into a bounded queue); a thread of its own turns them into
-//! JSON and writes the MCAP file, so the loop's tick pays only for the clone. The queue blocks
-//! when full rather than drop: a recording that lost messages could not be replayed.
+//! hands it each message (a clone, passed on in batches through a bounded queue); a thread of
+//! its own turns them into JSON and writes the MCAP file, so the loop's tick pays only for the
+//! clone. The queue blocks when full rather than drop: a recording that lost messages could not
+//! be replayed.
 
 use super::{Channel, Encoder, FORMAT, FORMAT_VERSION, METADATA_NAME, SUMMARY_NAME};
 use crate::input::Failure;
@@ -17,8 +18,11 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
-/// Messages the loop may get ahead of the writer before it waits (a few ticks of a large swarm).
-const QUEUE: usize = 16 * 1024;
+/// Messages handed to the writer at once: one hand-over (and one wake-up of the writer) per
+/// batch rather than per message.
+const BATCH: usize = 256;
+/// Batches the loop may get ahead of the writer before it waits.
+const QUEUE: usize = 64;
 
 /// Who made a recording, as its metadata says.
 #[derive(Debug, Clone, Copy)]
@@ -30,7 +34,7 @@ pub struct RecordingInfo {
 }
 
 enum Item {
-    Msg(Header, Message),
+    Batch(Vec<(Header, Message)>),
     /// The run's summary (JSON), written as a metadata record before the file is closed.
     Summary(String),
 }
@@ -47,6 +51,7 @@ pub struct Recorder {
     tx: Option<SyncSender<Item>>,
     worker: Option<JoinHandle<Result<u64, String>>>,
     path: PathBuf,
+    batch: Vec<(Header, Message)>,
 }
 
 type McapWriter = mcap::Writer<BufWriter<File>>;
@@ -104,11 +109,13 @@ impl Recorder {
             tx: Some(tx),
             worker: Some(worker),
             path: path.to_path_buf(),
+            batch: Vec::with_capacity(BATCH),
         })
     }
 
     /// Writes the run's summary, closes the file and says what it holds.
     pub fn finish(mut self, summary: Option<String>) -> Result<Written, Failure> {
+        self.hand_batch();
         if let (Some(tx), Some(text)) = (self.tx.as_ref(), summary) {
             let _ = tx.send(Item::Summary(text));
         }
@@ -126,9 +133,26 @@ impl Recorder {
     }
 }
 
+impl Recorder {
+    /// Hands the messages gathered so far to the writer.
+    fn hand_batch(&mut self) {
+        if self.batch.is_empty() {
+            return;
+        }
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+        if let Some(tx) = &self.tx
+            && tx.send(Item::Batch(batch)).is_err()
+        {
+            // The writer stopped on an error, which `finish` reports.
+            self.tx = None;
+        }
+    }
+}
+
 impl Drop for Recorder {
     /// A recorder dropped without `finish` (the run failed) still closes its file.
     fn drop(&mut self) {
+        self.hand_batch();
         self.tx = None;
         if let Some(w) = self.worker.take() {
             let _ = w.join();
@@ -138,11 +162,9 @@ impl Drop for Recorder {
 
 impl Tap for Recorder {
     fn message(&mut self, header: &Header, msg: &Message) {
-        if let Some(tx) = &self.tx
-            && tx.send(Item::Msg(*header, msg.clone())).is_err()
-        {
-            // The writer stopped on an error, which `finish` reports.
-            self.tx = None;
+        self.batch.push((*header, msg.clone()));
+        if self.batch.len() >= BATCH {
+            self.hand_batch();
         }
     }
 }
@@ -154,8 +176,8 @@ fn write_all(mut w: McapWriter, mut encoder: Encoder, rx: Receiver<Item>) -> Res
     let mut messages = 0u64;
     for item in rx {
         match item {
-            Item::Msg(h, m) => {
-                for out in encoder.encode(&h, &m) {
+            Item::Batch(batch) => {
+                for out in batch.iter().flat_map(|(h, m)| encoder.encode(h, m)) {
                     let id = match channels.get(&out.channel) {
                         Some(&id) => id,
                         None => {
