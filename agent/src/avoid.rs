@@ -138,6 +138,67 @@ pub fn window_command(
     Some(best.map_or([0.0, 0.0], |(_, u)| u))
 }
 
+/// Gap below which a mover may not close in on a body it is not docking with, metres, and how
+/// far ahead (seconds) its command is rolled out to see whether it would.
+pub const GUARD_GAP: f64 = 0.003;
+pub const GUARD_HORIZON: f64 = 0.08;
+
+/// Keeps a mover (its rigid assembly's bodies `movers`, whose twist `u` is that of the point
+/// `steered`: the leader's centre, or a pushed assembly's pivot) from pressing into a body it
+/// does not dock with. The world, like a real body, refuses to interpenetrate: a command that closes
+/// such a gap below [`GUARD_GAP`] within [`GUARD_HORIZON`] moves nothing and only grinds
+/// (a free robot pushed in place, a collision counted every time the contact starts again).
+/// Such a command is replaced by turning on the spot where that keeps clear (a pushed assembly
+/// turns about its pivot; a lone robot's polygon has no turn in place, so its command then
+/// comes out as standing still), else by standing still; the laws' own stuck watch then backs
+/// the mover out. A command that keeps or opens
+/// the gap passes as it is, also within it (sliding past, backing away).
+pub fn guard(
+    u: [f64; 2],
+    steered: &Pose,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+) -> [f64; 2] {
+    let leader = *steered;
+    let rel: Vec<Pose> = movers.iter().map(|m| leader.relative(&m.pose)).collect();
+    let reach = movers
+        .iter()
+        .map(|m| leader.distance(&m.pose) + m.profile.body.circumradius())
+        .fold(0.0, f64::max);
+    let outlines: Vec<Vec<Vec2>> = obstacles
+        .iter()
+        .filter(|o| o.pose.distance(&leader) < reach + o.profile.body.circumradius() + 0.05)
+        .map(|o| o.profile.body.outline_world(&o.pose))
+        .collect();
+    if outlines.is_empty() {
+        return u;
+    }
+    let gap = |at: &Pose| {
+        let mut g = f64::INFINITY;
+        for (m, r) in movers.iter().zip(&rel) {
+            let mine = m.profile.body.outline_world(&at.compose(r));
+            for o in &outlines {
+                g = g.min(puzzle_shared::geometry::polygon_distance(&mine, o));
+            }
+        }
+        g
+    };
+    let now = gap(&leader);
+    let closes = |v: f64, w: f64| {
+        [0.5, 1.0].iter().any(|f| {
+            let g = gap(&roll(&leader, v, w, GUARD_HORIZON * f));
+            g < GUARD_GAP && g < now - 1e-5
+        })
+    };
+    if !closes(u[0], u[1]) {
+        u
+    } else if u[1] != 0.0 && !closes(0.0, u[1]) {
+        [0.0, u[1]]
+    } else {
+        [0.0, 0.0]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,5 +254,35 @@ mod tests {
         // Half a circle of radius 0.1: 0.2 m to the left, heading reversed.
         assert!((q.x).abs() < 1e-9 && (q.y - 0.2).abs() < 1e-9);
         assert!((q.theta.abs() - std::f64::consts::PI).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_guard_stops_a_push_into_a_body_and_lets_it_back_away() {
+        let np = RobotProfile::non_pilot();
+        let pilot = RobotProfile::pilot();
+        let me = MoverBody {
+            pose: Pose::new(0.0, 0.0, 0.0),
+            profile: &pilot,
+        };
+        // A body 2 mm ahead of the pilot's front face.
+        let ahead = Pose::new(np.body.side + 0.002, 0.0, 0.0);
+        let obstacles = [Obstacle {
+            index: 1,
+            pose: ahead,
+            profile: &np,
+        }];
+        // The pilot's slowest straight speed would close the gap within the horizon.
+        let v = pilot.k_v * pilot.m_min;
+        assert_eq!(guard([v, 0.0], &me.pose, &[me], &obstacles), [0.0, 0.0]);
+        // Backing away, or with nothing near, the command passes as it is.
+        assert_eq!(guard([-v, 0.0], &me.pose, &[me], &obstacles), [-v, 0.0]);
+        assert_eq!(guard([v, 0.0], &me.pose, &[me], &[]), [v, 0.0]);
+        // Driving past it, well clear to the side, passes too.
+        let beside = [Obstacle {
+            index: 1,
+            pose: Pose::new(0.0, np.body.side + 0.02, 0.0),
+            profile: &np,
+        }];
+        assert_eq!(guard([v, 0.0], &me.pose, &[me], &beside), [v, 0.0]);
     }
 }

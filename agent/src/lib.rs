@@ -155,7 +155,8 @@ impl Agent {
     }
 
     /// To `goal` (Clear, Goto): among others (a crowd) by the dynamic window, in the open by
-    /// pure pursuit, never slower than the dead band lets a wheel turn.
+    /// pure pursuit, never slower than the dead band lets a wheel turn, and never pressing into
+    /// another body ([`avoid::guard`]).
     fn goto_command(&mut self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
         let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
             .filter(|&k| k != self.index)
@@ -169,27 +170,11 @@ impl Agent {
             pose: view.poses[self.index],
             profile: &self.profile,
         };
-        if let Some(u) =
-            avoid::window_command(&body, goal, &obstacles, &avoid::AvoidParams::default())
-        {
-            return u;
-        }
-        let [v, w] = dock::goto_command(
-            &mut self.goto,
-            &body,
-            goal,
-            &obstacles,
-            0.02,
-            &self.settings.dock,
-        );
-        // A wheel below M_min does not turn (§V): a slower approach would stall short of
-        // the goal. This matters for a pilot, whose slowest straight speed is 0.144 m/s.
-        let v_min = self.profile.k_v * self.profile.m_min;
-        if v != 0.0 && v.abs() < v_min {
-            let (v, w) = self.profile.clamp_keep_speed(v.signum() * v_min, w);
-            return [v, w];
-        }
-        [v, w]
+        let u = avoid::window_command(&body, goal, &obstacles, &avoid::AvoidParams::default())
+            .unwrap_or_else(|| {
+                pursue_to(&mut self.goto, &self.settings.dock, goal, &body, &obstacles)
+            });
+        avoid::guard(u, &body.pose, &[body], &obstacles)
     }
 
     /// The staged docking law for a `Dock` task: the corridor is chosen when the pair starts
@@ -258,6 +243,13 @@ impl Agent {
         let mut steered = movers.clone();
         steered[0].pose = me.compose(&pivot);
         let u = dock::staged_command(state, &target, normal, &steered, &obstacles, &params);
+        // On the way to the corridor no body may be pressed; from its entry on, the corridor
+        // search has already made sure the bodies slide flush past the goal's neighbours.
+        let u = if state.phase == Phase::Approach {
+            avoid::guard(u, &steered[0].pose, &movers, &obstacles)
+        } else {
+            u
+        };
         let far = (d.target.position() - me.position()).norm() > DRIVE_FROM;
         match carried_gains(&movers) {
             // Far out and heading straight for where the law steers: both drive.
@@ -300,6 +292,25 @@ impl Agent {
             PwmWeights::for_profile(&self.profile),
         )
     }
+}
+
+/// Pure pursuit to `goal`, at least as fast as the dead band lets a wheel turn.
+fn pursue_to(
+    state: &mut dock::GotoState,
+    params: &DockParams,
+    goal: Vec2,
+    body: &MoverBody<'_>,
+    obstacles: &[Obstacle<'_>],
+) -> [f64; 2] {
+    let [v, w] = dock::goto_command(state, body, goal, obstacles, 0.02, params);
+    // A wheel below M_min does not turn (§V): a slower approach would stall short of
+    // the goal. This matters for a pilot, whose slowest straight speed is 0.144 m/s.
+    let v_min = body.profile.k_v * body.profile.m_min;
+    if v != 0.0 && v.abs() < v_min {
+        let (v, w) = body.profile.clamp_keep_speed(v.signum() * v_min, w);
+        return [v, w];
+    }
+    [v, w]
 }
 
 /// The docking law's tuning for an assembly that holds a pilot. The slowest a pilot's wheels

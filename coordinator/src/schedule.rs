@@ -23,6 +23,7 @@
 use crate::assignment::Plan;
 use crate::connections::{Connections, components};
 use puzzle_shared::{BodyGeometry, ConnPair, Goal, Pose, RobotKind, Task};
+use std::collections::HashSet;
 
 /// Tuning of the schedule.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -183,6 +184,9 @@ pub struct Schedule {
     /// away; its couplings are released (the world keeps them apart until they have
     /// separated), so C_conn leaves it out.
     releasing: Vec<Option<(usize, u64)>>,
+    /// Every contact of the goal as (slot, point, slot, point), both ways round: whether a
+    /// latched coupling is one the goal has, looked up per coupling per tick.
+    goal_contacts: HashSet<(usize, usize, usize, usize)>,
 }
 
 impl Schedule {
@@ -216,6 +220,7 @@ impl Schedule {
             unit_partner: Vec::new(),
             stalls: Vec::new(),
             releasing: vec![None; n],
+            goal_contacts: HashSet::new(),
         }
         .with_derived()
     }
@@ -231,6 +236,17 @@ impl Schedule {
             .map(|p| (p.position() - c).norm())
             .fold(0.0, f64::max);
         self.lane_reach = 2.0 * extent + 0.3;
+        self.goal_contacts = self
+            .goal
+            .all_contacts(&self.body)
+            .iter()
+            .flat_map(|g| {
+                [
+                    (g.a, g.point_a, g.b, g.point_b),
+                    (g.b, g.point_b, g.a, g.point_a),
+                ]
+            })
+            .collect();
         self
     }
 
@@ -925,11 +941,9 @@ impl Schedule {
                 continue;
             }
             let in_goal = match (slot(c.a), slot(c.b)) {
-                (Some(sa), Some(sb)) => self
-                    .goal
-                    .contacts_between(&self.body, sa, sb)
-                    .iter()
-                    .any(|g| g.point_a == c.point_a && g.point_b == c.point_b),
+                (Some(sa), Some(sb)) => {
+                    self.goal_contacts.contains(&(sa, c.point_a, sb, c.point_b))
+                }
                 _ => false,
             };
             if in_goal {
