@@ -16,17 +16,19 @@ use puzzle_shared::{Pose, Vec2, wrap_angle};
 /// Tuning of the window. Distances in metres, times in seconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AvoidParams {
-    /// How far ahead each candidate is rolled out (1.0), in steps of `step` (0.1).
+    /// How far ahead each candidate is rolled out (1.0).
     pub horizon: f64,
+    /// Time step of the roll-out, at whose poses the clearance is checked (0.1).
     pub step: f64,
     /// Clearance kept between bounding circles (0.004).
     pub margin: f64,
     /// Obstacles farther than this from the robot are ignored (0.3).
     pub near: f64,
     /// The window takes over only while some obstacle's bounding circle is closer than this to
-    /// the robot's (0.04) and the goal farther than `open_goal` (0.08): elsewhere plain pursuit
-    /// steers better (it settles on the goal, where a window's one-second arcs overshoot).
+    /// the robot's (0.04) and the goal farther than `open_goal`: elsewhere plain pursuit steers
+    /// better (it settles on the goal, where a window's one-second arcs overshoot).
     pub crowded: f64,
+    /// Within this of its goal the robot is left to plain pursuit, crowded or not (0.08).
     pub open_goal: f64,
 }
 

@@ -42,31 +42,43 @@ pub struct DockParams {
     pub min_room: f64,
     /// Extra radius around other bodies that approach paths avoid (0.015).
     pub avoid_margin: f64,
-    /// Cruise speed (0.06) and the creep speed of the final approach (0.045).
+    /// Cruise speed (0.06): the approach, and the final approach up to the staging distance.
     pub v_cruise: f64,
+    /// Speed of the final approach inside the staging distance, until the coupling captures
+    /// (0.045).
     pub v_creep: f64,
     /// Speed on the way to the corridor while the entry is farther than `transit_from` and the
-    /// robot heads for it (0.1 and 0.25): with many robots most of a dock is this trip.
+    /// robot heads for it (0.1): with many robots most of a dock is this trip.
     pub v_transit: f64,
+    /// How far from the corridor's entry (or rejoin point) the transit speed applies (0.25).
     pub transit_from: f64,
     /// How far behind the corridor entry a robot that is level with it goes to rejoin the axis (0.08).
     pub rejoin_extra: f64,
-    /// Along a corridor farther than `catch_free_from` from the goal, no knob may come within
-    /// `catch_radius` of a hole (0.011 and 0.006: beyond the world's capture radius of 0.004; closer in, the goal's own pairs are within reach).
+    /// Along a corridor farther than this from the goal (0.011), no knob may come within
+    /// `catch_radius` of a hole; closer in, the goal's own pairs are within reach.
     pub catch_free_from: f64,
+    /// How near a knob may come to a hole along a corridor before it counts as catching (0.006:
+    /// beyond the world's capture radius of 0.004).
     pub catch_radius: f64,
-    /// Guidance field onto the docking axis: largest approach angle (1.4 rad) and the lateral
-    /// offset at which the approach angle is half of it (0.05 m).
+    /// Guidance field onto the docking axis: largest approach angle, radians (1.4).
     pub approach_angle: f64,
+    /// Lateral offset from the docking axis at which the guidance field's approach angle is half
+    /// of `approach_angle` (0.05).
     pub approach_width: f64,
-    /// Natural frequency (rad/s) and damping of the axis-tracking law.
+    /// Natural frequency ω_n of the axis-tracking law, rad/s (4.0).
     pub omega_n: f64,
+    /// Damping ratio ζ of the axis-tracking law (1.0: critically damped).
     pub zeta: f64,
     /// Lateral offset of the target away from the partner's side (0.0015).
     pub standoff: f64,
     /// A retry backs off this far beyond the staging distance before approaching again (0.04).
     pub backoff_extra: f64,
+    /// Largest offset from the docking axis, metres, inside the staging distance before the final
+    /// approach backs off and retries (0.003): from there on a side-by-side approach slides along
+    /// its partner, so the alignment must already be good enough to latch.
     pub max_lateral_error: f64,
+    /// Largest heading error off the docking axis, radians, inside the staging distance before the
+    /// final approach backs off and retries (5°).
     pub max_heading_error: f64,
     /// A leader that moved less than this in 100 ticks of the approach is pressed against
     /// something (0.002; less for a slow assembly).
@@ -106,22 +118,32 @@ impl Default for DockParams {
 pub struct Obstacle<'a> {
     /// The robot's index (scenario order), so an obstruction can be reported.
     pub index: usize,
+    /// Where the body stands this tick.
     pub pose: Pose,
+    /// The robot's profile, for its body outline and connection points.
     pub profile: &'a RobotProfile,
 }
 
 /// The mover's bodies: the leader first, then the rest of its assembly, with their poses.
 #[derive(Debug, Clone, Copy)]
 pub struct MoverBody<'a> {
+    /// Where the body stands this tick.
     pub pose: Pose,
+    /// The robot's profile: its body for the sweeps, its polygon and wheels for the leader's
+    /// command.
     pub profile: &'a RobotProfile,
 }
 
 /// Phase of the docking manoeuvre.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Phase {
+    /// Driving to the corridor's entry (or a rejoin point behind it) and onto the docking axis.
     Approach,
+    /// On the docking axis, tracking it at cruise speed to the staging distance, then creeping
+    /// until the coupling captures.
     Final,
+    /// Misaligned close in, past the target or stalled: straight back out along the axis to
+    /// `backoff_extra` beyond the staging distance, then the final approach again.
     Backoff,
     /// Stuck against a body during the approach: drive straight back out for a moment.
     Unstick,
@@ -132,17 +154,23 @@ pub enum Phase {
 pub struct DockState {
     /// +1: arrive driving forward; −1: arrive in reverse.
     pub dir: f64,
-    /// Staging distance of the chosen corridor, and the clear room beyond it.
+    /// Staging distance of the chosen corridor, metres from the target along the axis.
     pub stage: f64,
+    /// Clear room of the chosen corridor beyond the staging distance, metres: the entry and the
+    /// rejoin point sit no farther out than it allows.
     pub room: f64,
+    /// Where in the manoeuvre the robot is.
     pub phase: Phase,
-    /// Progress watchdog: best along-axis position and ticks since it improved.
+    /// Progress watchdog of the final approach and the back-off: the best along-axis position so
+    /// far, metres (negative before the target).
     pub best_along: f64,
+    /// Ticks since `best_along` last improved (in `Unstick`: ticks spent backing out).
     pub stall_ticks: u32,
     /// Approach: heading for a point behind the corridor entry before joining the axis.
     pub rejoin: bool,
-    /// Stall watchdog of the approach: where the robot was and how many ticks it has not moved.
+    /// Stall watchdog of the approach: where the robot was when it last moved `stuck_move`, metres.
     pub anchor_pos: [f64; 2],
+    /// Ticks the robot has stayed within `stuck_move` of `anchor_pos`.
     pub still_ticks: u32,
     /// Direction of the last approach command (+1 / −1 along the travel heading).
     pub last_sign: f64,
@@ -150,13 +178,18 @@ pub struct DockState {
     pub last_v_sign: f64,
 }
 
-/// A corridor's usability and staging distance.
+/// A usable corridor into a target and its staging distance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Corridor {
+    /// +1: arrive driving forward (the corridor lies behind the target); −1: arrive in reverse.
     pub dir: f64,
+    /// Staging distance, metres from the target along the axis: from here out the swept bodies
+    /// keep `clearance` from every other body.
     pub stage: f64,
-    /// Clear length of the corridor beyond the staging distance.
+    /// Clear length of the corridor beyond the staging distance, metres.
     pub room: f64,
+    /// What the corridor costs the leader, metres: its distance to the entry, plus the staging
+    /// distance, plus up to 0.1 when it travels the other way now.
     pub cost: f64,
 }
 

@@ -23,6 +23,8 @@ use pwm::PwmWeights;
 /// Control settings of one agent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AgentSettings {
+    /// The single-pair alignment law of a `Dock` task: the staged docking law ([`dock`], the
+    /// default) or the paper's eq. 2 ([`paper`]).
     pub law: AlignLaw,
     /// Weight of the connection bias in Alg. 3 (û = (1 − k) û + k u_bias).
     pub k_bias: f64,
@@ -30,6 +32,7 @@ pub struct AgentSettings {
     pub theta_bias: f64,
     /// Gain of the connection bias, 1/s: m/s of correction per metre of contact error.
     pub bias_gain: f64,
+    /// Tuning of the staged docking law; an assembly that carries a pilot runs it slower.
     pub dock: DockParams,
 }
 
@@ -49,17 +52,25 @@ impl Default for AgentSettings {
 /// of its own assembly (itself included) and C_conn.
 #[derive(Debug, Clone, Copy)]
 pub struct View<'a> {
+    /// Every robot's pose this tick, scenario order.
     pub poses: &'a [Pose],
+    /// Every robot's profile, scenario order.
     pub profiles: &'a [RobotProfile],
+    /// The robots of this agent's assembly, itself included (just itself when it is free): a
+    /// `Dock` task moves them as one body.
     pub assembly: &'a [usize],
+    /// C_conn of this tick: the connected point pairs, which the connection bias pulls together.
     pub conn: &'a [ConnPair],
 }
 
 /// One robot's agent state.
 #[derive(Debug, Clone)]
 pub struct Agent {
+    /// The robot's index in scenario order: its place in every list of a [`View`].
     pub index: usize,
+    /// The robot's profile: its body, feasibility polygon and wheel model.
     pub profile: RobotProfile,
+    /// The control settings the agent runs with.
     pub settings: AgentSettings,
     dock: Option<(usize, DockState)>,
     goto: dock::GotoState,
@@ -67,6 +78,7 @@ pub struct Agent {
 }
 
 impl Agent {
+    /// The agent of the robot at `index` (scenario order), with no task under way.
     pub fn new(index: usize, profile: RobotProfile, settings: AgentSettings) -> Self {
         Self {
             index,
@@ -324,10 +336,11 @@ fn carrying_params(params: &DockParams, movers: &[MoverBody<'_>]) -> DockParams 
     }
 }
 
-/// How fast a non-pilot pushes a pilot it holds, m/s, and how fast it may turn, rad/s: the push
-/// moves its contact with the pilot by less than the 0.05 m/s a coupling absorbs (the knob's
-/// play), and keeps the pilot's own command below its dead band.
+/// How fast a non-pilot pushes a pilot it holds, m/s: with [`CARRY_TURN`], the push moves its
+/// contact with the pilot by less than the 0.05 m/s a coupling absorbs (the knob's play), and
+/// keeps the pilot's own command below its dead band.
 pub const CARRY_SPEED: f64 = 0.03;
+/// How fast a non-pilot that pushes a pilot may turn, rad/s (see [`CARRY_SPEED`]).
 pub const CARRY_TURN: f64 = 1.0;
 
 /// A carried pilot's pair farther than this from its goal pose (metres), heading within
@@ -337,6 +350,9 @@ pub const CARRY_TURN: f64 = 1.0;
 /// pilot's slower wheel would drop into the dead band, the non-pilot's polygon allows no turn at
 /// top speed), so it aims first, pushed, and then drives.
 pub const DRIVE_FROM: f64 = 0.2;
+/// How closely a carried pilot's pair must head where the docking law steers before it drives
+/// (see [`DRIVE_FROM`]), radians: the law's approach turns at 4 rad/s per radian off, so the test
+/// is |ω| < 4 · `DRIVE_AIM`.
 pub const DRIVE_AIM: f64 = 0.05;
 
 /// Weight of a pilot's (four geared) wheels against a non-pilot's in the skid-steer model of a

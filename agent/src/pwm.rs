@@ -12,11 +12,15 @@ use puzzle_shared::RobotProfile;
 /// Weights μ_v, μ_ω of the §V least squares.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PwmWeights {
+    /// μ_v: weight of the squared speed error, per (m/s)².
     pub mu_v: f64,
+    /// μ_ω: weight of the squared turn-rate error, per (rad/s)².
     pub mu_omega: f64,
 }
 
 impl PwmWeights {
+    /// The default weights: μ_v = 1 / v_max², μ_ω = 1 / ω_max², so a unit of each error is the
+    /// same fraction of what the robot can do.
     pub fn for_profile(p: &RobotProfile) -> Self {
         Self {
             mu_v: 1.0 / (p.v_max * p.v_max),

@@ -69,7 +69,7 @@ fn plan_mesh(bencher: Bencher, n: usize) {
 #[divan::bench(args = SIZES, max_time = 10)]
 fn mst(bencher: Bencher, n: usize) {
     let input = Input::new(n);
-    let centres: Vec<Vec2> = input.goal.poses.iter().map(|p| p.position()).collect();
+    let centres: Vec<Vec2> = input.goal.poses.iter().map(Pose::position).collect();
     bencher.bench(|| minimum_spanning_tree(black_box(&centres), black_box(0)));
 }
 

@@ -9,10 +9,13 @@ use serde::Serialize;
 /// One edge of the goal's spanning tree with the connection points that close it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct GoalPair {
-    /// The slot nearer the root of the execution order, and its connection point.
+    /// The slot nearer the root of the execution order: the placed neighbour `slot_b` docks to.
     pub slot_a: usize,
+    /// The connection point of `slot_a`'s body that closes the pair.
     pub point_a: usize,
+    /// The slot this pair places.
     pub slot_b: usize,
+    /// The connection point of `slot_b`'s body that meets `point_a`.
     pub point_b: usize,
     /// Distance between the two slots' centres in the goal, metres (the sort key of Alg. 2).
     pub slot_distance: f64,
@@ -37,9 +40,10 @@ pub struct Plan {
     /// the pairs whose lanes its slot would obstruct).
     pub after: Vec<Vec<usize>>,
     /// `lanes[s][k]`: the slots that obstruct slot `s`'s lane arriving forward (k = 0) or in
-    /// reverse (k = 1); `approach[s]` the build order's lane (+1 forward, −1 reverse).
+    /// reverse (k = 1).
     #[serde(skip)]
     pub lanes: Vec<[Vec<usize>; 2]>,
+    /// `approach[s]`: the build order's lane for slot `s` (+1 arriving forward, −1 in reverse).
     #[serde(skip)]
     pub approach: Vec<i8>,
     /// `unit_pair[k]`: pair k joins a pilot and the non-pilot that carries it, made wherever
@@ -54,15 +58,28 @@ pub struct Plan {
 pub enum PlanError {
     /// The number of robots differs from the number of goal slots.
     #[error("{robots} robots for {slots} goal slots")]
-    CountMismatch { robots: usize, slots: usize },
+    CountMismatch {
+        /// How many robot poses were given.
+        robots: usize,
+        /// How many slots the goal has.
+        slots: usize,
+    },
     /// A tree edge of the goal has no coincident connection points.
     #[error(
         "goal slots {a} and {b} are neighbours in the spanning tree but share no connection pair"
     )]
-    NoContact { a: usize, b: usize },
+    NoContact {
+        /// The placed neighbour slot of the edge.
+        a: usize,
+        /// The slot the edge would place.
+        b: usize,
+    },
     /// A pose was NaN or infinite.
     #[error("pose {index} is not finite")]
-    NonFinite { index: usize },
+    NonFinite {
+        /// The robots' poses are counted first (scenario order), then the goal's slots.
+        index: usize,
+    },
     /// The assignment solver failed.
     #[error("assignment failed: {0}")]
     Assignment(String),
@@ -74,8 +91,11 @@ pub enum PlanError {
 /// A minimum spanning tree edge: vertices and length.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TreeEdge {
+    /// The vertex already in the tree.
     pub a: usize,
+    /// The vertex the edge adds to the tree.
     pub b: usize,
+    /// Euclidean distance between the two points (metres for positions).
     pub length: f64,
 }
 
@@ -153,7 +173,7 @@ pub fn find_exist_pairs(
     body: &BodyGeometry,
     root: usize,
 ) -> Vec<(TreeEdge, (usize, usize, f64))> {
-    let centres: Vec<Vec2> = poses.iter().map(|p| p.position()).collect();
+    let centres: Vec<Vec2> = poses.iter().map(Pose::position).collect();
     minimum_spanning_tree(&centres, root)
         .into_iter()
         .map(|e| (e, min_distance_pair(body, &poses[e.a], &poses[e.b])))
@@ -208,8 +228,11 @@ pub struct PlanOptions {
 /// which holds `root_slot`; `poses[s]` is slot `s` in the world.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Placement {
+    /// The robot the goal grows from; it stands still while the goal is built.
     pub root_robot: usize,
+    /// The slot `root_robot` holds.
     pub root_slot: usize,
+    /// `poses[s]`: slot `s`'s pose in the world.
     pub poses: Vec<Pose>,
     /// Robots other than the root that start inside the goal's footprint (grown by `margin`).
     pub in_the_way: usize,

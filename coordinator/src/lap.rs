@@ -524,10 +524,10 @@ mod tests {
         for (s, g) in slots.iter().enumerate() {
             for (r, p) in robots.iter().enumerate() {
                 let d = (g[0] - p[0]).powi(2) + (g[1] - p[1]).powi(2);
-                let penalty = if (s % 5 == 0) != (r % 5 == 0) {
-                    1e6
-                } else {
+                let penalty = if (s % 5 == 0) == (r % 5 == 0) {
                     0.0
+                } else {
+                    1e6
                 };
                 cost.push(d + penalty);
             }

@@ -37,9 +37,10 @@ pub struct LaneParams {
     pub room: f64,
     /// Overlap that counts as crossing a body (2e-4).
     pub penetration_tol: f64,
-    /// From this distance before the slot on, no knob may come within `catch_radius` of a hole
-    /// (0.011 and 0.006, as the docking law checks its corridors).
+    /// From this distance before the slot on (0.011), no knob may come within `catch_radius` of
+    /// a hole, as the docking law checks its corridors.
     pub catch_free_from: f64,
+    /// How near a knob may come to a hole along a lane before it counts as catching (0.006).
     pub catch_radius: f64,
 }
 
@@ -83,14 +84,27 @@ pub struct BuildOrder {
 /// Why no order could be found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum OrderError {
+    /// Disassembly got stuck: no slot left can leave along its lane without crossing or catching
+    /// on another, or without cutting the rest off from the root.
     #[error(
         "the goal cannot be built one robot at a time: slots {remaining:?} are left, and none of \
          them can leave along its heading axis without crossing or catching on another, or \
          without cutting the rest off from the root slot {root}"
     )]
-    Walled { remaining: Vec<usize>, root: usize },
+    Walled {
+        /// The slots still present when no more could be taken out.
+        remaining: Vec<usize>,
+        /// The root slot the order was to grow from.
+        root: usize,
+    },
+    /// The root slot asked for is out of range.
     #[error("root slot {root} is not a slot of a goal of {slots}")]
-    BadRoot { root: usize, slots: usize },
+    BadRoot {
+        /// The root slot asked for.
+        root: usize,
+        /// How many slots the goal has.
+        slots: usize,
+    },
 }
 
 /// The slots that touch, by goal contact: `adjacent[s]` in ascending order.
@@ -326,6 +340,9 @@ fn lane_obstructions(
 /// For every slot, its touching neighbours on its left and on its right (across its heading
 /// axis). A robot cannot arrive between a placed left and a placed right neighbour: the gap is
 /// exactly a body wide, with no room for any lateral error.
+// The `if` picks a side (0 left, 1 right), as `lanes[s][k]` picks a lane: `usize::from` of the
+// negated test would read as arithmetic on a flag.
+#[allow(clippy::bool_to_int_with_if)]
 fn lateral_neighbours(goal: &Goal, adj: &[Vec<usize>]) -> Vec<[Vec<usize>; 2]> {
     (0..goal.len())
         .map(|s| {
@@ -527,6 +544,9 @@ struct Built<'a> {
 impl Built<'_> {
     /// Each slot's parent, its `after` (the slots that must be placed before it starts) and its
     /// layer, for the build order `order` grown from `root` (see [`BuildOrder`]).
+    // The `if` picks the lane index k of `lanes[t][k]` (0 forward, 1 reverse), as the docs name
+    // it; `usize::from` of the negated test would read as arithmetic on a flag.
+    #[allow(clippy::bool_to_int_with_if)]
     fn constraints(
         &self,
         order: &[usize],
@@ -628,6 +648,8 @@ pub fn build_order(
 /// neighbouring non-pilot's as one unit: that robot first docks to the pilot wherever the pilot
 /// stands, and the two then dock into the goal as one assembly. The disassembly takes such a
 /// unit out only when both slots can leave along one lane together.
+// Its one `expect` cannot fire: every strategy that fails records its error first.
+#[allow(clippy::missing_panics_doc)]
 pub fn build_order_with_pilots(
     goal: &Goal,
     body: &BodyGeometry,

@@ -40,7 +40,9 @@ impl Default for QpSettings {
 /// One member of an assembly as the QP sees it.
 #[derive(Debug, Clone)]
 pub struct Member<'a> {
+    /// The member's pose this tick, for its contacts' linearisation (eq. 5).
     pub pose: Pose,
+    /// The member's profile: its box limits, feasibility polygon (§VI) and connection points.
     pub profile: &'a RobotProfile,
     /// Target command û = [v, ω].
     pub u_hat: [f64; 2],
@@ -49,9 +51,13 @@ pub struct Member<'a> {
 /// A connected pair inside the assembly: member indices and their connection-point indices.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PairConstraint {
+    /// One member of the pair (index into the QP's members).
     pub i: usize,
+    /// The connection point of member `i`'s body.
     pub point_i: usize,
+    /// The other member of the pair.
     pub j: usize,
+    /// The connection point of member `j`'s body that `point_i` is coupled to.
     pub point_j: usize,
 }
 
@@ -59,9 +65,17 @@ pub struct PairConstraint {
 #[derive(Debug, Clone, PartialEq)]
 pub enum QpOutcome {
     /// u*, one [v, ω] per member, with the solver's iteration count.
-    Solved { u: Vec<[f64; 2]>, iterations: u32 },
+    Solved {
+        /// u*: one [v, ω] per member, in the members' order (m/s, rad/s).
+        u: Vec<[f64; 2]>,
+        /// The solver's interior-point iterations (0 when û satisfied every row already).
+        iterations: u32,
+    },
     /// The solver failed; every member gets u = 0 (the safe outcome: the pairs stay where they are).
-    Stopped { reason: String },
+    Stopped {
+        /// What failed: a non-finite input, the solver's setup, or its final status.
+        reason: String,
+    },
 }
 
 impl QpOutcome {

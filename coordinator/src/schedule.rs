@@ -41,10 +41,12 @@ pub struct ScheduleSettings {
     /// An idle free robot with another's centre closer than this (0.09 m: bodies about 2 cm
     /// apart) steps `spread_step` (0.15 m) away from the goal's centre.
     pub crowded_within: f64,
+    /// How far a crowded idle robot steps away from the goal's centre, metres (0.15).
     pub spread_step: f64,
     /// A robot whose pair is next in line waits `stage_out` (0.1 m) past the footprint's edge
     /// on its lane, when it is farther than `stage_far` (0.4 m) from there (0: no staging).
     pub stage_out: f64,
+    /// A robot nearer than this to its waiting point stays where it is, metres (0.4).
     pub stage_far: f64,
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
@@ -86,14 +88,19 @@ impl Default for ScheduleSettings {
 pub struct Exec {
     /// Index into the plan's pairs.
     pub pair: usize,
+    /// The robot that docks: it drives to its goal pose relative to the anchor, and the rest of
+    /// its assembly follows it.
     pub mover: usize,
+    /// The robot of the pair's other side, which holds still (for a helper, the lone pilot).
     pub anchor: usize,
+    /// The tick the pair started; `pair_timeout_ticks` count from it.
     pub started_tick: u64,
     /// Size of the mover's assembly when the pair started.
     pub mover_size: usize,
     /// Progress watchdog: the mover's smallest distance to its goal pose so far (metres, plus
-    /// 5 cm per radian of heading error) and the tick it was reached.
+    /// 5 cm per radian of heading error).
     pub best_error: f64,
+    /// The tick `best_error` last shrank by 5 mm; `stall_ticks` count from it.
     pub best_tick: u64,
     /// The lane the mover arrives by (+1 forward, −1 reverse).
     pub approach: i8,
@@ -108,18 +115,26 @@ pub struct Exec {
 /// non-pilot's wheels doing the fine work (the paper's pilots move only coupled).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Helper {
+    /// The helper's goal slot, a neighbour of the pilot's.
     pub slot: usize,
+    /// The helper's connection point that meets the pilot.
     pub point: usize,
+    /// The pilot's connection point that `point` meets.
     pub pilot_point: usize,
+    /// The helper's goal pose relative to the pilot's, from their two slots in the goal.
     pub relative: Pose,
 }
 
 /// A pair that stopped without being done, and what the schedule did about it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Stall {
+    /// Index into the pairs of the plan executed then.
     pub pair: usize,
+    /// The pair's mover (see [`Exec::mover`]).
     pub mover: usize,
+    /// The pair's anchor (see [`Exec::anchor`]).
     pub anchor: usize,
+    /// The tick the pair stopped.
     pub tick: u64,
     /// `no progress` (the pose error did not shrink for `stall_ticks`), `timed out`,
     /// `blocked` (both corridors) or `derailed` (coupled to something else on the way).
@@ -133,6 +148,7 @@ pub struct Stall {
 /// What the schedule decided for one tick.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Directive {
+    /// Each robot's task this tick, scenario order.
     pub tasks: Vec<Task>,
     /// Assemblies (two or more coupled robots), members in ascending order.
     pub assemblies: Vec<Vec<usize>>,
@@ -186,6 +202,8 @@ pub struct Schedule {
 }
 
 impl Schedule {
+    /// Alg. 3 at its start for `plan` (Alg. 2's, for `goal`) and robots of `kinds` (scenario
+    /// order): every robot live and free, no pair counted done before the first update.
     pub fn new(
         goal: Goal,
         plan: Plan,
@@ -234,14 +252,18 @@ impl Schedule {
         self
     }
 
+    /// The plan being executed: the full plan, or the full plan re-grown without the slots of
+    /// robots whose agent is lost.
     pub fn plan(&self) -> &Plan {
         &self.plan
     }
 
+    /// C_exec: the pairs being executed.
     pub fn executing(&self) -> &[Exec] {
         &self.exec
     }
 
+    /// Alg. 3's busy flag per robot (scenario order): a robot of a pair in C_exec.
     pub fn busy(&self) -> &[bool] {
         &self.busy
     }

@@ -50,8 +50,9 @@ pub struct StepReport {
     pub step: StepKind,
     /// How it ended.
     pub outcome: StepOutcome,
-    /// Simulated time at which the step started and how long it ran, seconds.
+    /// Simulated time at which the step started, seconds.
     pub started_s: f64,
+    /// How long the step ran, seconds of simulated time.
     pub duration_s: f64,
     /// Why it failed or ran out of time; empty when done.
     pub note: String,
@@ -60,6 +61,7 @@ pub struct StepReport {
 /// What the sequence decided for one tick.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decision {
+    /// This tick's tasks and assemblies, and C_conn.
     pub directive: Directive,
     /// Robots whose couplings the world releases this tick (every tick of `decouple`).
     pub release: Vec<usize>,
@@ -68,12 +70,18 @@ pub struct Decision {
 /// The facts of a robot the coordinator needs besides its pose.
 #[derive(Debug, Clone)]
 pub struct SequenceSetup {
+    /// Each robot's kind, scenario order: its ground contacts decide the platform it stands on.
     pub kinds: Vec<RobotKind>,
+    /// The robots' body: C_conn, the decouple step's clearance and the ground contacts.
     pub body: BodyGeometry,
+    /// The ground: `cross` checks that its target and every robot end on one platform.
     pub terrain: Terrain,
     /// Distance between a robot's drive wheels, metres (for its ground contacts).
     pub wheel_base: f64,
+    /// Ticks per second: turns the steps' time limits into ticks and ticks into the reports'
+    /// seconds.
     pub rate_hz: f64,
+    /// ε of C_conn, metres: two connection points closer than this are connected.
     pub epsilon_conn: f64,
 }
 
@@ -94,6 +102,7 @@ pub struct Sequence {
 }
 
 impl Sequence {
+    /// A sequence that runs `steps` in order, the first from tick 0.
     pub fn new(steps: Vec<Step>, setup: SequenceSetup) -> Self {
         Self {
             steps,
@@ -117,6 +126,7 @@ impl Sequence {
         self.stopped || self.current >= self.steps.len()
     }
 
+    /// The reports of the steps that have finished, in order.
     pub fn reports(&self) -> &[StepReport] {
         &self.reports
     }
@@ -319,9 +329,8 @@ impl Sequence {
             if !cross {
                 return Ok(None);
             }
-            let platform = match self.setup.terrain.ground_at(target) {
-                Ground::Platform(k) => k,
-                _ => return Err("the target is not on a platform".into()),
+            let Ground::Platform(platform) = self.setup.terrain.ground_at(target) else {
+                return Err("the target is not on a platform".into());
             };
             return match (0..poses.len()).find(|&r| self.stands_on(r, &poses[r]) != Some(platform))
             {

@@ -1,7 +1,8 @@
 //! The vocabulary every PuzzleSwarm process speaks.
 //!
 //! - [`math`] aliases the nalgebra types and defines the planar [`Pose`] with SE(2) algebra.
-//! - [`ids`] holds the newtypes for robots, goal slots and connection points.
+//! - [`ids`] holds the newtypes for a robot's id ([`RobotId`]) and its index in scenario order
+//!   ([`RobotIndex`]).
 //! - [`geometry`] describes a robot body: its square outline and its connection points
 //!   (the paper's Fig. 2a: eight points, a knob and a hole on each side).
 //! - [`profile`] holds the calibrated actuation of each robot kind (paper §V–VI): k_v, k_ω,
@@ -31,7 +32,7 @@ pub mod terrain;
 pub use drive::{Pwm, Twist};
 pub use geometry::{BodyGeometry, ConnectionPoint, Gender};
 pub use goal::{Goal, GoalLayout};
-pub use ids::{PointId, RobotId, RobotIndex, SlotId};
+pub use ids::{RobotId, RobotIndex};
 pub use math::{Pose, Vec2, wrap_angle};
 pub use profile::{Polygon, RobotKind, RobotProfile};
 pub use scenario::{
