@@ -33,18 +33,31 @@ impl Message {
 /// Why bytes were not a message.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum DecodeError {
+    /// The bytes do not start with the magic `PZ`.
     #[error("not a PuzzleSwarm message (bad magic)")]
     BadMagic,
+    /// An encoding version other than [`VERSION`] (the version byte).
     #[error("encoding version {0} (this build speaks {VERSION})")]
     UnknownVersion(u8),
+    /// A message kind this version does not define (the kind byte).
     #[error("unknown message kind {0}")]
     UnknownKind(u8),
+    /// The bytes end inside a field, or a list's count promises more items than the bytes left
+    /// could hold.
     #[error("truncated: needed {needed} more bytes at offset {at}")]
-    Truncated { at: usize, needed: usize },
+    Truncated {
+        /// Offset of the field that did not fit, bytes from the start.
+        at: usize,
+        /// How many more bytes it needed.
+        needed: usize,
+    },
+    /// Bytes left over after the message (how many).
     #[error("{0} trailing bytes")]
     Trailing(usize),
+    /// A NaN or infinite number, in the named message part.
     #[error("non-finite number in {0}")]
     NonFinite(&'static str),
+    /// A flag, step kind, outcome or task tag out of range, in the named message part.
     #[error("invalid value in {0}")]
     Invalid(&'static str),
 }

@@ -39,6 +39,12 @@ fn drain(t: &mut dyn Transport) {
     while t.recv(Duration::from_millis(100)).expect("recv").is_some() {}
 }
 
+/// A subscriber receives what is published on its topic (subscribing twice does no harm) and
+/// nothing from a topic it never subscribed.
+///
+/// # Panics
+///
+/// If a backend call fails, or delivery does not happen so.
 pub fn delivers_to_subscribers_only(make: &mut dyn FnMut(usize) -> Box<dyn Transport>) {
     let mut a = make(0);
     let mut b = make(1);
@@ -55,6 +61,11 @@ pub fn delivers_to_subscribers_only(make: &mut dyn FnMut(usize) -> Box<dyn Trans
     }
 }
 
+/// Twenty messages of one publisher on one topic, 2 ms apart, all arrive, in the order sent.
+///
+/// # Panics
+///
+/// If a backend call fails, or a message is lost or reordered.
 pub fn keeps_order_of_one_publisher(make: &mut dyn FnMut(usize) -> Box<dyn Transport>) {
     let mut a = make(0);
     let mut b = make(1);
@@ -79,6 +90,12 @@ pub fn keeps_order_of_one_publisher(make: &mut dyn FnMut(usize) -> Box<dyn Trans
     );
 }
 
+/// A message one byte over [`MAX_MESSAGE_BYTES`] is refused with
+/// [`TransportError::TooLarge`]; one of exactly that size is delivered.
+///
+/// # Panics
+///
+/// If the oversized message is not refused, or the largest one is not delivered.
 pub fn refuses_oversized_messages(make: &mut dyn FnMut(usize) -> Box<dyn Transport>) {
     let mut a = make(0);
     let big = vec![0u8; MAX_MESSAGE_BYTES + 1];
@@ -92,6 +109,11 @@ pub fn refuses_oversized_messages(make: &mut dyn FnMut(usize) -> Box<dyn Transpo
     deliver(a.as_mut(), b.as_mut(), "puzzle/test/big", &limit);
 }
 
+/// `recv` on a quiet topic returns nothing, and only after (most of) its timeout.
+///
+/// # Panics
+///
+/// If a backend call fails, a message arrives, or `recv` returns early.
 pub fn recv_times_out_when_quiet(make: &mut dyn FnMut(usize) -> Box<dyn Transport>) {
     let mut a = make(0);
     a.subscribe("puzzle/test/quiet").unwrap();
@@ -114,6 +136,11 @@ fn wait_alive(t: &mut dyn Transport, name: &str, want: bool) {
     panic!("{name} alive should be {want} within {PATIENCE:?}");
 }
 
+/// A declared name is listed alive, by its holder and by others, until the holder is dropped.
+///
+/// # Panics
+///
+/// If declaring fails, or the name is not listed, or still listed, in time.
 pub fn liveness_follows_the_holder(make: &mut dyn FnMut(usize) -> Box<dyn Transport>) {
     let mut a = make(0);
     let mut b = make(1);
@@ -124,6 +151,12 @@ pub fn liveness_follows_the_holder(make: &mut dyn FnMut(usize) -> Box<dyn Transp
     wait_alive(a.as_mut(), "puzzle/test/alive/b", false);
 }
 
+/// Declaring a name another endpoint holds fails with [`TransportError::NameTaken`], and the
+/// first holder keeps it.
+///
+/// # Panics
+///
+/// If the second declaration is not refused, or the first holder loses the name.
 pub fn refuses_a_taken_name(make: &mut dyn FnMut(usize) -> Box<dyn Transport>) {
     let mut a = make(0);
     let mut b = make(1);

@@ -29,7 +29,9 @@ pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
 /// A message received on a subscribed topic.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Received {
+    /// The topic it arrived on.
     pub topic: String,
+    /// The message as published (a [`codec`] encoding, for the loops' topics).
     pub bytes: Vec<u8>,
 }
 
@@ -38,17 +40,32 @@ pub struct Received {
 pub enum TransportError {
     /// The message is larger than [`MAX_MESSAGE_BYTES`].
     #[error("message of {len} bytes exceeds the {max}-byte limit")]
-    TooLarge { len: usize, max: usize },
+    TooLarge {
+        /// The message's size, bytes.
+        len: usize,
+        /// The limit, bytes ([`MAX_MESSAGE_BYTES`]).
+        max: usize,
+    },
     /// A topic or liveness name the backend cannot use.
     #[error("invalid name {name:?}: {reason}")]
-    InvalidName { name: String, reason: String },
+    InvalidName {
+        /// The name as given.
+        name: String,
+        /// What the backend objects to.
+        reason: String,
+    },
     /// Another process already holds this liveness name.
     #[error("{name} is already alive in another process")]
-    NameTaken { name: String },
+    NameTaken {
+        /// The liveness name.
+        name: String,
+    },
     /// The backend failed (setup, I/O, peer).
     #[error("{backend}: {message}")]
     Backend {
+        /// Which backend: `iceoryx2` or `zenoh`.
         backend: &'static str,
+        /// What failed, as the backend reported it.
         message: String,
     },
 }

@@ -20,11 +20,16 @@ pub struct MemoryBus {
 }
 
 impl MemoryBus {
+    /// An empty bus: no endpoints, no one alive.
     pub fn new() -> Self {
         Self::default()
     }
 
     /// A new endpoint on this bus (one per simulated process).
+    ///
+    /// # Panics
+    ///
+    /// If the bus is poisoned: a thread panicked while it held the bus's lock.
     pub fn endpoint(&self) -> MemoryTransport {
         let mut g = self.inner.0.lock().expect("memory bus poisoned");
         let id = g.next_id;
