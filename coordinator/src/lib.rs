@@ -20,10 +20,6 @@ pub mod connections;
 pub mod lap;
 pub mod order;
 pub mod qp;
-// Two lines of `schedule` the pedantic subset flags (the `if !…` of `Schedule::replan` and the
-// lane index `Schedule::choose_lane` picks by `if`) stay as they are for now; once they are
-// rewritten, this allow goes.
-#[allow(clippy::if_not_else, clippy::bool_to_int_with_if)]
 pub mod schedule;
 pub mod sequence;
 

@@ -366,10 +366,7 @@ impl Schedule {
         self.busy = vec![false; n];
         self.replan_note = None;
         let lost: Vec<bool> = self.live.iter().map(|l| !l).collect();
-        if !lost.iter().any(|l| *l) {
-            self.plan = self.full_plan.clone();
-            self.in_goal = vec![true; n];
-        } else {
+        if lost.iter().any(|l| *l) {
             let reduced = self.reduced_root(comp).map(|root| {
                 self.full_plan
                     .without(&self.goal, &self.body, &lost, root)
@@ -415,6 +412,9 @@ impl Schedule {
                     };
                 }
             }
+        } else {
+            self.plan = self.full_plan.clone();
+            self.in_goal = vec![true; n];
         }
         self.index_pairs();
         let p = self.plan.pairs.len();
@@ -801,7 +801,7 @@ impl Schedule {
         let planned = if planned == 0 { 1 } else { planned };
         let cells = self.cells_of(slot);
         [planned, -planned].into_iter().find(|&a| {
-            let k = if a > 0 { 0 } else { 1 };
+            let k = usize::from(a < 0);
             let free = cells.iter().all(|&c| {
                 self.plan
                     .lanes
