@@ -7,11 +7,14 @@
 //! never panics: a receiver counts what it rejects and carries on.
 
 use crate::wire::{
-    Command, Directive, Header, Message, PoseFrame, RobotStatus, Status, StepRecord, UHat, UStar,
+    Command, Directive, Header, Message, PoseFrame, RobotStatus, Status, StepRecord, Stop, UHat,
+    UStar,
 };
 use puzzle_shared::{ConnPair, Pose, Pwm, RobotId, RobotIndex, StepKind, StepOutcome, Task, Twist};
 
-/// Encoding version; a decoder refuses any other. 6: a finished step carries its kind.
+/// Encoding version; a decoder refuses any other. 6: a finished step carries its kind. (Kind 7,
+/// the stop, came later without a new version: no layout changed, and a decoder that does not
+/// know the kind rejects it as unknown.)
 pub const VERSION: u8 = 6;
 const MAGIC: [u8; 2] = *b"PZ";
 const HEADER: usize = 24;
@@ -26,6 +29,7 @@ impl Message {
             Message::UStar(_) => 4,
             Message::Command(_) => 5,
             Message::Status(_) => 6,
+            Message::Stop(_) => 7,
         }
     }
 }
@@ -80,6 +84,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             w.f64(m.pwm.right);
         }
         Message::Status(m) => w.status(m),
+        Message::Stop(Stop) => {}
     }
     w.0
 }
@@ -129,6 +134,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
         }
         .into(),
         6 => r.status()?.into(),
+        7 => Stop.into(),
         k => return Err(DecodeError::UnknownKind(k)),
     };
     if r.at != bytes.len() {
@@ -698,6 +704,7 @@ mod tests {
                 ],
             }
             .into(),
+            Stop.into(),
         ]
     }
 
@@ -705,7 +712,7 @@ mod tests {
     fn round_trip_every_kind() {
         let samples = samples();
         let kinds: Vec<u8> = samples.iter().map(Message::kind).collect();
-        assert_eq!(kinds, vec![1, 2, 3, 4, 5, 6], "every kind is sampled");
+        assert_eq!(kinds, vec![1, 2, 3, 4, 5, 6, 7], "every kind is sampled");
         for (k, m) in samples.into_iter().enumerate() {
             let h = Header {
                 sender: 5,

@@ -50,6 +50,11 @@ pub fn agent_command(swarm: &str, robot: RobotId) -> String {
     format!("puzzle/{swarm}/agent/{robot}/command")
 }
 
+/// Anyone → world: the emergency stop (`puzzle stop`).
+pub fn emergency_stop(swarm: &str) -> String {
+    format!("puzzle/{swarm}/stop")
+}
+
 /// Liveness name of the world process.
 pub fn alive_world(swarm: &str) -> String {
     format!("puzzle/{swarm}/alive/world")

@@ -8,6 +8,7 @@
 //! | coordinator → agents | [`Directive`], [`UStar`] (and [`Status`] to anyone asking) |
 //! | agent → coordinator (and its followers) | [`UHat`] |
 //! | agent → world | [`Command`] |
+//! | anyone → world | [`Stop`] |
 //!
 //! Robots are named two ways and the types keep them apart: a [`RobotId`] (the scenario file's
 //! id: topics, liveness names, logs) and a [`RobotIndex`] (the robot's place in scenario order:
@@ -20,6 +21,8 @@ use puzzle_shared::{ConnPair, Pose, Pwm, RobotId, RobotIndex, StepKind, StepOutc
 pub const WORLD_SENDER: u32 = u32::MAX;
 /// The sender field of every message the coordinator sends.
 pub const COORDINATOR_SENDER: u32 = u32::MAX - 1;
+/// The sender field of an emergency stop (`puzzle stop`).
+pub const STOP_SENDER: u32 = u32::MAX - 2;
 
 /// Who sent a message, its sequence number and the tick it belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,6 +50,8 @@ pub enum Message {
     UHat(UHat),
     /// Agent → world.
     Command(Command),
+    /// Anyone → world: the emergency stop.
+    Stop(Stop),
 }
 
 // ---- world → all ----
@@ -187,6 +192,13 @@ pub struct Command {
     pub pwm: Pwm,
 }
 
+// ---- anyone → world ----
+
+/// The emergency stop (`puzzle stop`, from any host): the world brakes every robot and ends
+/// the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stop;
+
 macro_rules! into_message {
     ($($body:ident),*) => {$(
         impl From<$body> for Message {
@@ -196,4 +208,4 @@ macro_rules! into_message {
         }
     )*};
 }
-into_message!(PoseFrame, Directive, UStar, Status, UHat, Command);
+into_message!(PoseFrame, Directive, UStar, Status, UHat, Command, Stop);

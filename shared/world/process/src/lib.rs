@@ -1,12 +1,15 @@
 //! The world process, beside the simulated world (`puzzle-world`): the world's part of a tick
-//! ([`WorldRole`], which `puzzle simulate` calls too), its loop over a transport
+//! ([`WorldRole`], which `puzzle simulate` calls too), the [`Bodies`] its loop steps (the
+//! simulated ones, or real robots behind `puzzle-hardware`), its loop over a transport
 //! ([`run_world`]: lock-step and real time as two strategies) and what a run reports
 //! ([`WorldReport`], with the [`Summary`] `puzzle simulate` prints too).
 
+mod bodies;
 mod process_loop;
 mod role;
 mod summary;
 
-pub use process_loop::{WorldReport, run_world};
+pub use bodies::{Bodies, BodyCounts};
+pub use process_loop::{WorldReport, run_world, run_world_on};
 pub use role::WorldRole;
 pub use summary::{Summary, Trajectory};

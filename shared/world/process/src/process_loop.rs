@@ -1,7 +1,9 @@
 //! The world process's loop: it owns the bodies and the clock. Each tick it publishes the pose
 //! frame, collects the tick's commands and directive — [`LockStep`] waits for every live
-//! agent, [`RealTime`] takes what came within the control period — and steps the bodies.
+//! agent, [`RealTime`] takes what came within the control period — and steps the bodies
+//! ([`Bodies`]: simulated, or real robots).
 
+use crate::bodies::Bodies;
 use crate::role::WorldRole;
 use crate::summary::{Summary, Trajectory};
 use puzzle_coordinator::StepReport;
@@ -39,6 +41,8 @@ pub struct WorldReport {
     /// The goal formed without the robots in `left_out` (the whole goal when it is empty).
     pub formed_without_left_out: bool,
     pub dropped: Dropped,
+    /// The run ended on an emergency stop (`puzzle stop`) or an interrupt.
+    pub stopped: bool,
 }
 
 /// What the world knows of the coordinator's latest directive.
@@ -107,11 +111,11 @@ struct TickInbox {
 }
 
 /// The world process's state between ticks.
-struct WorldLoop<'a, 't> {
+struct WorldLoop<'a, 't, 'b> {
     s: &'a Scenario,
     cfg: &'a LoopSettings,
     ep: Endpoint<'t>,
-    world: WorldRole,
+    world: &'b mut dyn Bodies,
     ids: Vec<RobotId>,
     frames: String,
     missed: u64,
@@ -123,17 +127,31 @@ struct WorldLoop<'a, 't> {
     /// Since when no coordinator has been alive (lock-step holds its clock meanwhile).
     coordinator_gone: Option<Instant>,
     trajectory: Trajectory,
+    /// An emergency stop came (the bodies are braked; the run ends after this tick).
+    stopped: bool,
 }
 
-/// The world process: owns the bodies and the clock.
+/// The world process over the simulated bodies: owns them and the clock.
 pub fn run_world(
     s: &Scenario,
     t: &mut dyn Transport,
     cfg: &LoopSettings,
+    progress: impl FnMut(u64, u32, u32),
+) -> Result<WorldReport, LoopError> {
+    run_world_on(s, t, cfg, &mut WorldRole::new(s), progress)
+}
+
+/// The world process over any bodies (real robots: `puzzle world --hardware`). Real robots
+/// run in real time only: their clock cannot be held.
+pub fn run_world_on(
+    s: &Scenario,
+    t: &mut dyn Transport,
+    cfg: &LoopSettings,
+    bodies: &mut dyn Bodies,
     mut progress: impl FnMut(u64, u32, u32),
 ) -> Result<WorldReport, LoopError> {
     let started_at = Instant::now();
-    let mut w = WorldLoop::new(s, t, cfg)?;
+    let mut w = WorldLoop::new(s, t, cfg, bodies)?;
     w.await_quorum()?;
     let startup = started_at.elapsed();
     let max_ticks = s.max_ticks();
@@ -151,6 +169,8 @@ pub fn run_world(
             Clock::RealTime => real_time.collect(&mut w, &mut inbox)?,
         }
         if w.seen.over
+            || w.stopped
+            || w.world.interrupted()
             || w.coordinator_gone
                 .is_some_and(|t| t.elapsed() > cfg.startup_patience)
         {
@@ -176,11 +196,12 @@ pub fn run_world(
     Ok(w.report(tick, startup))
 }
 
-impl<'a, 't> WorldLoop<'a, 't> {
+impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
     fn new(
         s: &'a Scenario,
         t: &'t mut dyn Transport,
         cfg: &'a LoopSettings,
+        world: &'b mut dyn Bodies,
     ) -> Result<Self, LoopError> {
         let ids = robot_ids(s);
         t.declare_alive(&names::alive_world(&cfg.swarm))?;
@@ -188,12 +209,13 @@ impl<'a, 't> WorldLoop<'a, 't> {
             t.subscribe(&names::agent_command(&cfg.swarm, id))?;
         }
         t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
+        t.subscribe(&names::emergency_stop(&cfg.swarm))?;
         let n = ids.len();
         Ok(Self {
             s,
             cfg,
             ep: Endpoint::new(t, WORLD_SENDER, scenario_hash(s), cfg.spin),
-            world: WorldRole::new(s),
+            world,
             ids,
             frames: names::world_poses(&cfg.swarm),
             missed: 0,
@@ -203,6 +225,7 @@ impl<'a, 't> WorldLoop<'a, 't> {
             newest: vec![None; n],
             coordinator_gone: None,
             trajectory: Trajectory::default(),
+            stopped: false,
         })
     }
 
@@ -214,7 +237,7 @@ impl<'a, 't> WorldLoop<'a, 't> {
         let mut arrived = Instant::now();
         let mut present = 0;
         let mut said = Instant::now() - Duration::from_secs(60);
-        while arrived.elapsed() < cfg.quorum_patience {
+        while arrived.elapsed() < cfg.quorum_patience && !self.world.interrupted() {
             let (live, has_coordinator) = live_agents(&mut *self.ep.t, &cfg.swarm, ids)?;
             let now_present = live.iter().filter(|l| **l).count() + has_coordinator as usize;
             if now_present > present {
@@ -248,15 +271,19 @@ impl<'a, 't> WorldLoop<'a, 't> {
         self.trajectory.poses.push(self.world.poses());
     }
 
-    /// Publishes the tick's pose frame, with which agents are alive now.
+    /// Publishes the tick's pose frame, with which agents are alive now (and whose robots the
+    /// bodies can drive: a robot the tracker lost is not available, as if its agent were gone).
     fn begin_tick(&mut self, tick: u64) -> Result<TickInbox, LoopError> {
-        let live = LiveAgents::new(&mut *self.ep.t, &self.cfg.swarm, &self.ids)?;
+        let mut live = LiveAgents::new(&mut *self.ep.t, &self.cfg.swarm, &self.ids)?;
+        for (l, a) in live.live.iter_mut().zip(self.world.available()) {
+            *l &= a;
+        }
         let frame = Message::from(PoseFrame {
             scenario_hash: self.ep.hash,
             lockstep: self.cfg.clock == Clock::LockStep,
             poses: self.world.poses(),
             live: live.live.clone(),
-            fallen: self.world.world.fallen().to_vec(),
+            fallen: self.world.fallen(),
         });
         self.ep.send(&self.frames, tick, &frame)?;
         Ok(TickInbox {
@@ -275,6 +302,14 @@ impl<'a, 't> WorldLoop<'a, 't> {
             Event::Msg(h, Message::Command(c)) => self.on_command(inbox, &h, c),
             Event::Msg(h, Message::Directive(d)) if h.tick == inbox.tick => {
                 self.on_directive(inbox, d);
+                false
+            }
+            Event::Msg(_, Message::Stop(_)) => {
+                if !self.stopped {
+                    tracing::warn!("emergency stop: every robot brakes, the run ends");
+                    self.world.emergency_stop();
+                    self.stopped = true;
+                }
                 false
             }
             _ => {
@@ -298,6 +333,9 @@ impl<'a, 't> WorldLoop<'a, 't> {
                 self.latency.push(inbox.sent.elapsed().as_micros() as u64);
             }
             inbox.pwm[k] = Some(p);
+            if !self.stopped {
+                self.world.command(k, tick, p);
+            }
         } else {
             self.ep.dropped.stale += 1;
         }
@@ -325,7 +363,7 @@ impl<'a, 't> WorldLoop<'a, 't> {
         let n = self.ids.len();
         let robots: Vec<usize> = release.iter().map(|r| r.get()).filter(|&r| r < n).collect();
         if !robots.is_empty() {
-            self.world.world.release(&robots);
+            self.world.release(&robots);
         }
         self.seen = Progress {
             formed,
@@ -342,11 +380,11 @@ impl<'a, 't> WorldLoop<'a, 't> {
     fn step(&mut self, inbox: &TickInbox) {
         let stale_ticks = (self.cfg.stale_after.as_secs_f64() / self.s.dt()).floor() as u64;
         let reuse = self.cfg.clock == Clock::RealTime;
-        let pwm: Vec<Pwm> = (0..self.ids.len())
+        let pwm: Vec<Option<Pwm>> = (0..self.ids.len())
             .map(|k| {
-                inbox.pwm[k].unwrap_or_else(|| match self.newest[k] {
-                    Some((t, p)) if reuse && inbox.tick.saturating_sub(t) <= stale_ticks => p,
-                    _ => Pwm::default(),
+                inbox.pwm[k].or(match self.newest[k] {
+                    Some((t, p)) if reuse && inbox.tick.saturating_sub(t) <= stale_ticks => Some(p),
+                    _ => None,
                 })
             })
             .collect();
@@ -357,7 +395,7 @@ impl<'a, 't> WorldLoop<'a, 't> {
     fn report(mut self, ticks: u64, startup: Duration) -> WorldReport {
         let s = self.s;
         self.sample(ticks);
-        let stats = self.world.world.stats();
+        let stats = self.world.counts();
         let sim_time_s = (ticks as f64 * s.dt() * 1e6).round() / 1e6;
         let steps = step_reports(&s.sequence(), &self.seen, sim_time_s);
         let summary = Summary {
@@ -372,7 +410,7 @@ impl<'a, 't> WorldLoop<'a, 't> {
             releases: stats.releases,
             collisions: stats.collisions,
             falls: stats.falls,
-            latched_pairs: self.world.world.couplings().len(),
+            latched_pairs: stats.latched,
             final_poses: self.world.poses().iter().map(|p| p.to_array()).collect(),
             stalls: Vec::new(),
             completed: self.seen.over && self.seen.completed,
@@ -389,6 +427,7 @@ impl<'a, 't> WorldLoop<'a, 't> {
             formed_without_left_out: self.seen.formed,
             left_out: self.seen.left_out,
             dropped: self.ep.dropped,
+            stopped: self.stopped || self.world.interrupted(),
         }
     }
 }
@@ -398,7 +437,7 @@ impl<'a, 't> WorldLoop<'a, 't> {
 struct LockStep;
 
 impl LockStep {
-    fn collect(w: &mut WorldLoop<'_, '_>, inbox: &mut TickInbox) -> Result<(), LoopError> {
+    fn collect(w: &mut WorldLoop<'_, '_, '_>, inbox: &mut TickInbox) -> Result<(), LoopError> {
         let (cfg, n, tick) = (w.cfg, w.ids.len(), inbox.tick);
         let mut started = Instant::now();
         let mut last_send = Instant::now();
@@ -464,7 +503,11 @@ impl RealTime {
         self.t0 + self.period.mul_f64((tick + 1) as f64)
     }
 
-    fn collect(&self, w: &mut WorldLoop<'_, '_>, inbox: &mut TickInbox) -> Result<(), LoopError> {
+    fn collect(
+        &self,
+        w: &mut WorldLoop<'_, '_, '_>,
+        inbox: &mut TickInbox,
+    ) -> Result<(), LoopError> {
         let n = w.ids.len();
         let step_at = self.step_at(inbox.tick);
         // Messages taken after the period ended, while taking what had come.
@@ -508,7 +551,7 @@ impl RealTime {
 
     /// Counts the tick's missing commands, and restarts the clock from now when the world fell
     /// more than a period behind rather than step the missed ticks back to back.
-    fn after_tick(&mut self, w: &mut WorldLoop<'_, '_>, inbox: &TickInbox) {
+    fn after_tick(&mut self, w: &mut WorldLoop<'_, '_, '_>, inbox: &TickInbox) {
         let n = w.ids.len();
         w.missed += (0..n)
             .filter(|&k| inbox.live[k] && inbox.pwm[k].is_none())
