@@ -36,6 +36,11 @@ pub enum Command {
     Agent(AgentArgs),
     /// Ask a running swarm how it is doing (read off the bus from its coordinator).
     Status(StatusArgs),
+    /// Emergency stop: the world brakes every robot and ends the run (from any host).
+    Stop(StopArgs),
+    /// Emulate a hardware file's robots and tracker: the simulated bodies behind the PuzzleBot
+    /// firmware's TCP protocol and a NatNet stream, for `world --hardware` without a lab.
+    Emulate(EmulateArgs),
     /// Remove what killed processes left of a swarm's iceoryx2 files on this host (never a live
     /// process's).
     Clean(CleanArgs),
@@ -219,8 +224,61 @@ pub struct WorldArgs {
     pub plot: Option<PathBuf>,
     /// Step only when every live agent has answered (deterministic, faster than real time)
     /// instead of on the wall clock at the scenario's control rate.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "hardware")]
     pub lockstep: bool,
+    /// Drive real robots instead of simulated bodies: the hardware file names the pose
+    /// source and each robot's link (README, "Real robots").
+    #[arg(long, value_name = "HW.toml")]
+    pub hardware: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct StopArgs {
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    /// Send the stop every 10 ms for this long, ms.
+    #[arg(long, default_value_t = 500)]
+    pub for_ms: u64,
+}
+
+#[derive(Args, Debug)]
+pub struct EmulateArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArg,
+    /// The hardware file whose robots and tracker to emulate.
+    #[arg(long, value_name = "HW.toml")]
+    pub hardware: PathBuf,
+    /// Where `puzzle stop` is watched for (to mark it in the timeline).
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    /// Write the timeline (JSON lines, µs of the emulator's clock): every PWM each robot
+    /// applied, staged losses, stops seen.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// One-way Wi-Fi delay, ms.
+    #[arg(long, default_value_t = 3.0)]
+    pub delay_ms: f64,
+    /// Half-width of the delay's uniform jitter, ms.
+    #[arg(long, default_value_t = 2.0)]
+    pub jitter_ms: f64,
+    /// Standard deviation of the tracker's position noise, mm.
+    #[arg(long, default_value_t = 0.3)]
+    pub noise_mm: f64,
+    /// Standard deviation of the tracker's heading noise, degrees.
+    #[arg(long, default_value_t = 0.1)]
+    pub noise_deg: f64,
+    /// Chance that a body is missing from a tracker frame.
+    #[arg(long, default_value_t = 0.01)]
+    pub dropout: f64,
+    /// The tracker loses robot ID from FROM seconds (until UNTIL): ID@FROM or ID@FROM-UNTIL.
+    #[arg(long, value_name = "ID@FROM[-UNTIL]")]
+    pub lose: Vec<String>,
+    /// Seed of the delays, the noise and the dropouts.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop after this many seconds (default: on SIGINT or SIGTERM).
+    #[arg(long)]
+    pub seconds: Option<f64>,
 }
 
 #[derive(Args, Debug)]
@@ -276,8 +334,11 @@ pub struct RunArgs {
     #[arg(long)]
     pub swarm: Option<String>,
     /// Replace the start poses with seeded random ones, as `simulate --random-starts` does.
-    #[arg(long, value_name = "SEED")]
+    #[arg(long, value_name = "SEED", conflicts_with = "hardware")]
     pub random_starts: Option<u64>,
+    /// The world drives real robots (or their emulators) named in this hardware file.
+    #[arg(long, value_name = "HW.toml", conflicts_with = "lockstep")]
+    pub hardware: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]

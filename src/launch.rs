@@ -34,6 +34,8 @@ pub struct RunOptions {
     pub swarm: Option<String>,
     /// Seeded random starts instead of the scenario's.
     pub random_starts: Option<u64>,
+    /// The world drives the robots of this hardware file (real or emulated).
+    pub hardware: Option<PathBuf>,
 }
 
 /// Children that are killed and reaped however the run ends.
@@ -89,6 +91,7 @@ struct Launch {
     /// zenoh: the world's endpoints, and every other process's.
     world_endpoints: Vec<String>,
     peer_endpoints: Vec<String>,
+    hardware: Option<PathBuf>,
 }
 
 impl Launch {
@@ -132,6 +135,9 @@ impl Launch {
         world.push("--json".into());
         if lockstep {
             world.push("--lockstep".into());
+        }
+        if let Some(h) = &self.hardware {
+            world.extend(["--hardware".to_string(), h.display().to_string()]);
         }
         if let Some(p) = picture {
             world.extend(["--plot".to_string(), p.display().to_string()]);
@@ -244,6 +250,7 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
         swarm: swarm.clone(),
         world_endpoints,
         peer_endpoints,
+        hardware: a.hardware.clone(),
     };
     let clock = if a.lockstep { "lock-step" } else { "real time" };
     if !a.json {
@@ -291,6 +298,9 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
             "dropped",
         ] {
             v[key] = raw[key].clone();
+        }
+        if !raw["hardware"].is_null() {
+            v["hardware"] = raw["hardware"].clone();
         }
         writeln!(out, "{v}").map_err(io)?;
     } else {

@@ -7,6 +7,7 @@
 //!   runs the ticks all in one process (the closed loop);
 //! - [`procs`]: the process subcommands (`world`, `coordinator`, `agent`, `status`, `clean`);
 //!   [`launch`]: `run`, the local swarm launcher; [`bench`]: the transport benchmark;
+//!   [`hardware`]: real robots (`world --hardware`, `emulate`, `stop`);
 //! - [`plot`]: pictures; [`experiment`] (gap crossing) and [`formation`] (formation at scale);
 //! - [`cli`]: the arguments; [`commands`]: each subcommand's arguments turned into the plain
 //!   options of the module that runs it; [`input`]: the scenario and the failure every
@@ -20,6 +21,7 @@ pub mod cli;
 pub mod commands;
 pub mod experiment;
 pub mod formation;
+pub mod hardware;
 pub mod input;
 pub mod launch;
 pub mod plot;

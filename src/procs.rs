@@ -5,13 +5,15 @@
 
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label};
 use crate::plot;
-use crate::runtime::{Clock, LoopSettings, run_coordinator, run_world};
+use crate::roles::WorldRole;
+use crate::runtime::{Clock, LoopSettings, run_coordinator, run_world_on};
 use puzzle_process::{check_swarm, process_settings};
 use puzzle_shared::RobotId;
 use puzzle_transport::codec::decode;
 use puzzle_transport::ice::IceConfig;
 use puzzle_transport::names;
 use puzzle_transport::wire::{Message, Status};
+use puzzle_world_process::Bodies;
 use std::io::Write;
 
 pub use puzzle_process::{TransportKind, TransportOptions, open_transport as make_transport};
@@ -37,6 +39,8 @@ pub struct WorldOptions {
     /// Where to draw the trajectories.
     pub plot: Option<PathBuf>,
     pub lockstep: bool,
+    /// Real robots behind this hardware file instead of the simulated bodies.
+    pub hardware: Option<PathBuf>,
 }
 
 /// `status`'s options.
@@ -91,6 +95,20 @@ pub fn cmd_world(
     if let Some(p) = &a.plot {
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
+    if a.hardware.is_some() && a.lockstep {
+        return Err(Failure::bad_input(
+            "--lockstep: real robots cannot wait for the agents, they run in real time",
+        ));
+    }
+    let mut hardware = match &a.hardware {
+        Some(p) => Some(crate::hardware::start_bodies(&s, p, err)?),
+        None => None,
+    };
+    let mut simulated = WorldRole::new(&s);
+    let bodies: &mut dyn Bodies = match hardware.as_mut() {
+        Some(h) => h,
+        None => &mut simulated,
+    };
     let mut t = make_transport(&a.process.transport)?;
     let cfg = LoopSettings {
         clock: if a.lockstep {
@@ -110,7 +128,7 @@ pub fn cmd_world(
     );
     // Progress goes to stderr (the report, JSON or not, to stdout), every 5 s simulated.
     let every = (5.0 * s.world.control_rate_hz).round().max(1.0) as u64;
-    let report = run_world(&s, t.as_mut(), &cfg, |tick, done, goal| {
+    let report = run_world_on(&s, t.as_mut(), &cfg, bodies, |tick, done, goal| {
         if tick % every == 0 {
             let _ = writeln!(
                 err,
@@ -120,8 +138,17 @@ pub fn cmd_world(
         }
     })
     .map_err(Failure::from)?;
+    let hardware_report = hardware.as_ref().map(|h| h.report());
+    drop(hardware); // every robot brakes
     drop(t);
     remove_dead_nodes(&a.process.transport, err);
+    if let Some(h) = &hardware_report {
+        let _ = writeln!(
+            err,
+            "hardware: {}",
+            serde_json::to_string(h).expect("report serialises")
+        );
+    }
     if let Some(p) = &a.plot {
         plot::write(p, &s, &report.trajectory, &[]).map_err(|e| Failure {
             code: 1,
@@ -129,7 +156,11 @@ pub fn cmd_world(
         })?;
     }
     let line = if a.json {
-        serde_json::to_string(&report).expect("report serialises")
+        let mut v = serde_json::to_value(&report).expect("report serialises");
+        if let Some(h) = &hardware_report {
+            v["hardware"] = serde_json::to_value(h).expect("report serialises");
+        }
+        v.to_string()
     } else {
         let m = &report.summary;
         format!(

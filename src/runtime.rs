@@ -39,4 +39,4 @@ pub use puzzle_coordinator_process::run_coordinator;
 pub use puzzle_process::{
     Clock, Dropped, Latency, LoopError, LoopSettings, WARM_UP_TICKS, WARM_UP_TIMEOUT, scenario_hash,
 };
-pub use puzzle_world_process::{WorldReport, run_world};
+pub use puzzle_world_process::{WorldReport, run_world, run_world_on};

@@ -2,6 +2,7 @@
 
 mod cli;
 mod formation;
+mod hardware;
 mod pilots;
 mod processes;
 mod recovery;

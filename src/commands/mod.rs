@@ -4,6 +4,7 @@
 //! their own; none of the modules they call imports the CLI.
 
 mod common;
+mod emulate;
 mod experiment;
 mod generate;
 mod plan;
@@ -32,6 +33,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 lockstep: a.lockstep,
                 swarm: a.swarm,
                 random_starts: a.random_starts,
+                hardware: a.hardware,
             },
             out,
             err,
@@ -42,6 +44,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 json: a.json,
                 plot: a.plot,
                 lockstep: a.lockstep,
+                hardware: a.hardware,
             },
             out,
             err,
@@ -57,6 +60,12 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             out,
         ),
         Command::Clean(a) => crate::procs::cmd_clean(a.swarm.as_deref(), out),
+        Command::Stop(a) => crate::hardware::cmd_stop(
+            &transport_options(a.transport),
+            std::time::Duration::from_millis(a.for_ms),
+            out,
+        ),
+        Command::Emulate(a) => emulate::run(a, out, err),
         Command::Generate(a) => generate::run(&a, out),
         Command::Bench(a) => crate::bench::cmd_bench(
             &BenchOptions {
