@@ -140,9 +140,10 @@ pub fn window_command(
     Some(best.map_or([0.0, 0.0], |(_, u)| u))
 }
 
-/// Gap below which a mover may not close in on a body it is not docking with, metres, and how
-/// far ahead (seconds) its command is rolled out to see whether it would.
+/// Gap below which a mover may not close in on a body it is not docking with, metres.
 pub const GUARD_GAP: f64 = 0.003;
+/// How far ahead a mover's command is rolled out to see whether it would, seconds: a little
+/// more than the noise and the mimic's one-tick lag can carry a body in.
 pub const GUARD_HORIZON: f64 = 0.08;
 
 /// Keeps a mover (its rigid assembly's bodies `movers`, whose twist `u` is that of the point
