@@ -4,10 +4,10 @@
 //! timeline, in its own clock: every PWM each robot applied, the losses it staged and the
 //! emergency stop as it saw it.
 
-use crate::util::{bounded_output, puzzle_bounded, scenario_path, stderr, stdout};
+use crate::util::{bounded_output, puzzle_bounded, scenario_path, spawn_puzzle, stderr, stdout};
 use puzzle_transport::ice::IceConfig;
 use serde_json::Value;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 /// Every wait here ends by then: longer means hung.
@@ -49,14 +49,7 @@ struct Running(Option<Child>);
 
 impl Running {
     fn start(args: &[&str]) -> Self {
-        let c = Command::new(env!("CARGO_BIN_EXE_puzzle"))
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("puzzle starts");
-        Self(Some(c))
+        Self(Some(spawn_puzzle(args)))
     }
 
     /// SIGTERM (the emulator flushes its timeline and reports), then its output.

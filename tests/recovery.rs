@@ -11,7 +11,7 @@ use puzzle_transport::ice::{IceConfig, IceTransport};
 use puzzle_transport::names;
 use puzzle_transport::wire::{self, Header, Message, PoseFrame};
 use serde_json::Value;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Output};
 use std::time::{Duration, Instant};
 
 /// Every wait of these tests ends here at the latest; a test that needs longer has hung.
@@ -91,13 +91,7 @@ impl Swarm {
     }
 
     fn spawn(args: &[String]) -> Proc {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_puzzle"))
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("puzzle starts");
+        let mut child = crate::util::spawn_puzzle(args);
         // Read the process's output as it comes, so that a chatty process never blocks on a
         // full pipe while nobody waits for it.
         let drain = |mut pipe: Box<dyn std::io::Read + Send>| {

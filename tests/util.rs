@@ -68,16 +68,21 @@ pub fn write(dir: &Path, name: &str, text: &str) -> String {
     p.display().to_string()
 }
 
-/// Runs `puzzle` with `args` and a watchdog: a run that outlives `limit` is killed, reaped and
-/// fails the test. Returns the output and the child's pid.
-pub fn puzzle_bounded(args: &[&str], limit: std::time::Duration) -> (Output, u32) {
-    let child = Command::new(env!("CARGO_BIN_EXE_puzzle"))
+/// Starts `puzzle` with `args`: no stdin, stdout and stderr piped for the caller to read.
+pub fn spawn_puzzle<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_puzzle"))
         .args(args)
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
-        .expect("puzzle starts");
+        .expect("puzzle starts")
+}
+
+/// Runs `puzzle` with `args` and a watchdog: a run that outlives `limit` is killed, reaped and
+/// fails the test. Returns the output and the child's pid.
+pub fn puzzle_bounded(args: &[&str], limit: std::time::Duration) -> (Output, u32) {
+    let child = spawn_puzzle(args);
     let pid = child.id();
     (
         bounded_output(child, &format!("puzzle {args:?}"), limit),
