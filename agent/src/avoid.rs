@@ -28,6 +28,10 @@ pub struct AvoidParams {
     /// the robot's (0.04) and the goal farther than `open_goal`: elsewhere plain pursuit steers
     /// better (it settles on the goal, where a window's one-second arcs overshoot).
     pub crowded: f64,
+    /// Once steering, the window keeps steering until every obstacle is `crowded + release`
+    /// away (0.02): with one threshold, a robot at it alternates tick by tick between the
+    /// window (which backs away) and pursuit (which drives back in) and never leaves.
+    pub release: f64,
     /// Within this of its goal the robot is left to plain pursuit, crowded or not (0.08).
     pub open_goal: f64,
 }
@@ -40,6 +44,7 @@ impl Default for AvoidParams {
             margin: 0.004,
             near: 0.3,
             crowded: 0.04,
+            release: 0.02,
             open_goal: 0.08,
         }
     }
@@ -65,12 +70,14 @@ pub fn roll(p: &Pose, v: f64, w: f64, t: f64) -> Pose {
 /// The best command toward `goal` that keeps the robot's bounding circle clear of every
 /// obstacle's over the horizon (an obstacle already closer may only get farther), or `None`
 /// when the robot is not crowded or is close to its goal (plain pursuit will do). Stands still
-/// when no candidate is safe.
+/// when no candidate is safe. `engaged`: the window steered last tick (it then lets go only
+/// past `crowded + release`).
 pub fn window_command(
     me: &MoverBody<'_>,
     goal: Vec2,
     obstacles: &[Obstacle<'_>],
     params: &AvoidParams,
+    engaged: bool,
 ) -> Option<[f64; 2]> {
     let p = me.pose;
     let r = me.profile.body.circumradius();
@@ -83,9 +90,10 @@ pub fn window_command(
         })
         .collect();
     let d_goal = (goal - p.position()).norm();
+    let within = params.crowded + if engaged { params.release } else { 0.0 };
     let crowded = near
         .iter()
-        .any(|&(c, keep, _)| (c - p.position()).norm() - keep < params.crowded);
+        .any(|&(c, keep, _)| (c - p.position()).norm() - keep < within);
     if !crowded || d_goal < params.open_goal {
         return None;
     }
@@ -234,6 +242,7 @@ mod tests {
             Vec2::new(-0.5, 0.0),
             &obstacles,
             &AvoidParams::default(),
+            false,
         )
         .expect("obstacles are near");
         assert!(u[0] < 0.0, "reverses out: {u:?}");
@@ -244,10 +253,42 @@ mod tests {
             Vec2::new(0.5, 0.0),
             &obstacles,
             &AvoidParams::default(),
+            false,
         )
         .unwrap();
         let q = roll(&me.pose, u[0], u[1], 1.0);
         assert!(q.distance(&others[0]) >= gap - 0.01 - 1e-9);
+    }
+
+    #[test]
+    fn the_window_lets_go_only_well_clear_of_the_crowd() {
+        let np = RobotProfile::non_pilot();
+        let me = MoverBody {
+            pose: Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            profile: &np,
+        };
+        let params = AvoidParams::default();
+        // A neighbour whose bounding circle is 1 cm beyond the window's threshold, the goal
+        // away to the side.
+        let keep = 2.0 * np.body.circumradius() + params.margin;
+        let other = Pose::new(0.0, keep + params.crowded + 0.01, 0.0);
+        let obstacles = [Obstacle {
+            index: 1,
+            pose: other,
+            profile: &np,
+        }];
+        let goal = Vec2::new(0.3, 0.0);
+        // Not steering yet: plain pursuit will do there.
+        assert!(window_command(&me, goal, &obstacles, &params, false).is_none());
+        // Steering since last tick: it keeps steering (with one threshold, a robot at it
+        // alternates between the two every tick and stays where it is).
+        assert!(window_command(&me, goal, &obstacles, &params, true).is_some());
+        // Past the release distance too, it lets go.
+        let far = [Obstacle {
+            pose: Pose::new(0.0, keep + params.crowded + params.release + 0.01, 0.0),
+            ..obstacles[0]
+        }];
+        assert!(window_command(&me, goal, &far, &params, true).is_none());
     }
 
     #[test]

@@ -83,6 +83,12 @@ pub struct DockParams {
     /// A leader that moved less than this in 100 ticks of the approach is pressed against
     /// something (0.002; less for a slow assembly).
     pub stuck_move: f64,
+    /// The final approach starts at least this far beyond the staging distance (0.01): the
+    /// axis-tracking law's run-up to reach it aligned.
+    pub run_up: f64,
+    /// Largest heading error off the docking axis, radians, with which the final approach may
+    /// start (0.9).
+    pub entry_heading_error: f64,
 }
 
 impl Default for DockParams {
@@ -109,6 +115,8 @@ impl Default for DockParams {
             max_lateral_error: 0.003,
             max_heading_error: 5f64.to_radians(),
             stuck_move: 0.002,
+            run_up: 0.01,
+            entry_heading_error: 0.9,
         }
     }
 }
@@ -176,6 +184,8 @@ pub struct DockState {
     pub last_sign: f64,
     /// Sign of the last commanded v (along the robot's heading).
     pub last_v_sign: f64,
+    /// The dynamic window steered the last approach tick (see [`crate::avoid::window_command`]).
+    pub windowed: bool,
 }
 
 /// A usable corridor into a target and its staging distance.
@@ -440,8 +450,8 @@ fn advance_phase(
         Phase::Approach
             if in_corridor
                 && lateral.abs() < 0.012
-                && psi.abs() < 0.9
-                && along < -(state.stage + 0.01) =>
+                && psi.abs() < params.entry_heading_error
+                && along < -(state.stage + params.run_up) =>
         {
             state.phase = Phase::Final;
             state.best_along = along;
@@ -538,9 +548,11 @@ fn approach_command(
                 target_point,
                 obstacles,
                 &crate::avoid::AvoidParams::default(),
+                state.windowed,
             )
         })
         .flatten();
+    state.windowed = crowd.is_some();
     if let Some([v, w]) = crowd {
         if v != 0.0 {
             state.last_v_sign = v.signum();
@@ -680,6 +692,8 @@ fn pursue(sign: &mut f64, err: f64, profile: &RobotProfile, params: &DockParams)
 pub struct GotoState {
     /// +1 forward, −1 reverse, chosen with hysteresis.
     pub sign: f64,
+    /// The dynamic window steered last tick (see [`crate::avoid::window_command`]).
+    pub windowed: bool,
 }
 
 /// Drives a free robot to `goal` (position only) around other bodies; zero once within `tol`.

@@ -182,10 +182,17 @@ impl Agent {
             pose: view.poses[self.index],
             profile: &self.profile,
         };
-        let u = avoid::window_command(&body, goal, &obstacles, &avoid::AvoidParams::default())
-            .unwrap_or_else(|| {
-                pursue_to(&mut self.goto, &self.settings.dock, goal, &body, &obstacles)
-            });
+        let window = avoid::window_command(
+            &body,
+            goal,
+            &obstacles,
+            &avoid::AvoidParams::default(),
+            self.goto.windowed,
+        );
+        self.goto.windowed = window.is_some();
+        let u = window.unwrap_or_else(|| {
+            pursue_to(&mut self.goto, &self.settings.dock, goal, &body, &obstacles)
+        });
         avoid::guard(u, &body.pose, &[body], &obstacles)
     }
 
@@ -241,6 +248,7 @@ impl Agent {
                     still_ticks: 0,
                     last_sign: 1.0,
                     last_v_sign: 1.0,
+                    windowed: false,
                 },
             ));
         }
@@ -343,9 +351,18 @@ fn carrying_params(params: &DockParams, movers: &[MoverBody<'_>]) -> DockParams 
         // The axis-tracking law's ω grows as its speed falls (ω_n² e / v): slowed as much, it
         // asks for turns the pushed assembly can make.
         omega_n: params.omega_n * v / params.v_cruise,
+        // A pushed assembly answers its leader's turns slowly and slips: it starts the final
+        // approach farther out and nearly aligned, so it reaches the staging pose aligned.
+        run_up: params.run_up.max(CARRY_RUN_UP),
+        entry_heading_error: params.entry_heading_error.min(CARRY_ENTRY_HEADING),
         ..*params
     }
 }
+
+/// A pushed assembly's run-up to its staging pose, metres (see [`DockParams::run_up`]).
+pub const CARRY_RUN_UP: f64 = 0.05;
+/// A pushed assembly's largest heading error entering the final approach, radians.
+pub const CARRY_ENTRY_HEADING: f64 = 0.15;
 
 /// How fast a non-pilot pushes a pilot it holds, m/s: with [`CARRY_TURN`], the push moves its
 /// contact with the pilot by less than the 0.05 m/s a coupling absorbs (the knob's play), and
