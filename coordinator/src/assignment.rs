@@ -236,6 +236,8 @@ pub struct Placement {
     pub poses: Vec<Pose>,
     /// Robots other than the root that start inside the goal's footprint (grown by `margin`).
     pub in_the_way: usize,
+    /// Of those, the ones marked `fixed` (pilots).
+    pub fixed_in_the_way: usize,
 }
 
 /// The goal grows around its root, which stands still, so the root robot and its slot fix where
@@ -244,6 +246,8 @@ pub struct Placement {
 /// robot, else every pilot, else every robot) and every slot it could hold are tried, and the
 /// placement whose footprint — grown by `margin` (metres along and across the slots' heading
 /// axis, for the lanes) — holds the fewest other robots wins (ties: nearest the robots' centre).
+/// A robot marked in `fixed` (a pilot: it does not move until something docks to it) counts as
+/// [`FIXED_IN_THE_WAY`] robots: the others leave the footprint, it would stand in a lane for good.
 /// Only slots marked in `roots` may be the root's (a slot from which no build order exists is
 /// not).
 pub fn clear_placement(
@@ -253,6 +257,7 @@ pub fn clear_placement(
     candidates: &[usize],
     margin: [f64; 2],
     roots: &[bool],
+    fixed: &[bool],
 ) -> Placement {
     let n = goal.len();
     let half = body.side / 2.0;
@@ -263,43 +268,57 @@ pub fn clear_placement(
             hi[a] = hi[a].max(v + half + margin[a]);
         }
     }
+    // A fixed robot counts where it stands on the goal's slots or beside them (the footprint
+    // grown by the across margin all round): farther out along a lane, the corridor's
+    // staging room often ends short of it.
+    let tight = |q: Vec2| {
+        let d = margin[0] - margin[1];
+        q.x > lo[0] + d && q.x < hi[0] - d && q.y > lo[1] && q.y < hi[1]
+    };
     let crowd = crate::order::centre(poses);
     let goal_centre = crate::order::centre(&goal.poses);
     // Bound the work for very large swarms: every k-th candidate root.
     let stride = (candidates.len() * n * n / 50_000_000).max(1);
-    let mut best: Option<(f64, f64, usize, usize, usize)> = None;
+    let mut best: Option<(f64, f64, usize, usize, [usize; 2])> = None;
     for &r in candidates.iter().step_by(stride) {
         for s in (0..n).filter(|&s| roots.get(s).copied().unwrap_or(true)) {
             let frame = poses[r].compose(&goal.poses[s].inverse());
-            let inside = poses
-                .iter()
-                .enumerate()
-                .filter(|&(k, p)| {
-                    let q = frame.inverse_transform_point(p.position());
-                    k != r && q.x > lo[0] && q.x < hi[0] && q.y > lo[1] && q.y < hi[1]
-                })
-                .count();
+            let mut inside = 0;
+            let mut stuck = 0;
+            for (k, p) in poses.iter().enumerate().filter(|&(k, _)| k != r) {
+                let q = frame.inverse_transform_point(p.position());
+                if q.x > lo[0] && q.x < hi[0] && q.y > lo[1] && q.y < hi[1] {
+                    inside += 1;
+                    stuck += usize::from(fixed.get(k).copied().unwrap_or(false) && tight(q));
+                }
+            }
             let off = (frame.transform_point(goal_centre) - crowd).norm();
             // A root deep inside the goal grows it in fewer rounds than one at a corner: each
             // body length from the goal's centre counts as half a robot in the way.
             let eccentric = (goal.poses[s].position() - goal_centre).norm() / body.side;
-            let score = inside as f64 + 0.5 * eccentric;
+            let score = (inside + (FIXED_IN_THE_WAY - 1) * stuck) as f64 + 0.5 * eccentric;
             if best.is_none_or(|(b, d, _, _, _)| {
                 score < b - 1e-9 || (score < b + 1e-9 && off < d - 1e-12)
             }) {
-                best = Some((score, off, r, s, inside));
+                best = Some((score, off, r, s, [inside, stuck]));
             }
         }
     }
-    let (_, _, root_robot, root_slot, in_the_way) = best.unwrap_or((0.0, 0.0, 0, 0, 0));
+    let (_, _, root_robot, root_slot, [in_the_way, fixed_in_the_way]) =
+        best.unwrap_or((0.0, 0.0, 0, 0, [0, 0]));
     let frame = poses[root_robot].compose(&goal.poses[root_slot].inverse());
     Placement {
         root_robot,
         root_slot,
         poses: goal.poses.iter().map(|p| frame.compose(p)).collect(),
         in_the_way,
+        fixed_in_the_way,
     }
 }
+
+/// How many robots in the way a robot that cannot leave the footprint counts as, in
+/// [`clear_placement`]: more than any goal's worth of robots that can.
+pub const FIXED_IN_THE_WAY: usize = 1_000;
 
 /// Added to d_ij where a robot's kind does not match a reserved slot, m².
 const RESERVED_PENALTY: f64 = 1e6;
@@ -312,7 +331,10 @@ pub const PLACEMENT_MARGIN: [f64; 2] = [0.22, 0.08];
 /// Where a goal placed clear of the robots grows from (see [`clear_placement`]): the given root
 /// robot, else a pilot (it cannot move on its own), else any robot; a root slot of the root's
 /// kind where slots are reserved, from which the goal can be built — with every reserved pilot
-/// carried in a unit where possible, else at all.
+/// carried in a unit where possible, else at all. When every pilot root leaves another pilot
+/// standing in the goal's footprint (two pilots that start side by side in a crowd), a
+/// non-pilot root with every pilot carried in is taken instead, if one leaves fewer there: a
+/// pilot in a lane would wall it in for good.
 fn place_goal(
     goal: &Goal,
     poses: &[Pose],
@@ -320,14 +342,37 @@ fn place_goal(
     options: &PlanOptions,
 ) -> Placement {
     let n = goal.len();
-    let root_robot = options.root_robot;
-    let candidates: Vec<usize> = match root_robot {
+    let pilot = |r: usize| options.pilots.get(r).copied().unwrap_or(false);
+    let candidates: Vec<usize> = match options.root_robot {
         Some(r) if r < n => vec![r],
-        _ if options.pilots.iter().any(|p| *p) => (0..n)
-            .filter(|&r| options.pilots.get(r).copied().unwrap_or(false))
-            .collect(),
+        _ if (0..n).any(pilot) => (0..n).filter(|&r| pilot(r)).collect(),
         _ => (0..n).collect(),
     };
+    let (first, _) = place_from(goal, poses, body, options, &candidates);
+    if first.fixed_in_the_way == 0 || options.root_robot.is_some() {
+        return first;
+    }
+    let others: Vec<usize> = (0..n).filter(|&r| !pilot(r)).collect();
+    if others.is_empty() {
+        return first;
+    }
+    match place_from(goal, poses, body, options, &others) {
+        (p, true) if p.fixed_in_the_way < first.fixed_in_the_way => p,
+        _ => first,
+    }
+}
+
+/// The best placement rooted at one of `candidates` (all pilots or all non-pilots) whose root
+/// slot the goal can be built from, and whether every reserved pilot slot other than the
+/// root's then arrives in a unit.
+fn place_from(
+    goal: &Goal,
+    poses: &[Pose],
+    body: &BodyGeometry,
+    options: &PlanOptions,
+    candidates: &[usize],
+) -> (Placement, bool) {
+    let n = goal.len();
     // The best placement whose root slot the goal can be built from (and, where slots are
     // reserved for pilots, one of the kind of the root: the candidates are all pilots or
     // all robots).
@@ -345,7 +390,15 @@ fn place_goal(
     let first_roots = roots.clone();
     let mut with_units = reserved.iter().any(|r| *r);
     loop {
-        let p = clear_placement(goal, poses, body, &candidates, PLACEMENT_MARGIN, &roots);
+        let p = clear_placement(
+            goal,
+            poses,
+            body,
+            candidates,
+            PLACEMENT_MARGIN,
+            &roots,
+            &options.pilots,
+        );
         let params = LaneParams::default();
         let buildable = n < 2
             || if with_units {
@@ -355,11 +408,11 @@ fn place_goal(
             };
         roots[p.root_slot] = false;
         if buildable {
-            break p;
+            break (p, with_units);
         }
         if roots.iter().all(|r| !r) {
             if !with_units {
-                break p;
+                break (p, false);
             }
             with_units = false;
             roots = first_roots.clone();
@@ -685,5 +738,45 @@ mod tests {
             assert!(built.contains(&p.slot_a), "each pair grows the built part");
             built.push(p.slot_b);
         }
+    }
+
+    /// Two pilots that start one behind the other: a line rooted at either has the other on
+    /// it, for good (a pilot does not move until something docks to it), so the goal grows
+    /// from a non-pilot, away from both, and both pilots are carried in.
+    #[test]
+    fn two_pilots_in_each_others_way_root_the_goal_at_a_non_pilot() {
+        let body = BodyGeometry::puzzlebot();
+        let goal = Goal::generate(&GoalLayout::Line { n: 6 }, body.side);
+        let mut poses = vec![Pose::new(0.0, 0.0, 0.0), Pose::new(0.08, 0.0, 0.0)];
+        poses.extend((0..4).map(|k| Pose::new(-0.1 * f64::from(k), 0.6, 1.0)));
+        let pilots = vec![true, true, false, false, false, false];
+        let options = PlanOptions {
+            root_robot: None,
+            pilot_slots: vec![0, 5],
+            pilots: pilots.clone(),
+            place_clear: true,
+        };
+        let placed = place_goal(&goal, &poses, &body, &options);
+        assert!(
+            !pilots[placed.root_robot],
+            "rooted at robot {}",
+            placed.root_robot
+        );
+        assert_eq!(placed.fixed_in_the_way, 0);
+        let plan = plan(&goal, &poses, &body, &options).unwrap();
+        assert_eq!(plan.unit_pair.iter().filter(|u| **u).count(), 2);
+        // The pilot-rooted placements all had the other pilot on the line.
+        let candidates = [0, 1];
+        let roots: Vec<bool> = (0..6).map(|s| s == 0 || s == 5).collect();
+        let rooted = clear_placement(
+            &goal,
+            &poses,
+            &body,
+            &candidates,
+            PLACEMENT_MARGIN,
+            &roots,
+            &pilots,
+        );
+        assert_eq!(rooted.fixed_in_the_way, 1);
     }
 }
