@@ -581,11 +581,14 @@ impl Schedule {
                 stopped.push((e, reason));
             }
         }
+        // A mover that stalled now does not take over another stalled slot: two stalls of one
+        // tick would swap their robots and swap them back.
+        let stalled: Vec<usize> = stopped.iter().map(|(e, _)| e.mover).collect();
         for (e, reason) in stopped {
             let swapped_with = if reason == "derailed" {
                 None
             } else {
-                self.swap_in_another(e.mover, poses, comp, root)
+                self.swap_in_another(e.mover, poses, comp, root, &stalled)
             };
             self.stalls.push(Stall {
                 pair: e.pair,
@@ -1049,13 +1052,14 @@ impl Schedule {
 
     /// Re-plans a stalled mover's slot: a free robot of the same kind whose own slot is not
     /// placed yet, nearest the stalled slot, takes it over (and the stalled robot takes that
-    /// robot's slot, which comes later). Returns the robot swapped in.
+    /// robot's slot, which comes later); none of `stalled`. Returns the robot swapped in.
     fn swap_in_another(
         &mut self,
         mover: usize,
         poses: &[Pose],
         comp: &[usize],
         root: usize,
+        stalled: &[usize],
     ) -> Option<usize> {
         if comp_size(comp, comp[mover]) != 1 {
             return None;
@@ -1070,6 +1074,7 @@ impl Schedule {
             .filter(|&r| {
                 r != mover
                     && r != root
+                    && !stalled.contains(&r)
                     && self.live[r]
                     && !self.busy[r]
                     && self.in_goal[r]
