@@ -388,6 +388,9 @@ struct Parts<'a> {
     root: usize,
     pilot: &'a [bool],
     poses: &'a [Pose],
+    /// The goal's centre: a slot's lane that leaves away from it is taken before one that
+    /// leaves toward it.
+    centre: Vec2,
 }
 
 impl Parts<'_> {
@@ -440,7 +443,16 @@ impl Parts<'_> {
             return None;
         }
         // The lane test reads a few lists, the connectivity test walks the goal: lanes first.
-        let dir = [(0, 1.0), (1, -1.0)]
+        // Of two free lanes, the one that leaves outward: its robot arrives from outside the
+        // goal, never through a hollow inside that later slots close off (a ring's).
+        let p = self.poses[cells[0]];
+        let behind_is_out = (p.position() - self.centre).dot(&p.heading()) <= 0.0;
+        let lanes = if behind_is_out {
+            [(0, 1.0), (1, -1.0)]
+        } else {
+            [(1, -1.0), (0, 1.0)]
+        };
+        let dir = lanes
             .into_iter()
             .find(|&(k, _)| self.free(cells, k, present))
             .map(|(_, dir)| dir)?;
@@ -674,6 +686,7 @@ pub fn build_order_with_pilots(
         root,
         pilot: &pilot,
         poses: &goal.poses,
+        centre: centre(&goal.poses),
     };
     let dist = hops(&adj, root);
     let centre = goal.poses[root].position();

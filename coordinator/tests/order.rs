@@ -122,6 +122,45 @@ proptest! {
     }
 }
 
+/// A hollow ring's slots whose heading axis crosses their wall arrive from outside: a robot
+/// sent in through the hollow must find a way round into it, and later slots close it off.
+#[test]
+fn a_rings_slots_across_their_wall_arrive_from_outside() {
+    let body = BodyGeometry::puzzlebot();
+    for k in [4, 6, 10] {
+        let cells = ring(k, 1);
+        let goal = goal_of(&cells);
+        let centre = puzzle_coordinator::order::centre(&goal.poses);
+        let order = build_order(&goal, &body, 0, &LaneParams::default()).unwrap();
+        let reach = goal
+            .poses
+            .iter()
+            .map(|p| (p.x - centre.x).abs())
+            .fold(0.0, f64::max);
+        let mut across = 0;
+        for (s, p) in goal.poses.iter().enumerate() {
+            let out = p.position() - centre;
+            let radial = out.dot(&p.heading());
+            // Slots on the two walls the heading axis (x) crosses, corners included.
+            if (out.x.abs() - reach).abs() > 1e-9 || s == order.order[0] {
+                continue;
+            }
+            across += 1;
+            // Arriving forward (+1) the robot comes from behind the slot: outside when the
+            // slot's heading points in toward the centre.
+            assert!(
+                order.approach[s] * radial < 0.0,
+                "{k} × {k} ring, slot {s} at {out:?}: arrives by {} from inside",
+                order.approach[s]
+            );
+        }
+        assert!(
+            across >= 2 * k as usize - 1,
+            "{k} × {k}: {across} slots checked"
+        );
+    }
+}
+
 /// How often random polyominoes plan, over fixed seeds: most do (the rest need sub-assemblies).
 #[test]
 fn most_random_polyominoes_plan() {
