@@ -210,6 +210,28 @@ pub fn guard(
     }
 }
 
+/// [`guard`] for a lone robot driving to a point (`Clear`, `Goto`): where `u` would press a body
+/// and nothing else was asked, the same arc backwards, or mirrored, or both — the first that
+/// keeps clear — rather than standing still. The dynamic window keeps bounding circles apart
+/// and the guard the bodies themselves; two squares turned against each other can satisfy the
+/// one and not the other, and a robot between them would stand there for good (a lone robot
+/// has no stuck watch; a docking mover's backs it out).
+pub fn guard_or_escape(
+    u: [f64; 2],
+    steered: &Pose,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+) -> [f64; 2] {
+    let g = guard(u, steered, movers, obstacles);
+    if g == u || u == [0.0, 0.0] {
+        return g;
+    }
+    [[-u[0], u[1]], [u[0], -u[1]], [-u[0], -u[1]]]
+        .into_iter()
+        .find(|&alt| guard(alt, steered, movers, obstacles) == alt)
+        .unwrap_or(g)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -328,5 +350,19 @@ mod tests {
             profile: &np,
         }];
         assert_eq!(guard([v, 0.0], &me.pose, &[me], &beside), [v, 0.0]);
+        // A lone robot pressed from ahead backs away instead of standing still.
+        let np_me = MoverBody {
+            pose: Pose::new(0.0, 0.0, 0.0),
+            profile: &np,
+        };
+        let w = 0.5;
+        assert_eq!(
+            guard_or_escape([np.a_v, w], &np_me.pose, &[np_me], &obstacles),
+            [-np.a_v, w]
+        );
+        assert_eq!(
+            guard_or_escape([-np.a_v, w], &np_me.pose, &[np_me], &obstacles),
+            [-np.a_v, w]
+        );
     }
 }

@@ -121,7 +121,11 @@ impl Agent {
             Task::Clear { goal } | Task::Goto { goal } => {
                 self.dock = None;
                 self.blocked_by.clear();
-                return self.goto_command(Vec2::new(goal[0], goal[1]), view);
+                let goal = Vec2::new(goal[0], goal[1]);
+                if view.assembly.len() > 1 {
+                    return self.carried_clear_command(goal, view);
+                }
+                return self.goto_command(goal, view);
             }
             _ => {}
         }
@@ -193,21 +197,20 @@ impl Agent {
         let u = window.unwrap_or_else(|| {
             pursue_to(&mut self.goto, &self.settings.dock, goal, &body, &obstacles)
         });
-        avoid::guard(u, &body.pose, &[body], &obstacles)
+        avoid::guard_or_escape(u, &body.pose, &[body], &obstacles)
     }
 
-    /// The staged docking law for a `Dock` task: the corridor is chosen when the pair starts
-    /// (the coordinator's lane, where it chose one), then followed tick by tick.
-    fn staged_command(&mut self, d: &StagedDock, view: &View<'_>) -> [f64; 2] {
-        let me = view.poses[self.index];
-        let movers: Vec<MoverBody<'_>> = std::iter::once(self.index)
+    /// The bodies that move with this robot (itself first, then the rest of its assembly) and
+    /// every other body.
+    fn bodies<'v>(&self, view: &View<'v>) -> (Vec<MoverBody<'v>>, Vec<Obstacle<'v>>) {
+        let movers = std::iter::once(self.index)
             .chain(view.assembly.iter().copied().filter(|&m| m != self.index))
             .map(|m| MoverBody {
                 pose: view.poses[m],
                 profile: &view.profiles[m],
             })
             .collect();
-        let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
+        let obstacles = (0..view.poses.len())
             .filter(|k| !view.assembly.contains(k) && *k != self.index)
             .map(|k| Obstacle {
                 index: k,
@@ -215,6 +218,42 @@ impl Agent {
                 profile: &view.profiles[k],
             })
             .collect();
+        (movers, obstacles)
+    }
+
+    /// A non-pilot holding a pilot, moving the two out of another's way (`Clear`): straight
+    /// along its own heading toward `goal`'s foot on that axis, at its top speed with the pilot
+    /// just above its dead band (the coordinator drives the pilot so), the way a pushed pair
+    /// covers ground fastest: it turns slowly. Stops within 1 cm of the foot, and short of
+    /// pressing another body ([`avoid::guard`]).
+    fn carried_clear_command(&self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
+        let (movers, obstacles) = self.bodies(view);
+        if carried_gains(&movers).is_none() {
+            return [0.0, 0.0];
+        }
+        let me = movers[0].pose;
+        let ahead = (goal - me.position()).dot(&me.heading());
+        if ahead.abs() < 0.01 {
+            return [0.0, 0.0];
+        }
+        let (v, w) = self
+            .profile
+            .clamp_keep_speed(ahead.signum() * self.profile.b_v, 0.0);
+        // The pilot rolls a little faster than its pusher (just above its dead band), so the
+        // guard looks three times as far ahead as for a single body: `guard` rolls the command
+        // out for a fixed time, so three times the speed.
+        if avoid::guard([3.0 * v, w], &me, &movers, &obstacles) == [3.0 * v, w] {
+            [v, w]
+        } else {
+            [0.0, 0.0]
+        }
+    }
+
+    /// The staged docking law for a `Dock` task: the corridor is chosen when the pair starts
+    /// (the coordinator's lane, where it chose one), then followed tick by tick.
+    fn staged_command(&mut self, d: &StagedDock, view: &View<'_>) -> [f64; 2] {
+        let me = view.poses[self.index];
+        let (movers, obstacles) = self.bodies(view);
         let params = carrying_params(&self.settings.dock, &movers);
         self.blocked_by.clear();
         if self.dock.is_none_or(|(p, _)| p != d.pair) {
@@ -271,9 +310,19 @@ impl Agent {
             u
         };
         let far = (d.target.position() - me.position()).norm() > DRIVE_FROM;
+        // Driving, the pilot rolls a little faster than its pusher: the guard looks three times
+        // as far ahead (`guard` rolls out for a fixed time, so at three times the speed).
+        let drive =
+            |v: f64| avoid::guard([3.0 * v, 0.0], &me, &movers, &obstacles) == [3.0 * v, 0.0];
         match carried_gains(&movers) {
             // Far out and heading straight for where the law steers: both drive.
-            Some(_) if far && state.phase == Phase::Approach && u[1].abs() < 4.0 * DRIVE_AIM => {
+            Some(_)
+                if far
+                    && state.phase == Phase::Approach
+                    && u[0] != 0.0
+                    && u[1].abs() < 4.0 * DRIVE_AIM
+                    && drive(u[0].signum() * self.profile.b_v) =>
+            {
                 let (v, w) = self
                     .profile
                     .clamp_keep_speed(u[0].signum() * self.profile.b_v, 0.0);

@@ -512,6 +512,18 @@ impl Schedule {
                     let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
                     self.clearing[b] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
                 }
+                // A unit waiting for its turn (a pilot and the non-pilot holding it) drives
+                // straight along its own heading, away from the mover's goal pose: it turns
+                // slowly, and it may stand where only it can leave (beside another pilot).
+                if let Some(c) = self.idle_unit_carrier(b, &comp, root)
+                    && self.clearing[c].is_none()
+                {
+                    let h = poses[c].heading();
+                    let side = (poses[c].position() - target.position()).dot(&h);
+                    let sign = if side >= 0.0 { 1.0 } else { -1.0 };
+                    let goal = poses[c].position() + h * (sign * self.settings.clear_distance);
+                    self.clearing[c] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+                }
             }
         }
         for (r, c) in self.clearing.iter_mut().enumerate() {
@@ -735,6 +747,18 @@ impl Schedule {
                 (None, _) => Task::Idle,
             })
             .collect();
+        // A unit moving out of the way: its non-pilot leads, its pilot follows.
+        for (r, c) in self.clearing.iter().enumerate() {
+            if let (Some((goal, _)), Some(g)) = (c, assembly_of[r])
+                && !self.busy[r]
+                && groups[g].len() == 2
+            {
+                tasks[r] = Task::Clear { goal: *goal };
+                for &m in groups[g].iter().filter(|&&m| m != r) {
+                    tasks[m] = Task::Follow { leader: r };
+                }
+            }
+        }
         for e in &self.exec {
             if let Some(h) = e.helper {
                 tasks[e.mover] = Task::Dock {
@@ -905,6 +929,24 @@ impl Schedule {
         }
         (0..comp.len())
             .find(|&o| o != r && comp[o] == comp[r] && self.kinds[o] == RobotKind::NonPilot)
+    }
+
+    /// The non-pilot of the idle unit robot `r` belongs to: a two-robot assembly of a pilot and
+    /// the non-pilot holding it, off the root's assembly, both live, neither in a pair now.
+    fn idle_unit_carrier(&self, r: usize, comp: &[usize], root: usize) -> Option<usize> {
+        if comp[r] == comp[root] || comp_size(comp, comp[r]) != 2 {
+            return None;
+        }
+        let members: Vec<usize> = (0..comp.len()).filter(|&m| comp[m] == comp[r]).collect();
+        let idle = members
+            .iter()
+            .all(|&m| self.live[m] && !self.exec.iter().any(|e| e.mover == m || e.anchor == m));
+        let pilot = members.iter().any(|&m| self.kinds[m] == RobotKind::Pilot);
+        let carrier = members
+            .iter()
+            .copied()
+            .find(|&m| self.kinds[m] == RobotKind::NonPilot);
+        carrier.filter(|_| idle && pilot)
     }
 
     /// The slots that arrive together with slot `s`: itself, and its unit's other slot.

@@ -9,6 +9,10 @@ mod common;
 use common::{body, spread};
 
 fn schedule_with_root(goal: &Goal, starts: &[Pose], root: usize) -> Schedule {
+    schedule_of_kinds(goal, starts, root, vec![RobotKind::NonPilot; goal.len()])
+}
+
+fn schedule_of_kinds(goal: &Goal, starts: &[Pose], root: usize, kinds: Vec<RobotKind>) -> Schedule {
     let p = plan(
         goal,
         starts,
@@ -19,7 +23,6 @@ fn schedule_with_root(goal: &Goal, starts: &[Pose], root: usize) -> Schedule {
         },
     )
     .unwrap();
-    let kinds = vec![RobotKind::NonPilot; goal.len()];
     Schedule::new(goal.clone(), p, kinds, body(), ScheduleSettings::default())
 }
 
@@ -160,5 +163,37 @@ fn a_robot_caught_on_the_goal_where_it_has_no_contact_lets_go_and_its_pair_start
         matches!(d.tasks[2], Task::Dock { partner: 1, .. }),
         "{:?}",
         d.tasks[2]
+    );
+}
+
+/// A pilot and the non-pilot holding it, waiting for their turn, stand in a mover's way: the
+/// two drive out of it together, the non-pilot leading straight along its own heading, away from
+/// the mover's goal pose.
+#[test]
+fn a_waiting_unit_in_a_movers_way_drives_out_of_it() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
+    let mut starts = spread(&goal);
+    // Robots 2 (a pilot) and 3 coupled side by side (no contact of this goal), off the root.
+    starts[3] = starts[2].compose(&Pose::new(0.0, 0.05, 0.0));
+    let mut kinds = vec![RobotKind::NonPilot; 4];
+    kinds[2] = RobotKind::Pilot;
+    let mut s = schedule_of_kinds(&goal, &starts, 0, kinds);
+    let live = [true; 4];
+    let d = s.update(&starts, 0, &[], &live);
+    assert_eq!(d.assemblies, vec![vec![2, 3]], "{d:?}");
+    let mover = *movers(&d.tasks)
+        .iter()
+        .find(|&&m| m != 2 && m != 3)
+        .unwrap_or_else(|| panic!("a pair outside the unit starts: {:?}", d.tasks));
+    let d = s.update(&starts, 1, &[(mover, vec![2])], &live);
+    let Task::Clear { goal: to } = d.tasks[3] else {
+        panic!("the non-pilot leads the unit out: {:?}", d.tasks);
+    };
+    assert_eq!(d.tasks[2], Task::Follow { leader: 3 });
+    // Along its own heading (θ = 0 here), 0.2 m.
+    let step = Pose::new(to[0], to[1], 0.0).position() - starts[3].position();
+    assert!(
+        step.y.abs() < 1e-9 && (step.x.abs() - 0.2).abs() < 1e-9,
+        "{step:?}"
     );
 }

@@ -112,11 +112,11 @@ impl CoordinatorRole {
         out
     }
 
-    /// A pilot carried to its slot: a pilot and a non-pilot never roll together (the pilot's
-    /// slowest speed is above the non-pilot's fastest), so while the non-pilot docks the two,
-    /// the pilot's wheels stand still and the non-pilot pushes, its û made feasible (the agent's
-    /// push command already keeps the coupling within its play). The eq. 6 QP would instead hold
-    /// the pusher to what the pilot's polygon allows.
+    /// A pilot carried to its slot (or out of another's way): a pilot and a non-pilot never roll
+    /// together (the pilot's slowest speed is above the non-pilot's fastest), so while the
+    /// non-pilot docks the two, the pilot's wheels stand still and the non-pilot pushes, its û
+    /// made feasible (the agent's push command already keeps the coupling within its play). The
+    /// eq. 6 QP would instead hold the pusher to what the pilot's polygon allows.
     fn pushed(&self, members: &[usize], u_hat: &[Twist], tasks: &[Task]) -> Option<Vec<Twist>> {
         let [a, b] = members[..] else {
             return None;
@@ -126,7 +126,11 @@ impl CoordinatorRole {
             (RobotKind::NonPilot, RobotKind::Pilot) => (1, a),
             _ => return None,
         };
-        if !matches!(tasks.get(pusher), Some(Task::Dock { .. })) {
+        // Docking, or moving out of another's way (then straight, at the pusher's top speed).
+        if !matches!(
+            tasks.get(pusher),
+            Some(Task::Dock { .. } | Task::Clear { .. })
+        ) {
             return None;
         }
         let (v, w) = self.profiles[pusher].clamp_keep_speed(u_hat[pusher].v, u_hat[pusher].omega);
