@@ -699,6 +699,13 @@ impl Schedule {
             // A pilot is carried: the non-pilot holding it leads (it pushes, the pilot's wheels
             // stand still).
             let mover = self.carrier_of(mover, comp).unwrap_or(mover);
+            // Nor does a pilot lead a larger assembly: its dead band and turning radius allow no
+            // fine alignment (§VII-B), and the eq. 6 QP then moves the assembly otherwise than its
+            // û, which the contact guard rolled out (a pilot-led assembly ground against a
+            // waiting robot 515 times in one 64-robot run). The pair waits for a re-plan.
+            if self.kinds[mover] == RobotKind::Pilot {
+                continue;
+            }
             let Some(approach) = self.choose_lane(self.plan.slot_of[mover], &placed) else {
                 continue;
             };
