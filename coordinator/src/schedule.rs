@@ -184,6 +184,10 @@ pub struct Schedule {
     retries: Vec<u32>,
     /// A pair whose corridors were blocked does not restart before this tick.
     blocked_until: Vec<u64>,
+    /// A pair whose mover made no progress and had no one to hand its slot to does not restart
+    /// before this tick while another pair is executing: two movers in each other's way both
+    /// stall, and restarting both at once repeats it for good (the 3 × 3 mesh's last two).
+    yield_until: Vec<u64>,
     /// Robots moving out of another's way: goal and the tick they stop.
     clearing: Vec<Option<([f64; 2], u64)>>,
     /// Half the length of a lane strip: the goal's extent plus room to line up, metres.
@@ -232,6 +236,7 @@ impl Schedule {
             done: vec![false; p],
             retries: vec![0; p],
             blocked_until: vec![0; p],
+            yield_until: vec![0; p],
             clearing: vec![None; n],
             lane_reach: 0.0,
             pair_of_slot: Vec::new(),
@@ -421,6 +426,7 @@ impl Schedule {
         self.done = vec![false; p];
         self.retries = vec![0; p];
         self.blocked_until = vec![0; p];
+        self.yield_until = vec![0; p];
     }
 
     /// The robots of goal pair `k` as (robot at slot_a, robot at slot_b).
@@ -602,6 +608,9 @@ impl Schedule {
             } else {
                 self.swap_in_another(e.mover, poses, comp, root, &stalled)
             };
+            if swapped_with.is_none() && reason == "no progress" {
+                self.yield_until[e.pair] = tick + stall_ticks;
+            }
             self.stalls.push(Stall {
                 pair: e.pair,
                 mover: e.mover,
@@ -640,7 +649,10 @@ impl Schedule {
             if self.exec.len() >= self.settings.max_parallel {
                 break;
             }
-            if self.done[k] || self.exec.iter().any(|e| e.pair == k) || tick < self.blocked_until[k]
+            if self.done[k]
+                || self.exec.iter().any(|e| e.pair == k)
+                || tick < self.blocked_until[k]
+                || (tick < self.yield_until[k] && !self.exec.is_empty())
             {
                 continue;
             }

@@ -197,3 +197,35 @@ fn a_waiting_unit_in_a_movers_way_drives_out_of_it() {
         "{step:?}"
     );
 }
+
+/// Two movers that make no progress, with no free robot to take over either slot, do not both
+/// start again at once (two movers in each other's way would stall so for good): one goes on,
+/// the other waits while it does.
+#[test]
+fn two_stalled_movers_with_no_one_to_swap_in_take_turns() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 3 }, 0.05);
+    let starts = spread(&goal);
+    let mut s = schedule_with_root(&goal, &starts, 1);
+    let live = [true; 3];
+    let d = s.update(&starts, 0, &[], &live);
+    assert_eq!(movers(&d.tasks).len(), 2, "{:?}", d.tasks);
+    // Nobody moves.
+    let limit = ScheduleSettings::default().stall_ticks;
+    let mut d = d;
+    for tick in 1..=limit + 5 {
+        d = s.update(&starts, tick, &[], &live);
+    }
+    let stalled: Vec<_> = s
+        .stalls()
+        .iter()
+        .filter(|st| st.reason == "no progress")
+        .collect();
+    assert_eq!(stalled.len(), 2, "{:?}", s.stalls());
+    assert!(stalled.iter().all(|st| st.swapped_with.is_none()));
+    assert_eq!(
+        movers(&d.tasks).len(),
+        1,
+        "one at a time now: {:?}",
+        d.tasks
+    );
+}
