@@ -766,11 +766,12 @@ impl Schedule {
                 (None, _) => Task::Idle,
             })
             .collect();
-        // A unit moving out of the way: its non-pilot leads, its pilot follows.
+        // A unit moving out of the way: its non-pilot leads, its pilot follows. (Only a unit's:
+        // a robot sent aside while free may have coupled since.)
+        let root = self.root_robot();
         for (r, c) in self.clearing.iter().enumerate() {
             if let (Some((goal, _)), Some(g)) = (c, assembly_of[r])
-                && !self.busy[r]
-                && groups[g].len() == 2
+                && self.idle_unit_carrier(r, comp, root) == Some(r)
             {
                 tasks[r] = Task::Clear { goal: *goal };
                 for &m in groups[g].iter().filter(|&&m| m != r) {
