@@ -41,6 +41,9 @@ pub enum Command {
     /// Emulate a hardware file's robots and tracker: the simulated bodies behind the PuzzleBot
     /// firmware's TCP protocol and a NatNet stream, for `world --hardware` without a lab.
     Emulate(EmulateArgs),
+    /// Calibrate one real robot's motors (§VI-A): hold a grid of PWM pairs, average (v, ω)
+    /// from the tracker and fit k_v, k_ω, M_min and the feasibility polygon's corners.
+    Calibrate(CalibrateArgs),
     /// Remove what killed processes left of a swarm's iceoryx2 files on this host (never a live
     /// process's).
     Clean(CleanArgs),
@@ -239,6 +242,35 @@ pub struct StopArgs {
     /// Send the stop every 10 ms for this long, ms.
     #[arg(long, default_value_t = 500)]
     pub for_ms: u64,
+}
+
+#[derive(Args, Debug)]
+pub struct CalibrateArgs {
+    /// The hardware file: its tracker, its base station and the robot's entry.
+    #[arg(value_name = "HW.toml")]
+    pub hardware: PathBuf,
+    /// The robot's id in the hardware file.
+    #[arg(long, value_name = "ID")]
+    pub robot: u32,
+    /// How long each PWM pair is held, s (its first 30 % is left out as the transient).
+    #[arg(long, default_value_t = 4.0, value_name = "SECONDS")]
+    pub hold: f64,
+    /// How long the robot is braked between holds, s.
+    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
+    pub brake: f64,
+    /// PWM levels, comma-separated: every pair (left, right) of them but (0, 0) is held, each
+    /// followed by its mirror (−left, −right), which drives the robot back.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        default_value = "0,40,70,100,130,160",
+        value_name = "PWM,…"
+    )]
+    pub grid: Vec<i32>,
+    /// How long to wait for the robot to connect and be tracked, s.
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    pub patience: f64,
 }
 
 #[derive(Args, Debug)]

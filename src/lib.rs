@@ -7,7 +7,8 @@
 //!   runs the ticks all in one process (the closed loop);
 //! - [`procs`]: the process subcommands (`world`, `coordinator`, `agent`, `status`, `clean`);
 //!   [`launch`]: `run`, the local swarm launcher; [`bench`]: the transport benchmark;
-//!   [`hardware`]: real robots (`world --hardware`, `emulate`, `stop`);
+//!   [`hardware`]: real robots (`world --hardware`, `emulate`, `stop`), [`calibrate`]: one
+//!   real robot's motor model (`calibrate`);
 //! - [`plot`]: pictures; [`experiment`] (gap crossing) and [`formation`] (formation at scale);
 //! - [`cli`]: the arguments; [`commands`]: each subcommand's arguments turned into the plain
 //!   options of the module that runs it; [`input`]: the scenario and the failure every
@@ -17,6 +18,7 @@
 //! runner imports the CLI. Integration tests drive the same functions.
 
 pub mod bench;
+pub mod calibrate;
 pub mod cli;
 pub mod commands;
 pub mod experiment;

@@ -11,16 +11,16 @@ use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 /// Every wait here ends by then: longer means hung.
-const PATIENCE: Duration = Duration::from_secs(240);
+pub(crate) const PATIENCE: Duration = Duration::from_secs(240);
 
-fn free_tcp_port() -> u16 {
+pub(crate) fn free_tcp_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .expect("a free port")
         .port()
 }
 
-fn free_udp_port() -> u16 {
+pub(crate) fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .expect("a free port")
@@ -29,7 +29,7 @@ fn free_udp_port() -> u16 {
 
 /// The shipped hardware file of mesh4 with ports of this test's own and robots at
 /// 127.0.0.<first>.. (so tests running at once do not meet).
-fn hardware_file(dir: &std::path::Path, first: u8) -> String {
+pub(crate) fn hardware_file(dir: &std::path::Path, first: u8) -> String {
     let text = std::fs::read_to_string(
         std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/hardware/mesh4.toml"),
     )
@@ -45,15 +45,15 @@ fn hardware_file(dir: &std::path::Path, first: u8) -> String {
 }
 
 /// A running `puzzle` process, killed and reaped if the test ends first.
-struct Running(Option<Child>);
+pub(crate) struct Running(Option<Child>);
 
 impl Running {
-    fn start(args: &[&str]) -> Self {
+    pub(crate) fn start(args: &[&str]) -> Self {
         Self(Some(spawn_puzzle(args)))
     }
 
     /// SIGTERM (the emulator flushes its timeline and reports), then its output.
-    fn terminate(mut self, label: &str) -> std::process::Output {
+    pub(crate) fn terminate(mut self, label: &str) -> std::process::Output {
         let c = self.0.take().expect("running");
         let _ = Command::new("kill")
             .args(["-TERM", &c.id().to_string()])
@@ -76,7 +76,7 @@ impl Drop for Running {
 }
 
 /// The swarm's iceoryx2 files go however the test ends.
-struct SwarmFiles(String);
+pub(crate) struct SwarmFiles(pub(crate) String);
 
 impl Drop for SwarmFiles {
     fn drop(&mut self) {

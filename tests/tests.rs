@@ -1,5 +1,6 @@
 //! Integration tests of the `puzzle` front command and the closed loop.
 
+mod calibrate;
 mod cli;
 mod formation;
 mod hardware;

@@ -66,6 +66,18 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             out,
         ),
         Command::Emulate(a) => emulate::run(a, out, err),
+        Command::Calibrate(a) => crate::calibrate::cmd_calibrate(
+            &crate::calibrate::CalibrateOptions {
+                hardware: a.hardware,
+                robot: a.robot,
+                hold_s: a.hold,
+                brake_s: a.brake,
+                levels: a.grid,
+                patience_s: a.patience,
+            },
+            out,
+            err,
+        ),
         Command::Generate(a) => generate::run(&a, out),
         Command::Bench(a) => crate::bench::cmd_bench(
             &BenchOptions {

@@ -63,35 +63,13 @@ impl HardwareBodies {
     /// Starts the base station and the tracker's receiver, and brakes every robot on SIGINT
     /// and SIGTERM (the run then ends).
     pub fn start(s: &Scenario, hw: &HardwareConfig) -> Result<Self, HardwareError> {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .thread_name("hardware")
-            .enable_all()
-            .build()
-            .map_err(HardwareError::Runtime)?;
-        let board = Arc::new(PoseBoard::new(s.robots.len()));
-        let addresses = hw.robots.iter().map(|r| r.address).collect();
-        let link = BaseStation::start(
-            rt.handle(),
-            hw.link.listen,
-            addresses,
-            PuzzleBot,
-            Arc::clone(&board),
-        )
-        .map_err(|source| HardwareError::Link {
-            addr: hw.link.listen,
-            source,
-        })?;
-        let link: Arc<dyn RobotLink + Sync> = Arc::new(link);
-        let bodies = hw.robots.iter().map(|r| r.rigid_body).collect();
-        let tracker = start_natnet(rt.handle(), &hw.tracker, bodies, Arc::clone(&board)).map_err(
-            |source| HardwareError::Tracker {
-                addr: hw.tracker.listen,
-                source,
-            },
-        )?;
-        let interrupted = Arc::new(AtomicBool::new(false));
-        rt.spawn(brake_on_signal(Arc::clone(&link), Arc::clone(&interrupted)));
+        let Started {
+            runtime: rt,
+            board,
+            link,
+            tracker,
+            interrupted,
+        } = start_hardware(hw, "hardware")?;
         Ok(Self {
             _runtime: rt,
             link,
@@ -136,6 +114,59 @@ impl HardwareBodies {
             frame_to_wire_us: Latency::of(self.link.latencies_us()),
         }
     }
+}
+
+/// The parts of a hardware run, started.
+pub(crate) struct Started {
+    pub runtime: tokio::runtime::Runtime,
+    pub board: Arc<PoseBoard>,
+    pub link: Arc<dyn RobotLink + Sync>,
+    pub tracker: Arc<Mutex<TrackerStats>>,
+    /// Set by SIGINT or SIGTERM, which brake every robot.
+    pub interrupted: Arc<AtomicBool>,
+}
+
+/// Starts, on a runtime of one worker thread named `thread`, the base station for every
+/// robot of `hw`, the tracker's receiver and the brake on a signal (the world's bodies and
+/// the calibration rig share it).
+pub(crate) fn start_hardware(hw: &HardwareConfig, thread: &str) -> Result<Started, HardwareError> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name(thread)
+        .enable_all()
+        .build()
+        .map_err(HardwareError::Runtime)?;
+    let board = Arc::new(PoseBoard::new(hw.robots.len()));
+    let addresses = hw.robots.iter().map(|r| r.address).collect();
+    let link = BaseStation::start(
+        rt.handle(),
+        hw.link.listen,
+        addresses,
+        PuzzleBot,
+        Arc::clone(&board),
+    )
+    .map_err(|source| HardwareError::Link {
+        addr: hw.link.listen,
+        source,
+    })?;
+    let link: Arc<dyn RobotLink + Sync> = Arc::new(link);
+    let bodies = hw.robots.iter().map(|r| r.rigid_body).collect();
+    let tracker =
+        start_natnet(rt.handle(), &hw.tracker, bodies, Arc::clone(&board)).map_err(|source| {
+            HardwareError::Tracker {
+                addr: hw.tracker.listen,
+                source,
+            }
+        })?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    rt.spawn(brake_on_signal(Arc::clone(&link), Arc::clone(&interrupted)));
+    Ok(Started {
+        runtime: rt,
+        board,
+        link,
+        tracker,
+        interrupted,
+    })
 }
 
 /// SIGINT or SIGTERM: every robot brakes, and the run is asked to end.

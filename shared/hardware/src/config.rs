@@ -128,8 +128,40 @@ impl HardwareConfig {
         Self::parse(&text, s).map_err(|message| ConfigError { file, message })
     }
 
+    /// Reads and checks `path` without a scenario: the robots in file order (`puzzle
+    /// calibrate` drives one robot of the file, whatever scenario it later joins).
+    pub fn load_file(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: file.clone(),
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::parse_with(&text, |raw| {
+            let mut out: Vec<RobotHardware> = Vec::new();
+            for (n, r) in raw.into_iter().enumerate() {
+                let entry = robot_entry(n, r, &out)?;
+                if out.iter().any(|o| o.id == entry.id) {
+                    return Err(format!(
+                        "robot[{n}] (id {}): robot {} is listed twice",
+                        entry.id, entry.id
+                    ));
+                }
+                out.push(entry);
+            }
+            Ok(out)
+        })
+        .map_err(|message| ConfigError { file, message })
+    }
+
     /// Parses the text of a hardware file; the error says which field is wrong.
     pub fn parse(text: &str, s: &Scenario) -> Result<Self, String> {
+        Self::parse_with(text, |raw| robots(raw, s))
+    }
+
+    fn parse_with(
+        text: &str,
+        robots: impl FnOnce(Vec<RawRobot>) -> Result<Vec<RobotHardware>, String>,
+    ) -> Result<Self, String> {
         let raw: RawFile = toml::from_str(text).map_err(|e| e.to_string().trim().to_string())?;
         if raw.tracker.source != "natnet" {
             return Err(format!(
@@ -154,7 +186,7 @@ impl HardwareConfig {
         Ok(Self {
             tracker,
             link,
-            robots: robots(raw.robot, s)?,
+            robots: robots(raw.robot)?,
         })
     }
 }
@@ -185,6 +217,31 @@ fn natnet_version(text: &str) -> Result<(u8, u8), String> {
     }
 }
 
+/// One `[[robot]]` entry, its address unlike those of `others`.
+fn robot_entry<'a>(
+    n: usize,
+    r: RawRobot,
+    others: impl IntoIterator<Item = &'a RobotHardware>,
+) -> Result<RobotHardware, String> {
+    let at = format!("robot[{n}] (id {})", r.id);
+    let address: IpAddr = r
+        .address
+        .parse()
+        .map_err(|_| format!("{at}.address: {:?} is not an IP address", r.address))?;
+    if let Some(other) = others.into_iter().find(|o| o.address == address) {
+        return Err(format!(
+            "{at}.address: {address} is robot {}'s address too",
+            other.id
+        ));
+    }
+    Ok(RobotHardware {
+        id: RobotId(r.id),
+        address,
+        protocol: r.protocol,
+        rigid_body: r.rigid_body.unwrap_or(r.id as i32),
+    })
+}
+
 /// The robots in scenario order.
 fn robots(raw: Vec<RawRobot>, s: &Scenario) -> Result<Vec<RobotHardware>, String> {
     let mut out: Vec<Option<RobotHardware>> = vec![None; s.robots.len()];
@@ -198,22 +255,8 @@ fn robots(raw: Vec<RawRobot>, s: &Scenario) -> Result<Vec<RobotHardware>, String
         if out[k].is_some() {
             return Err(format!("{at}: robot {} is listed twice", r.id));
         }
-        let address: IpAddr = r
-            .address
-            .parse()
-            .map_err(|_| format!("{at}.address: {:?} is not an IP address", r.address))?;
-        if let Some(other) = out.iter().flatten().find(|o| o.address == address) {
-            return Err(format!(
-                "{at}.address: {address} is robot {}'s address too",
-                other.id
-            ));
-        }
-        out[k] = Some(RobotHardware {
-            id: RobotId(r.id),
-            address,
-            protocol: r.protocol,
-            rigid_body: r.rigid_body.unwrap_or(r.id as i32),
-        });
+        let entry = robot_entry(n, r, out.iter().flatten())?;
+        out[k] = Some(entry);
     }
     out.into_iter()
         .zip(&s.robots)
