@@ -170,44 +170,7 @@ pub fn guard(
     movers: &[MoverBody<'_>],
     obstacles: &[Obstacle<'_>],
 ) -> [f64; 2] {
-    let leader = *steered;
-    let rel: Vec<Pose> = movers.iter().map(|m| leader.relative(&m.pose)).collect();
-    let reach = movers
-        .iter()
-        .map(|m| leader.distance(&m.pose) + m.profile.body.circumradius())
-        .fold(0.0, f64::max);
-    let outlines: Vec<Vec<Vec2>> = obstacles
-        .iter()
-        .filter(|o| o.pose.distance(&leader) < reach + o.profile.body.circumradius() + 0.05)
-        .map(|o| o.profile.body.outline_world(&o.pose))
-        .collect();
-    if outlines.is_empty() {
-        return u;
-    }
-    let gap = |at: &Pose| {
-        let mut g = f64::INFINITY;
-        for (m, r) in movers.iter().zip(&rel) {
-            let mine = m.profile.body.outline_world(&at.compose(r));
-            for o in &outlines {
-                g = g.min(puzzle_shared::geometry::polygon_distance(&mine, o));
-            }
-        }
-        g
-    };
-    let now = gap(&leader);
-    let closes = |v: f64, w: f64| {
-        [0.5, 1.0].iter().any(|f| {
-            let g = gap(&roll(&leader, v, w, GUARD_HORIZON * f));
-            g < GUARD_GAP && g < now - 1e-5
-        })
-    };
-    if !closes(u[0], u[1]) {
-        u
-    } else if u[1] != 0.0 && !closes(0.0, u[1]) {
-        [0.0, u[1]]
-    } else {
-        [0.0, 0.0]
-    }
+    Guard::new(steered, movers, obstacles).check(u)
 }
 
 /// [`guard`] for a lone robot driving to a point (`Clear`, `Goto`): where `u` would press a body
@@ -222,14 +185,91 @@ pub fn guard_or_escape(
     movers: &[MoverBody<'_>],
     obstacles: &[Obstacle<'_>],
 ) -> [f64; 2] {
-    let g = guard(u, steered, movers, obstacles);
+    let guard = Guard::new(steered, movers, obstacles);
+    let g = guard.check(u);
     if g == u || u == [0.0, 0.0] {
         return g;
     }
     [[-u[0], u[1]], [u[0], -u[1]], [-u[0], -u[1]]]
         .into_iter()
-        .find(|&alt| guard(alt, steered, movers, obstacles) == alt)
+        .find(|&alt| guard.keeps_clear(alt, 1.0))
         .unwrap_or(g)
+}
+
+/// The contact guard's view of one tick (see [`guard`]): the mover's bodies relative to the
+/// steered point, the outlines of the bodies near enough to matter and the gap to them now,
+/// gathered once for every command tried against them.
+pub struct Guard<'a> {
+    leader: Pose,
+    movers: &'a [MoverBody<'a>],
+    rel: Vec<Pose>,
+    outlines: Vec<Vec<Vec2>>,
+    now: f64,
+}
+
+impl<'a> Guard<'a> {
+    /// The guard for the assembly `movers`, whose twist is that of the point `steered`.
+    pub fn new(steered: &Pose, movers: &'a [MoverBody<'a>], obstacles: &[Obstacle<'_>]) -> Self {
+        let leader = *steered;
+        let rel: Vec<Pose> = movers.iter().map(|m| leader.relative(&m.pose)).collect();
+        let reach = movers
+            .iter()
+            .map(|m| leader.distance(&m.pose) + m.profile.body.circumradius())
+            .fold(0.0, f64::max);
+        let outlines: Vec<Vec<Vec2>> = obstacles
+            .iter()
+            .filter(|o| o.pose.distance(&leader) < reach + o.profile.body.circumradius() + 0.05)
+            .map(|o| o.profile.body.outline_world(&o.pose))
+            .collect();
+        let mut guard = Self {
+            leader,
+            movers,
+            rel,
+            outlines,
+            now: f64::INFINITY,
+        };
+        if !guard.outlines.is_empty() {
+            guard.now = guard.gap(&leader);
+        }
+        guard
+    }
+
+    /// The smallest gap between the mover's bodies, with the steered point at `at`, and the
+    /// bodies near it.
+    fn gap(&self, at: &Pose) -> f64 {
+        let mut g = f64::INFINITY;
+        for (m, r) in self.movers.iter().zip(&self.rel) {
+            let mine = m.profile.body.outline_world(&at.compose(r));
+            for o in &self.outlines {
+                g = g.min(puzzle_shared::geometry::polygon_distance(&mine, o));
+            }
+        }
+        g
+    }
+
+    /// Whether `u`, rolled out `ahead` times as far as [`GUARD_HORIZON`] (as `ahead` times the
+    /// command for that time: the same arc), keeps every gap it closes at least [`GUARD_GAP`].
+    pub fn keeps_clear(&self, u: [f64; 2], ahead: f64) -> bool {
+        if self.outlines.is_empty() {
+            return true;
+        }
+        let (v, w) = (ahead * u[0], ahead * u[1]);
+        ![0.5, 1.0].iter().any(|f| {
+            let g = self.gap(&roll(&self.leader, v, w, GUARD_HORIZON * f));
+            g < GUARD_GAP && g < self.now - 1e-5
+        })
+    }
+
+    /// `u` where it keeps clear; else turning on the spot where that does; else standing still.
+    pub fn check(&self, u: [f64; 2]) -> [f64; 2] {
+        if self.keeps_clear(u, 1.0) {
+            u
+        } else if u[1] != 0.0 && self.keeps_clear([0.0, u[1]], 1.0) {
+            [0.0, u[1]]
+        } else {
+            [0.0, 0.0]
+        }
+    }
 }
 
 #[cfg(test)]

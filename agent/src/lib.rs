@@ -236,17 +236,25 @@ impl Agent {
         if ahead.abs() < 0.01 {
             return [0.0, 0.0];
         }
-        let (v, w) = self
-            .profile
-            .clamp_keep_speed(ahead.signum() * self.profile.b_v, 0.0);
-        // The pilot rolls a little faster than its pusher (just above its dead band), so the
-        // guard looks three times as far ahead as for a single body: `guard` rolls the command
-        // out for a fixed time, so three times the speed.
-        if avoid::guard([3.0 * v, w], &me, &movers, &obstacles) == [3.0 * v, w] {
-            [v, w]
-        } else {
-            [0.0, 0.0]
-        }
+        self.drive_straight(ahead.signum(), &me, &movers, &obstacles)
+            .unwrap_or([0.0, 0.0])
+    }
+
+    /// A pushed pair driving (`sign` +1 forward, −1 reverse): this non-pilot at its top speed
+    /// straight on, the pilot just above its dead band; `None` where that would press a body.
+    /// The pilot rolls a little faster than its pusher, so the guard looks three times as far
+    /// ahead as for a single body.
+    fn drive_straight(
+        &self,
+        sign: f64,
+        leader: &Pose,
+        movers: &[MoverBody<'_>],
+        obstacles: &[Obstacle<'_>],
+    ) -> Option<[f64; 2]> {
+        let (v, w) = self.profile.clamp_keep_speed(sign * self.profile.b_v, 0.0);
+        avoid::Guard::new(leader, movers, obstacles)
+            .keeps_clear([v, w], 3.0)
+            .then_some([v, w])
     }
 
     /// The staged docking law for a `Dock` task: the corridor is chosen when the pair starts
@@ -310,24 +318,12 @@ impl Agent {
             u
         };
         let far = (d.target.position() - me.position()).norm() > DRIVE_FROM;
-        // Driving, the pilot rolls a little faster than its pusher: the guard looks three times
-        // as far ahead (`guard` rolls out for a fixed time, so at three times the speed).
-        let drive =
-            |v: f64| avoid::guard([3.0 * v, 0.0], &me, &movers, &obstacles) == [3.0 * v, 0.0];
+        let aimed = far && state.phase == Phase::Approach && u[0] != 0.0;
         match carried_gains(&movers) {
             // Far out and heading straight for where the law steers: both drive.
-            Some(_)
-                if far
-                    && state.phase == Phase::Approach
-                    && u[0] != 0.0
-                    && u[1].abs() < 4.0 * DRIVE_AIM
-                    && drive(u[0].signum() * self.profile.b_v) =>
-            {
-                let (v, w) = self
-                    .profile
-                    .clamp_keep_speed(u[0].signum() * self.profile.b_v, 0.0);
-                [v, w]
-            }
+            Some(g) if aimed && u[1].abs() < 4.0 * DRIVE_AIM => self
+                .drive_straight(u[0].signum(), &me, &movers, &obstacles)
+                .unwrap_or_else(|| push_command(u, g, &self.profile)),
             Some(g) => push_command(u, g, &self.profile),
             None => u,
         }
