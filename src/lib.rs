@@ -7,6 +7,8 @@
 //!   runs the ticks all in one process (the closed loop);
 //! - [`procs`]: the process subcommands (`world`, `coordinator`, `agent`, `status`, `clean`);
 //!   [`launch`]: `run`, the local swarm launcher; [`bench`]: the transport benchmark;
+//!   [`hardware`]: real robots (`world --hardware`, `emulate`, `stop`), [`calibrate`]: one
+//!   real robot's motor model (`calibrate`);
 //! - [`plot`]: pictures; [`experiment`] (gap crossing) and [`formation`] (formation at scale);
 //! - [`record`]: MCAP recordings, reading them back and replaying them; [`view`]: the live
 //!   Foxglove view; [`observe`]: both as the taps of a run (`--record`, `--view`);
@@ -18,10 +20,12 @@
 //! runner imports the CLI. Integration tests drive the same functions.
 
 pub mod bench;
+pub mod calibrate;
 pub mod cli;
 pub mod commands;
 pub mod experiment;
 pub mod formation;
+pub mod hardware;
 pub mod input;
 pub mod launch;
 pub mod observe;

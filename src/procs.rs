@@ -7,13 +7,15 @@ use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label};
 use crate::observe::{ObserveOptions, Observers, check_record_path};
 use crate::plot;
 use crate::record::RecordingInfo;
-use crate::runtime::{Clock, LoopSettings, run_coordinator, run_world_tapped};
+use crate::roles::WorldRole;
+use crate::runtime::{Clock, LoopSettings, run_coordinator, run_world_on};
 use puzzle_process::{check_swarm, process_settings};
 use puzzle_shared::RobotId;
 use puzzle_transport::codec::decode;
 use puzzle_transport::ice::IceConfig;
 use puzzle_transport::names;
 use puzzle_transport::wire::{Message, Status};
+use puzzle_world_process::Bodies;
 use std::io::Write;
 
 pub use puzzle_process::{TransportKind, TransportOptions, open_transport as make_transport};
@@ -41,6 +43,8 @@ pub struct WorldOptions {
     pub lockstep: bool,
     /// Record the swarm's messages, serve them live.
     pub observe: ObserveOptions,
+    /// Real robots behind this hardware file instead of the simulated bodies.
+    pub hardware: Option<PathBuf>,
 }
 
 /// `status`'s options.
@@ -86,18 +90,39 @@ fn scenario_of(p: &ProcessOptions, plans: bool) -> Result<puzzle_shared::Scenari
     Ok(s)
 }
 
-pub fn cmd_world(
-    a: &WorldOptions,
-    out: &mut dyn Write,
-    err: &mut dyn Write,
-) -> Result<i32, Failure> {
-    let s = scenario_of(&a.process, false)?;
+/// The world's options that can be refused before anything starts: where the picture and the
+/// recording go, and real robots asked to run in lock-step.
+fn check_world_options(a: &WorldOptions) -> Result<(), Failure> {
     if let Some(p) = &a.plot {
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
     if let Some(p) = &a.observe.record {
         check_record_path(p)?;
     }
+    if a.hardware.is_some() && a.lockstep {
+        return Err(Failure::bad_input(
+            "--lockstep: real robots cannot wait for the agents, they run in real time",
+        ));
+    }
+    Ok(())
+}
+
+pub fn cmd_world(
+    a: &WorldOptions,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<i32, Failure> {
+    let s = scenario_of(&a.process, false)?;
+    check_world_options(a)?;
+    let mut hardware = match &a.hardware {
+        Some(p) => Some(crate::hardware::start_bodies(&s, p, err)?),
+        None => None,
+    };
+    let mut simulated = WorldRole::new(&s);
+    let bodies: &mut dyn Bodies = match hardware.as_mut() {
+        Some(h) => h,
+        None => &mut simulated,
+    };
     let mut t = make_transport(&a.process.transport)?;
     let cfg = LoopSettings {
         clock: if a.lockstep {
@@ -126,10 +151,11 @@ pub fn cmd_world(
     // Progress goes to stderr (the report, JSON or not, to stdout), every 5 s simulated.
     let every = (5.0 * s.world.control_rate_hz).round().max(1.0) as u64;
     let tap = observers.tap();
-    let report = run_world_tapped(
+    let report = run_world_on(
         &s,
         t.as_mut(),
         &cfg,
+        bodies,
         |tick, done, goal| {
             if tick % every == 0 {
                 let _ = writeln!(
@@ -142,20 +168,24 @@ pub fn cmd_world(
         tap,
     )
     .map_err(Failure::from)?;
+    let hardware_report = hardware.as_ref().map(|h| h.report());
+    drop(hardware); // every robot brakes
     drop(t);
     let report_json = serde_json::to_string(&report).expect("report serialises");
     if let Some(w) = observers.finish(Some(report_json))?
         && let Some(p) = &a.observe.record
     {
-        let _ = writeln!(
-            err,
-            "world: recorded {} messages ({} bytes) to {}",
-            w.messages,
-            w.bytes,
-            p.display()
-        );
+        let (n, bytes, p) = (w.messages, w.bytes, p.display());
+        let _ = writeln!(err, "world: recorded {n} messages ({bytes} bytes) to {p}");
     }
     remove_dead_nodes(&a.process.transport, err);
+    if let Some(h) = &hardware_report {
+        let _ = writeln!(
+            err,
+            "hardware: {}",
+            serde_json::to_string(h).expect("report serialises")
+        );
+    }
     if let Some(p) = &a.plot {
         plot::write(p, &s, &report.trajectory, &[]).map_err(|e| Failure {
             code: 1,
@@ -163,7 +193,11 @@ pub fn cmd_world(
         })?;
     }
     let line = if a.json {
-        serde_json::to_string(&report).expect("report serialises")
+        let mut v = serde_json::to_value(&report).expect("report serialises");
+        if let Some(h) = &hardware_report {
+            v["hardware"] = serde_json::to_value(h).expect("report serialises");
+        }
+        v.to_string()
     } else {
         let m = &report.summary;
         format!(

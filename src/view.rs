@@ -188,8 +188,10 @@ fn welcome(stream: TcpStream, hello: &[String]) -> Option<Client> {
         }
         Ok(resp)
     };
-    let mut config = WebSocketConfig::default();
-    config.max_write_buffer_size = CLIENT_BUFFER;
+    let config = WebSocketConfig {
+        max_write_buffer_size: CLIENT_BUFFER,
+        ..WebSocketConfig::default()
+    };
     let mut ws = tungstenite::accept_hdr_with_config(stream, agree, Some(config)).ok()?;
     for text in hello {
         ws.send(tungstenite::Message::Text(text.clone())).ok()?;

@@ -1,7 +1,9 @@
 //! Integration tests of the `puzzle` front command and the closed loop.
 
+mod calibrate;
 mod cli;
 mod formation;
+mod hardware;
 mod pilots;
 mod processes;
 mod record;

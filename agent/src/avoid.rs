@@ -16,17 +16,23 @@ use puzzle_shared::{Pose, Vec2, wrap_angle};
 /// Tuning of the window. Distances in metres, times in seconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AvoidParams {
-    /// How far ahead each candidate is rolled out (1.0), in steps of `step` (0.1).
+    /// How far ahead each candidate is rolled out (1.0).
     pub horizon: f64,
+    /// Time step of the roll-out, at whose poses the clearance is checked (0.1).
     pub step: f64,
     /// Clearance kept between bounding circles (0.004).
     pub margin: f64,
     /// Obstacles farther than this from the robot are ignored (0.3).
     pub near: f64,
     /// The window takes over only while some obstacle's bounding circle is closer than this to
-    /// the robot's (0.04) and the goal farther than `open_goal` (0.08): elsewhere plain pursuit
-    /// steers better (it settles on the goal, where a window's one-second arcs overshoot).
+    /// the robot's (0.04) and the goal farther than `open_goal`: elsewhere plain pursuit steers
+    /// better (it settles on the goal, where a window's one-second arcs overshoot).
     pub crowded: f64,
+    /// Once steering, the window keeps steering until every obstacle is `crowded + release`
+    /// away (0.02): with one threshold, a robot at it alternates tick by tick between the
+    /// window (which backs away) and pursuit (which drives back in) and never leaves.
+    pub release: f64,
+    /// Within this of its goal the robot is left to plain pursuit, crowded or not (0.08).
     pub open_goal: f64,
 }
 
@@ -38,6 +44,7 @@ impl Default for AvoidParams {
             margin: 0.004,
             near: 0.3,
             crowded: 0.04,
+            release: 0.02,
             open_goal: 0.08,
         }
     }
@@ -63,12 +70,14 @@ pub fn roll(p: &Pose, v: f64, w: f64, t: f64) -> Pose {
 /// The best command toward `goal` that keeps the robot's bounding circle clear of every
 /// obstacle's over the horizon (an obstacle already closer may only get farther), or `None`
 /// when the robot is not crowded or is close to its goal (plain pursuit will do). Stands still
-/// when no candidate is safe.
+/// when no candidate is safe. `engaged`: the window steered last tick (it then lets go only
+/// past `crowded + release`).
 pub fn window_command(
     me: &MoverBody<'_>,
     goal: Vec2,
     obstacles: &[Obstacle<'_>],
     params: &AvoidParams,
+    engaged: bool,
 ) -> Option<[f64; 2]> {
     let p = me.pose;
     let r = me.profile.body.circumradius();
@@ -81,9 +90,10 @@ pub fn window_command(
         })
         .collect();
     let d_goal = (goal - p.position()).norm();
+    let within = params.crowded + if engaged { params.release } else { 0.0 };
     let crowded = near
         .iter()
-        .any(|&(c, keep, _)| (c - p.position()).norm() - keep < params.crowded);
+        .any(|&(c, keep, _)| (c - p.position()).norm() - keep < within);
     if !crowded || d_goal < params.open_goal {
         return None;
     }
@@ -138,6 +148,130 @@ pub fn window_command(
     Some(best.map_or([0.0, 0.0], |(_, u)| u))
 }
 
+/// Gap below which a mover may not close in on a body it is not docking with, metres.
+pub const GUARD_GAP: f64 = 0.003;
+/// How far ahead a mover's command is rolled out to see whether it would, seconds: a little
+/// more than the noise and the mimic's one-tick lag can carry a body in.
+pub const GUARD_HORIZON: f64 = 0.08;
+
+/// Keeps a mover (its rigid assembly's bodies `movers`, whose twist `u` is that of the point
+/// `steered`: the leader's centre, or a pushed assembly's pivot) from pressing into a body it
+/// does not dock with. The world, like a real body, refuses to interpenetrate: a command that closes
+/// such a gap below [`GUARD_GAP`] within [`GUARD_HORIZON`] moves nothing and only grinds
+/// (a free robot pushed in place, a collision counted every time the contact starts again).
+/// Such a command is replaced by turning on the spot where that keeps clear (a pushed assembly
+/// turns about its pivot; a lone robot's polygon has no turn in place, so its command then
+/// comes out as standing still), else by standing still; the laws' own stuck watch then backs
+/// the mover out. A command that keeps or opens
+/// the gap passes as it is, also within it (sliding past, backing away).
+pub fn guard(
+    u: [f64; 2],
+    steered: &Pose,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+) -> [f64; 2] {
+    Guard::new(steered, movers, obstacles).check(u)
+}
+
+/// [`guard`] for a lone robot driving to a point (`Clear`, `Goto`): where `u` would press a body
+/// and nothing else was asked, the same arc backwards, or mirrored, or both — the first that
+/// keeps clear — rather than standing still. The dynamic window keeps bounding circles apart
+/// and the guard the bodies themselves; two squares turned against each other can satisfy the
+/// one and not the other, and a robot between them would stand there for good (a lone robot
+/// has no stuck watch; a docking mover's backs it out).
+pub fn guard_or_escape(
+    u: [f64; 2],
+    steered: &Pose,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+) -> [f64; 2] {
+    let guard = Guard::new(steered, movers, obstacles);
+    let g = guard.check(u);
+    if g == u || u == [0.0, 0.0] {
+        return g;
+    }
+    [[-u[0], u[1]], [u[0], -u[1]], [-u[0], -u[1]]]
+        .into_iter()
+        .find(|&alt| guard.keeps_clear(alt, 1.0))
+        .unwrap_or(g)
+}
+
+/// The contact guard's view of one tick (see [`guard`]): the mover's bodies relative to the
+/// steered point, the outlines of the bodies near enough to matter and the gap to them now,
+/// gathered once for every command tried against them.
+pub struct Guard<'a> {
+    leader: Pose,
+    movers: &'a [MoverBody<'a>],
+    rel: Vec<Pose>,
+    outlines: Vec<Vec<Vec2>>,
+    now: f64,
+}
+
+impl<'a> Guard<'a> {
+    /// The guard for the assembly `movers`, whose twist is that of the point `steered`.
+    pub fn new(steered: &Pose, movers: &'a [MoverBody<'a>], obstacles: &[Obstacle<'_>]) -> Self {
+        let leader = *steered;
+        let rel: Vec<Pose> = movers.iter().map(|m| leader.relative(&m.pose)).collect();
+        let reach = movers
+            .iter()
+            .map(|m| leader.distance(&m.pose) + m.profile.body.circumradius())
+            .fold(0.0, f64::max);
+        let outlines: Vec<Vec<Vec2>> = obstacles
+            .iter()
+            .filter(|o| o.pose.distance(&leader) < reach + o.profile.body.circumradius() + 0.05)
+            .map(|o| o.profile.body.outline_world(&o.pose))
+            .collect();
+        let mut guard = Self {
+            leader,
+            movers,
+            rel,
+            outlines,
+            now: f64::INFINITY,
+        };
+        if !guard.outlines.is_empty() {
+            guard.now = guard.gap(&leader);
+        }
+        guard
+    }
+
+    /// The smallest gap between the mover's bodies, with the steered point at `at`, and the
+    /// bodies near it.
+    fn gap(&self, at: &Pose) -> f64 {
+        let mut g = f64::INFINITY;
+        for (m, r) in self.movers.iter().zip(&self.rel) {
+            let mine = m.profile.body.outline_world(&at.compose(r));
+            for o in &self.outlines {
+                g = g.min(puzzle_shared::geometry::polygon_distance(&mine, o));
+            }
+        }
+        g
+    }
+
+    /// Whether `u`, rolled out `ahead` times as far as [`GUARD_HORIZON`] (as `ahead` times the
+    /// command for that time: the same arc), keeps every gap it closes at least [`GUARD_GAP`].
+    pub fn keeps_clear(&self, u: [f64; 2], ahead: f64) -> bool {
+        if self.outlines.is_empty() {
+            return true;
+        }
+        let (v, w) = (ahead * u[0], ahead * u[1]);
+        ![0.5, 1.0].iter().any(|f| {
+            let g = self.gap(&roll(&self.leader, v, w, GUARD_HORIZON * f));
+            g < GUARD_GAP && g < self.now - 1e-5
+        })
+    }
+
+    /// `u` where it keeps clear; else turning on the spot where that does; else standing still.
+    pub fn check(&self, u: [f64; 2]) -> [f64; 2] {
+        if self.keeps_clear(u, 1.0) {
+            u
+        } else if u[1] != 0.0 && self.keeps_clear([0.0, u[1]], 1.0) {
+            [0.0, u[1]]
+        } else {
+            [0.0, 0.0]
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,6 +304,7 @@ mod tests {
             Vec2::new(-0.5, 0.0),
             &obstacles,
             &AvoidParams::default(),
+            false,
         )
         .expect("obstacles are near");
         assert!(u[0] < 0.0, "reverses out: {u:?}");
@@ -180,10 +315,42 @@ mod tests {
             Vec2::new(0.5, 0.0),
             &obstacles,
             &AvoidParams::default(),
+            false,
         )
         .unwrap();
         let q = roll(&me.pose, u[0], u[1], 1.0);
         assert!(q.distance(&others[0]) >= gap - 0.01 - 1e-9);
+    }
+
+    #[test]
+    fn the_window_lets_go_only_well_clear_of_the_crowd() {
+        let np = RobotProfile::non_pilot();
+        let me = MoverBody {
+            pose: Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            profile: &np,
+        };
+        let params = AvoidParams::default();
+        // A neighbour whose bounding circle is 1 cm beyond the window's threshold, the goal
+        // away to the side.
+        let keep = 2.0 * np.body.circumradius() + params.margin;
+        let other = Pose::new(0.0, keep + params.crowded + 0.01, 0.0);
+        let obstacles = [Obstacle {
+            index: 1,
+            pose: other,
+            profile: &np,
+        }];
+        let goal = Vec2::new(0.3, 0.0);
+        // Not steering yet: plain pursuit will do there.
+        assert!(window_command(&me, goal, &obstacles, &params, false).is_none());
+        // Steering since last tick: it keeps steering (with one threshold, a robot at it
+        // alternates between the two every tick and stays where it is).
+        assert!(window_command(&me, goal, &obstacles, &params, true).is_some());
+        // Past the release distance too, it lets go.
+        let far = [Obstacle {
+            pose: Pose::new(0.0, keep + params.crowded + params.release + 0.01, 0.0),
+            ..obstacles[0]
+        }];
+        assert!(window_command(&me, goal, &far, &params, true).is_none());
     }
 
     #[test]
@@ -193,5 +360,49 @@ mod tests {
         // Half a circle of radius 0.1: 0.2 m to the left, heading reversed.
         assert!((q.x).abs() < 1e-9 && (q.y - 0.2).abs() < 1e-9);
         assert!((q.theta.abs() - std::f64::consts::PI).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_guard_stops_a_push_into_a_body_and_lets_it_back_away() {
+        let np = RobotProfile::non_pilot();
+        let pilot = RobotProfile::pilot();
+        let me = MoverBody {
+            pose: Pose::new(0.0, 0.0, 0.0),
+            profile: &pilot,
+        };
+        // A body 2 mm ahead of the pilot's front face.
+        let ahead = Pose::new(np.body.side + 0.002, 0.0, 0.0);
+        let obstacles = [Obstacle {
+            index: 1,
+            pose: ahead,
+            profile: &np,
+        }];
+        // The pilot's slowest straight speed would close the gap within the horizon.
+        let v = pilot.k_v * pilot.m_min;
+        assert_eq!(guard([v, 0.0], &me.pose, &[me], &obstacles), [0.0, 0.0]);
+        // Backing away, or with nothing near, the command passes as it is.
+        assert_eq!(guard([-v, 0.0], &me.pose, &[me], &obstacles), [-v, 0.0]);
+        assert_eq!(guard([v, 0.0], &me.pose, &[me], &[]), [v, 0.0]);
+        // Driving past it, well clear to the side, passes too.
+        let beside = [Obstacle {
+            index: 1,
+            pose: Pose::new(0.0, np.body.side + 0.02, 0.0),
+            profile: &np,
+        }];
+        assert_eq!(guard([v, 0.0], &me.pose, &[me], &beside), [v, 0.0]);
+        // A lone robot pressed from ahead backs away instead of standing still.
+        let np_me = MoverBody {
+            pose: Pose::new(0.0, 0.0, 0.0),
+            profile: &np,
+        };
+        let w = 0.5;
+        assert_eq!(
+            guard_or_escape([np.a_v, w], &np_me.pose, &[np_me], &obstacles),
+            [-np.a_v, w]
+        );
+        assert_eq!(
+            guard_or_escape([-np.a_v, w], &np_me.pose, &[np_me], &obstacles),
+            [-np.a_v, w]
+        );
     }
 }

@@ -23,6 +23,8 @@ use pwm::PwmWeights;
 /// Control settings of one agent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AgentSettings {
+    /// The single-pair alignment law of a `Dock` task: the staged docking law ([`dock`], the
+    /// default) or the paper's eq. 2 ([`paper`]).
     pub law: AlignLaw,
     /// Weight of the connection bias in Alg. 3 (û = (1 − k) û + k u_bias).
     pub k_bias: f64,
@@ -30,6 +32,7 @@ pub struct AgentSettings {
     pub theta_bias: f64,
     /// Gain of the connection bias, 1/s: m/s of correction per metre of contact error.
     pub bias_gain: f64,
+    /// Tuning of the staged docking law; an assembly that carries a pilot runs it slower.
     pub dock: DockParams,
 }
 
@@ -49,17 +52,25 @@ impl Default for AgentSettings {
 /// of its own assembly (itself included) and C_conn.
 #[derive(Debug, Clone, Copy)]
 pub struct View<'a> {
+    /// Every robot's pose this tick, scenario order.
     pub poses: &'a [Pose],
+    /// Every robot's profile, scenario order.
     pub profiles: &'a [RobotProfile],
+    /// The robots of this agent's assembly, itself included (just itself when it is free): a
+    /// `Dock` task moves them as one body.
     pub assembly: &'a [usize],
+    /// C_conn of this tick: the connected point pairs, which the connection bias pulls together.
     pub conn: &'a [ConnPair],
 }
 
 /// One robot's agent state.
 #[derive(Debug, Clone)]
 pub struct Agent {
+    /// The robot's index in scenario order: its place in every list of a [`View`].
     pub index: usize,
+    /// The robot's profile: its body, feasibility polygon and wheel model.
     pub profile: RobotProfile,
+    /// The control settings the agent runs with.
     pub settings: AgentSettings,
     dock: Option<(usize, DockState)>,
     goto: dock::GotoState,
@@ -67,6 +78,7 @@ pub struct Agent {
 }
 
 impl Agent {
+    /// The agent of the robot at `index` (scenario order), with no task under way.
     pub fn new(index: usize, profile: RobotProfile, settings: AgentSettings) -> Self {
         Self {
             index,
@@ -109,7 +121,11 @@ impl Agent {
             Task::Clear { goal } | Task::Goto { goal } => {
                 self.dock = None;
                 self.blocked_by.clear();
-                return self.goto_command(Vec2::new(goal[0], goal[1]), view);
+                let goal = Vec2::new(goal[0], goal[1]);
+                if view.assembly.len() > 1 {
+                    return self.carried_clear_command(goal, view);
+                }
+                return self.goto_command(goal, view);
             }
             _ => {}
         }
@@ -155,7 +171,8 @@ impl Agent {
     }
 
     /// To `goal` (Clear, Goto): among others (a crowd) by the dynamic window, in the open by
-    /// pure pursuit, never slower than the dead band lets a wheel turn.
+    /// pure pursuit, never slower than the dead band lets a wheel turn, and never pressing into
+    /// another body ([`avoid::guard`]).
     fn goto_command(&mut self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
         let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
             .filter(|&k| k != self.index)
@@ -169,41 +186,31 @@ impl Agent {
             pose: view.poses[self.index],
             profile: &self.profile,
         };
-        if let Some(u) =
-            avoid::window_command(&body, goal, &obstacles, &avoid::AvoidParams::default())
-        {
-            return u;
-        }
-        let [v, w] = dock::goto_command(
-            &mut self.goto,
+        let window = avoid::window_command(
             &body,
             goal,
             &obstacles,
-            0.02,
-            &self.settings.dock,
+            &avoid::AvoidParams::default(),
+            self.goto.windowed,
         );
-        // A wheel below M_min does not turn (§V): a slower approach would stall short of
-        // the goal. This matters for a pilot, whose slowest straight speed is 0.144 m/s.
-        let v_min = self.profile.k_v * self.profile.m_min;
-        if v != 0.0 && v.abs() < v_min {
-            let (v, w) = self.profile.clamp_keep_speed(v.signum() * v_min, w);
-            return [v, w];
-        }
-        [v, w]
+        self.goto.windowed = window.is_some();
+        let u = window.unwrap_or_else(|| {
+            pursue_to(&mut self.goto, &self.settings.dock, goal, &body, &obstacles)
+        });
+        avoid::guard_or_escape(u, &body.pose, &[body], &obstacles)
     }
 
-    /// The staged docking law for a `Dock` task: the corridor is chosen when the pair starts
-    /// (the coordinator's lane, where it chose one), then followed tick by tick.
-    fn staged_command(&mut self, d: &StagedDock, view: &View<'_>) -> [f64; 2] {
-        let me = view.poses[self.index];
-        let movers: Vec<MoverBody<'_>> = std::iter::once(self.index)
+    /// The bodies that move with this robot (itself first, then the rest of its assembly) and
+    /// every other body.
+    fn bodies<'v>(&self, view: &View<'v>) -> (Vec<MoverBody<'v>>, Vec<Obstacle<'v>>) {
+        let movers = std::iter::once(self.index)
             .chain(view.assembly.iter().copied().filter(|&m| m != self.index))
             .map(|m| MoverBody {
                 pose: view.poses[m],
                 profile: &view.profiles[m],
             })
             .collect();
-        let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
+        let obstacles = (0..view.poses.len())
             .filter(|k| !view.assembly.contains(k) && *k != self.index)
             .map(|k| Obstacle {
                 index: k,
@@ -211,6 +218,50 @@ impl Agent {
                 profile: &view.profiles[k],
             })
             .collect();
+        (movers, obstacles)
+    }
+
+    /// A non-pilot holding a pilot, moving the two out of another's way (`Clear`): straight
+    /// along its own heading toward `goal`'s foot on that axis, at its top speed with the pilot
+    /// just above its dead band (the coordinator drives the pilot so), the way a pushed pair
+    /// covers ground fastest: it turns slowly. Stops within 1 cm of the foot, and short of
+    /// pressing another body ([`avoid::guard`]).
+    fn carried_clear_command(&self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
+        let (movers, obstacles) = self.bodies(view);
+        if carried_gains(&movers).is_none() {
+            return [0.0, 0.0];
+        }
+        let me = movers[0].pose;
+        let ahead = (goal - me.position()).dot(&me.heading());
+        if ahead.abs() < 0.01 {
+            return [0.0, 0.0];
+        }
+        self.drive_straight(ahead.signum(), &me, &movers, &obstacles)
+            .unwrap_or([0.0, 0.0])
+    }
+
+    /// A pushed pair driving (`sign` +1 forward, −1 reverse): this non-pilot at its top speed
+    /// straight on, the pilot just above its dead band; `None` where that would press a body.
+    /// The pilot rolls a little faster than its pusher, so the guard looks three times as far
+    /// ahead as for a single body.
+    fn drive_straight(
+        &self,
+        sign: f64,
+        leader: &Pose,
+        movers: &[MoverBody<'_>],
+        obstacles: &[Obstacle<'_>],
+    ) -> Option<[f64; 2]> {
+        let (v, w) = self.profile.clamp_keep_speed(sign * self.profile.b_v, 0.0);
+        avoid::Guard::new(leader, movers, obstacles)
+            .keeps_clear([v, w], 3.0)
+            .then_some([v, w])
+    }
+
+    /// The staged docking law for a `Dock` task: the corridor is chosen when the pair starts
+    /// (the coordinator's lane, where it chose one), then followed tick by tick.
+    fn staged_command(&mut self, d: &StagedDock, view: &View<'_>) -> [f64; 2] {
+        let me = view.poses[self.index];
+        let (movers, obstacles) = self.bodies(view);
         let params = carrying_params(&self.settings.dock, &movers);
         self.blocked_by.clear();
         if self.dock.is_none_or(|(p, _)| p != d.pair) {
@@ -244,6 +295,7 @@ impl Agent {
                     still_ticks: 0,
                     last_sign: 1.0,
                     last_v_sign: 1.0,
+                    windowed: false,
                 },
             ));
         }
@@ -258,15 +310,20 @@ impl Agent {
         let mut steered = movers.clone();
         steered[0].pose = me.compose(&pivot);
         let u = dock::staged_command(state, &target, normal, &steered, &obstacles, &params);
+        // On the way to the corridor no body may be pressed; from its entry on, the corridor
+        // search has already made sure the bodies slide flush past the goal's neighbours.
+        let u = if state.phase == Phase::Approach {
+            avoid::guard(u, &steered[0].pose, &movers, &obstacles)
+        } else {
+            u
+        };
         let far = (d.target.position() - me.position()).norm() > DRIVE_FROM;
+        let aimed = far && state.phase == Phase::Approach && u[0] != 0.0;
         match carried_gains(&movers) {
             // Far out and heading straight for where the law steers: both drive.
-            Some(_) if far && state.phase == Phase::Approach && u[1].abs() < 4.0 * DRIVE_AIM => {
-                let (v, w) = self
-                    .profile
-                    .clamp_keep_speed(u[0].signum() * self.profile.b_v, 0.0);
-                [v, w]
-            }
+            Some(g) if aimed && u[1].abs() < 4.0 * DRIVE_AIM => self
+                .drive_straight(u[0].signum(), &me, &movers, &obstacles)
+                .unwrap_or_else(|| push_command(u, g, &self.profile)),
             Some(g) => push_command(u, g, &self.profile),
             None => u,
         }
@@ -302,6 +359,25 @@ impl Agent {
     }
 }
 
+/// Pure pursuit to `goal`, at least as fast as the dead band lets a wheel turn.
+fn pursue_to(
+    state: &mut dock::GotoState,
+    params: &DockParams,
+    goal: Vec2,
+    body: &MoverBody<'_>,
+    obstacles: &[Obstacle<'_>],
+) -> [f64; 2] {
+    let [v, w] = dock::goto_command(state, body, goal, obstacles, 0.02, params);
+    // A wheel below M_min does not turn (§V): a slower approach would stall short of
+    // the goal. This matters for a pilot, whose slowest straight speed is 0.144 m/s.
+    let v_min = body.profile.k_v * body.profile.m_min;
+    if v != 0.0 && v.abs() < v_min {
+        let (v, w) = body.profile.clamp_keep_speed(v.signum() * v_min, w);
+        return [v, w];
+    }
+    [v, w]
+}
+
 /// The docking law's tuning for an assembly that holds a pilot. The slowest a pilot's wheels
 /// turn (k_v · M_min = 0.144 m/s) is faster than a non-pilot can drive at all (0.11 m/s), so the
 /// two can never roll together: the pilot's wheels stay below their dead band (stopped) and the
@@ -320,14 +396,24 @@ fn carrying_params(params: &DockParams, movers: &[MoverBody<'_>]) -> DockParams 
         // The axis-tracking law's ω grows as its speed falls (ω_n² e / v): slowed as much, it
         // asks for turns the pushed assembly can make.
         omega_n: params.omega_n * v / params.v_cruise,
+        // A pushed assembly answers its leader's turns slowly and slips: it starts the final
+        // approach farther out and nearly aligned, so it reaches the staging pose aligned.
+        run_up: params.run_up.max(CARRY_RUN_UP),
+        entry_heading_error: params.entry_heading_error.min(CARRY_ENTRY_HEADING),
         ..*params
     }
 }
 
-/// How fast a non-pilot pushes a pilot it holds, m/s, and how fast it may turn, rad/s: the push
-/// moves its contact with the pilot by less than the 0.05 m/s a coupling absorbs (the knob's
-/// play), and keeps the pilot's own command below its dead band.
+/// A pushed assembly's run-up to its staging pose, metres (see [`DockParams::run_up`]).
+pub const CARRY_RUN_UP: f64 = 0.05;
+/// A pushed assembly's largest heading error entering the final approach, radians.
+pub const CARRY_ENTRY_HEADING: f64 = 0.15;
+
+/// How fast a non-pilot pushes a pilot it holds, m/s: with [`CARRY_TURN`], the push moves its
+/// contact with the pilot by less than the 0.05 m/s a coupling absorbs (the knob's play), and
+/// keeps the pilot's own command below its dead band.
 pub const CARRY_SPEED: f64 = 0.03;
+/// How fast a non-pilot that pushes a pilot may turn, rad/s (see [`CARRY_SPEED`]).
 pub const CARRY_TURN: f64 = 1.0;
 
 /// A carried pilot's pair farther than this from its goal pose (metres), heading within
@@ -337,6 +423,9 @@ pub const CARRY_TURN: f64 = 1.0;
 /// pilot's slower wheel would drop into the dead band, the non-pilot's polygon allows no turn at
 /// top speed), so it aims first, pushed, and then drives.
 pub const DRIVE_FROM: f64 = 0.2;
+/// How closely a carried pilot's pair must head where the docking law steers before it drives
+/// (see [`DRIVE_FROM`]), radians: the law's approach turns at 4 rad/s per radian off, so the test
+/// is |ω| < 4 · `DRIVE_AIM`.
 pub const DRIVE_AIM: f64 = 0.05;
 
 /// Weight of a pilot's (four geared) wheels against a non-pilot's in the skid-steer model of a

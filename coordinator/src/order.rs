@@ -37,9 +37,10 @@ pub struct LaneParams {
     pub room: f64,
     /// Overlap that counts as crossing a body (2e-4).
     pub penetration_tol: f64,
-    /// From this distance before the slot on, no knob may come within `catch_radius` of a hole
-    /// (0.011 and 0.006, as the docking law checks its corridors).
+    /// From this distance before the slot on (0.011), no knob may come within `catch_radius` of
+    /// a hole, as the docking law checks its corridors.
     pub catch_free_from: f64,
+    /// How near a knob may come to a hole along a lane before it counts as catching (0.006).
     pub catch_radius: f64,
 }
 
@@ -83,14 +84,27 @@ pub struct BuildOrder {
 /// Why no order could be found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum OrderError {
+    /// Disassembly got stuck: no slot left can leave along its lane without crossing or catching
+    /// on another, or without cutting the rest off from the root.
     #[error(
         "the goal cannot be built one robot at a time: slots {remaining:?} are left, and none of \
          them can leave along its heading axis without crossing or catching on another, or \
          without cutting the rest off from the root slot {root}"
     )]
-    Walled { remaining: Vec<usize>, root: usize },
+    Walled {
+        /// The slots still present when no more could be taken out.
+        remaining: Vec<usize>,
+        /// The root slot the order was to grow from.
+        root: usize,
+    },
+    /// The root slot asked for is out of range.
     #[error("root slot {root} is not a slot of a goal of {slots}")]
-    BadRoot { root: usize, slots: usize },
+    BadRoot {
+        /// The root slot asked for.
+        root: usize,
+        /// How many slots the goal has.
+        slots: usize,
+    },
 }
 
 /// The slots that touch, by goal contact: `adjacent[s]` in ascending order.
@@ -326,6 +340,9 @@ fn lane_obstructions(
 /// For every slot, its touching neighbours on its left and on its right (across its heading
 /// axis). A robot cannot arrive between a placed left and a placed right neighbour: the gap is
 /// exactly a body wide, with no room for any lateral error.
+// The `if` picks a side (0 left, 1 right), as `lanes[s][k]` picks a lane: `usize::from` of the
+// negated test would read as arithmetic on a flag.
+#[allow(clippy::bool_to_int_with_if)]
 fn lateral_neighbours(goal: &Goal, adj: &[Vec<usize>]) -> Vec<[Vec<usize>; 2]> {
     (0..goal.len())
         .map(|s| {
@@ -371,6 +388,9 @@ struct Parts<'a> {
     root: usize,
     pilot: &'a [bool],
     poses: &'a [Pose],
+    /// The goal's centre: a slot's lane that leaves away from it is taken before one that
+    /// leaves toward it.
+    centre: Vec2,
 }
 
 impl Parts<'_> {
@@ -423,7 +443,16 @@ impl Parts<'_> {
             return None;
         }
         // The lane test reads a few lists, the connectivity test walks the goal: lanes first.
-        let dir = [(0, 1.0), (1, -1.0)]
+        // Of two free lanes, the one that leaves outward: its robot arrives from outside the
+        // goal, never through a hollow inside that later slots close off (a ring's).
+        let p = self.poses[cells[0]];
+        let behind_is_out = (p.position() - self.centre).dot(&p.heading()) <= 0.0;
+        let lanes = if behind_is_out {
+            [(0, 1.0), (1, -1.0)]
+        } else {
+            [(1, -1.0), (0, 1.0)]
+        };
+        let dir = lanes
             .into_iter()
             .find(|&(k, _)| self.free(cells, k, present))
             .map(|(_, dir)| dir)?;
@@ -527,6 +556,9 @@ struct Built<'a> {
 impl Built<'_> {
     /// Each slot's parent, its `after` (the slots that must be placed before it starts) and its
     /// layer, for the build order `order` grown from `root` (see [`BuildOrder`]).
+    // The `if` picks the lane index k of `lanes[t][k]` (0 forward, 1 reverse), as the docs name
+    // it; `usize::from` of the negated test would read as arithmetic on a flag.
+    #[allow(clippy::bool_to_int_with_if)]
     fn constraints(
         &self,
         order: &[usize],
@@ -628,6 +660,8 @@ pub fn build_order(
 /// neighbouring non-pilot's as one unit: that robot first docks to the pilot wherever the pilot
 /// stands, and the two then dock into the goal as one assembly. The disassembly takes such a
 /// unit out only when both slots can leave along one lane together.
+// Its one `expect` cannot fire: every strategy that fails records its error first.
+#[allow(clippy::missing_panics_doc)]
 pub fn build_order_with_pilots(
     goal: &Goal,
     body: &BodyGeometry,
@@ -652,6 +686,7 @@ pub fn build_order_with_pilots(
         root,
         pilot: &pilot,
         poses: &goal.poses,
+        centre: centre(&goal.poses),
     };
     let dist = hops(&adj, root);
     let centre = goal.poses[root].position();

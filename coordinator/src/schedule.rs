@@ -23,6 +23,7 @@
 use crate::assignment::Plan;
 use crate::connections::{Connections, components};
 use puzzle_shared::{BodyGeometry, ConnPair, Goal, Pose, RobotKind, Task};
+use std::collections::HashSet;
 
 /// Tuning of the schedule.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,10 +42,12 @@ pub struct ScheduleSettings {
     /// An idle free robot with another's centre closer than this (0.09 m: bodies about 2 cm
     /// apart) steps `spread_step` (0.15 m) away from the goal's centre.
     pub crowded_within: f64,
+    /// How far a crowded idle robot steps away from the goal's centre, metres (0.15).
     pub spread_step: f64,
     /// A robot whose pair is next in line waits `stage_out` (0.1 m) past the footprint's edge
     /// on its lane, when it is farther than `stage_far` (0.4 m) from there (0: no staging).
     pub stage_out: f64,
+    /// A robot nearer than this to its waiting point stays where it is, metres (0.4).
     pub stage_far: f64,
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
@@ -86,14 +89,19 @@ impl Default for ScheduleSettings {
 pub struct Exec {
     /// Index into the plan's pairs.
     pub pair: usize,
+    /// The robot that docks: it drives to its goal pose relative to the anchor, and the rest of
+    /// its assembly follows it.
     pub mover: usize,
+    /// The robot of the pair's other side, which holds still (for a helper, the lone pilot).
     pub anchor: usize,
+    /// The tick the pair started; `pair_timeout_ticks` count from it.
     pub started_tick: u64,
     /// Size of the mover's assembly when the pair started.
     pub mover_size: usize,
     /// Progress watchdog: the mover's smallest distance to its goal pose so far (metres, plus
-    /// 5 cm per radian of heading error) and the tick it was reached.
+    /// 5 cm per radian of heading error).
     pub best_error: f64,
+    /// The tick `best_error` last shrank by 5 mm; `stall_ticks` count from it.
     pub best_tick: u64,
     /// The lane the mover arrives by (+1 forward, −1 reverse).
     pub approach: i8,
@@ -108,18 +116,26 @@ pub struct Exec {
 /// non-pilot's wheels doing the fine work (the paper's pilots move only coupled).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Helper {
+    /// The helper's goal slot, a neighbour of the pilot's.
     pub slot: usize,
+    /// The helper's connection point that meets the pilot.
     pub point: usize,
+    /// The pilot's connection point that `point` meets.
     pub pilot_point: usize,
+    /// The helper's goal pose relative to the pilot's, from their two slots in the goal.
     pub relative: Pose,
 }
 
 /// A pair that stopped without being done, and what the schedule did about it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Stall {
+    /// Index into the pairs of the plan executed then.
     pub pair: usize,
+    /// The pair's mover (see [`Exec::mover`]).
     pub mover: usize,
+    /// The pair's anchor (see [`Exec::anchor`]).
     pub anchor: usize,
+    /// The tick the pair stopped.
     pub tick: u64,
     /// `no progress` (the pose error did not shrink for `stall_ticks`), `timed out`,
     /// `blocked` (both corridors) or `derailed` (coupled to something else on the way).
@@ -133,6 +149,7 @@ pub struct Stall {
 /// What the schedule decided for one tick.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Directive {
+    /// Each robot's task this tick, scenario order.
     pub tasks: Vec<Task>,
     /// Assemblies (two or more coupled robots), members in ascending order.
     pub assemblies: Vec<Vec<usize>>,
@@ -167,6 +184,10 @@ pub struct Schedule {
     retries: Vec<u32>,
     /// A pair whose corridors were blocked does not restart before this tick.
     blocked_until: Vec<u64>,
+    /// A pair whose mover made no progress and had no one to hand its slot to does not restart
+    /// before this tick while another pair is executing: two movers in each other's way both
+    /// stall, and restarting both at once repeats it for good (the 3 × 3 mesh's last two).
+    yield_until: Vec<u64>,
     /// Robots moving out of another's way: goal and the tick they stop.
     clearing: Vec<Option<([f64; 2], u64)>>,
     /// Half the length of a lane strip: the goal's extent plus room to line up, metres.
@@ -183,9 +204,14 @@ pub struct Schedule {
     /// away; its couplings are released (the world keeps them apart until they have
     /// separated), so C_conn leaves it out.
     releasing: Vec<Option<(usize, u64)>>,
+    /// Every contact of the goal as (slot, point, slot, point), both ways round: whether a
+    /// latched coupling is one the goal has, looked up per coupling per tick.
+    goal_contacts: HashSet<(usize, usize, usize, usize)>,
 }
 
 impl Schedule {
+    /// Alg. 3 at its start for `plan` (Alg. 2's, for `goal`) and robots of `kinds` (scenario
+    /// order): every robot live and free, no pair counted done before the first update.
     pub fn new(
         goal: Goal,
         plan: Plan,
@@ -210,12 +236,14 @@ impl Schedule {
             done: vec![false; p],
             retries: vec![0; p],
             blocked_until: vec![0; p],
+            yield_until: vec![0; p],
             clearing: vec![None; n],
             lane_reach: 0.0,
             pair_of_slot: Vec::new(),
             unit_partner: Vec::new(),
             stalls: Vec::new(),
             releasing: vec![None; n],
+            goal_contacts: HashSet::new(),
         }
         .with_derived()
     }
@@ -231,17 +259,32 @@ impl Schedule {
             .map(|p| (p.position() - c).norm())
             .fold(0.0, f64::max);
         self.lane_reach = 2.0 * extent + 0.3;
+        self.goal_contacts = self
+            .goal
+            .all_contacts(&self.body)
+            .iter()
+            .flat_map(|g| {
+                [
+                    (g.a, g.point_a, g.b, g.point_b),
+                    (g.b, g.point_b, g.a, g.point_a),
+                ]
+            })
+            .collect();
         self
     }
 
+    /// The plan being executed: the full plan, or the full plan re-grown without the slots of
+    /// robots whose agent is lost.
     pub fn plan(&self) -> &Plan {
         &self.plan
     }
 
+    /// C_exec: the pairs being executed.
     pub fn executing(&self) -> &[Exec] {
         &self.exec
     }
 
+    /// Alg. 3's busy flag per robot (scenario order): a robot of a pair in C_exec.
     pub fn busy(&self) -> &[bool] {
         &self.busy
     }
@@ -328,10 +371,7 @@ impl Schedule {
         self.busy = vec![false; n];
         self.replan_note = None;
         let lost: Vec<bool> = self.live.iter().map(|l| !l).collect();
-        if !lost.iter().any(|l| *l) {
-            self.plan = self.full_plan.clone();
-            self.in_goal = vec![true; n];
-        } else {
+        if lost.iter().any(|l| *l) {
             let reduced = self.reduced_root(comp).map(|root| {
                 self.full_plan
                     .without(&self.goal, &self.body, &lost, root)
@@ -377,12 +417,16 @@ impl Schedule {
                     };
                 }
             }
+        } else {
+            self.plan = self.full_plan.clone();
+            self.in_goal = vec![true; n];
         }
         self.index_pairs();
         let p = self.plan.pairs.len();
         self.done = vec![false; p];
         self.retries = vec![0; p];
         self.blocked_until = vec![0; p];
+        self.yield_until = vec![0; p];
     }
 
     /// The robots of goal pair `k` as (robot at slot_a, robot at slot_b).
@@ -474,6 +518,18 @@ impl Schedule {
                     let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
                     self.clearing[b] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
                 }
+                // A unit waiting for its turn (a pilot and the non-pilot holding it) drives
+                // straight along its own heading, away from the mover's goal pose: it turns
+                // slowly, and it may stand where only it can leave (beside another pilot).
+                if let Some(c) = self.idle_unit_carrier(b, &comp, root)
+                    && self.clearing[c].is_none()
+                {
+                    let h = poses[c].heading();
+                    let side = (poses[c].position() - target.position()).dot(&h);
+                    let sign = if side >= 0.0 { 1.0 } else { -1.0 };
+                    let goal = poses[c].position() + h * (sign * self.settings.clear_distance);
+                    self.clearing[c] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+                }
             }
         }
         for (r, c) in self.clearing.iter_mut().enumerate() {
@@ -543,12 +599,18 @@ impl Schedule {
                 stopped.push((e, reason));
             }
         }
+        // A mover that stalled now does not take over another stalled slot: two stalls of one
+        // tick would swap their robots and swap them back.
+        let stalled: Vec<usize> = stopped.iter().map(|(e, _)| e.mover).collect();
         for (e, reason) in stopped {
             let swapped_with = if reason == "derailed" {
                 None
             } else {
-                self.swap_in_another(e.mover, poses, comp, root)
+                self.swap_in_another(e.mover, poses, comp, root, &stalled)
             };
+            if swapped_with.is_none() && reason == "no progress" {
+                self.yield_until[e.pair] = tick + stall_ticks;
+            }
             self.stalls.push(Stall {
                 pair: e.pair,
                 mover: e.mover,
@@ -587,7 +649,10 @@ impl Schedule {
             if self.exec.len() >= self.settings.max_parallel {
                 break;
             }
-            if self.done[k] || self.exec.iter().any(|e| e.pair == k) || tick < self.blocked_until[k]
+            if self.done[k]
+                || self.exec.iter().any(|e| e.pair == k)
+                || tick < self.blocked_until[k]
+                || (tick < self.yield_until[k] && !self.exec.is_empty())
             {
                 continue;
             }
@@ -646,6 +711,13 @@ impl Schedule {
             // A pilot is carried: the non-pilot holding it leads (it pushes, the pilot's wheels
             // stand still).
             let mover = self.carrier_of(mover, comp).unwrap_or(mover);
+            // Nor does a pilot lead a larger assembly: its dead band and turning radius allow no
+            // fine alignment (§VII-B), and the eq. 6 QP then moves the assembly otherwise than its
+            // û, which the contact guard rolled out (a pilot-led assembly ground against a
+            // waiting robot 515 times in one 64-robot run). The pair waits for a re-plan.
+            if self.kinds[mover] == RobotKind::Pilot {
+                continue;
+            }
             let Some(approach) = self.choose_lane(self.plan.slot_of[mover], &placed) else {
                 continue;
             };
@@ -694,6 +766,19 @@ impl Schedule {
                 (None, _) => Task::Idle,
             })
             .collect();
+        // A unit moving out of the way: its non-pilot leads, its pilot follows. (Only a unit's:
+        // a robot sent aside while free may have coupled since.)
+        let root = self.root_robot();
+        for (r, c) in self.clearing.iter().enumerate() {
+            if let (Some((goal, _)), Some(g)) = (c, assembly_of[r])
+                && self.idle_unit_carrier(r, comp, root) == Some(r)
+            {
+                tasks[r] = Task::Clear { goal: *goal };
+                for &m in groups[g].iter().filter(|&&m| m != r) {
+                    tasks[m] = Task::Follow { leader: r };
+                }
+            }
+        }
         for e in &self.exec {
             if let Some(h) = e.helper {
                 tasks[e.mover] = Task::Dock {
@@ -763,7 +848,7 @@ impl Schedule {
         let planned = if planned == 0 { 1 } else { planned };
         let cells = self.cells_of(slot);
         [planned, -planned].into_iter().find(|&a| {
-            let k = if a > 0 { 0 } else { 1 };
+            let k = usize::from(a < 0);
             let free = cells.iter().all(|&c| {
                 self.plan
                     .lanes
@@ -866,6 +951,24 @@ impl Schedule {
             .find(|&o| o != r && comp[o] == comp[r] && self.kinds[o] == RobotKind::NonPilot)
     }
 
+    /// The non-pilot of the idle unit robot `r` belongs to: a two-robot assembly of a pilot and
+    /// the non-pilot holding it, off the root's assembly, both live, neither in a pair now.
+    fn idle_unit_carrier(&self, r: usize, comp: &[usize], root: usize) -> Option<usize> {
+        if comp[r] == comp[root] || comp_size(comp, comp[r]) != 2 {
+            return None;
+        }
+        let members: Vec<usize> = (0..comp.len()).filter(|&m| comp[m] == comp[r]).collect();
+        let idle = members
+            .iter()
+            .all(|&m| self.live[m] && !self.exec.iter().any(|e| e.mover == m || e.anchor == m));
+        let pilot = members.iter().any(|&m| self.kinds[m] == RobotKind::Pilot);
+        let carrier = members
+            .iter()
+            .copied()
+            .find(|&m| self.kinds[m] == RobotKind::NonPilot);
+        carrier.filter(|_| idle && pilot)
+    }
+
     /// The slots that arrive together with slot `s`: itself, and its unit's other slot.
     fn cells_of(&self, s: usize) -> Vec<usize> {
         std::iter::once(s)
@@ -925,11 +1028,9 @@ impl Schedule {
                 continue;
             }
             let in_goal = match (slot(c.a), slot(c.b)) {
-                (Some(sa), Some(sb)) => self
-                    .goal
-                    .contacts_between(&self.body, sa, sb)
-                    .iter()
-                    .any(|g| g.point_a == c.point_a && g.point_b == c.point_b),
+                (Some(sa), Some(sb)) => {
+                    self.goal_contacts.contains(&(sa, c.point_a, sb, c.point_b))
+                }
                 _ => false,
             };
             if in_goal {
@@ -1013,13 +1114,14 @@ impl Schedule {
 
     /// Re-plans a stalled mover's slot: a free robot of the same kind whose own slot is not
     /// placed yet, nearest the stalled slot, takes it over (and the stalled robot takes that
-    /// robot's slot, which comes later). Returns the robot swapped in.
+    /// robot's slot, which comes later); none of `stalled`. Returns the robot swapped in.
     fn swap_in_another(
         &mut self,
         mover: usize,
         poses: &[Pose],
         comp: &[usize],
         root: usize,
+        stalled: &[usize],
     ) -> Option<usize> {
         if comp_size(comp, comp[mover]) != 1 {
             return None;
@@ -1034,6 +1136,7 @@ impl Schedule {
             .filter(|&r| {
                 r != mover
                     && r != root
+                    && !stalled.contains(&r)
                     && self.live[r]
                     && !self.busy[r]
                     && self.in_goal[r]

@@ -4,6 +4,7 @@
 //! their own; none of the modules they call imports the CLI.
 
 mod common;
+mod emulate;
 mod experiment;
 mod generate;
 mod inspect;
@@ -35,6 +36,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 swarm: a.swarm,
                 random_starts: a.random_starts,
                 observe: observe_options(&a.observe),
+                hardware: a.hardware,
             },
             out,
             err,
@@ -46,6 +48,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 plot: a.plot,
                 lockstep: a.lockstep,
                 observe: observe_options(&a.observe),
+                hardware: a.hardware,
             },
             out,
             err,
@@ -61,6 +64,24 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             out,
         ),
         Command::Clean(a) => crate::procs::cmd_clean(a.swarm.as_deref(), out),
+        Command::Stop(a) => crate::hardware::cmd_stop(
+            &transport_options(a.transport),
+            std::time::Duration::from_millis(a.for_ms),
+            out,
+        ),
+        Command::Emulate(a) => emulate::run(a, out, err),
+        Command::Calibrate(a) => crate::calibrate::cmd_calibrate(
+            &crate::calibrate::CalibrateOptions {
+                hardware: a.hardware,
+                robot: a.robot,
+                hold_s: a.hold,
+                brake_s: a.brake,
+                levels: a.grid,
+                patience_s: a.patience,
+            },
+            out,
+            err,
+        ),
         Command::Generate(a) => generate::run(&a, out),
         Command::Bench(a) => crate::bench::cmd_bench(
             &BenchOptions {

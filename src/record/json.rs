@@ -18,16 +18,18 @@ pub enum Kind {
     UStar,
     Command,
     Status,
+    Stop,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 6] = [
+    pub const ALL: [Kind; 7] = [
         Kind::PoseFrame,
         Kind::Directive,
         Kind::UHat,
         Kind::UStar,
         Kind::Command,
         Kind::Status,
+        Kind::Stop,
     ];
 
     pub fn of(msg: &Message) -> Kind {
@@ -38,6 +40,7 @@ impl Kind {
             Message::UStar(_) => Kind::UStar,
             Message::Command(_) => Kind::Command,
             Message::Status(_) => Kind::Status,
+            Message::Stop(_) => Kind::Stop,
         }
     }
 
@@ -50,6 +53,7 @@ impl Kind {
             Kind::UStar => "/ustar",
             Kind::Command => "/command",
             Kind::Status => "/status",
+            Kind::Stop => "/stop",
         }
     }
 
@@ -66,6 +70,7 @@ impl Kind {
             Kind::UStar => "u*",
             Kind::Command => "command",
             Kind::Status => "status",
+            Kind::Stop => "emergency stop",
         }
     }
 
@@ -77,6 +82,7 @@ impl Kind {
             Kind::UStar => "puzzleswarm.UStar",
             Kind::Command => "puzzleswarm.Command",
             Kind::Status => "puzzleswarm.Status",
+            Kind::Stop => "puzzleswarm.Stop",
         }
     }
 
@@ -130,6 +136,11 @@ impl Kind {
                         "assembly": {"type": ["integer", "null"]}, "pairs": integer(),
                     }))},
                 }),
+            ),
+            Kind::Stop => (
+                "An emergency stop (puzzle stop): the world braked every robot",
+                json!(["tick", "time_s"]),
+                json!({}),
             ),
         };
         let mut properties = properties;
@@ -417,6 +428,7 @@ pub fn entries(header: &Header, msg: &Message, ids: &[RobotId], dt: f64) -> Vec<
             });
             vec![entry(None, json)]
         }
+        Message::Stop(_) => vec![entry(None, bytes(&at()))],
         Message::UHat(_) | Message::Command(_) => Vec::new(),
     }
 }

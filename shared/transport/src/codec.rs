@@ -7,11 +7,14 @@
 //! never panics: a receiver counts what it rejects and carries on.
 
 use crate::wire::{
-    Command, Directive, Header, Message, PoseFrame, RobotStatus, Status, StepRecord, UHat, UStar,
+    Command, Directive, Header, Message, PoseFrame, RobotStatus, Status, StepRecord, Stop, UHat,
+    UStar,
 };
 use puzzle_shared::{ConnPair, Pose, Pwm, RobotId, RobotIndex, StepKind, StepOutcome, Task, Twist};
 
-/// Encoding version; a decoder refuses any other. 6: a finished step carries its kind.
+/// Encoding version; a decoder refuses any other. 6: a finished step carries its kind. (Kind 7,
+/// the stop, came later without a new version: no layout changed, and a decoder that does not
+/// know the kind rejects it as unknown.)
 pub const VERSION: u8 = 6;
 const MAGIC: [u8; 2] = *b"PZ";
 const HEADER: usize = 24;
@@ -26,6 +29,7 @@ impl Message {
             Message::UStar(_) => 4,
             Message::Command(_) => 5,
             Message::Status(_) => 6,
+            Message::Stop(_) => 7,
         }
     }
 }
@@ -33,18 +37,31 @@ impl Message {
 /// Why bytes were not a message.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum DecodeError {
+    /// The bytes do not start with the magic `PZ`.
     #[error("not a PuzzleSwarm message (bad magic)")]
     BadMagic,
+    /// An encoding version other than [`VERSION`] (the version byte).
     #[error("encoding version {0} (this build speaks {VERSION})")]
     UnknownVersion(u8),
+    /// A message kind this version does not define (the kind byte).
     #[error("unknown message kind {0}")]
     UnknownKind(u8),
+    /// The bytes end inside a field, or a list's count promises more items than the bytes left
+    /// could hold.
     #[error("truncated: needed {needed} more bytes at offset {at}")]
-    Truncated { at: usize, needed: usize },
+    Truncated {
+        /// Offset of the field that did not fit, bytes from the start.
+        at: usize,
+        /// How many more bytes it needed.
+        needed: usize,
+    },
+    /// Bytes left over after the message (how many).
     #[error("{0} trailing bytes")]
     Trailing(usize),
+    /// A NaN or infinite number, in the named message part.
     #[error("non-finite number in {0}")]
     NonFinite(&'static str),
+    /// A flag, step kind, outcome or task tag out of range, in the named message part.
     #[error("invalid value in {0}")]
     Invalid(&'static str),
 }
@@ -80,6 +97,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
             w.f64(m.pwm.right);
         }
         Message::Status(m) => w.status(m),
+        Message::Stop(Stop) => {}
     }
     w.0
 }
@@ -129,6 +147,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
         }
         .into(),
         6 => r.status()?.into(),
+        7 => Stop.into(),
         k => return Err(DecodeError::UnknownKind(k)),
     };
     if r.at != bytes.len() {
@@ -698,6 +717,7 @@ mod tests {
                 ],
             }
             .into(),
+            Stop.into(),
         ]
     }
 
@@ -705,7 +725,7 @@ mod tests {
     fn round_trip_every_kind() {
         let samples = samples();
         let kinds: Vec<u8> = samples.iter().map(Message::kind).collect();
-        assert_eq!(kinds, vec![1, 2, 3, 4, 5, 6], "every kind is sampled");
+        assert_eq!(kinds, vec![1, 2, 3, 4, 5, 6, 7], "every kind is sampled");
         for (k, m) in samples.into_iter().enumerate() {
             let h = Header {
                 sender: 5,

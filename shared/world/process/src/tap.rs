@@ -34,6 +34,7 @@ impl Seen {
             Message::UStar(u) => (4, u.commands.first().map_or(u32::MAX, |c| c.0.get() as u32)),
             Message::Command(c) => (5, c.robot.0),
             Message::Status(_) => (6, header.sender),
+            Message::Stop(_) => (7, header.sender),
         };
         if header.tick < self.horizon {
             return false;
