@@ -156,6 +156,45 @@ fn a_recorded_simulate_of_mesh4_has_a_schema_per_kind_and_a_frame_per_tick() {
     assert_eq!(v["summary"]["ticks"].as_u64(), Some(ticks));
     let o = puzzle(&["inspect", &file.display().to_string()]);
     assert!(stdout(&o).contains("/uhat") && stdout(&o).contains("puzzleswarm.UHat"));
+    // A reader that is not ours, Python's `mcap` (the format's reference reader), sees the
+    // same channels, schemas and counts.
+    let python = python_mcap_counts(&file);
+    for (topic, msgs) in &by_topic {
+        let (name, encoding, _, _) = &chans[topic];
+        let want = format!("{topic} {name} {encoding} {}", msgs.len());
+        assert!(
+            python.lines().any(|l| l == want),
+            "{want} not in:\n{python}"
+        );
+    }
+    assert_eq!(python.lines().count(), by_topic.len(), "{python}");
+}
+
+/// One line per channel, `topic schema-name schema-encoding messages`, as Python's `mcap`
+/// reader counts them.
+fn python_mcap_counts(file: &Path) -> String {
+    const SCRIPT: &str = r#"
+import sys, collections
+try:
+    from mcap.reader import make_reader
+except ImportError:
+    sys.exit("Python's mcap reader is missing: python3 -m pip install mcap (.ci/run does)")
+counts = collections.Counter()
+names = {}
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages():
+        counts[channel.topic] += 1
+        names[channel.topic] = (schema.name, schema.encoding)
+for topic, n in sorted(counts.items()):
+    print(topic, names[topic][0], names[topic][1], n)
+"#;
+    let o = std::process::Command::new("python3")
+        .args(["-c", SCRIPT])
+        .arg(file)
+        .output()
+        .expect("python3 runs (the test reads the recording with Python's mcap reader)");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
 }
 
 /// Writes `src`'s recording to `dst` with the mcap crate, the text of the pose frame of `tick`
