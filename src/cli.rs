@@ -79,6 +79,9 @@ pub struct ReplayArgs {
     /// Draw the swarm as replayed up to where the replay stopped (.svg or .png).
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Write the run as replayed as an animated SVG (plays in a browser, looping).
+    #[arg(long, value_name = "FILE.svg")]
+    pub animate: Option<PathBuf>,
 }
 
 /// What watches a run besides its summary: a recording and a live view.

@@ -19,6 +19,7 @@
 //! Modules import downwards only (`commands` → the runners → `runtime` / `sim` → `roles`); no
 //! runner imports the CLI. Integration tests drive the same functions.
 
+pub mod animate;
 pub mod bench;
 pub mod calibrate;
 pub mod cli;

@@ -8,7 +8,7 @@ use puzzle_world::Coupling;
 use std::fmt::Write as _;
 use std::path::Path;
 
-const PALETTE: [&str; 10] = [
+pub(crate) const PALETTE: [&str; 10] = [
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
     "#bcbd22", "#17becf",
 ];
@@ -239,12 +239,7 @@ fn svg(
     map: &dyn Fn(Vec2) -> Vec2,
     scale: f64,
 ) -> String {
-    let mut o = String::new();
-    let _ = writeln!(
-        o,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif">"#
-    );
-    let _ = writeln!(o, r##"<rect width="100%" height="100%" fill="#ffffff"/>"##);
+    let mut o = svg_open(w, h);
     let _ = writeln!(
         o,
         r#"<text x="12" y="20" font-size="14">{} — paths from start (outline) to final pose (filled: grey non-pilot, dark pilot); dots: latched connection pairs</text>"#,
@@ -323,7 +318,19 @@ fn svg(
     o
 }
 
-fn xml(s: &str) -> String {
+/// An SVG document's opening, `w` × `h` pixels on white.
+pub(crate) fn svg_open(w: f64, h: f64) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif">"#
+    );
+    let _ = writeln!(o, r##"<rect width="100%" height="100%" fill="#ffffff"/>"##);
+    o
+}
+
+/// `s` as SVG text.
+pub(crate) fn xml(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

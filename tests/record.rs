@@ -257,6 +257,40 @@ fn rewrite(
     w.finish().unwrap();
 }
 
+/// The animated SVG moves and turns each of `robots` bodies through one key frame per sample
+/// of the run (10 Hz, and its end), over the run's simulated time.
+fn check_animation(svg: &str, robots: usize, ticks: u64) {
+    assert_eq!(
+        svg.matches("<g id=\"robot-").count(),
+        robots,
+        "one body per robot"
+    );
+    let attr = |tag: &str, name: &str| -> String {
+        let at = tag.find(&format!("{name}=\"")).unwrap() + name.len() + 2;
+        tag[at..at + tag[at..].find('"').unwrap()].to_string()
+    };
+    let anims: Vec<&str> = svg.split("<animateTransform").skip(1).collect();
+    assert_eq!(anims.len(), 2 * robots, "a translation and a turn each");
+    let samples = ticks / 10 + 1;
+    for a in anims {
+        let values = attr(a, "values").split(';').count() as u64;
+        let times = attr(a, "keyTimes");
+        let times: Vec<f64> = times.split(';').map(|t| t.parse().unwrap()).collect();
+        assert_eq!(values, times.len() as u64, "a key time per value");
+        assert!(
+            (samples..=samples + 1).contains(&values),
+            "{values} key frames, {ticks} ticks"
+        );
+        assert_eq!((times[0], *times.last().unwrap()), (0.0, 1.0));
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "key times in order");
+        let dur: f64 = attr(a, "dur").trim_end_matches('s').parse().unwrap();
+        assert!(
+            (dur - ticks as f64 * 0.01).abs() < 1e-3,
+            "dur {dur} for {ticks} ticks"
+        );
+    }
+}
+
 #[test]
 fn replay_of_a_lockstep_run_matches_and_a_hand_altered_recording_is_caught() {
     let dir = tempfile::tempdir().unwrap();
@@ -296,9 +330,16 @@ fn replay_of_a_lockstep_run_matches_and_a_hand_altered_recording_is_caught() {
         "one frame per tick"
     );
     let path = file.display().to_string();
-    let o = puzzle(&["replay", &path]);
+    let animation = dir.path().join("run.svg");
+    let o = puzzle(&[
+        "replay",
+        &path,
+        "--animate",
+        &animation.display().to_string(),
+    ]);
     assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
     assert!(stdout(&o).contains("MATCHES"), "{}", stdout(&o));
+    check_animation(&std::fs::read_to_string(&animation).unwrap(), 4, ticks);
 
     // One coordinate of robot 3 (the third in scenario order) moved by a micrometre at tick 500.
     let altered = dir.path().join("altered.mcap");
@@ -432,6 +473,16 @@ fn a_missing_corrupt_or_foreign_recording_is_bad_input() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains(".mcap"), "{}", stderr(&o));
+
+    // An animation is an SVG: another name is refused before the replay runs.
+    let good = good.display().to_string();
+    let o = puzzle(&["replay", &good, "--animate", "run.gif"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("run.gif") && stderr(&o).contains(".svg"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// Reads WebSocket messages until `want` is satisfied or the deadline passes.

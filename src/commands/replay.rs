@@ -1,4 +1,4 @@
-//! `puzzle replay FILE.mcap [--until T] [--plot FILE]`: the recorded scenario re-run from its
+//! `puzzle replay FILE.mcap [--until T] [--plot FILE] [--animate FILE.svg]`: the recorded scenario re-run from its
 //! start and compared with the recording tick by tick; exit 0 when every message matched, 1 at
 //! the first that differs (named by tick, kind and robot), 2 for a file that is not a
 //! recording this build reads.
@@ -15,6 +15,9 @@ use std::io::Write;
 pub fn run(a: &ReplayArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
     if let Some(p) = &a.plot {
         plot::check_path(p).map_err(Failure::bad_input)?;
+    }
+    if let Some(p) = &a.animate {
+        crate::animate::check_path(p).map_err(Failure::bad_input)?;
     }
     if let Some(t) = a.until
         && !(t >= 0.0 && t.is_finite())
@@ -36,10 +39,15 @@ pub fn run(a: &ReplayArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i
     }
     let until = a.until.map(|t| (t / s.dt() + 1e-9).floor() as u64);
     let verdict = replay(&rec, &mut sim, until);
+    sim.record_final();
     if let Some(p) = &a.plot {
-        sim.record_final();
         plot::write(p, s, sim.trajectory(), sim.world().couplings())
             .map_err(|e| Failure::failed(format!("{}: cannot write picture: {e}", p.display())))?;
+    }
+    if let Some(p) = &a.animate {
+        crate::animate::write(p, s, sim.trajectory()).map_err(|e| {
+            Failure::failed(format!("{}: cannot write animation: {e}", p.display()))
+        })?;
     }
     let dt = s.dt();
     match verdict {
