@@ -89,6 +89,10 @@ pub struct DockParams {
     /// Largest heading error off the docking axis, radians, with which the final approach may
     /// start (0.9).
     pub entry_heading_error: f64,
+    /// A mover backing up to a point on its approach keeps backing when the way clears and the
+    /// guidance field takes over, turning toward the field's heading, until that heading is
+    /// within [`FORWARD_WITHIN`] (false: the field always drives forward).
+    pub reverse_onto_field: bool,
 }
 
 impl Default for DockParams {
@@ -117,6 +121,7 @@ impl Default for DockParams {
             stuck_move: 0.002,
             run_up: 0.01,
             entry_heading_error: 0.9,
+            reverse_onto_field: false,
         }
     }
 }
@@ -573,7 +578,8 @@ fn approach_command(
     let err = wrap_angle(heading_wanted - f.travel_heading);
     // Pursuing a point (rejoin point or detour) the robot may back up to it rather than
     // turn round in a tight spot, with hysteresis on the choice; on the guidance field
-    // it always travels in the corridor's direction.
+    // it travels in the corridor's direction (a pushed assembly first turns toward it while
+    // still backing: `DockParams::reverse_onto_field`).
     let far = (target_point - me.position()).norm() > params.transit_from;
     let transit = |(v, w): (f64, f64)| {
         if far && v.abs() == params.v_cruise {
@@ -585,12 +591,18 @@ fn approach_command(
     if pursuing {
         Ok(transit(pursue(&mut state.last_sign, err, profile, params)))
     } else {
-        state.last_sign = 1.0;
         let speed = if err.abs() > 0.3 {
             profile.a_v
         } else {
             params.v_cruise
         };
+        if params.reverse_onto_field && state.last_sign < 0.0 && err.abs() >= FORWARD_WITHIN {
+            // Still backing, as the pursuit chose: turn toward the field's heading while
+            // backing, so the field and the pursuit agree on the direction of travel (the
+            // pursuit's own hysteresis) until the heading is near enough to drive forward.
+            return Ok((-speed, 4.0 * err));
+        }
+        state.last_sign = 1.0;
         Ok((speed, 4.0 * err))
     }
 }
@@ -665,13 +677,20 @@ fn unstick_command(
     (actual * dir * profile.a_v, 0.0)
 }
 
+/// A pursuit driving forward backs up instead once its point lies more than this far off its
+/// heading, radians ([`pursue`]).
+pub const REVERSE_BEYOND: f64 = 2.0;
+/// A pursuit backing up drives forward again once its point lies within this of its heading,
+/// radians ([`pursue`]; also the guidance field under [`DockParams::reverse_onto_field`]).
+pub const FORWARD_WITHIN: f64 = 1.1;
+
 /// Steering toward a point `err` radians off the heading: forward, or backing up to it when it
 /// lies behind (hysteresis on `sign`, +1 forward / −1 reverse); slow where the turn is sharp.
 /// Returns (v along the heading, ω).
 fn pursue(sign: &mut f64, err: f64, profile: &RobotProfile, params: &DockParams) -> (f64, f64) {
-    if *sign > 0.0 && err.abs() > 2.0 {
+    if *sign > 0.0 && err.abs() > REVERSE_BEYOND {
         *sign = -1.0;
-    } else if *sign < 0.0 && err.abs() < 1.1 {
+    } else if *sign < 0.0 && err.abs() < FORWARD_WITHIN {
         *sign = 1.0;
     }
     let steer = if *sign > 0.0 {

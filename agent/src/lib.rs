@@ -400,6 +400,15 @@ fn carrying_params(params: &DockParams, movers: &[MoverBody<'_>]) -> DockParams 
         // approach farther out and nearly aligned, so it reaches the staging pose aligned.
         run_up: params.run_up.max(CARRY_RUN_UP),
         entry_heading_error: params.entry_heading_error.min(CARRY_ENTRY_HEADING),
+        // The feasibility polygon of §VI-A has no turn in place (its halves meet only at the
+        // origin), and the push command saturates at ±(CARRY_SPEED, CARRY_TURN) either way, so
+        // the guidance field's forward arc and the pursuit's backing arc are exact inverses of
+        // each other. Where the straight way to the corridor's entry grazes a body, one 0.1 mm
+        // step brings a detour (pursuit, in reverse) and the next takes it away (field,
+        // forward): the pair alternated tick by tick and stood still for minutes
+        // (mesh16-seed15 with pilots, 37 cm from its slot for 250 s). Backing on until the
+        // field's heading is near keeps one direction of travel.
+        reverse_onto_field: true,
         ..*params
     }
 }
