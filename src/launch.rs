@@ -4,7 +4,7 @@
 //! summary. It takes plain options ([`RunOptions`]).
 
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label, with_random_starts};
-use crate::observe::{ObserveOptions, check_record_path};
+use crate::observe::ObserveOptions;
 use crate::plot;
 use crate::procs::{TransportKind, formed_word, free_loopback_port, left_out_note};
 use crate::runtime::Latency;
@@ -238,9 +238,7 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
     crate::roles::plan_scenario(&s)
         .map_err(|e| plan_failure(&scenario_label(a.scenario.as_deref()), e))?;
     let picture = run_picture(a)?;
-    if let Some(p) = &a.observe.record {
-        check_record_path(p)?;
-    }
+    a.observe.check()?;
     let swarm = a
         .swarm
         .clone()

@@ -64,22 +64,40 @@ impl Observers {
         }
     }
 
-    /// Stops the view and closes the recording with the run's summary (JSON); says what the
-    /// recording holds.
-    pub fn finish(self, summary: Option<String>) -> Result<Option<Written>, Failure> {
+    /// Stops the view and closes the recording with the run's summary (JSON), saying on `err`
+    /// (after `who`) what the recording holds.
+    pub fn finish(self, summary: String, err: &mut dyn Write, who: &str) -> Result<(), Failure> {
         drop(self.view);
-        self.recorder.map(|r| r.finish(summary)).transpose()
+        if let Some(r) = self.recorder {
+            let path = r.path().display().to_string();
+            let Written { messages, bytes } = r.finish(summary)?;
+            let _ = writeln!(
+                err,
+                "{who}recorded {messages} messages ({bytes} bytes) to {path}"
+            );
+        }
+        Ok(())
     }
 }
 
 impl Tap for Observers {
-    fn message(&mut self, header: &Header, msg: &Message) {
-        if let Some(r) = self.recorder.as_mut() {
-            r.message(header, msg);
+    fn message(&mut self, header: Header, msg: Message) {
+        match (self.recorder.as_mut(), self.view.as_mut()) {
+            (Some(r), Some(v)) => {
+                v.message(header, msg.clone());
+                r.message(header, msg);
+            }
+            (Some(r), None) => r.message(header, msg),
+            (None, Some(v)) => v.message(header, msg),
+            (None, None) => {}
         }
-        if let Some(v) = self.view.as_mut() {
-            v.message(header, msg);
-        }
+    }
+}
+
+impl ObserveOptions {
+    /// Refuses a `--record` path that cannot be a recording, before anything runs.
+    pub fn check(&self) -> Result<(), Failure> {
+        self.record.as_deref().map_or(Ok(()), check_record_path)
     }
 }
 

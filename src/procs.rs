@@ -4,7 +4,7 @@
 //! transport and run the role's loop of [`crate::runtime`].
 
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label};
-use crate::observe::{ObserveOptions, Observers, check_record_path};
+use crate::observe::{ObserveOptions, Observers};
 use crate::plot;
 use crate::record::RecordingInfo;
 use crate::roles::WorldRole;
@@ -96,9 +96,7 @@ fn check_world_options(a: &WorldOptions) -> Result<(), Failure> {
     if let Some(p) = &a.plot {
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
-    if let Some(p) = &a.observe.record {
-        check_record_path(p)?;
-    }
+    a.observe.check()?;
     if a.hardware.is_some() && a.lockstep {
         return Err(Failure::bad_input(
             "--lockstep: real robots cannot wait for the agents, they run in real time",
@@ -172,12 +170,7 @@ pub fn cmd_world(
     drop(hardware); // every robot brakes
     drop(t);
     let report_json = serde_json::to_string(&report).expect("report serialises");
-    if let Some(w) = observers.finish(Some(report_json))?
-        && let Some(p) = &a.observe.record
-    {
-        let (n, bytes, p) = (w.messages, w.bytes, p.display());
-        let _ = writeln!(err, "world: recorded {n} messages ({bytes} bytes) to {p}");
-    }
+    observers.finish(report_json, err, "world: ")?;
     remove_dead_nodes(&a.process.transport, err);
     if let Some(h) = &hardware_report {
         let _ = writeln!(

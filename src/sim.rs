@@ -166,6 +166,15 @@ impl Simulation {
         false
     }
 
+    /// The header `sender` would put on this tick's message.
+    fn header(&self, sender: u32) -> Header {
+        Header {
+            sender,
+            seq: 0,
+            tick: self.tick,
+        }
+    }
+
     /// The tick's pose frame and directive, as the world and the coordinator send them.
     fn hand_frame(
         &self,
@@ -173,11 +182,6 @@ impl Simulation {
         poses: &[puzzle_shared::Pose],
         decision: &puzzle_coordinator::Decision,
     ) {
-        let header = |sender| Header {
-            sender,
-            seq: 0,
-            tick: self.tick,
-        };
         let frame = Message::from(PoseFrame {
             scenario_hash: self.hash,
             lockstep: true,
@@ -185,11 +189,11 @@ impl Simulation {
             live: vec![true; poses.len()],
             fallen: self.world.world.fallen().to_vec(),
         });
-        tap.message(&header(WORLD_SENDER), &frame);
+        tap.message(self.header(WORLD_SENDER), frame);
         let directive = self
             .coordinator
             .directive_message(self.hash, true, poses, decision, &self.ids);
-        tap.message(&header(COORDINATOR_SENDER), &Message::from(directive));
+        tap.message(self.header(COORDINATOR_SENDER), Message::from(directive));
     }
 
     /// The tick's û of every robot, u* of every member of an assembly and every command.
@@ -201,11 +205,6 @@ impl Simulation {
         u_star: &[Option<Twist>],
         pwm: &[Pwm],
     ) {
-        let header = |sender| Header {
-            sender,
-            seq: 0,
-            tick: self.tick,
-        };
         for (r, &robot) in self.ids.iter().enumerate() {
             let blocked_by = self.agents[r].agent.blocked_by();
             let uhat = UHat {
@@ -214,19 +213,19 @@ impl Simulation {
                 target: targets[r],
                 blocked_by: blocked_by.iter().map(|&b| RobotIndex::of(b)).collect(),
             };
-            tap.message(&header(robot.0), &Message::from(uhat));
+            tap.message(self.header(robot.0), Message::from(uhat));
         }
         for (r, u) in u_star.iter().enumerate() {
             if let Some(u) = *u {
                 let ustar = UStar {
                     commands: vec![(RobotIndex::of(r), u)],
                 };
-                tap.message(&header(COORDINATOR_SENDER), &Message::from(ustar));
+                tap.message(self.header(COORDINATOR_SENDER), Message::from(ustar));
             }
         }
         for (r, &robot) in self.ids.iter().enumerate() {
             let cmd = Command { robot, pwm: pwm[r] };
-            tap.message(&header(robot.0), &Message::from(cmd));
+            tap.message(self.header(robot.0), Message::from(cmd));
         }
     }
 

@@ -69,9 +69,9 @@ impl View {
 }
 
 impl Tap for View {
-    fn message(&mut self, header: &Header, msg: &Message) {
+    fn message(&mut self, header: Header, msg: Message) {
         if let Some(tx) = &self.tx {
-            match tx.try_send((*header, msg.clone())) {
+            match tx.try_send((header, msg)) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) => {
                     self.dropped.fetch_add(1, Ordering::Relaxed);

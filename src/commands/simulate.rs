@@ -4,7 +4,7 @@
 use super::common::{align_law, observe_options};
 use crate::cli::SimulateArgs;
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label, with_random_starts};
-use crate::observe::{Observers, check_record_path};
+use crate::observe::Observers;
 use crate::plot;
 use crate::record::RecordingInfo;
 use crate::sim::{Progress, Simulation, Summary};
@@ -19,9 +19,7 @@ pub fn run(a: &SimulateArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result
         plot::check_path(p).map_err(Failure::bad_input)?;
     }
     let observe = observe_options(&a.observe);
-    if let Some(p) = &observe.record {
-        check_record_path(p)?;
-    }
+    observe.check()?;
     let mut sim = Simulation::new(&s).map_err(|e| plan_failure(&scenario_label(path), e))?;
     let info = RecordingInfo {
         source: "simulate",
@@ -59,17 +57,7 @@ pub fn run(a: &SimulateArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result
         observers.tap(),
     );
     let summary_json = serde_json::to_string(&summary).expect("summary serialises");
-    if let Some(w) = observers.finish(Some(summary_json))?
-        && let Some(p) = &observe.record
-    {
-        let _ = writeln!(
-            err,
-            "recorded {} messages ({} bytes) to {}",
-            w.messages,
-            w.bytes,
-            p.display()
-        );
-    }
+    observers.finish(summary_json, err, "")?;
     if let Some(path) = &a.plot {
         plot::write(path, &s, sim.trajectory(), sim.world().couplings()).map_err(|e| {
             Failure::failed(format!("{}: cannot write picture: {e}", path.display()))

@@ -8,7 +8,7 @@
 //! - [`Encoder`]: a tick's wire messages into the entries of every channel, the scene included;
 //!   the recorder and the live view share it.
 //! - [`writer`]: [`Recorder`], a [`Tap`](puzzle_world_process::Tap) that hands the messages to
-//!   a thread of its own which encodes and writes them, so the control loop only clones them.
+//!   a thread of its own which encodes and writes them, so the control loop only hands them on.
 //! - [`read`]: a recording opened and checked ([`Recording`]); [`replay`]: the scenario re-run
 //!   from its start and compared with the recording tick by tick.
 //!

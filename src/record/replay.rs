@@ -40,8 +40,8 @@ struct Collect {
 }
 
 impl Tap for Collect {
-    fn message(&mut self, header: &Header, msg: &Message) {
-        self.out.extend(entries(header, msg, &self.ids, self.dt));
+    fn message(&mut self, header: Header, msg: Message) {
+        self.out.extend(entries(&header, &msg, &self.ids, self.dt));
     }
 }
 

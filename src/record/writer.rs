@@ -1,7 +1,7 @@
 //! [`Recorder`]: the `--record FILE.mcap` of `simulate` and of the world process. The loop
-//! hands it each message (a clone, passed on in batches through a bounded queue); a thread of
-//! its own turns them into JSON and writes the MCAP file, so the loop's tick pays only for the
-//! clone. The queue blocks when full rather than drop: a recording that lost messages could not
+//! hands it each message (the world's loop its one copy of what came, `simulate` what it built
+//! for the tap), passed on in batches through a bounded queue; a thread of its own turns them
+//! into JSON and writes the MCAP file, so the loop's tick pays only for that copy. The queue blocks when full rather than drop: a recording that lost messages could not
 //! be replayed.
 
 use super::{Channel, Encoder, FORMAT, FORMAT_VERSION, METADATA_NAME, SUMMARY_NAME};
@@ -113,11 +113,16 @@ impl Recorder {
         })
     }
 
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Writes the run's summary, closes the file and says what it holds.
-    pub fn finish(mut self, summary: Option<String>) -> Result<Written, Failure> {
+    pub fn finish(mut self, summary: String) -> Result<Written, Failure> {
         self.hand_batch();
-        if let (Some(tx), Some(text)) = (self.tx.as_ref(), summary) {
-            let _ = tx.send(Item::Summary(text));
+        if let Some(tx) = self.tx.as_ref() {
+            let _ = tx.send(Item::Summary(summary));
         }
         self.tx = None;
         let done = self.worker.take().map(|w| w.join());
@@ -161,8 +166,8 @@ impl Drop for Recorder {
 }
 
 impl Tap for Recorder {
-    fn message(&mut self, header: &Header, msg: &Message) {
-        self.batch.push((*header, msg.clone()));
+    fn message(&mut self, header: Header, msg: Message) {
+        self.batch.push((header, msg));
         if self.batch.len() >= BATCH {
             self.hand_batch();
         }

@@ -254,7 +254,7 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
     fn hand_over(&mut self, tap: &mut dyn Tap, tick: u64) {
         if let Some(tapped) = self.tapped.as_mut() {
             for (h, m) in tapped.drain(..) {
-                tap.message(&h, &m);
+                tap.message(h, m);
             }
         }
         self.handed.advance(tick);

@@ -8,8 +8,9 @@ use std::collections::HashSet;
 /// waits for a tick's commands, so a tap's cost adds to the tick but never to its deadline.
 pub trait Tap {
     /// One message: the world's own pose frame once per tick, and each other process's message
-    /// the first time it came for its tick (lock-step re-sends are not handed on again).
-    fn message(&mut self, header: &Header, msg: &Message);
+    /// the first time it came for its tick (lock-step re-sends are not handed on again). The
+    /// tap owns it: a recorder queues it as it is, with no copy of its own.
+    fn message(&mut self, header: Header, msg: Message);
 }
 
 /// Which (kind, robot, tick) were handed on, so a re-sent message is not.
