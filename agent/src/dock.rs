@@ -193,6 +193,27 @@ pub struct DockState {
     pub windowed: bool,
 }
 
+impl DockState {
+    /// A manoeuvre starting now from pose `me`, arriving driving forward (`dir` +1) or in
+    /// reverse (−1), with staging distance `stage` and clear `room` beyond it.
+    pub fn new(dir: f64, stage: f64, room: f64, me: &Pose) -> Self {
+        Self {
+            dir,
+            stage,
+            room,
+            phase: Phase::Approach,
+            best_along: f64::NEG_INFINITY,
+            stall_ticks: 0,
+            rejoin: false,
+            anchor_pos: [me.x, me.y],
+            still_ticks: 0,
+            last_sign: 1.0,
+            last_v_sign: 1.0,
+            windowed: false,
+        }
+    }
+}
+
 /// A usable corridor into a target and its staging distance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Corridor {

@@ -74,6 +74,8 @@ pub struct Agent {
     pub settings: AgentSettings,
     dock: Option<(usize, DockState)>,
     goto: dock::GotoState,
+    /// The staged law's state on the way to a `Wait` pose (kept while the pose moves up).
+    wait: Option<DockState>,
     blocked_by: Vec<usize>,
 }
 
@@ -86,6 +88,7 @@ impl Agent {
             settings,
             dock: None,
             goto: dock::GotoState::default(),
+            wait: None,
             blocked_by: Vec::new(),
         }
     }
@@ -118,8 +121,18 @@ impl Agent {
                 let (v, w) = self.profile.clamp_keep_speed(speed, 0.0);
                 return [v, w];
             }
-            Task::Clear { goal } | Task::Goto { goal } => {
+            Task::Wait {
+                goal,
+                heading,
+                approach,
+            } if view.assembly.len() < 2 && self.profile.kind == RobotKind::NonPilot => {
                 self.dock = None;
+                self.blocked_by.clear();
+                return self.wait_command(&Pose::new(goal[0], goal[1], heading), approach, view);
+            }
+            Task::Clear { goal } | Task::Goto { goal } | Task::Wait { goal, .. } => {
+                self.dock = None;
+                self.wait = None;
                 self.blocked_by.clear();
                 let goal = Vec2::new(goal[0], goal[1]);
                 if view.assembly.len() > 1 {
@@ -130,6 +143,7 @@ impl Agent {
             _ => {}
         }
         self.goto = dock::GotoState::default();
+        self.wait = None;
         let Task::Dock {
             pair,
             partner,
@@ -257,6 +271,28 @@ impl Agent {
             .then_some([v, w])
     }
 
+    /// To a `Wait` pose: the staged law's approach to it along its axis (`approach` +1 driving
+    /// forward, −1 in reverse, as the dock that follows will arrive), stopping within
+    /// [`WAIT_WITHIN`] of it, so the dock starts there on its axis and aligned (a unicycle whose
+    /// polygon has no turn in place cannot align where it stands). Never pressing a body.
+    fn wait_command(&mut self, at: &Pose, approach: i8, view: &View<'_>) -> [f64; 2] {
+        let me = view.poses[self.index];
+        let params = DockParams {
+            standoff: 0.0,
+            ..self.settings.dock
+        };
+        let dir = if approach < 0 { -1.0 } else { 1.0 };
+        let (movers, obstacles) = self.bodies(view);
+        let state = self
+            .wait
+            .get_or_insert_with(|| DockState::new(dir, params.min_stage, WAIT_ROOM, &me));
+        if (at.position() - me.position()).norm() < WAIT_WITHIN {
+            return [0.0, 0.0];
+        }
+        let u = dock::staged_command(state, at, at.heading(), &movers, &obstacles, &params);
+        avoid::guard(u, &me, &movers, &obstacles)
+    }
+
     /// The staged docking law for a `Dock` task: the corridor is chosen when the pair starts
     /// (the coordinator's lane, where it chose one), then followed tick by tick.
     fn staged_command(&mut self, d: &StagedDock, view: &View<'_>) -> [f64; 2] {
@@ -281,23 +317,7 @@ impl Agent {
                 }
                 return [0.0, 0.0];
             };
-            self.dock = Some((
-                d.pair,
-                DockState {
-                    dir: best.dir,
-                    stage: best.stage,
-                    room: best.room,
-                    phase: Phase::Approach,
-                    best_along: f64::NEG_INFINITY,
-                    stall_ticks: 0,
-                    rejoin: false,
-                    anchor_pos: [me.x, me.y],
-                    still_ticks: 0,
-                    last_sign: 1.0,
-                    last_v_sign: 1.0,
-                    windowed: false,
-                },
-            ));
+            self.dock = Some((d.pair, DockState::new(best.dir, best.stage, best.room, &me)));
         }
         let (_, state) = self.dock.as_mut().expect("docking state was just set");
         let normal = me.rotate(self.profile.body.points[d.my_point].normal());
@@ -436,6 +456,14 @@ pub const DRIVE_FROM: f64 = 0.2;
 /// (see [`DRIVE_FROM`]), radians: the law's approach turns at 4 rad/s per radian off, so the test
 /// is |ω| < 4 · `DRIVE_AIM`.
 pub const DRIVE_AIM: f64 = 0.05;
+
+/// A robot on its way to a `Wait` pose stops this near it, metres: a queue's place moves up a
+/// few millimetres a tick behind the mover ahead, and chasing each step would never stop.
+pub const WAIT_WITHIN: f64 = 0.01;
+
+/// The clear room a `Wait` approach assumes past its staging distance, metres (the queue's
+/// place keeps a body and a half from every other body).
+const WAIT_ROOM: f64 = 0.06;
 
 /// Weight of a pilot's (four geared) wheels against a non-pilot's in the skid-steer model of a
 /// rigid assembly, and of sliding sideways against rolling: the world's own model.

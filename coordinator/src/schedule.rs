@@ -17,13 +17,25 @@
 //!    movers' lanes never overlap; `max_parallel` caps the count.
 //! 4. The mover gets a `Dock` task toward its goal pose relative to its partner; the other members
 //!    of its assembly `Follow` it (leader mimic); idle robots make room, spread out of crowds or
-//!    wait at their lane's entry; everyone else holds still. A mover that makes no progress is
-//!    re-planned and the stall recorded.
+//!    wait at their lane's entry, and the robots first and second in line queue in their own
+//!    lanes behind the mover ahead (`Wait`); everyone else holds still. A mover that makes no
+//!    progress is re-planned and the stall recorded; robots coupled by accident let go.
 
 use crate::assignment::Plan;
 use crate::connections::{Connections, components};
+use puzzle_shared::geometry::point_segment_distance;
 use puzzle_shared::{BodyGeometry, ConnPair, Goal, Pose, RobotKind, Task};
 use std::collections::HashSet;
+
+/// How much farther a robot waiting in its lane keeps from the way of an assembly that docks
+/// than from a single robot's, metres: a pushed pair turns slowly and swings wide of the
+/// straight way (a 16-robot mesh: units ground for minutes against robots waiting 9 cm off it).
+const ASSEMBLY_BERTH: f64 = 0.25;
+
+/// How far from its goal pose a unit whose dock stopped short backs out before it tries again,
+/// metres, and for how long at most (ticks).
+const UNIT_BACK_OUT: f64 = 0.3;
+const UNIT_BACK_OUT_TICKS: u64 = 600;
 
 /// Tuning of the schedule.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,6 +61,12 @@ pub struct ScheduleSettings {
     pub stage_out: f64,
     /// A robot nearer than this to its waiting point stays where it is, metres (0.4).
     pub stage_far: f64,
+    /// A robot next in line waits on its own lane as near its slot as the movers ahead of it
+    /// and every body leave room for, down to this far from its slot (0.17 m: just past its
+    /// corridor's entry), rather than past the footprint's edge (0: never).
+    pub queue_from: f64,
+    /// Robots this many places in line and nearer queue in their lanes (2; 1: only the next).
+    pub queue_depth: usize,
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
     /// Ticks a mover may go without getting 5 mm closer to its goal pose before its pair is
@@ -75,6 +93,8 @@ impl Default for ScheduleSettings {
             spread_step: 0.15,
             stage_out: 0.1,
             stage_far: 0.4,
+            queue_from: 0.17,
+            queue_depth: 2,
             pair_timeout_ticks: 6_000,
             stall_ticks: 2_000,
             grow_from_root: true,
@@ -190,6 +210,13 @@ pub struct Schedule {
     yield_until: Vec<u64>,
     /// Robots moving out of another's way: goal and the tick they stop.
     clearing: Vec<Option<([f64; 2], u64)>>,
+    /// `waiting[r]`: robot `r`'s `clearing` goal is where it waits for its pair, next in line
+    /// ([`Schedule::staging_point`]), chosen anew every tick (a place in its lane's queue moves
+    /// up behind the mover ahead).
+    waiting: Vec<bool>,
+    /// `facing[r]`: a waiting robot `r` queued in its lane faces this heading there and will
+    /// arrive by this approach (the `Wait` task); `None`: it waits anywhere (`Clear`).
+    facing: Vec<Option<(f64, i8)>>,
     /// Half the length of a lane strip: the goal's extent plus room to line up, metres.
     lane_reach: f64,
     /// `pair_of_slot[s]`: the pair of the executed plan that places slot `s` (none: the root,
@@ -238,6 +265,8 @@ impl Schedule {
             blocked_until: vec![0; p],
             yield_until: vec![0; p],
             clearing: vec![None; n],
+            waiting: vec![false; n],
+            facing: vec![None; n],
             lane_reach: 0.0,
             pair_of_slot: Vec::new(),
             unit_partner: Vec::new(),
@@ -311,6 +340,9 @@ impl Schedule {
                 out.extend(members.iter().copied());
             }
         }
+        // A stray's robots are letting go as well (`release_strays`): each named once.
+        out.sort_unstable();
+        out.dedup();
         out
     }
 
@@ -512,11 +544,17 @@ impl Schedule {
                     && !self.busy[b]
                     && b != root
                     && (self.kinds[b] == RobotKind::NonPilot || comp_size(&comp, comp[b]) == 1);
-                if free && self.clearing[b].is_none() {
+                // Whatever it was doing: a robot still in the way has not got out of it (one
+                // driving to a goal another body stands on dithers there for good), and a robot
+                // waiting in line had its waiting point in the way. The new goal is worked out
+                // from where it stands now, each time the mover is blocked again.
+                if free {
                     let side = (poses[b].position() - target.position()).dot(&across);
                     let sign = if side >= 0.0 { 1.0 } else { -1.0 };
                     let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
                     self.clearing[b] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+                    self.waiting[b] = false;
+                    self.facing[b] = None;
                 }
                 // A unit waiting for its turn (a pilot and the non-pilot holding it) drives
                 // straight along its own heading, away from the mover's goal pose: it turns
@@ -535,6 +573,8 @@ impl Schedule {
         for (r, c) in self.clearing.iter_mut().enumerate() {
             if c.is_some_and(|(_, until)| tick >= until) || !self.live[r] {
                 *c = None;
+                self.waiting[r] = false;
+                self.facing[r] = None;
             }
         }
 
@@ -549,6 +589,7 @@ impl Schedule {
         }
         self.retire_pairs(poses, &comp, root, tick);
         self.release_misplaced(poses, &conn, &comp, root, tick);
+        self.release_strays(poses, &comp, root, tick);
         self.start_ready_pairs(poses, &comp, root, tick);
         self.make_room(poses, &comp, root, tick);
         self.directive(&comp, conn)
@@ -611,6 +652,9 @@ impl Schedule {
             if swapped_with.is_none() && reason == "no progress" {
                 self.yield_until[e.pair] = tick + stall_ticks;
             }
+            if swapped_with.is_none() && reason != "derailed" {
+                self.back_out_unit(&e, poses, comp, root, tick);
+            }
             self.stalls.push(Stall {
                 pair: e.pair,
                 mover: e.mover,
@@ -623,6 +667,38 @@ impl Schedule {
         }
     }
 
+    /// A unit (a pilot and the non-pilot pushing it) whose dock into the goal stopped short
+    /// backs straight out along its lane to [`UNIT_BACK_OUT`] from its goal pose before the
+    /// pair starts again: close in, a pushed pair cannot take out a lateral error of a few
+    /// centimetres (it turns about its pilot's stopped wheels), and restarting where it stood
+    /// hunted there for the rest of the run (a 16-robot polyomino: eleven stalls of one pair,
+    /// 8–10 cm from its slot).
+    fn back_out_unit(&mut self, e: &Exec, poses: &[Pose], comp: &[usize], root: usize, tick: u64) {
+        if e.helper.is_some() || self.idle_unit_carrier(e.mover, comp, root) != Some(e.mover) {
+            return;
+        }
+        let target = self.target_of(e, poses);
+        let out = target.position() - target.heading() * (f64::from(e.approach) * UNIT_BACK_OUT);
+        self.clearing[e.mover] = Some(([out.x, out.y], tick + UNIT_BACK_OUT_TICKS));
+        self.waiting[e.mover] = false;
+        self.facing[e.mover] = None;
+        self.blocked_until[e.pair] = self.blocked_until[e.pair].max(tick + UNIT_BACK_OUT_TICKS);
+    }
+
+    /// `anchored[c]`: assembly `c` (a component index) holds the root, a pilot, or a robot
+    /// without a live agent, none of which moves.
+    fn anchored(&self, comp: &[usize], root: usize) -> Vec<bool> {
+        let n = comp.len();
+        (0..n)
+            .map(|c| {
+                (0..n).any(|r| {
+                    comp[r] == c
+                        && (r == root || self.kinds[r] == RobotKind::Pilot || !self.live[r])
+                })
+            })
+            .collect()
+    }
+
     /// Starts every pair that may start (Alg. 3: all pairs whose robots are free), in C_goal
     /// order; pairs that timed out go after the others, and a pair that would move a whole
     /// assembly only when no single robot can move.
@@ -630,16 +706,7 @@ impl Schedule {
         let n = poses.len();
         // Start ready pairs in C_goal order; pairs that timed out go after the others, and a pair
         // that would move a whole assembly only when no single robot can move.
-        // Anchored: holding the root, a pilot, or a robot without a live agent (none of which
-        // moves).
-        let anchored: Vec<bool> = (0..n)
-            .map(|c| {
-                (0..n).any(|r| {
-                    comp[r] == c
-                        && (r == root || self.kinds[r] == RobotKind::Pilot || !self.live[r])
-                })
-            })
-            .collect();
+        let anchored = self.anchored(comp, root);
         let placed = self.placed_slots();
         let mut order: Vec<(usize, bool)> = (0..self.plan.pairs.len())
             .flat_map(|k| [(k, false), (k, true)])
@@ -722,6 +789,8 @@ impl Schedule {
                 continue;
             };
             self.clearing[mover] = None;
+            self.waiting[mover] = false;
+            self.facing[mover] = None;
             self.exec.push(Exec {
                 pair: k,
                 mover,
@@ -762,7 +831,14 @@ impl Schedule {
         let mut tasks: Vec<Task> = (0..n)
             .map(|r| match (assembly_of[r], self.clearing[r]) {
                 (Some(_), _) => Task::Hold,
-                (None, Some((goal, _))) if !self.busy[r] => Task::Clear { goal },
+                (None, Some((goal, _))) if !self.busy[r] => match self.facing[r] {
+                    Some((heading, approach)) => Task::Wait {
+                        goal,
+                        heading,
+                        approach,
+                    },
+                    None => Task::Clear { goal },
+                },
                 (None, _) => Task::Idle,
             })
             .collect();
@@ -1053,6 +1129,44 @@ impl Schedule {
         }
     }
 
+    /// The robots of a stray assembly (see [`Schedule::strays`]) let go of each other and back
+    /// apart, as misplaced robots do: released where they stood, two robots flush against each
+    /// other latched again on the next step and stood so for good, in the way of a pilot's
+    /// helper (a 16-robot polyomino: blocked for 250 s).
+    fn release_strays(&mut self, poses: &[Pose], comp: &[usize], root: usize, tick: u64) {
+        let n = comp.len();
+        let anchored = self.anchored(comp, root);
+        let executing: Vec<bool> = (0..n)
+            .map(|c| {
+                self.exec
+                    .iter()
+                    .any(|e| comp[e.mover] == c || comp[e.anchor] == c)
+            })
+            .collect();
+        for r in 0..n {
+            if anchored[comp[r]]
+                || executing[comp[r]]
+                || comp_size(comp, comp[r]) < 2
+                || self.releasing[r].is_some()
+            {
+                continue;
+            }
+            let other = (0..n)
+                .filter(|&o| o != r && comp[o] == comp[r])
+                .min_by(|&a, &b| {
+                    poses[a]
+                        .distance(&poses[r])
+                        .total_cmp(&poses[b].distance(&poses[r]))
+                })
+                .expect("an assembly of two or more");
+            self.releasing[r] = Some((other, tick + self.settings.clear_ticks));
+            let back = poses[r].position() + away_from(&poses[r], &poses[other]) * self.body.side;
+            self.clearing[r] = Some(([back.x, back.y], tick + self.settings.clear_ticks));
+            self.waiting[r] = false;
+            self.facing[r] = None;
+        }
+    }
+
     /// Leaves the couplings of robots that are letting go out of C_conn until they are clear of
     /// the robot they held (a body length and a little apart) or their back-off is over.
     fn part(&mut self, poses: &[Pose], conn: &mut Vec<ConnPair>, tick: u64) {
@@ -1157,28 +1271,79 @@ impl Schedule {
             plan.robot_of[sb] = mover;
         }
         self.clearing[mover] = None;
+        self.waiting[mover] = false;
+        self.facing[mover] = None;
         Some(other)
     }
 
-    /// Where robot `r` should wait for its pair, if it should move there: its slot's lane entry,
-    /// `stage_out` beyond the footprint along the planned lane, when its pair is next in line
-    /// and the robot is more than `stage_far` from that point.
-    fn staging_point(
+    /// Where robot `r`, next in line, waits in its own lane's queue: on its slot's heading axis,
+    /// on the side its lane arrives from, the point nearest its slot (from `queue_from` out to
+    /// `far`, metres from the slot) that every other body and the rest of every executing
+    /// mover's way (to its corridor's entry, then along the axis to its goal pose) leave a body
+    /// and a half clear. So it follows the mover ahead of it up the lane (a line's end, a ring's
+    /// chain) and starts its own dock at its corridor's entry instead of from past the
+    /// footprint's edge: most of a dock was that trip (a 36-robot line: 0.3–1 m, 5–16 s of
+    /// each 8–19 s dock). `None`: no such point (the mover ahead is still out there, or bodies
+    /// stand in the lane).
+    fn queue_point(&self, r: usize, frame: &Pose, far: f64, poses: &[Pose]) -> Option<Pose> {
+        let from = self.settings.queue_from;
+        let slot = self.plan.slot_of[r];
+        // A unit's robots dock to their pilot wherever it stands first: their way starts there.
+        let unit = self.unit_partner.get(slot).is_some_and(Option::is_some);
+        if from <= 0.0 || far <= from || self.kinds[r] != RobotKind::NonPilot || unit {
+            return None;
+        }
+        let approach = f64::from(self.plan.approach.get(slot).copied().unwrap_or(1));
+        let g = frame.compose(&self.goal.poses[slot]);
+        let clear = 1.5 * self.body.side;
+        // The rest of each executing mover's way: to its corridor's entry, then along its
+        // axis (the entry is about 0.15 m out: the dock law's shortest staging plus its run-up),
+        // and how far to keep from it: an assembly (a pushed pilot) swings wide as it turns.
+        let ways: Vec<([puzzle_shared::Vec2; 3], f64)> = self
+            .exec
+            .iter()
+            .map(|e| {
+                let t = self.target_of(e, poses);
+                let entry = t.position() - t.heading() * (f64::from(e.approach) * 0.15);
+                let wide = if e.mover_size > 1 {
+                    ASSEMBLY_BERTH
+                } else {
+                    0.0
+                };
+                (
+                    [poses[e.mover].position(), entry, t.position()],
+                    clear + wide,
+                )
+            })
+            .collect();
+        let open = |p: puzzle_shared::Vec2| {
+            let bodies = poses
+                .iter()
+                .enumerate()
+                .all(|(o, q)| o == r || (q.position() - p).norm() >= clear);
+            bodies
+                && ways.iter().all(|(w, clear)| {
+                    point_segment_distance(p, w[0], w[1]) >= *clear
+                        && point_segment_distance(p, w[1], w[2]) >= *clear
+                })
+        };
+        let steps = ((far - from) / 0.01).floor() as usize;
+        (0..=steps)
+            .map(|i| g.position() - g.heading() * (approach * (from + 0.01 * i as f64)))
+            .find(|&p| open(p))
+            .map(|p| Pose::new(p.x, p.y, g.theta))
+    }
+
+    /// Where robot `r` waits for its pair when it is next in line (every pair it waits for done
+    /// or running), unless it can queue in its lane: its slot's lane entry, `stage_out` beyond
+    /// the footprint along the planned lane, and how far that is from its slot.
+    fn waiting_point(
         &self,
         r: usize,
         frame: &Pose,
         bounds: ([f64; 2], [f64; 2]),
-        poses: &[Pose],
-    ) -> Option<puzzle_shared::Vec2> {
+    ) -> (puzzle_shared::Vec2, f64) {
         let slot = self.plan.slot_of[r];
-        let k = self.pair_of_slot[slot]?;
-        let next = !self.done[k]
-            && self.plan.after[k]
-                .iter()
-                .all(|&j| self.done[j] || self.exec.iter().any(|e| e.pair == j));
-        if !next {
-            return None;
-        }
         let approach = f64::from(self.plan.approach.get(slot).copied().unwrap_or(1));
         let g = self.goal.poses[slot];
         // Along the slot's heading axis to just past the footprint (which, in the goal's frame,
@@ -1195,8 +1360,70 @@ impl Schedule {
             g.position()
                 - g.heading() * (approach * (self.settings.keep_out[0] + self.settings.stage_out))
         };
-        let point = frame.transform_point(local);
-        ((point - poses[r].position()).norm() > self.settings.stage_far).then_some(point)
+        (frame.transform_point(local), (local - g.position()).norm())
+    }
+
+    /// Pair `k` is in C_exec.
+    fn running(&self, k: usize) -> bool {
+        self.exec.iter().any(|e| e.pair == k)
+    }
+
+    /// Each pair's place in line: 0 done or executing; else one more than the largest place of
+    /// the pairs it waits for (`after`): 1 is next in line.
+    fn places_in_line(&self) -> Vec<usize> {
+        let m = self.plan.pairs.len();
+        let mut place: Vec<Option<usize>> = (0..m)
+            .map(|k| (self.done[k] || self.running(k)).then_some(0))
+            .collect();
+        // Depth first over `after`, which the build order keeps acyclic.
+        for k in 0..m {
+            let mut stack = vec![k];
+            while let Some(&j) = stack.last() {
+                if place[j].is_some() {
+                    stack.pop();
+                    continue;
+                }
+                let pending: Vec<usize> = self.plan.after[j]
+                    .iter()
+                    .copied()
+                    .filter(|&i| place[i].is_none() && !stack.contains(&i))
+                    .collect();
+                if pending.is_empty() {
+                    let ahead = self.plan.after[j].iter().filter_map(|&i| place[i]).max();
+                    place[j] = Some(1 + ahead.unwrap_or(0));
+                    stack.pop();
+                } else {
+                    stack.extend(pending);
+                }
+            }
+        }
+        place.into_iter().map(|p| p.unwrap_or(0)).collect()
+    }
+
+    /// Where robot `r`, whose pair is `place` in line ([`Schedule::places_in_line`]), should
+    /// go now, if anywhere: up to `queue_depth` in line, its place in its lane's queue
+    /// ([`Schedule::queue_point`], with the heading and approach to arrive by); next in line
+    /// and with no such place, its lane's entry past the footprint
+    /// ([`Schedule::waiting_point`]) when it is on its way there already or more than
+    /// `stage_far` from there (no heading).
+    fn staging_point(
+        &self,
+        r: usize,
+        place: usize,
+        frame: &Pose,
+        bounds: ([f64; 2], [f64; 2]),
+        poses: &[Pose],
+    ) -> Option<(puzzle_shared::Vec2, Option<(f64, i8)>)> {
+        if place == 0 || place > self.settings.queue_depth.max(1) {
+            return None;
+        }
+        let (point, far) = self.waiting_point(r, frame, bounds);
+        if let Some(q) = self.queue_point(r, frame, far, poses) {
+            let approach = self.plan.approach.get(self.plan.slot_of[r]).copied();
+            return Some((q.position(), Some((q.theta, approach.unwrap_or(1)))));
+        }
+        let go = self.waiting[r] || (point - poses[r].position()).norm() > self.settings.stage_far;
+        (place == 1 && go).then_some((point, None))
     }
 
     /// Idle free robots inside the goal's footprint (grown by `keep_out`) drive out of it across
@@ -1220,26 +1447,47 @@ impl Schedule {
                 hi[a] = hi[a].max(q[a] + half + self.settings.keep_out[a]);
             }
         }
+        let places = self.places_in_line();
         for r in 0..n {
             let free = comp_size(comp, comp[r]) == 1
                 && self.live[r]
                 && !self.busy[r]
                 && r != root
-                && self.clearing[r].is_none();
+                && (self.clearing[r].is_none() || self.waiting[r]);
             if !free {
                 continue;
             }
             let local = frame.inverse_transform_point(poses[r].position());
             let q = [local.x, local.y];
             let outside = (0..2).any(|a| q[a] <= lo[a] || q[a] >= hi[a]);
-            // Next in line (every pair it waits for done or running) and far from its lane:
-            // wait near the lane's entry instead, so the dock starts with a short trip.
-            if outside
-                && self.settings.stage_out > 0.0
-                && let Some(goal) = self.staging_point(r, &frame, (lo, hi), poses)
-            {
-                self.clearing[r] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+            // Next in line (every pair it waits for done or running): up its own lane behind
+            // the mover ahead (from anywhere, the footprint too: the lane is its own), or, from
+            // outside and far from its lane, to the lane's entry; so the dock starts with a
+            // short trip. A queued robot's place moves up every tick.
+            let place = self.pair_of_slot[self.plan.slot_of[r]].map_or(0, |k| places[k]);
+            let staged = if self.settings.stage_out > 0.0 {
+                self.staging_point(r, place, &frame, (lo, hi), poses)
+                    .filter(|&(_, facing)| outside || facing.is_some())
+            } else {
+                None
+            };
+            if let Some((goal, facing)) = staged {
+                // Where it was already headed, the old deadline stands (it stops there).
+                let until = match self.clearing[r] {
+                    Some((g, until)) if self.waiting[r] && g == [goal.x, goal.y] => until,
+                    _ => tick + self.settings.clear_ticks,
+                };
+                self.clearing[r] = Some(([goal.x, goal.y], until));
+                self.waiting[r] = true;
+                self.facing[r] = facing;
                 continue;
+            }
+            if self.waiting[r] {
+                // No longer next in line, or its place closed (a mover's way or a body now
+                // covers its whole lane): an ordinary idle robot again.
+                self.waiting[r] = false;
+                self.facing[r] = None;
+                self.clearing[r] = None;
             }
             if outside {
                 // Outside: a robot packed among others steps away from the goal, so the crowd

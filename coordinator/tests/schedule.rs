@@ -229,3 +229,119 @@ fn two_stalled_movers_with_no_one_to_swap_in_take_turns() {
         d.tasks
     );
 }
+
+#[test]
+fn the_robot_next_in_line_waits_in_its_lane_behind_the_mover_ahead_facing_its_slot() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 5 }, 0.05);
+    let starts = spread(&goal);
+    let mut s = schedule_with_root(&goal, &starts, 2);
+    let p = s.plan().clone();
+    // The root on its slot (so the goal's frame is the world's), the root's two neighbours on
+    // their lanes 0.12 m out, the two ends' robots far off to the side.
+    let root_slot = p.slot_of[2];
+    let out_of = |slot: usize| {
+        let g = goal.poses[slot];
+        let side = (g.position() - goal.poses[root_slot].position()).dot(&g.heading());
+        if side >= 0.0 { 1.0 } else { -1.0 }
+    };
+    let poses: Vec<Pose> = (0..5)
+        .map(|r| {
+            let slot = p.slot_of[r];
+            let g = goal.poses[slot];
+            let hops = (slot as i64 - root_slot as i64).abs();
+            match hops {
+                0 => g,
+                1 => g.compose(&Pose::new(out_of(slot) * 0.12, 0.0, 0.0)),
+                _ => Pose::new(g.x + out_of(slot) * 0.3, 0.6, 1.0),
+            }
+        })
+        .collect();
+    let d = s.update(&poses, 0, &[], &[true; 5]);
+    assert_eq!(movers(&d.tasks).len(), 2, "{:?}", d.tasks);
+    let side = body().side;
+    for slot in [0, goal.len() - 1] {
+        let r = p.robot_of[slot];
+        let Task::Wait {
+            goal: at,
+            heading,
+            approach,
+        } = d.tasks[r]
+        else {
+            panic!(
+                "robot {r} (slot {slot}) should wait in its lane: {:?}",
+                d.tasks[r]
+            );
+        };
+        let g = goal.poses[slot];
+        let at = puzzle_shared::Vec2::new(at[0], at[1]);
+        let local = g.inverse_transform_point(at);
+        assert!(local.y.abs() < 1e-9, "on its slot's axis: {local:?}");
+        assert!(
+            (heading - g.theta).abs() < 1e-9,
+            "facing as its slot: {heading}"
+        );
+        assert_eq!(approach, p.approach[slot], "arriving by its planned lane");
+        // On the side its lane arrives from, at least 0.17 m out (past its corridor's entry).
+        assert!(-f64::from(approach) * local.x >= 0.17 - 1e-9, "{local:?}");
+        // Behind the mover ahead, a body and a half clear of it and of every other body.
+        for (o, q) in poses.iter().enumerate().filter(|&(o, _)| o != r) {
+            let gap = (q.position() - at).norm();
+            assert!(gap >= 1.5 * side - 1e-9, "robot {o} only {gap} m away");
+        }
+        let ahead = p.robot_of[if slot == 0 { 1 } else { slot - 1 }];
+        let beyond = (at - poses[ahead].position()).dot(&g.heading()) * -f64::from(approach);
+        assert!(
+            beyond > 0.0,
+            "the queue is behind robot {ahead}, not between it and its slot"
+        );
+    }
+}
+
+#[test]
+fn two_robots_coupled_by_accident_off_the_goal_let_go_and_back_apart() {
+    // A 4-robot line grown from robot 0; robots 2 and 3 latched onto each other out in the open,
+    // far from the root, as two robots in a crowd can.
+    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
+    let starts = spread(&goal);
+    let mut s = schedule_with_root(&goal, &starts, 0);
+    let far = Pose::new(0.0, 0.8, 0.0);
+    let poses = [
+        starts[0],
+        starts[1],
+        far,
+        far.compose(&Pose::new(0.05, 0.0, 0.0)),
+    ];
+    let live = [true; 4];
+    let caught = |d: &puzzle_coordinator::Directive| {
+        d.conn
+            .iter()
+            .any(|c| (c.a == 2 && c.b == 3) || (c.a == 3 && c.b == 2))
+    };
+    let d = s.update(&poses, 0, &[], &live);
+    assert!(
+        caught(&d),
+        "the accidental latch is seen first: {:?}",
+        d.conn
+    );
+    let mut released = s.strays(&d);
+    released.sort_unstable();
+    assert_eq!(
+        released,
+        vec![2, 3],
+        "both robots of the stray assembly are released"
+    );
+    // Next tick their latch is left out of C_conn and each backs away from the other.
+    let d = s.update(&poses, 1, &[], &live);
+    assert!(!caught(&d), "{:?}", d.conn);
+    for (r, o) in [(2, 3), (3, 2)] {
+        let Task::Clear { goal: g } = d.tasks[r] else {
+            panic!("robot {r} should back away: {:?}", d.tasks[r]);
+        };
+        let g = puzzle_shared::Vec2::new(g[0], g[1]);
+        let before = (poses[r].position() - poses[o].position()).norm();
+        assert!(
+            (g - poses[o].position()).norm() > before,
+            "robot {r} backs away from robot {o}: goal {g:?}"
+        );
+    }
+}

@@ -82,6 +82,18 @@ pub enum Task {
         /// Where to stop, metres.
         goal: [f64; 2],
     },
+    /// A free robot next in line, waiting in its own lane: drive to `goal` (metres), then turn
+    /// on the spot to `heading` (radians) and wait, so that its dock starts on the axis and
+    /// aligned.
+    Wait {
+        /// Where to wait, metres.
+        goal: [f64; 2],
+        /// Which way to face there, radians.
+        heading: f64,
+        /// How it gets there along `heading`'s axis, as it will dock: +1 driving forward, −1 in
+        /// reverse.
+        approach: i8,
+    },
 }
 
 impl Task {
@@ -95,6 +107,7 @@ impl Task {
                 | Task::Steer { .. }
                 | Task::Release { .. }
                 | Task::Goto { .. }
+                | Task::Wait { .. }
         )
     }
 }

@@ -451,6 +451,17 @@ impl Writer {
                 self.f64(goal[0]);
                 self.f64(goal[1]);
             }
+            Task::Wait {
+                goal,
+                heading,
+                approach,
+            } => {
+                self.u8(8);
+                self.f64(goal[0]);
+                self.f64(goal[1]);
+                self.f64(heading);
+                self.u8((approach + 1) as u8);
+            }
         }
     }
 }
@@ -587,6 +598,15 @@ impl Reader<'_> {
             7 => Task::Goto {
                 goal: [self.finite("task")?, self.finite("task")?],
             },
+            8 => Task::Wait {
+                goal: [self.finite("task")?, self.finite("task")?],
+                heading: self.finite("task")?,
+                approach: match self.u8()? {
+                    0 => -1,
+                    2 => 1,
+                    _ => return Err(DecodeError::Invalid("task")),
+                },
+            },
             _ => return Err(DecodeError::Invalid("task")),
         })
     }
@@ -630,6 +650,11 @@ mod tests {
                     Task::Steer { u: [0.1, -0.2] },
                     Task::Release { speed: -0.05 },
                     Task::Goto { goal: [0.7, 0.8] },
+                    Task::Wait {
+                        goal: [0.9, -0.1],
+                        heading: 1.5,
+                        approach: -1,
+                    },
                 ],
                 assemblies: vec![vec![RobotIndex(0), RobotIndex(1)], vec![]],
                 conn: vec![ConnPair {

@@ -74,6 +74,11 @@ impl Doc<'_> {
             7 => Task::Goto {
                 goal: [self.f64(), self.f64()],
             },
+            8 => Task::Wait {
+                goal: [self.f64(), self.f64()],
+                heading: self.f64(),
+                approach: self.u8() as i8 - 1,
+            },
             c => panic!("task code {c}"),
         }
     }
@@ -260,6 +265,11 @@ fn a_directive_frame_reads_from_the_layout_alone() {
         Task::Steer { u: [0.08, 0.1] },
         Task::Release { speed: -0.04 },
         Task::Goto { goal: [1.0, 2.0] },
+        Task::Wait {
+            goal: [-1.0, 0.5],
+            heading: -2.0,
+            approach: 1,
+        },
     ];
     let poses: Vec<Pose> = (0..tasks.len())
         .map(|k| Pose::new(0.1 * k as f64, -0.2, 0.5))
