@@ -544,11 +544,8 @@ impl Schedule {
                     && !self.busy[b]
                     && b != root
                     && (self.kinds[b] == RobotKind::NonPilot || comp_size(&comp, comp[b]) == 1);
-                // Whatever it was doing: a robot still in the way has not got out of it (one
-                // driving to a goal another body stands on dithers there for good), and a robot
-                // waiting in line had its waiting point in the way. The new goal is worked out
-                // from where it stands now, each time the mover is blocked again.
-                if free {
+                // (A robot waiting in line steps aside too: its waiting point was in the way.)
+                if free && (self.clearing[b].is_none() || self.waiting[b]) {
                     let side = (poses[b].position() - target.position()).dot(&across);
                     let sign = if side >= 0.0 { 1.0 } else { -1.0 };
                     let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
