@@ -36,6 +36,9 @@ pub enum Command {
     Agent(AgentArgs),
     /// Ask a running swarm how it is doing (read off the bus from its coordinator).
     Status(StatusArgs),
+    /// The bridge of this host: its iceoryx2 processes' topics and liveness to and from the
+    /// swarm's zenoh peers on other hosts (one per host).
+    Bridge(BridgeArgs),
     /// Emergency stop: the world brakes every robot and ends the run (from any host).
     Stop(StopArgs),
     /// Emulate a hardware file's robots and tracker: the simulated bodies behind the PuzzleBot
@@ -235,6 +238,13 @@ pub struct TransportArgs {
     /// Name of the swarm; processes of different swarms ignore each other.
     #[arg(long, default_value = "default")]
     pub swarm: String,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// Where a zenoh session listens and connects.
+#[derive(Args, Debug, Clone)]
+pub struct ZenohArgs {
     /// zenoh: endpoints to listen on, e.g. tcp/127.0.0.1:7447.
     #[arg(long)]
     pub listen: Vec<String>,
@@ -372,6 +382,23 @@ pub struct StatusArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct BridgeArgs {
+    /// Name of the swarm whose topics and liveness it forwards.
+    #[arg(long, default_value = "default")]
+    pub swarm: String,
+    /// Its zenoh session: listen on this host's address (the other hosts connect to it) and
+    /// connect to another host's bridge.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// How often it lists this host's topics and liveness names, ms.
+    #[arg(long, default_value_t = 50, value_name = "MS")]
+    pub discovery_ms: u64,
+    /// On SIGINT or SIGTERM, print what it forwarded as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
 pub struct CleanArgs {
     /// The swarm to clean (default: every swarm with files on this host).
     #[arg(long)]
@@ -385,6 +412,10 @@ pub struct AgentArgs {
     /// The robot this agent drives (its id in the scenario).
     #[arg(long)]
     pub id: u32,
+    /// The host this agent runs on, as `puzzle status` shows it (a label: letters, digits, -
+    /// and _).
+    #[arg(long, value_name = "LABEL")]
+    pub host_name: Option<String>,
 }
 
 #[derive(Args, Debug)]

@@ -253,7 +253,12 @@ pub fn cmd_coordinator(a: &ProcessOptions, err: &mut dyn Write) -> Result<i32, F
 }
 
 /// The agent process of robot `id` (the same as the lean `puzzle-agent` binary's).
-pub fn cmd_agent(a: &ProcessOptions, id: u32, err: &mut dyn Write) -> Result<i32, Failure> {
+pub fn cmd_agent(
+    a: &ProcessOptions,
+    id: u32,
+    host: Option<&str>,
+    err: &mut dyn Write,
+) -> Result<i32, Failure> {
     let s = scenario_of(a, false)?;
     puzzle_agent_process::agent_process(
         &s,
@@ -261,8 +266,76 @@ pub fn cmd_agent(a: &ProcessOptions, id: u32, err: &mut dyn Write) -> Result<i32
         id,
         &a.transport,
         a.spin_us,
+        host,
         err,
     )
+}
+
+/// `puzzle bridge`'s options.
+#[derive(Debug, Clone)]
+pub struct BridgeCommand {
+    pub swarm: String,
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    pub multicast: bool,
+    pub discovery_ms: u64,
+    pub json: bool,
+}
+
+/// The longest discovery period a bridge may be given, ms.
+const MAX_DISCOVERY_MS: u64 = 10_000;
+
+/// `puzzle bridge`: this host's iceoryx2 processes joined to the swarm's zenoh peers, until
+/// SIGINT or SIGTERM; then what it forwarded.
+pub fn cmd_bridge(
+    a: &BridgeCommand,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<i32, Failure> {
+    check_swarm(&a.swarm)?;
+    if a.discovery_ms == 0 || a.discovery_ms > MAX_DISCOVERY_MS {
+        return Err(Failure::bad_input(format!(
+            "--discovery-ms: {} ms; from 1 to {MAX_DISCOVERY_MS}",
+            a.discovery_ms
+        )));
+    }
+    let zenoh = puzzle_transport::zenoh_backend::ZenohConfig {
+        listen: a.listen.clone(),
+        connect: a.connect.clone(),
+        multicast_scouting: a.multicast,
+        ..Default::default()
+    };
+    zenoh
+        .check()
+        .map_err(|e| Failure::bad_input(format!("--listen / --connect: {e}")))?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    puzzle_bridge::stop_on_signal(std::sync::Arc::clone(&stop)).map_err(Failure::from)?;
+    let _ = writeln!(
+        err,
+        "bridge of swarm {} on this host: listening on {:?}, connecting to {:?}",
+        a.swarm, a.listen, a.connect
+    );
+    let options = puzzle_bridge::BridgeOptions {
+        swarm: a.swarm.clone(),
+        zenoh,
+        discovery: Duration::from_millis(a.discovery_ms),
+    };
+    let stats = puzzle_bridge::run_bridge(&options, &stop).map_err(Failure::from)?;
+    let line = if a.json {
+        serde_json::to_string(&stats).expect("stats serialise")
+    } else {
+        format!(
+            "bridge: {} messages to zenoh ({:.1} µs each), {} to iceoryx2 ({:.1} µs each), {} echoes dropped, CPU {:.0} ms",
+            stats.to_zenoh,
+            stats.to_zenoh_mean_us,
+            stats.to_ice,
+            stats.to_ice_mean_us,
+            stats.echoes,
+            stats.cpu_ms
+        )
+    };
+    writeln!(out, "{line}").map_err(io)?;
+    Ok(0)
 }
 
 /// `puzzle clean`: removes the iceoryx2 files that killed processes of a swarm left on this host
@@ -316,6 +389,18 @@ fn remove_dead_nodes(a: &TransportOptions, err: &mut dyn Write) {
     }
 }
 
+/// The host of every agent that said which (`--host-name`), from the liveness names.
+fn agent_hosts(
+    t: &mut dyn puzzle_transport::Transport,
+    swarm: &str,
+) -> std::collections::BTreeMap<RobotId, String> {
+    t.alive()
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|n| names::host_of_alive(swarm, n))
+        .collect()
+}
+
 /// `puzzle status`: the swarm as its coordinator sees it, read off the bus.
 pub fn cmd_status(a: &StatusOptions, out: &mut dyn Write) -> Result<i32, Failure> {
     let mut t = make_transport(&a.transport)?;
@@ -337,6 +422,8 @@ pub fn cmd_status(a: &StatusOptions, out: &mut dyn Write) -> Result<i32, Failure
             None => break None,
         }
     };
+    let hosts = agent_hosts(t.as_mut(), &a.transport.swarm);
+    let host_of = |id: RobotId| hosts.get(&id).cloned();
     let Some((
         tick,
         Status {
@@ -367,6 +454,7 @@ pub fn cmd_status(a: &StatusOptions, out: &mut dyn Write) -> Result<i32, Failure
         let v = serde_json::json!({
             "robots": robots.iter().map(|r| serde_json::json!({
                 "id": r.id,
+                "host": host_of(r.id),
                 "kind": if r.pilot { "pilot" } else { "non-pilot" },
                 "alive": r.alive,
                 "busy": r.busy,
@@ -394,11 +482,15 @@ pub fn cmd_status(a: &StatusOptions, out: &mut dyn Write) -> Result<i32, Failure
             left_out_note(&left_out)
         )
         .map_err(io)?;
-        writeln!(out, "  robot  kind       alive  busy  assembly  pairs").map_err(io)?;
+        writeln!(
+            out,
+            "  robot  kind       alive  busy  assembly  pairs  host"
+        )
+        .map_err(io)?;
         for r in &robots {
             writeln!(
                 out,
-                "  {:>5}  {:<9}  {:<5}  {:<4}  {:>8}  {:>5}",
+                "  {:>5}  {:<9}  {:<5}  {:<4}  {:>8}  {:>5}  {}",
                 r.id,
                 if r.pilot { "pilot" } else { "non-pilot" },
                 if r.alive { "yes" } else { "NO" },
@@ -406,7 +498,8 @@ pub fn cmd_status(a: &StatusOptions, out: &mut dyn Write) -> Result<i32, Failure
                 r.assembly
                     .map(|a| a.to_string())
                     .unwrap_or_else(|| "-".into()),
-                r.pairs
+                r.pairs,
+                host_of(r.id).unwrap_or_else(|| "-".into())
             )
             .map_err(io)?;
         }

@@ -3,7 +3,7 @@
 //! loss holds the world's clock and a new coordinator finishes from the poses; a process on
 //! another scenario is refused; garbage and stale messages on the bus change nothing.
 
-use crate::util::{puzzle, scenario_path, stderr, stdout};
+use crate::util::{Proc, puzzle, scenario_path, stderr, stdout};
 use puzzle_shared::Pwm;
 use puzzle_transport::Transport;
 use puzzle_transport::codec::{decode, encode};
@@ -11,7 +11,7 @@ use puzzle_transport::ice::{IceConfig, IceTransport};
 use puzzle_transport::names;
 use puzzle_transport::wire::{self, Header, Message, PoseFrame};
 use serde_json::Value;
-use std::process::{Child, Output};
+use std::process::Output;
 use std::time::{Duration, Instant};
 
 /// Every wait of these tests ends here at the latest; a test that needs longer has hung.
@@ -91,19 +91,9 @@ impl Swarm {
     }
 
     fn spawn(args: &[String]) -> Proc {
-        let mut child = crate::util::spawn_puzzle(args);
-        // Read the process's output as it comes, so that a chatty process never blocks on a
-        // full pipe while nobody waits for it.
-        let drain = |mut pipe: Box<dyn std::io::Read + Send>| {
-            std::thread::spawn(move || {
-                let mut bytes = Vec::new();
-                let _ = pipe.read_to_end(&mut bytes);
-                bytes
-            })
-        };
-        let out = drain(Box::new(child.stdout.take().expect("stdout is piped")));
-        let err = drain(Box::new(child.stderr.take().expect("stderr is piped")));
-        Proc { child, out, err }
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_puzzle"));
+        c.args(args);
+        Proc::start(c)
     }
 
     fn start_world(&mut self) {
@@ -150,7 +140,7 @@ impl Swarm {
 
     /// Waits for a process to exit by itself and returns its output.
     fn wait_exit(&mut self, label: &str) -> Output {
-        self.take(label).output(label)
+        self.take(label).output(label, PATIENCE)
     }
 
     /// Waits for the world to end and returns its JSON report.
@@ -159,7 +149,7 @@ impl Swarm {
             .world
             .take()
             .expect("a world was started")
-            .output("world");
+            .output("world", PATIENCE);
         assert_eq!(o.status.code(), Some(0), "world: {}", stderr(&o));
         serde_json::from_str(stdout(&o).trim()).expect("the world prints one JSON object")
     }
@@ -198,37 +188,6 @@ impl Drop for Swarm {
             let _ = p.child.wait();
         }
         let _ = IceConfig::for_swarm(&self.name).remove_all();
-    }
-}
-
-/// A process of a swarm and the threads that read its stdout and stderr.
-struct Proc {
-    child: Child,
-    out: std::thread::JoinHandle<Vec<u8>>,
-    err: std::thread::JoinHandle<Vec<u8>>,
-}
-
-impl Proc {
-    /// Its output once it exits by itself; one that outlives [`PATIENCE`] is killed and fails
-    /// the test.
-    fn output(mut self, label: &str) -> Output {
-        let start = Instant::now();
-        let status = loop {
-            if let Some(s) = self.child.try_wait().expect("try_wait") {
-                break s;
-            }
-            if start.elapsed() > PATIENCE {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                panic!("{label} still running after {PATIENCE:?}: killed");
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        };
-        Output {
-            status,
-            stdout: self.out.join().expect("stdout reader"),
-            stderr: self.err.join().expect("stderr reader"),
-        }
     }
 }
 

@@ -4,6 +4,7 @@ mod calibrate;
 mod cli;
 mod formation;
 mod hardware;
+mod hosts;
 mod pilots;
 mod processes;
 mod record;

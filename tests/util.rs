@@ -132,3 +132,56 @@ pub fn bounded_output(
         stderr: err_reader.join().expect("stderr reader"),
     }
 }
+
+/// A started process and the threads that read its stdout and stderr as they come, so that a
+/// chatty process never blocks on a full pipe while nobody waits for it.
+pub struct Proc {
+    pub child: std::process::Child,
+    out: std::thread::JoinHandle<Vec<u8>>,
+    err: std::thread::JoinHandle<Vec<u8>>,
+}
+
+impl Proc {
+    /// Starts `c` with no stdin and its output piped to the reading threads.
+    pub fn start(mut c: Command) -> Proc {
+        use std::process::Stdio;
+        let mut child = c
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{c:?} does not start: {e}"));
+        let drain = |mut pipe: Box<dyn std::io::Read + Send>| {
+            std::thread::spawn(move || {
+                let mut bytes = Vec::new();
+                let _ = pipe.read_to_end(&mut bytes);
+                bytes
+            })
+        };
+        let out = drain(Box::new(child.stdout.take().expect("stdout is piped")));
+        let err = drain(Box::new(child.stderr.take().expect("stderr is piped")));
+        Proc { child, out, err }
+    }
+
+    /// Its output once it exits by itself; one that outlives `patience` is killed, reaped and
+    /// fails the test.
+    pub fn output(mut self, label: &str, patience: std::time::Duration) -> Output {
+        let start = std::time::Instant::now();
+        let status = loop {
+            if let Some(s) = self.child.try_wait().expect("try_wait") {
+                break s;
+            }
+            if start.elapsed() > patience {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                panic!("{label} still running after {patience:?}: killed");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        };
+        Output {
+            status,
+            stdout: self.out.join().expect("stdout reader"),
+            stderr: self.err.join().expect("stderr reader"),
+        }
+    }
+}

@@ -18,9 +18,9 @@ pub fn transport_options(a: TransportArgs) -> TransportOptions {
     TransportOptions {
         kind: transport_kind(a.transport),
         swarm: a.swarm,
-        listen: a.listen,
-        connect: a.connect,
-        multicast: a.multicast,
+        listen: a.zenoh.listen,
+        connect: a.zenoh.connect,
+        multicast: a.zenoh.multicast,
     }
 }
 

@@ -54,7 +54,12 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             err,
         ),
         Command::Coordinator(a) => crate::procs::cmd_coordinator(&process_options(a), err),
-        Command::Agent(a) => crate::procs::cmd_agent(&process_options(a.process), a.id, err),
+        Command::Agent(a) => crate::procs::cmd_agent(
+            &process_options(a.process),
+            a.id,
+            a.host_name.as_deref(),
+            err,
+        ),
         Command::Status(a) => crate::procs::cmd_status(
             &StatusOptions {
                 transport: transport_options(a.transport),
@@ -64,6 +69,18 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             out,
         ),
         Command::Clean(a) => crate::procs::cmd_clean(a.swarm.as_deref(), out),
+        Command::Bridge(a) => crate::procs::cmd_bridge(
+            &crate::procs::BridgeCommand {
+                swarm: a.swarm,
+                listen: a.zenoh.listen,
+                connect: a.zenoh.connect,
+                multicast: a.zenoh.multicast,
+                discovery_ms: a.discovery_ms,
+                json: a.json,
+            },
+            out,
+            err,
+        ),
         Command::Stop(a) => crate::hardware::cmd_stop(
             &transport_options(a.transport),
             std::time::Duration::from_millis(a.for_ms),

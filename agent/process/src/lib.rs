@@ -12,17 +12,20 @@ pub use role::{AgentRole, assembly_members};
 
 use puzzle_process::{Failure, TransportOptions, open_transport, process_settings};
 use puzzle_shared::Scenario;
+use puzzle_transport::names;
 use std::io::Write;
 
 /// The agent process of robot `id` of `s` (named `label` in messages), over the transport of
-/// `transport`, polling `spin_us` before each receive blocks: it says on `err` what it waits
-/// for and how it ended, and returns its exit code (0 only when the sequence was done).
+/// `transport`, polling `spin_us` before each receive blocks, saying it runs on `host` when
+/// given one: it says on `err` what it waits for and how it ended, and returns its exit code (0
+/// only when the sequence was done).
 pub fn agent_process(
     s: &Scenario,
     label: &str,
     id: u32,
     transport: &TransportOptions,
     spin_us: u64,
+    host: Option<&str>,
     err: &mut dyn Write,
 ) -> Result<i32, Failure> {
     let Some(index) = s.robots.iter().position(|r| r.id.0 == id) else {
@@ -33,7 +36,20 @@ pub fn agent_process(
         )));
     };
     let cfg = process_settings(&transport.swarm, spin_us)?;
+    if let Some(h) = host.filter(|h| !names::valid_swarm(h)) {
+        return Err(Failure::bad_input(format!(
+            "--host-name: {h:?} is not a valid label (letters, digits, - and _, at most 64)"
+        )));
+    }
     let mut t = open_transport(transport)?;
+    // Which host this agent is on, for `puzzle status`: a name of its own beside the agent's.
+    if let Some(h) = host {
+        t.declare_alive(&names::alive_host(
+            &transport.swarm,
+            puzzle_shared::RobotId(id),
+            h,
+        ))?;
+    }
     let _ = writeln!(
         err,
         "agent {id} waiting for the world and coordinator on swarm {}",

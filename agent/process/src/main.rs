@@ -40,6 +40,10 @@ struct Args {
     /// companion computer with a core to spare.
     #[arg(long, default_value_t = 0, value_name = "US")]
     spin_us: u64,
+    /// The host this agent runs on, as `puzzle status` shows it (a label: letters, digits, -
+    /// and _).
+    #[arg(long, value_name = "LABEL")]
+    host_name: Option<String>,
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy)]
@@ -92,6 +96,7 @@ fn run(a: &Args) -> Result<i32, Failure> {
         a.id,
         &transport,
         a.spin_us,
+        a.host_name.as_deref(),
         &mut std::io::stderr(),
     )
 }

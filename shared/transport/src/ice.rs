@@ -153,9 +153,10 @@ use iceoryx2::prelude::{
     Node, NodeBuilder, NodeName, NodeState, SemanticString, ServiceName, SignalHandlingMode,
     WaitSet, WaitSetBuilder, WaitSetGuard, ipc,
 };
+use iceoryx2::service::Service as _;
 use iceoryx2::service::builder::event::EventCreateError;
-use iceoryx2::service::port_factory::{event, publish_subscribe};
-use std::collections::{HashMap, VecDeque};
+use iceoryx2::service::port_factory::{PortFactory, event, publish_subscribe};
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::path::PathBuf;
 use std::rc::Rc;
 use std::sync::{Arc, Mutex, mpsc};
@@ -508,6 +509,15 @@ pub struct IceTransport {
     /// Messages that only that safety net found (no notification had marked their topic).
     fallback_deliveries: u64,
     liveness: HashMap<String, Liveness>,
+    /// Where this transport enters the ids of the publishers it creates (a bridge's writer).
+    registry: Option<PublisherSet>,
+    /// Messages from these publishers are dropped on receipt (a bridge's reader: what its own
+    /// writer published must not go back where it came from), and how many were.
+    ignored: Option<PublisherSet>,
+    ignored_count: u64,
+    /// The topics [`IceTransport::interest`] last listed: the service directory's modification
+    /// time then, when, and the topics.
+    listed: Option<(Option<std::time::SystemTime>, Instant, Vec<String>)>,
     /// The background listing `alive` answers from, started once it is asked twice within
     /// [`SCANNER_IDLE`].
     scanner: Option<Scanner>,
@@ -601,14 +611,29 @@ fn open_topic_events(node: &Node<Service>, topic: &str) -> Result<TopicEvents, T
 /// Lists the nodes under the root: returns the liveness names of the alive ones and removes
 /// the stale resources of the dead ones. Dead holders of `waiting_for` are cleaned blocking
 /// (bounded), so that name can be taken right after.
-fn scan(config: &Config, waiting_for: Option<&str>) -> Result<Vec<String>, TransportError> {
+fn scan(config: &Config, waiting_for: Option<&str>) -> Result<Names, TransportError> {
     Ok(list_nodes(config, waiting_for)?.names)
+}
+
+/// The liveness names of one listing.
+#[derive(Debug, Clone, Default)]
+struct Names {
+    /// Every name held by a live node, sorted, without duplicates.
+    all: Vec<String>,
+    /// Those of them held by nodes of this process (a bridge's stand-ins for remote processes).
+    here: Vec<String>,
+}
+
+/// Whether a node was created by this process (its id carries the creator's pid).
+fn created_here(id: &iceoryx2::identifiers::UniqueNodeId) -> bool {
+    id.pid::<Service>()
+        .is_ok_and(|pid| u32::try_from(pid.value()).is_ok_and(|p| p == std::process::id()))
 }
 
 /// What one listing of a root's nodes found.
 struct Listing {
-    /// The liveness names of the live nodes, sorted, without duplicates.
-    names: Vec<String>,
+    /// The liveness names of the live nodes.
+    names: Names,
     /// Live nodes of any kind.
     live_nodes: usize,
     /// Dead nodes whose files this listing removed.
@@ -617,14 +642,17 @@ struct Listing {
 
 /// Lists the nodes under `config`'s root, removing the files of every dead one (see [`scan`]).
 fn list_nodes(config: &Config, waiting_for: Option<&str>) -> Result<Listing, TransportError> {
-    let mut names = Vec::new();
+    let mut names = Names::default();
     let (mut live_nodes, mut removed_nodes) = (0, 0);
     Node::<Service>::list(config, |state| {
         match state {
             NodeState::Alive(view) => {
                 live_nodes += 1;
                 if let Some(name) = liveness_name(&view) {
-                    names.push(name.to_string());
+                    names.all.push(name.to_string());
+                    if created_here(view.id()) {
+                        names.here.push(name.to_string());
+                    }
                 }
             }
             NodeState::Dead(view) => {
@@ -649,8 +677,8 @@ fn list_nodes(config: &Config, waiting_for: Option<&str>) -> Result<Listing, Tra
         CallbackProgression::Continue
     })
     .map_err(|e| backend(format!("list nodes: {e:?}")))?;
-    names.sort();
-    names.dedup();
+    names.all.sort();
+    names.all.dedup();
     Ok(Listing {
         names,
         live_nodes,
@@ -662,7 +690,7 @@ fn list_nodes(config: &Config, waiting_for: Option<&str>) -> Result<Listing, Tra
 /// files (about 100 µs per node here, 13 ms with 64 agents), and the world and the coordinator,
 /// which ask every tick, would stall their tick on it.
 struct Scanner {
-    last: Arc<Mutex<Result<Vec<String>, String>>>,
+    last: Arc<Mutex<Result<Names, String>>>,
     /// When `alive` last asked: a thread nobody asks for [`SCANNER_IDLE`] ends.
     asked: Arc<Mutex<Instant>>,
     /// Dropping it stops the thread at once.
@@ -714,7 +742,7 @@ impl Scanner {
         self.thread.as_ref().is_some_and(|t| !t.is_finished())
     }
 
-    fn names(&self) -> Result<Vec<String>, TransportError> {
+    fn names(&self) -> Result<Names, TransportError> {
         if let Ok(mut at) = self.asked.lock() {
             *at = Instant::now();
         }
@@ -732,6 +760,35 @@ impl Drop for Scanner {
             let _ = t.join();
         }
     }
+}
+
+/// Publisher ids shared between the transports of one process (see
+/// [`IceTransport::register_publishers`]).
+pub type PublisherSet = Arc<Mutex<HashSet<u128>>>;
+
+fn register(registry: Option<&PublisherSet>, publisher: &TopicPublisher) {
+    if let Some(set) = registry {
+        set.lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .insert(publisher.id().value());
+    }
+}
+
+fn contains(set: &PublisherSet, id: u128) -> bool {
+    set.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .contains(&id)
+}
+
+/// Who uses a topic on this host, as [`IceTransport::interest`] finds it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Interest {
+    /// The topic (its service name).
+    pub topic: String,
+    /// Publishers of other processes.
+    pub publishers: usize,
+    /// Subscribers of other processes.
+    pub subscribers: usize,
 }
 
 /// Reader slots of the services of `topic`.
@@ -783,6 +840,10 @@ impl IceTransport {
             full_poll_at: Instant::now(),
             fallback_deliveries: 0,
             liveness: HashMap::new(),
+            registry: None,
+            ignored: None,
+            ignored_count: 0,
+            listed: None,
             scanner: None,
             asked: None,
             node,
@@ -839,9 +900,14 @@ impl IceTransport {
             };
             match received {
                 Ok(Some(sample)) => {
+                    let from = sample.header().publisher_id().value();
                     let bytes = sample.payload().to_vec();
                     drop(sample); // give the sample back to its publisher at once
                     self.ready.push_back(index);
+                    if self.ignored.as_ref().is_some_and(|set| contains(set, from)) {
+                        self.ignored_count += 1;
+                        continue;
+                    }
                     return Ok(Some(Received {
                         topic: topic.clone(),
                         bytes,
@@ -869,9 +935,140 @@ impl IceTransport {
     }
 }
 
+/// What a bridge between this host and others needs beyond [`Transport`]: telling its own
+/// messages from the host's, following who uses which topic, and holding and giving up names
+/// for processes elsewhere.
+impl IceTransport {
+    /// Enters the id of every publisher this transport creates into `set` before its first
+    /// message goes out (a bridge's writer: its reader drops them, [`Self::ignore_publishers`]).
+    pub fn register_publishers(&mut self, set: PublisherSet) {
+        self.registry = Some(set);
+    }
+
+    /// Drops, on receipt, every message whose publisher is in `set`.
+    pub fn ignore_publishers(&mut self, set: PublisherSet) {
+        self.ignored = Some(set);
+    }
+
+    /// Messages dropped so far because their publisher was in the ignored set.
+    pub fn ignored(&self) -> u64 {
+        self.ignored_count
+    }
+
+    /// Stops receiving `topic` (nothing if it is not subscribed): its subscriber and listener
+    /// go, so its publishers no longer queue for this process or wake it.
+    pub fn unsubscribe(&mut self, topic: &str) {
+        let Some(index) = self.subscribed.iter().position(|t| t == topic) else {
+            return;
+        };
+        // The guard before its listener (it borrows it), the subscriber last.
+        self.wakeups.guards.remove(index);
+        self.wakeups.listeners.remove(index);
+        self.subscribed.remove(index);
+        self.queued.remove(index);
+        self.ready = self
+            .ready
+            .iter()
+            .filter(|&&i| i != index)
+            .map(|&i| if i > index { i - 1 } else { i })
+            .collect();
+        if let Some(entry) = self.topics.get_mut(topic) {
+            entry.subscriber = None;
+        }
+    }
+
+    /// Gives up a liveness name this transport holds ([`Transport::declare_alive`]); whether it
+    /// held it.
+    pub fn withdraw_alive(&mut self, name: &str) -> bool {
+        self.liveness.remove(name).is_some()
+    }
+
+    /// The liveness names held by other processes on this host, sorted (what [`Transport::alive`]
+    /// lists, without the names held by any transport of this process).
+    pub fn alive_elsewhere(&mut self) -> Result<Vec<String>, TransportError> {
+        let names = self.listing()?;
+        Ok(names
+            .all
+            .into_iter()
+            .filter(|n| !names.here.contains(n) && !self.liveness.contains_key(n))
+            .collect())
+    }
+
+    /// Every topic under `prefix` with its publishers and subscribers of other processes on this
+    /// host, sorted by topic. Opens each topic's service once (and keeps it). The services are
+    /// listed again only when their directory changed (a service came or went) or
+    /// [`RELIST_EVERY`] passed: a listing reads every service's files (12 ms with mesh4's 40
+    /// services here), the ports of known topics are read from shared memory (µs).
+    pub fn interest(&mut self, prefix: &str) -> Result<Vec<Interest>, TransportError> {
+        let dir = self.config.global.service_dir();
+        let modified = std::str::from_utf8(dir.as_bytes())
+            .ok()
+            .and_then(|d| std::fs::metadata(d).ok())
+            .and_then(|m| m.modified().ok());
+        let fresh = self.listed.as_ref().is_some_and(|(at, when, _)| {
+            modified.is_some() && *at == modified && when.elapsed() < RELIST_EVERY
+        });
+        if !fresh {
+            let topics = list_topics(&self.config, prefix)?;
+            self.listed = Some((modified, Instant::now(), topics));
+        }
+        let topics = self
+            .listed
+            .as_ref()
+            .map(|l| l.2.clone())
+            .unwrap_or_default();
+        let mut found = Vec::with_capacity(topics.len());
+        for topic in topics {
+            let config = self.topic(&topic)?.service.dynamic_config();
+            let (mut publishers, mut subscribers) = (0, 0);
+            config.list_publishers(|p| {
+                publishers += usize::from(!created_here(&p.node_id));
+                CallbackProgression::Continue
+            });
+            config.list_subscribers(|p| {
+                subscribers += usize::from(!created_here(&p.node_id));
+                CallbackProgression::Continue
+            });
+            found.push(Interest {
+                topic,
+                publishers,
+                subscribers,
+            });
+        }
+        Ok(found)
+    }
+}
+
+/// How long [`IceTransport::interest`] trusts its last listing of the services at most.
+pub const RELIST_EVERY: Duration = Duration::from_secs(2);
+
+/// The publish-subscribe services under `prefix`, sorted.
+fn list_topics(config: &Config, prefix: &str) -> Result<Vec<String>, TransportError> {
+    let mut topics = Vec::new();
+    Service::list(config, |details| {
+        if matches!(
+            details.static_details.messaging_pattern(),
+            iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(
+                _
+            )
+        ) {
+            let name = details.static_details.name().to_string();
+            if name.starts_with(prefix) {
+                topics.push(name);
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| backend(format!("list services: {e:?}")))?;
+    topics.sort();
+    topics.dedup();
+    Ok(topics)
+}
+
 impl Transport for IceTransport {
     fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError> {
         crate::check_size(bytes)?;
+        let registry = self.registry.clone();
         let entry = self.topic(topic)?;
         let fits = matches!(&entry.publisher, Some((_, capacity, _)) if *capacity >= bytes.len());
         if !fits {
@@ -881,6 +1078,7 @@ impl Transport for IceTransport {
                 Some((old, _, notifier)) => {
                     drop(old);
                     let publisher = create_publisher(&entry.service, topic, capacity)?;
+                    register(registry.as_ref(), &publisher);
                     entry.publisher = Some((publisher, capacity, notifier));
                 }
                 None => {
@@ -890,6 +1088,7 @@ impl Transport for IceTransport {
                         .create()
                         .map_err(|e| backend(format!("create notifier on {topic:?}: {e:?}")))?;
                     let publisher = create_publisher(&entry.service, topic, capacity)?;
+                    register(registry.as_ref(), &publisher);
                     entry.publisher = Some((publisher, capacity, notifier));
                 }
             }
@@ -993,7 +1192,11 @@ impl Transport for IceTransport {
                     // files), and try once more unless the holder is alive.
                     drop(node);
                     listed = true;
-                    if scan(&self.config, Some(name))?.iter().any(|n| n == name) {
+                    if scan(&self.config, Some(name))?
+                        .all
+                        .iter()
+                        .any(|n| n == name)
+                    {
                         return Err(taken());
                     }
                 }
@@ -1019,8 +1222,21 @@ impl Transport for IceTransport {
     }
 
     fn alive(&mut self) -> Result<Vec<String>, TransportError> {
+        let mut names = self.listing()?.all;
+        // The caller's own names show at once, whatever the last listing saw.
+        names.extend(self.liveness.keys().cloned());
+        names.sort();
+        names.dedup();
+        Ok(names)
+    }
+}
+
+impl IceTransport {
+    /// The newest listing of the liveness names: from the listing thread for a caller that
+    /// asks often, listed here for an occasional one.
+    fn listing(&mut self) -> Result<Names, TransportError> {
         let asked_before = self.asked.replace(Instant::now());
-        let mut names = if let Some(scanner) = self.scanner.as_ref().filter(|s| s.running()) {
+        let names = if let Some(scanner) = self.scanner.as_ref().filter(|s| s.running()) {
             scanner.names()?
         } else if asked_before.is_some_and(|at| at.elapsed() < SCANNER_IDLE) {
             // Asked again soon: a caller that asks every tick gets the listing thread. The idle
@@ -1035,10 +1251,6 @@ impl Transport for IceTransport {
             // world now and then must not each keep a thread listing every node.
             scan(&self.config, None)?
         };
-        // The caller's own names show at once, whatever the last listing saw.
-        names.extend(self.liveness.keys().cloned());
-        names.sort();
-        names.dedup();
         Ok(names)
     }
 }

@@ -12,6 +12,16 @@ pub fn valid_swarm(swarm: &str) -> bool {
             .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
 }
 
+/// The prefix of every topic and liveness name of `swarm` (what a bridge forwards).
+pub fn swarm_root(swarm: &str) -> String {
+    format!("puzzle/{swarm}/")
+}
+
+/// The prefix of every liveness name of `swarm`.
+pub fn alive_root(swarm: &str) -> String {
+    format!("puzzle/{swarm}/alive/")
+}
+
 /// World → everyone: the pose frame of a tick.
 pub fn world_poses(swarm: &str) -> String {
     format!("puzzle/{swarm}/world/poses")
@@ -70,6 +80,21 @@ pub fn alive_agent(swarm: &str, robot: RobotId) -> String {
     format!("puzzle/{swarm}/alive/agent/{robot}")
 }
 
+/// Liveness name that says which host the agent of `robot` runs on (`host` a label: letters,
+/// digits, - and _, see [`valid_swarm`]); held beside [`alive_agent`] by an agent given one.
+pub fn alive_host(swarm: &str, robot: RobotId, host: &str) -> String {
+    format!("puzzle/{swarm}/alive/host/{robot}/{host}")
+}
+
+/// The robot and host of a host liveness name of `swarm` ([`alive_host`]), if it is one.
+pub fn host_of_alive(swarm: &str, name: &str) -> Option<(RobotId, String)> {
+    let (robot, host) = name
+        .strip_prefix(&format!("puzzle/{swarm}/alive/host/"))?
+        .split_once('/')?;
+    let robot = robot.parse().ok().map(RobotId)?;
+    valid_swarm(host).then(|| (robot, host.to_string()))
+}
+
 /// The robot id in an agent liveness name of `swarm`, if it is one.
 pub fn agent_of_alive(swarm: &str, name: &str) -> Option<RobotId> {
     name.strip_prefix(&format!("puzzle/{swarm}/alive/agent/"))?
@@ -116,6 +141,15 @@ mod tests {
             None
         );
         assert!(valid_swarm("lab-1_a"));
+        assert_eq!(
+            host_of_alive("lab", &alive_host("lab", RobotId(3), "companion-1")),
+            Some((RobotId(3), "companion-1".to_string()))
+        );
+        assert_eq!(
+            agent_of_alive("lab", &alive_host("lab", RobotId(3), "c")),
+            None
+        );
+        assert_eq!(host_of_alive("lab", &alive_agent("lab", RobotId(3))), None);
         assert!(!valid_swarm("a/b") && !valid_swarm(""));
     }
 

@@ -159,6 +159,12 @@ impl Default for ZenohConfig {
 }
 
 impl ZenohConfig {
+    /// Whether zenoh accepts this configuration (endpoints that parse, say); the error names
+    /// the setting it refuses.
+    pub fn check(&self) -> Result<(), TransportError> {
+        self.to_zenoh().map(|_| ())
+    }
+
     /// The zenoh configuration this maps to.
     fn to_zenoh(&self) -> Result<zenoh::Config, TransportError> {
         let mut c = zenoh::Config::default();
@@ -226,6 +232,27 @@ fn plain_key(name: &str) -> Result<KeyExpr<'static>, TransportError> {
     KeyExpr::try_from(name.to_string()).map_err(|e| invalid(e.to_string()))
 }
 
+/// Opens a peer session with `config`, bounded by [`OPEN_TIMEOUT`] (what
+/// [`ZenohTransport::new`] does first; a bridge uses the session itself).
+pub fn open_session(config: &ZenohConfig) -> Result<Session, TransportError> {
+    let zconfig = config.to_zenoh()?;
+    within(OPEN_TIMEOUT, move || zenoh::open(zconfig).wait())
+        .ok_or_else(|| {
+            backend(format!(
+                "open session: no answer within {} s",
+                OPEN_TIMEOUT.as_secs()
+            ))
+        })?
+        .map_err(|e| backend(format!("open session: {e}")))
+}
+
+/// Closes `session`, giving up after [`CLOSE_TIMEOUT`] (the links close with the process
+/// anyway); whether it closed in time.
+pub fn close_session(session: &Session) -> bool {
+    let session = session.clone();
+    within(CLOSE_TIMEOUT, move || session.close().wait()).is_some()
+}
+
 /// A [`crate::Transport`] over one zenoh peer session. See the module documentation.
 pub struct ZenohTransport {
     session: Session,
@@ -247,15 +274,7 @@ impl ZenohTransport {
     /// Opens a peer session with `config` (a few ms on loopback). Connect endpoints that do not
     /// answer yet are retried in the background.
     pub fn new(config: &ZenohConfig) -> Result<Self, TransportError> {
-        let zconfig = config.to_zenoh()?;
-        let session = within(OPEN_TIMEOUT, move || zenoh::open(zconfig).wait())
-            .ok_or_else(|| {
-                backend(format!(
-                    "open session: no answer within {} s",
-                    OPEN_TIMEOUT.as_secs()
-                ))
-            })?
-            .map_err(|e| backend(format!("open session: {e}")))?;
+        let session = open_session(config)?;
         let alive = Arc::new(Mutex::new(BTreeSet::new()));
         let watch_set = Arc::clone(&alive);
         let alive_watch = session
@@ -441,8 +460,7 @@ impl Drop for ZenohTransport {
     fn drop(&mut self) {
         // Nothing to report to from a destructor; zenoh logs the failure itself. A close that
         // does not return is abandoned: the process is leaving, and its links close with it.
-        let session = self.session.clone();
-        if within(CLOSE_TIMEOUT, move || session.close().wait()).is_none() {
+        if !close_session(&self.session) {
             tracing::warn!(
                 "zenoh session did not close within {} s; leaving it to the OS",
                 CLOSE_TIMEOUT.as_secs()

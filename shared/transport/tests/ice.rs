@@ -337,6 +337,25 @@ fn child_process_helper() {
     panic!("child: was not killed within {:?}", PATIENCE * 3);
 }
 
+/// This test binary again as [`child_process_helper`]: a process that holds `name` under
+/// `root` and beats on [`CHILD_TOPIC`] until it is killed.
+fn spawn_child(root: &Root, name: &str) -> ChildGuard {
+    let exe = std::env::current_exe().expect("current_exe");
+    let child = Command::new(exe)
+        .args([
+            "--exact",
+            "child_process_helper",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(CHILD_ROOT, &root.config.root)
+        .env(CHILD_NAME, name)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn child");
+    ChildGuard(child)
+}
+
 fn wait_for(what: &str, mut done: impl FnMut() -> bool) -> Duration {
     let start = Instant::now();
     while !done() {
@@ -356,20 +375,7 @@ fn killed_process_is_seen_dead_and_its_name_can_be_reused() {
     let mut parent = IceTransport::new(&root.config).expect("new");
     parent.subscribe(CHILD_TOPIC).expect("subscribe");
 
-    let exe = std::env::current_exe().expect("current_exe");
-    let child = Command::new(exe)
-        .args([
-            "--exact",
-            "child_process_helper",
-            "--nocapture",
-            "--test-threads=1",
-        ])
-        .env(CHILD_ROOT, &root.config.root)
-        .env(CHILD_NAME, name)
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("spawn child");
-    let mut child = ChildGuard(child);
+    let mut child = spawn_child(&root, name);
 
     let took = wait_for("child alive", || {
         if let Ok(Some(status)) = child.0.try_wait() {
@@ -425,4 +431,80 @@ fn killed_process_is_seen_dead_and_its_name_can_be_reused() {
             .expect("recv")
             .is_some()
     });
+}
+
+/// What a bridge asks of the transport: another process's ports and names are told from this
+/// process's own, its own writer's messages are dropped on receipt, a topic can be left and a
+/// name given up.
+#[test]
+fn a_bridge_tells_other_processes_from_its_own() {
+    let root = Root::new("bridge");
+    let name = "puzzle/test/alive/agent/23";
+    let (mut reader, mut writer, mut local) = (
+        IceTransport::new(&root.config).expect("reader"),
+        IceTransport::new(&root.config).expect("writer"),
+        IceTransport::new(&root.config).expect("another of this process"),
+    );
+    let own = puzzle_transport::ice::PublisherSet::default();
+    writer.register_publishers(own.clone());
+    reader.ignore_publishers(own);
+    let topic = "puzzle/test/bridged";
+    reader.subscribe(topic).expect("subscribe");
+    writer.publish(topic, b"from elsewhere").expect("publish");
+    local.publish(topic, b"from here").expect("publish");
+    let mut got = Vec::new();
+    wait_for("the local message", || {
+        while let Some(m) = reader.recv(Duration::from_millis(20)).expect("recv") {
+            got.push(m.bytes);
+        }
+        !got.is_empty()
+    });
+    assert_eq!(
+        got,
+        vec![b"from here".to_vec()],
+        "the writer's message comes back"
+    );
+    assert_eq!(reader.ignored(), 1);
+    // Ports and names of this process do not count; a child's do.
+    writer
+        .declare_alive("puzzle/test/alive/agent/99")
+        .expect("own name");
+    let counts = reader.interest("puzzle/test/").expect("interest");
+    assert!(
+        counts
+            .iter()
+            .all(|i| i.publishers == 0 && i.subscribers == 0),
+        "{counts:?}"
+    );
+    let mut child = spawn_child(&root, name);
+    wait_for("the child's name", || {
+        reader.alive_elsewhere().expect("alive") == vec![name.to_string()]
+    });
+    wait_for("the child's ports", || {
+        let counts = reader.interest("puzzle/test/").expect("interest");
+        counts
+            .iter()
+            .any(|i| i.topic == CHILD_TOPIC && i.publishers == 1 && i.subscribers == 1)
+    });
+    // Left, a topic delivers nothing more, and the others still do.
+    reader.subscribe(CHILD_TOPIC).expect("subscribe");
+    reader.unsubscribe(topic);
+    local.publish(topic, b"after").expect("publish");
+    wait_for("a heartbeat", || {
+        reader
+            .recv(Duration::from_millis(50))
+            .expect("recv")
+            .is_some_and(|m| m.topic == CHILD_TOPIC)
+    });
+    // The child keeps beating: watch a while rather than until silence.
+    let until = Instant::now() + Duration::from_millis(300);
+    while Instant::now() < until {
+        if let Some(m) = reader.recv(Duration::from_millis(20)).expect("recv") {
+            assert_eq!(m.topic, CHILD_TOPIC, "a left topic delivered");
+        }
+    }
+    assert!(writer.withdraw_alive("puzzle/test/alive/agent/99"));
+    assert!(!writer.withdraw_alive("puzzle/test/alive/agent/99"));
+    child.0.kill().expect("kill child");
+    child.0.wait().expect("reap child");
 }

@@ -37,6 +37,8 @@ pub struct WorldReport {
     pub startup_s: f64,
     /// From a pose frame's publication to the world's receipt of a robot's command for it.
     pub latency_us: Latency,
+    /// The same per robot, by robot id (an agent on another host against one on this host).
+    pub latency_by_robot_us: std::collections::BTreeMap<RobotId, Latency>,
     /// Robots the goal was formed without at the end: their agent was lost.
     pub left_out: Vec<RobotId>,
     /// The goal formed without the robots in `left_out` (the whole goal when it is empty).
@@ -122,6 +124,8 @@ struct WorldLoop<'a, 't, 'b> {
     missed: u64,
     overruns: u64,
     latency: Vec<u64>,
+    /// The same samples per robot (by index).
+    robot_latency: Vec<Vec<u64>>,
     seen: Progress,
     /// The newest command of each robot and its tick (real time reuses it while it is fresh).
     newest: Vec<Option<(u64, Pwm)>>,
@@ -240,6 +244,7 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             missed: 0,
             overruns: 0,
             latency: Vec::new(),
+            robot_latency: vec![Vec::new(); s.robots.len()],
             seen: Progress::default(),
             newest: vec![None; n],
             coordinator_gone: None,
@@ -385,7 +390,9 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
         let tick = inbox.tick;
         if h.tick == tick {
             if inbox.pwm[k].is_none() {
-                self.latency.push(inbox.sent.elapsed().as_micros() as u64);
+                let us = inbox.sent.elapsed().as_micros() as u64;
+                self.latency.push(us);
+                self.robot_latency[k].push(us);
             }
             inbox.pwm[k] = Some(p);
             if !self.stopped {
@@ -479,6 +486,12 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             overruns: self.overruns,
             startup_s: (startup.as_secs_f64() * 1e3).round() / 1e3,
             latency_us: Latency::of(self.latency),
+            latency_by_robot_us: self
+                .ids
+                .iter()
+                .copied()
+                .zip(self.robot_latency.into_iter().map(Latency::of))
+                .collect(),
             formed_without_left_out: self.seen.formed,
             left_out: self.seen.left_out,
             dropped: self.ep.dropped,

@@ -1,0 +1,520 @@
+//! One swarm across real network hosts: three Linux network namespaces, each with its own
+//! address on a veth link to a switch (a fourth namespace holding a Linux bridge) and its own
+//! `/dev/shm` (a private tmpfs in a mount namespace of its own, so iceoryx2 on one host cannot
+//! see another host's files). The base host runs the world, the coordinator, agents 1 and 2 and a
+//! `puzzle bridge`; the first companion agent 3 and a bridge; the second agent 4 alone, speaking
+//! zenoh directly. Namespaces are made and removed by the test (a Drop guard, however it ends);
+//! without the rights (not root) the test says why and returns.
+
+use crate::util::{Proc, puzzle, scenario_path, stderr, stdout};
+use serde_json::Value;
+use std::io::{BufRead, BufReader, Read};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Every wait of these tests ends here at the latest; a test that needs longer has hung.
+const PATIENCE: Duration = Duration::from_secs(300);
+
+/// The hosts' addresses on the switch, base first.
+const ADDRESSES: [&str; 3] = ["10.77.0.1", "10.77.0.2", "10.77.0.3"];
+
+/// The hosts' labels, as their agents give them (`--host-name`) and `puzzle status` shows them.
+const LABELS: [&str; 3] = ["base", "companion-1", "companion-2"];
+
+/// One network host: its namespace, its address, and the process that holds its mount
+/// namespace (every process of the host enters that one, so they share one `/dev/shm`).
+struct Host {
+    ns: String,
+    address: &'static str,
+    holder: Child,
+    holder_pid: u32,
+}
+
+/// The hosts of one test and everything started on them, torn down on drop: every process
+/// killed and reaped, every host's dead iceoryx2 nodes removed, every namespace (and with it
+/// every veth link) deleted.
+struct Hosts {
+    tag: String,
+    swarm: String,
+    /// Namespaces made so far (the switch first), deleted in reverse.
+    made: Vec<String>,
+    hosts: Vec<Host>,
+    procs: Vec<(String, Proc)>,
+}
+
+/// Runs `ip` with `args`; its error output on failure.
+fn ip(args: &[&str]) -> Result<(), String> {
+    let o = Command::new("ip")
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("ip {args:?}: {e}"))?;
+    if o.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&o.stderr).trim()
+        ))
+    }
+}
+
+/// The namespaces whose name starts with `tag`.
+fn namespaces_of(tag: &str) -> Vec<String> {
+    let o = Command::new("ip").args(["netns", "list"]).output();
+    o.map(|o| {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter_map(|l| l.split_whitespace().next())
+            .filter(|n| n.starts_with(tag))
+            .map(str::to_string)
+            .collect()
+    })
+    .unwrap_or_default()
+}
+
+impl Hosts {
+    /// Three hosts on one switch, or why they cannot be made here (the test then returns).
+    /// `letter` tells the tests of one run apart; the pid, runs apart.
+    fn up(letter: char) -> Result<Hosts, String> {
+        let tag = format!("pz{}{letter}", std::process::id() % 100_000);
+        let mut net = Hosts {
+            swarm: format!("hosts-{tag}"),
+            tag: tag.clone(),
+            made: Vec::new(),
+            hosts: Vec::new(),
+            procs: Vec::new(),
+        };
+        let switch = format!("{tag}s");
+        // The first namespace decides whether this test has the rights at all.
+        ip(&["netns", "add", &switch]).map_err(|e| format!("cannot make namespaces: {e}"))?;
+        net.made.push(switch.clone());
+        // Past it, a failure is the test's: it panics, and the guard removes what was made.
+        let must = |r: Result<(), String>| r.unwrap_or_else(|e| panic!("{e}"));
+        must(ip(&["-n", &switch, "link", "add", "br0", "type", "bridge"]));
+        must(ip(&["-n", &switch, "link", "set", "br0", "up"]));
+        for (i, address) in ADDRESSES.iter().enumerate() {
+            let ns = format!("{tag}h{i}");
+            must(ip(&["netns", "add", &ns]));
+            net.made.push(ns.clone());
+            let port = format!("{ns}p");
+            must(ip(&[
+                "link", "add", &ns, "netns", &ns, "type", "veth", "peer", "name", &port, "netns",
+                &switch,
+            ]));
+            must(ip(&[
+                "-n", &switch, "link", "set", &port, "master", "br0", "up",
+            ]));
+            must(ip(&[
+                "-n",
+                &ns,
+                "addr",
+                "add",
+                &format!("{address}/24"),
+                "dev",
+                &ns,
+            ]));
+            must(ip(&["-n", &ns, "link", "set", &ns, "up"]));
+            must(ip(&["-n", &ns, "link", "set", "lo", "up"]));
+            let host = Self::hold(&ns, address).unwrap_or_else(|e| panic!("{e}"));
+            net.hosts.push(host);
+        }
+        Ok(net)
+    }
+
+    /// The process that holds a host's mount namespace with its own tmpfs on `/dev/shm`; it
+    /// prints its pid once the mount is there.
+    fn hold(ns: &str, address: &'static str) -> Result<Host, String> {
+        let mut holder = Command::new("ip")
+            .args(["netns", "exec", ns, "unshare", "--mount", "--propagation", "private"])
+            .args(["sh", "-c"])
+            .arg("mount -t tmpfs -o size=512m,mode=1777 tmpfs /dev/shm && echo $$ && exec sleep 3600")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("cannot start unshare: {e}"))?;
+        let mut line = String::new();
+        let _ = BufReader::new(holder.stdout.take().expect("piped")).read_line(&mut line);
+        let Ok(holder_pid) = line.trim().parse::<u32>() else {
+            let mut why = String::new();
+            if let Some(mut e) = holder.stderr.take() {
+                let _ = e.read_to_string(&mut why);
+            }
+            let _ = holder.kill();
+            let _ = holder.wait();
+            return Err(format!(
+                "cannot give {ns} a /dev/shm of its own: {}",
+                why.trim()
+            ));
+        };
+        Ok(Host {
+            ns: ns.to_string(),
+            address,
+            holder,
+            holder_pid,
+        })
+    }
+
+    /// A command run on host `h` (in its network and mount namespaces).
+    fn on(&self, h: usize, args: &[String]) -> Command {
+        let mut c = Command::new("nsenter");
+        c.args([
+            "-t",
+            &self.hosts[h].holder_pid.to_string(),
+            "-m",
+            "-n",
+            "--",
+        ])
+        .arg(env!("CARGO_BIN_EXE_puzzle"))
+        .args(args);
+        c
+    }
+
+    /// Starts `puzzle args…` on host `h`, its output read as it comes.
+    fn start(&mut self, h: usize, label: &str, args: &[String]) {
+        let p = Proc::start(self.on(h, args));
+        self.procs.push((label.to_string(), p));
+    }
+
+    fn take(&mut self, label: &str) -> Proc {
+        let k = self
+            .procs
+            .iter()
+            .position(|(l, _)| l == label)
+            .unwrap_or_else(|| panic!("no process {label}"));
+        self.procs.remove(k).1
+    }
+
+    fn endpoint(&self, h: usize) -> String {
+        format!("tcp/{}:7447", self.hosts[h].address)
+    }
+
+    /// The whole swarm: bridges on the base and the first companion, then the world (with
+    /// `world_flags`), the coordinator and the agents.
+    fn start_swarm(&mut self, world_flags: &[&str]) {
+        let scenario = scenario_path("mesh4").display().to_string();
+        let swarm = ["--swarm".to_string(), self.swarm.clone()];
+        let args = |v: &[&str]| -> Vec<String> {
+            let mut a: Vec<String> = v.iter().map(|s| s.to_string()).collect();
+            a.extend(swarm.iter().cloned());
+            a
+        };
+        let (base, companion) = (self.endpoint(0), self.endpoint(1));
+        self.start(
+            0,
+            "bridge 0",
+            &args(&["bridge", "--listen", &base, "--json"]),
+        );
+        self.start(
+            1,
+            "bridge 1",
+            &args(&[
+                "bridge",
+                "--listen",
+                &companion,
+                "--connect",
+                &base,
+                "--json",
+            ]),
+        );
+        let mut world = args(&["world", &scenario, "--json"]);
+        world.extend(world_flags.iter().map(|s| s.to_string()));
+        self.start(0, "world", &world);
+        self.start(0, "coordinator", &args(&["coordinator", &scenario]));
+        for (host, id) in [(0, "1"), (0, "2"), (1, "3")] {
+            let agent = ["agent", &scenario, "--id", id, "--host-name", LABELS[host]];
+            self.start(host, &format!("agent {id}"), &args(&agent));
+        }
+        let mut agent = args(&["agent", &scenario, "--id", "4", "--host-name", LABELS[2]]);
+        agent.extend(self.zenoh_flags(2, 7447));
+        self.start(2, "agent 4", &agent);
+    }
+
+    /// How a process on host `h` without iceoryx2 joins: zenoh, listening on its own address
+    /// (port 0: any free one) and connecting to the base host's bridge.
+    fn zenoh_flags(&self, h: usize, port: u16) -> Vec<String> {
+        let listen = format!("tcp/{}:{port}", self.hosts[h].address);
+        ["--transport", "zenoh", "--listen"]
+            .iter()
+            .map(|s| s.to_string())
+            .chain([listen, "--connect".into(), self.endpoint(0)])
+            .collect()
+    }
+
+    /// `puzzle status --json` run on host `h` (with `extra` flags) until `want` holds of it, or
+    /// what the last one said when no coordinator answered three times running (the swarm
+    /// ended first; one miss can be a loaded machine).
+    fn status_until(
+        &self,
+        h: usize,
+        extra: &[String],
+        want: impl Fn(&Value) -> bool,
+    ) -> Result<Value, String> {
+        let mut args = vec![
+            "status".to_string(),
+            "--json".into(),
+            "--wait".into(),
+            "5".into(),
+        ];
+        args.extend(["--swarm".to_string(), self.swarm.clone()]);
+        args.extend(extra.iter().cloned());
+        let start = Instant::now();
+        let (mut last, mut misses) = (String::new(), 0);
+        while start.elapsed() < PATIENCE {
+            let o = self
+                .on(h, &args)
+                .stdin(Stdio::null())
+                .output()
+                .expect("status runs");
+            if o.status.code() != Some(0) {
+                misses += 1;
+                if misses == 3 {
+                    return Err(format!("{last}; then: {}", stderr(&o)));
+                }
+                continue;
+            }
+            misses = 0;
+            let v: Value = serde_json::from_str(stdout(&o).trim()).expect("status prints JSON");
+            if want(&v) {
+                return Ok(v);
+            }
+            last = v.to_string();
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        Err(format!("not within {PATIENCE:?}: {last}"))
+    }
+
+    /// Takes host `h`'s link down: no goodbye goes over the wire, only zenoh's lease can tell.
+    fn cut(&self, h: usize) {
+        let ns = &self.hosts[h].ns;
+        ip(&["-n", ns, "link", "set", ns, "down"]).unwrap_or_else(|e| panic!("{e}"));
+    }
+
+    /// The world's JSON report once it ends (it must end with exit 0: formed).
+    fn world_report(&mut self) -> Value {
+        let o = self.take("world").output("world", PATIENCE);
+        let log = |label: &str, o: &Output| format!("{label}: {}", stderr(o));
+        assert_eq!(o.status.code(), Some(0), "{}", log("world", &o));
+        serde_json::from_str(stdout(&o).trim()).expect("the world prints one JSON object")
+    }
+
+    /// Every agent and the coordinator end by themselves once the world has ended.
+    fn wait_for_the_rest(&mut self) {
+        for label in ["coordinator", "agent 1", "agent 2", "agent 3", "agent 4"] {
+            let o = self.take(label).output(label, PATIENCE);
+            assert_eq!(o.status.code(), Some(0), "{label}: {}", stderr(&o));
+        }
+    }
+
+    /// Stops both bridges with SIGTERM and returns what each reported.
+    fn stop_bridges(&mut self) -> Vec<Value> {
+        let mut stats = Vec::new();
+        for label in ["bridge 0", "bridge 1"] {
+            let p = self.take(label);
+            let pid = p.child.id().to_string();
+            let _ = Command::new("kill").args(["-TERM", &pid]).status();
+            let o = p.output(label, PATIENCE);
+            assert_eq!(o.status.code(), Some(0), "{label}: {}", stderr(&o));
+            stats.push(serde_json::from_str(stdout(&o).trim()).expect("the bridge prints JSON"));
+        }
+        stats
+    }
+
+    /// The swarm's iceoryx2 directory on host `h`, seen from outside its mount namespace.
+    fn ice_root(&self, h: usize) -> std::path::PathBuf {
+        std::path::PathBuf::from(format!(
+            "/proc/{}/root/dev/shm/puzzleswarm-iox2/{}",
+            self.hosts[h].holder_pid, self.swarm
+        ))
+    }
+
+    /// `puzzle clean --swarm` on every host: what dead processes left goes.
+    fn clean(&self) -> Vec<String> {
+        let args = vec!["clean".to_string(), "--swarm".into(), self.swarm.clone()];
+        (0..self.hosts.len())
+            .map(|h| match self.on(h, &args).stdin(Stdio::null()).output() {
+                Ok(o) => String::from_utf8_lossy(&o.stdout).into_owned(),
+                Err(e) => format!("cannot run puzzle clean: {e}"),
+            })
+            .collect()
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        for (_, p) in &mut self.procs {
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+        }
+        if !self.hosts.is_empty() {
+            let _ = self.clean();
+        }
+        for h in &mut self.hosts {
+            let _ = h.holder.kill();
+            let _ = h.holder.wait();
+        }
+        for ns in self.made.iter().rev() {
+            let _ = ip(&["netns", "del", ns]);
+        }
+    }
+}
+
+/// The hosts, or None after saying why this machine cannot make them.
+fn hosts_or_skip(letter: char) -> Option<Hosts> {
+    match Hosts::up(letter) {
+        Ok(h) => Some(h),
+        Err(why) => {
+            eprintln!("skipped: separate network hosts need root (CI runs as root): {why}");
+            None
+        }
+    }
+}
+
+fn simulate_final_poses() -> Value {
+    let mesh4 = scenario_path("mesh4").display().to_string();
+    let o = puzzle(&["simulate", &mesh4, "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    serde_json::from_str::<Value>(stdout(&o).trim()).expect("JSON")["final_poses"].clone()
+}
+
+/// What the run must leave true once its world has ended: each host's iceoryx2 files stayed on
+/// that host, every other process ended by itself, and both bridges forwarded both ways
+/// without an echo.
+fn check_hosts_and_bridges(net: &mut Hosts) {
+    // The base host's shared memory is its own: the swarm's iceoryx2 files exist in its
+    // namespace, not on the machine's own /dev/shm, and not on the host without iceoryx2.
+    assert!(
+        net.ice_root(0).join("nodes").is_dir(),
+        "the base host's iceoryx2 files"
+    );
+    let machine = std::path::PathBuf::from(format!("/dev/shm/puzzleswarm-iox2/{}", net.swarm));
+    assert!(
+        !machine.exists(),
+        "iceoryx2 files leaked onto the machine's /dev/shm"
+    );
+    assert!(
+        !net.ice_root(2).exists(),
+        "the zenoh-only host has no iceoryx2 files"
+    );
+    net.wait_for_the_rest();
+    for (h, s) in net.stop_bridges().iter().enumerate() {
+        for field in ["to_zenoh", "to_ice", "exported", "imported"] {
+            assert!(
+                s[field].as_u64().unwrap_or(0) > 0,
+                "bridge {h}: no {field}: {s}"
+            );
+        }
+        assert_eq!(s["echoes"].as_u64(), Some(0), "bridge {h}: {s}");
+    }
+    for (h, out) in net.clean().iter().enumerate() {
+        assert!(
+            !net.ice_root(h).exists(),
+            "host {h} keeps iceoryx2 files: {out}"
+        );
+    }
+}
+
+fn torn_down(tag: &str) {
+    assert_eq!(namespaces_of(tag), Vec::<String>::new(), "namespaces left");
+}
+
+#[test]
+fn three_hosts_form_mesh4_in_lock_step_as_simulate_does() {
+    let Some(mut net) = hosts_or_skip('l') else {
+        return;
+    };
+    net.start_swarm(&["--lockstep"]);
+    let v = net.world_report();
+    assert_eq!(v["summary"]["formed"], Value::Bool(true), "{v}");
+    assert_eq!(v["missed_commands"].as_u64(), Some(0), "lock-step: {v}");
+    assert_eq!(v["summary"]["coupling_breaks"].as_u64(), Some(0));
+    // Bit for bit what one process computes: the hosts change nothing of the run.
+    assert_eq!(v["summary"]["final_poses"], simulate_final_poses());
+    for id in ["1", "2", "3", "4"] {
+        assert!(
+            v["latency_by_robot_us"][id]["samples"].as_u64() > Some(0),
+            "robot {id} answered: {v}"
+        );
+    }
+    check_hosts_and_bridges(&mut net);
+    let tag = net.tag.clone();
+    drop(net);
+    torn_down(&tag);
+}
+
+#[test]
+fn three_hosts_form_mesh4_in_real_time() {
+    let Some(mut net) = hosts_or_skip('r') else {
+        return;
+    };
+    net.start_swarm(&[]);
+    // From the companion with a bridge (iceoryx2) and from the one without (zenoh), the same
+    // swarm, each robot on its host.
+    let want = [
+        ("1", "base"),
+        ("2", "base"),
+        ("3", "companion-1"),
+        ("4", "companion-2"),
+    ];
+    let every_host = |v: &Value| {
+        let robots = v["robots"].as_array().cloned().unwrap_or_default();
+        robots.len() == 4 && robots.iter().all(|r| r["host"].is_string())
+    };
+    for (h, extra) in [(1, Vec::new()), (2, net.zenoh_flags(2, 0))] {
+        let status = net.status_until(h, &extra, every_host);
+        let status =
+            status.unwrap_or_else(|e| panic!("no status with every host from host {h}: {e}"));
+        let robots = status["robots"].as_array().expect("robots");
+        for (robot, (id, label)) in robots.iter().zip(want) {
+            assert_eq!(robot["id"].to_string(), id, "{status}");
+            assert_eq!(robot["host"], Value::String(label.into()), "{status}");
+        }
+    }
+    let v = net.world_report();
+    assert_eq!(v["summary"]["formed"], Value::Bool(true), "{v}");
+    assert_eq!(v["clock"], Value::String("real-time".into()), "{v}");
+    eprintln!(
+        "real time across hosts: latency by robot {} (1, 2: base host; 3: bridged; 4: zenoh)",
+        v["latency_by_robot_us"]
+    );
+    check_hosts_and_bridges(&mut net);
+    let tag = net.tag.clone();
+    drop(net);
+    torn_down(&tag);
+}
+
+/// The status entry of robot `id`.
+fn robot(status: &Value, id: u64) -> &Value {
+    status["robots"]
+        .as_array()
+        .and_then(|rs| rs.iter().find(|r| r["id"].as_u64() == Some(id)))
+        .unwrap_or_else(|| panic!("no robot {id} in {status}"))
+}
+
+#[test]
+fn a_host_that_vanishes_takes_its_agent_s_liveness_with_it() {
+    let Some(mut net) = hosts_or_skip('v') else {
+        return;
+    };
+    net.start_swarm(&[]);
+    let alive = |v: &Value, id: u64| robot(v, id)["alive"] == Value::Bool(true);
+    let all_alive = |v: &Value| (1..=4).all(|id| alive(v, id));
+    net.status_until(0, &[], all_alive)
+        .unwrap_or_else(|e| panic!("every agent alive on the base host: {e}"));
+    net.cut(1);
+    // Everywhere, the robot behind the cut link is not alive once the lease has run out; the
+    // others are.
+    for (h, extra) in [(0, Vec::new()), (2, net.zenoh_flags(2, 0))] {
+        let v = net
+            .status_until(h, &extra, |v| !alive(v, 3))
+            .unwrap_or_else(|e| panic!("robot 3 still alive from host {h}: {e}"));
+        for id in [1, 2, 4] {
+            assert!(alive(&v, id), "robot {id} from host {h}: {v}");
+        }
+    }
+    let tag = net.tag.clone();
+    drop(net);
+    torn_down(&tag);
+}
