@@ -62,7 +62,7 @@ on() {
   eval "pid_$name=$!"
 }
 
-scenario=scenarios/mesh4.toml
+scenario="$PWD/scenarios/mesh4.toml"
 clock=()
 [ "${LOCKSTEP:-0}" = 1 ] && clock=(--lockstep)
 on 0 bridge0 bridge --listen tcp/10.77.0.1:7447 --json
@@ -82,6 +82,11 @@ kill -TERM "$pid_bridge0" "$pid_bridge1"
 # shellcheck disable=SC2154
 wait "$pid_bridge0" "$pid_bridge1" || true
 
+if [ ! -s "$work/world.out" ]; then
+  echo "the world reported nothing; its log:" >&2
+  cat "$work/world.err" >&2
+  exit 1
+fi
 python3 - "$work" <<'EOF'
 import json, sys
 work = sys.argv[1]
