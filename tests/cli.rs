@@ -237,3 +237,24 @@ fn bench_transport_completes_every_round_trip_on_each_backend() {
         );
     }
 }
+
+/// A bridge or an agent given what cannot work: exit 2 and a message naming the flag, before
+/// anything opens.
+#[test]
+fn a_bridge_or_agent_with_bad_flags_is_refused_naming_the_flag() {
+    let mesh4 = scenario_path("mesh4").display().to_string();
+    for (args, flag) in [
+        (vec!["bridge", "--listen", "not an endpoint"], "--listen"),
+        (vec!["bridge", "--discovery-ms", "0"], "--discovery-ms"),
+        (vec!["bridge", "--swarm", "a/b"], "--swarm"),
+        (
+            vec!["agent", &mesh4, "--id", "1", "--host-name", "a/b"],
+            "--host-name",
+        ),
+    ] {
+        let o = puzzle(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(flag), "{args:?}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?}: {}", stderr(&o));
+    }
+}

@@ -117,7 +117,8 @@ impl Hosts {
             ]));
             must(ip(&["-n", &ns, "link", "set", &ns, "up"]));
             must(ip(&["-n", &ns, "link", "set", "lo", "up"]));
-            let host = Self::hold(&ns, address).unwrap_or_else(|e| panic!("{e}"));
+            // A mount of its own is the other right a host needs.
+            let host = Self::hold(&ns, address)?;
             net.hosts.push(host);
         }
         Ok(net)

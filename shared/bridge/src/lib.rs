@@ -165,11 +165,11 @@ fn backend(message: String) -> TransportError {
 
 impl Reader {
     /// Puts a message read on iceoryx2 to zenoh.
-    fn forward(&self, m: &Received, read_at: Instant) {
+    fn forward(&self, m: Received, read_at: Instant) {
         let Some(out) = self.outbound.get(&m.topic) else {
             return;
         };
-        if let Err(e) = out.publisher.put(m.bytes.clone()).wait() {
+        if let Err(e) = out.publisher.put(m.bytes).wait() {
             tracing::warn!(topic = %m.topic, "bridge: put failed: {e}");
             return;
         }
@@ -461,7 +461,7 @@ fn read_loop(r: &mut Reader, period: Duration, stop: &AtomicBool) -> Result<(), 
         }
         let wait = next.saturating_duration_since(Instant::now());
         if let Some(m) = r.ice.recv(wait)? {
-            r.forward(&m, Instant::now());
+            r.forward(m, Instant::now());
         }
     }
     Ok(())
