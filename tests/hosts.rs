@@ -400,7 +400,8 @@ fn check_hosts_and_bridges(net: &mut Hosts) {
         "the zenoh-only host has no iceoryx2 files"
     );
     net.wait_for_the_rest();
-    for (h, s) in net.stop_bridges().iter().enumerate() {
+    let stats = net.stop_bridges();
+    for (h, s) in stats.iter().enumerate() {
         for field in ["to_zenoh", "to_ice", "exported", "imported"] {
             assert!(
                 s[field].as_u64().unwrap_or(0) > 0,
@@ -409,6 +410,34 @@ fn check_hosts_and_bridges(net: &mut Hosts) {
         }
         assert_eq!(s["echoes"].as_u64(), Some(0), "bridge {h}: {s}");
     }
+    // Each bridge read on iceoryx2 only what another host reads: the base bridge the
+    // directive, never its own agents' commands or û (the world and the coordinator are on its
+    // host); the companion's its agent's command, never the directive its own writer publishes.
+    let topic = |t: &str| Value::String(format!("puzzle/{}/{t}", net.swarm));
+    let read = |h: usize| stats[h]["read"].as_array().cloned().unwrap_or_default();
+    assert!(
+        read(0).contains(&topic("coordinator/directive")),
+        "{}",
+        stats[0]
+    );
+    for local in [
+        "agent/1/command",
+        "agent/2/command",
+        "agent/1/uhat",
+        "agent/2/uhat",
+    ] {
+        assert!(
+            !read(0).contains(&topic(local)),
+            "base read {local}: {}",
+            stats[0]
+        );
+    }
+    assert!(read(1).contains(&topic("agent/3/command")), "{}", stats[1]);
+    assert!(
+        !read(1).contains(&topic("coordinator/directive")),
+        "{}",
+        stats[1]
+    );
     for (h, out) in net.clean().iter().enumerate() {
         assert!(
             !net.ice_root(h).exists(),

@@ -92,6 +92,8 @@ pub struct BridgeStats {
     pub discovery_mean_us: f64,
     /// CPU time of the bridge's process (user + system) over its life, ms.
     pub cpu_ms: f64,
+    /// Every topic it read on iceoryx2 at some time (someone elsewhere read it then), sorted.
+    pub read: Vec<String>,
 }
 
 /// Counters both threads and zenoh's callbacks add to.
@@ -148,8 +150,10 @@ struct Reader {
     inbound: HashMap<String, Subscriber<()>>,
     /// zenoh publishers of the topics this host writes.
     outbound: HashMap<String, Outbound>,
-    /// Topics subscribed on iceoryx2 (those of `outbound` someone elsewhere reads).
+    /// Topics subscribed on iceoryx2 (those of `outbound` someone elsewhere reads), and every
+    /// topic that ever was.
     reading: HashSet<String>,
+    ever_read: BTreeSet<String>,
     /// Tokens of this host's names, and their names for the liveliness callback to skip.
     tokens: HashMap<String, LivelinessToken>,
     exported: Arc<Mutex<HashSet<String>>>,
@@ -277,6 +281,7 @@ impl Reader {
         for (topic, matched) in wanted {
             if matched && !self.reading.contains(&topic) {
                 self.ice.subscribe(&topic)?;
+                self.ever_read.insert(topic.clone());
                 self.reading.insert(topic);
             } else if !matched && self.reading.remove(&topic) {
                 self.ice.unsubscribe(&topic);
@@ -419,6 +424,7 @@ pub fn run_bridge(o: &BridgeOptions, stop: &AtomicBool) -> Result<BridgeStats, T
         inbound: HashMap::new(),
         outbound: HashMap::new(),
         reading: HashSet::new(),
+        ever_read: BTreeSet::new(),
         tokens: HashMap::new(),
         exported,
         counters: Arc::clone(&counters),
@@ -438,6 +444,7 @@ pub fn run_bridge(o: &BridgeOptions, stop: &AtomicBool) -> Result<BridgeStats, T
         discoveries: counters.discoveries.load(Ordering::Relaxed),
         discovery_mean_us: mean_us(&counters.discovery_ns, &counters.discoveries),
         cpu_ms: process_cpu_ms(),
+        read: reader.ever_read.iter().cloned().collect(),
     };
     drop(watch);
     drop(reader);
