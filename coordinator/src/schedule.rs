@@ -104,6 +104,16 @@ impl Default for ScheduleSettings {
     }
 }
 
+/// How a robot next in line waits for its pair ([`Schedule::staging_point`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Waiting {
+    /// At its lane's entry past the footprint, turned any way (`Task::Clear`).
+    AtEntry,
+    /// In its lane's queue, facing `heading`, to arrive by `approach` as its dock will
+    /// (`Task::Wait`).
+    Queued { heading: f64, approach: i8 },
+}
+
 /// A goal pair in C_exec.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Exec {
@@ -211,12 +221,9 @@ pub struct Schedule {
     /// Robots moving out of another's way: goal and the tick they stop.
     clearing: Vec<Option<([f64; 2], u64)>>,
     /// `waiting[r]`: robot `r`'s `clearing` goal is where it waits for its pair, next in line
-    /// ([`Schedule::staging_point`]), chosen anew every tick (a place in its lane's queue moves
-    /// up behind the mover ahead).
-    waiting: Vec<bool>,
-    /// `facing[r]`: a waiting robot `r` queued in its lane faces this heading there and will
-    /// arrive by this approach (the `Wait` task); `None`: it waits anywhere (`Clear`).
-    facing: Vec<Option<(f64, i8)>>,
+    /// ([`Schedule::staging_point`]), and how; chosen anew every tick (a place in its lane's
+    /// queue moves up behind the mover ahead).
+    waiting: Vec<Option<Waiting>>,
     /// Half the length of a lane strip: the goal's extent plus room to line up, metres.
     lane_reach: f64,
     /// `pair_of_slot[s]`: the pair of the executed plan that places slot `s` (none: the root,
@@ -265,8 +272,7 @@ impl Schedule {
             blocked_until: vec![0; p],
             yield_until: vec![0; p],
             clearing: vec![None; n],
-            waiting: vec![false; n],
-            facing: vec![None; n],
+            waiting: vec![None; n],
             lane_reach: 0.0,
             pair_of_slot: Vec::new(),
             unit_partner: Vec::new(),
@@ -545,13 +551,12 @@ impl Schedule {
                     && b != root
                     && (self.kinds[b] == RobotKind::NonPilot || comp_size(&comp, comp[b]) == 1);
                 // (A robot waiting in line steps aside too: its waiting point was in the way.)
-                if free && (self.clearing[b].is_none() || self.waiting[b]) {
+                if free && (self.clearing[b].is_none() || self.waiting[b].is_some()) {
                     let side = (poses[b].position() - target.position()).dot(&across);
                     let sign = if side >= 0.0 { 1.0 } else { -1.0 };
                     let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
                     self.clearing[b] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
-                    self.waiting[b] = false;
-                    self.facing[b] = None;
+                    self.waiting[b] = None;
                 }
                 // A unit waiting for its turn (a pilot and the non-pilot holding it) drives
                 // straight along its own heading, away from the mover's goal pose: it turns
@@ -570,8 +575,7 @@ impl Schedule {
         for (r, c) in self.clearing.iter_mut().enumerate() {
             if c.is_some_and(|(_, until)| tick >= until) || !self.live[r] {
                 *c = None;
-                self.waiting[r] = false;
-                self.facing[r] = None;
+                self.waiting[r] = None;
             }
         }
 
@@ -677,8 +681,7 @@ impl Schedule {
         let target = self.target_of(e, poses);
         let out = target.position() - target.heading() * (f64::from(e.approach) * UNIT_BACK_OUT);
         self.clearing[e.mover] = Some(([out.x, out.y], tick + UNIT_BACK_OUT_TICKS));
-        self.waiting[e.mover] = false;
-        self.facing[e.mover] = None;
+        self.waiting[e.mover] = None;
         self.blocked_until[e.pair] = self.blocked_until[e.pair].max(tick + UNIT_BACK_OUT_TICKS);
     }
 
@@ -714,7 +717,7 @@ impl Schedule {
                 break;
             }
             if self.done[k]
-                || self.exec.iter().any(|e| e.pair == k)
+                || self.running(k)
                 || tick < self.blocked_until[k]
                 || (tick < self.yield_until[k] && !self.exec.is_empty())
             {
@@ -786,8 +789,7 @@ impl Schedule {
                 continue;
             };
             self.clearing[mover] = None;
-            self.waiting[mover] = false;
-            self.facing[mover] = None;
+            self.waiting[mover] = None;
             self.exec.push(Exec {
                 pair: k,
                 mover,
@@ -828,13 +830,13 @@ impl Schedule {
         let mut tasks: Vec<Task> = (0..n)
             .map(|r| match (assembly_of[r], self.clearing[r]) {
                 (Some(_), _) => Task::Hold,
-                (None, Some((goal, _))) if !self.busy[r] => match self.facing[r] {
-                    Some((heading, approach)) => Task::Wait {
+                (None, Some((goal, _))) if !self.busy[r] => match self.waiting[r] {
+                    Some(Waiting::Queued { heading, approach }) => Task::Wait {
                         goal,
                         heading,
                         approach,
                     },
-                    None => Task::Clear { goal },
+                    _ => Task::Clear { goal },
                 },
                 (None, _) => Task::Idle,
             })
@@ -1159,8 +1161,7 @@ impl Schedule {
             self.releasing[r] = Some((other, tick + self.settings.clear_ticks));
             let back = poses[r].position() + away_from(&poses[r], &poses[other]) * self.body.side;
             self.clearing[r] = Some(([back.x, back.y], tick + self.settings.clear_ticks));
-            self.waiting[r] = false;
-            self.facing[r] = None;
+            self.waiting[r] = None;
         }
     }
 
@@ -1268,8 +1269,7 @@ impl Schedule {
             plan.robot_of[sb] = mover;
         }
         self.clearing[mover] = None;
-        self.waiting[mover] = false;
-        self.facing[mover] = None;
+        self.waiting[mover] = None;
         Some(other)
     }
 
@@ -1402,7 +1402,7 @@ impl Schedule {
     /// ([`Schedule::queue_point`], with the heading and approach to arrive by); next in line
     /// and with no such place, its lane's entry past the footprint
     /// ([`Schedule::waiting_point`]) when it is on its way there already or more than
-    /// `stage_far` from there (no heading).
+    /// `stage_far` from there.
     fn staging_point(
         &self,
         r: usize,
@@ -1410,17 +1410,25 @@ impl Schedule {
         frame: &Pose,
         bounds: ([f64; 2], [f64; 2]),
         poses: &[Pose],
-    ) -> Option<(puzzle_shared::Vec2, Option<(f64, i8)>)> {
+    ) -> Option<(puzzle_shared::Vec2, Waiting)> {
         if place == 0 || place > self.settings.queue_depth.max(1) {
             return None;
         }
         let (point, far) = self.waiting_point(r, frame, bounds);
         if let Some(q) = self.queue_point(r, frame, far, poses) {
             let approach = self.plan.approach.get(self.plan.slot_of[r]).copied();
-            return Some((q.position(), Some((q.theta, approach.unwrap_or(1)))));
+            let approach = approach.unwrap_or(1);
+            return Some((
+                q.position(),
+                Waiting::Queued {
+                    heading: q.theta,
+                    approach,
+                },
+            ));
         }
-        let go = self.waiting[r] || (point - poses[r].position()).norm() > self.settings.stage_far;
-        (place == 1 && go).then_some((point, None))
+        let go = self.waiting[r].is_some()
+            || (point - poses[r].position()).norm() > self.settings.stage_far;
+        (place == 1 && go).then_some((point, Waiting::AtEntry))
     }
 
     /// Idle free robots inside the goal's footprint (grown by `keep_out`) drive out of it across
@@ -1450,7 +1458,7 @@ impl Schedule {
                 && self.live[r]
                 && !self.busy[r]
                 && r != root
-                && (self.clearing[r].is_none() || self.waiting[r]);
+                && (self.clearing[r].is_none() || self.waiting[r].is_some());
             if !free {
                 continue;
             }
@@ -1464,26 +1472,24 @@ impl Schedule {
             let place = self.pair_of_slot[self.plan.slot_of[r]].map_or(0, |k| places[k]);
             let staged = if self.settings.stage_out > 0.0 {
                 self.staging_point(r, place, &frame, (lo, hi), poses)
-                    .filter(|&(_, facing)| outside || facing.is_some())
+                    .filter(|&(_, how)| outside || how != Waiting::AtEntry)
             } else {
                 None
             };
-            if let Some((goal, facing)) = staged {
+            if let Some((goal, how)) = staged {
                 // Where it was already headed, the old deadline stands (it stops there).
                 let until = match self.clearing[r] {
-                    Some((g, until)) if self.waiting[r] && g == [goal.x, goal.y] => until,
+                    Some((g, until)) if self.waiting[r].is_some() && g == [goal.x, goal.y] => until,
                     _ => tick + self.settings.clear_ticks,
                 };
                 self.clearing[r] = Some(([goal.x, goal.y], until));
-                self.waiting[r] = true;
-                self.facing[r] = facing;
+                self.waiting[r] = Some(how);
                 continue;
             }
-            if self.waiting[r] {
+            if self.waiting[r].is_some() {
                 // No longer next in line, or its place closed (a mover's way or a body now
                 // covers its whole lane): an ordinary idle robot again.
-                self.waiting[r] = false;
-                self.facing[r] = None;
+                self.waiting[r] = None;
                 self.clearing[r] = None;
             }
             if outside {

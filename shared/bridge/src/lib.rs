@@ -200,11 +200,7 @@ impl Reader {
 
     /// A zenoh subscriber for every topic a process of this host reads, none for the others.
     fn follow_readers(&mut self, interest: &[Interest]) -> Result<(), TransportError> {
-        let read: HashSet<&str> = interest
-            .iter()
-            .filter(|i| i.subscribers > 0)
-            .map(|i| i.topic.as_str())
-            .collect();
+        let read = topics_where(interest, |i| i.subscribers > 0);
         self.inbound.retain(|t, _| read.contains(t.as_str()));
         for topic in read {
             if self.inbound.contains_key(topic) {
@@ -233,11 +229,7 @@ impl Reader {
     /// A zenoh publisher for every topic a process of this host writes, and an iceoryx2
     /// subscription while someone elsewhere reads it.
     fn follow_writers(&mut self, interest: &[Interest]) -> Result<(), TransportError> {
-        let written: HashSet<&str> = interest
-            .iter()
-            .filter(|i| i.publishers > 0)
-            .map(|i| i.topic.as_str())
-            .collect();
+        let written = topics_where(interest, |i| i.publishers > 0);
         self.outbound.retain(|t, _| written.contains(t.as_str()));
         for topic in written {
             if self.outbound.contains_key(topic) {
@@ -554,4 +546,13 @@ pub fn stop_on_signal(stop: Arc<AtomicBool>) -> Result<(), TransportError> {
         })
         .map_err(|e| backend(format!("start the signal thread: {e}")))?;
     Ok(())
+}
+
+/// The topics of `interest` that `used` picks (read or written on this host).
+fn topics_where(interest: &[Interest], used: impl Fn(&Interest) -> bool) -> HashSet<&str> {
+    interest
+        .iter()
+        .filter(|i| used(i))
+        .map(|i| i.topic.as_str())
+        .collect()
 }
