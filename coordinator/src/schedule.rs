@@ -220,6 +220,17 @@ pub struct Schedule {
     yield_until: Vec<u64>,
     /// Robots moving out of another's way: goal and the tick they stop.
     clearing: Vec<Option<([f64; 2], u64)>>,
+    /// `aside_until[r]`: robot `r`'s `clearing` goal takes it off a blocked mover's lane until
+    /// this tick. Such an order outranks the crowd's spreading out and a way out of the
+    /// footprint: a robot given those again every time they ran out was never free when the
+    /// mover it blocked asked, and stood in one unit's lane for 260 s (a 16-robot polyomino).
+    /// (A robot letting go of another keeps backing away.)
+    aside_until: Vec<u64>,
+    /// Pairs given up because their mover was blocked, until they may start again: their ways
+    /// stay as reserved as an executing mover's, so robots queueing in other lanes do not
+    /// stand in them meanwhile (a 16-robot ring's unit was blocked 89 times, each time by
+    /// robots that had stepped aside and queued there again).
+    held_ways: Vec<(Exec, u64)>,
     /// `waiting[r]`: robot `r`'s `clearing` goal is where it waits for its pair, next in line
     /// ([`Schedule::staging_point`]), and how; chosen anew every tick (a place in its lane's
     /// queue moves up behind the mover ahead).
@@ -272,6 +283,8 @@ impl Schedule {
             blocked_until: vec![0; p],
             yield_until: vec![0; p],
             clearing: vec![None; n],
+            aside_until: vec![0; n],
+            held_ways: Vec::new(),
             waiting: vec![None; n],
             lane_reach: 0.0,
             pair_of_slot: Vec::new(),
@@ -465,6 +478,7 @@ impl Schedule {
         self.retries = vec![0; p];
         self.blocked_until = vec![0; p];
         self.yield_until = vec![0; p];
+        self.held_ways.clear();
     }
 
     /// The robots of goal pair `k` as (robot at slot_a, robot at slot_b).
@@ -538,6 +552,7 @@ impl Schedule {
                 blockers: blockers.clone(),
             });
             self.blocked_until[e.pair] = tick + 300;
+            self.held_ways.push((e, tick + 300));
             // The mover's lane runs along its goal pose's heading axis: a robot in the way
             // steps off it sideways (away from the axis), which also keeps it off the lanes of
             // the slots beside it for the distance it moves.
@@ -551,11 +566,13 @@ impl Schedule {
                     && b != root
                     && (self.kinds[b] == RobotKind::NonPilot || comp_size(&comp, comp[b]) == 1);
                 // (A robot waiting in line steps aside too: its waiting point was in the way.)
-                if free && (self.clearing[b].is_none() || self.waiting[b].is_some()) {
+                if free && tick >= self.aside_until[b] && self.releasing[b].is_none() {
                     let side = (poses[b].position() - target.position()).dot(&across);
                     let sign = if side >= 0.0 { 1.0 } else { -1.0 };
                     let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
-                    self.clearing[b] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+                    let until = tick + self.settings.clear_ticks;
+                    self.clearing[b] = Some(([goal.x, goal.y], until));
+                    self.aside_until[b] = until;
                     self.waiting[b] = None;
                 }
                 // A unit waiting for its turn (a pilot and the non-pilot holding it) drives
@@ -572,6 +589,7 @@ impl Schedule {
                 }
             }
         }
+        self.held_ways.retain(|(_, until)| tick < *until);
         for (r, c) in self.clearing.iter_mut().enumerate() {
             if c.is_some_and(|(_, until)| tick >= until) || !self.live[r] {
                 *c = None;
@@ -1282,7 +1300,14 @@ impl Schedule {
     /// footprint's edge: most of a dock was that trip (a 36-robot line: 0.3–1 m, 5–16 s of
     /// each 8–19 s dock). `None`: no such point (the mover ahead is still out there, or bodies
     /// stand in the lane).
-    fn queue_point(&self, r: usize, frame: &Pose, far: f64, poses: &[Pose]) -> Option<Pose> {
+    fn queue_point(
+        &self,
+        r: usize,
+        frame: &Pose,
+        far: f64,
+        poses: &[Pose],
+        claimed: &[puzzle_shared::Vec2],
+    ) -> Option<Pose> {
         let from = self.settings.queue_from;
         let slot = self.plan.slot_of[r];
         // A unit's robots dock to their pilot wherever it stands first: their way starts there.
@@ -1293,12 +1318,15 @@ impl Schedule {
         let approach = f64::from(self.plan.approach.get(slot).copied().unwrap_or(1));
         let g = frame.compose(&self.goal.poses[slot]);
         let clear = 1.5 * self.body.side;
-        // The rest of each executing mover's way: to its corridor's entry, then along its
-        // axis (the entry is about 0.15 m out: the dock law's shortest staging plus its run-up),
-        // and how far to keep from it: an assembly (a pushed pilot) swings wide as it turns.
+        // The rest of each executing mover's way (and of each blocked one's, held): to its
+        // corridor's entry, then along its axis (the entry is about 0.15 m out: the dock law's
+        // shortest staging plus its run-up), and how far to keep from it: an assembly (a pushed
+        // pilot) swings wide as it turns.
         let ways: Vec<([puzzle_shared::Vec2; 3], f64)> = self
             .exec
             .iter()
+            .chain(self.held_ways.iter().map(|(e, _)| e))
+            .filter(|e| e.mover != r)
             .map(|e| {
                 let t = self.target_of(e, poses);
                 let entry = t.position() - t.heading() * (f64::from(e.approach) * 0.15);
@@ -1319,6 +1347,7 @@ impl Schedule {
                 .enumerate()
                 .all(|(o, q)| o == r || (q.position() - p).norm() >= clear);
             bodies
+                && claimed.iter().all(|c| (c - p).norm() >= clear)
                 && ways.iter().all(|(w, clear)| {
                     point_segment_distance(p, w[0], w[1]) >= *clear
                         && point_segment_distance(p, w[1], w[2]) >= *clear
@@ -1410,12 +1439,13 @@ impl Schedule {
         frame: &Pose,
         bounds: ([f64; 2], [f64; 2]),
         poses: &[Pose],
+        claimed: &[puzzle_shared::Vec2],
     ) -> Option<(puzzle_shared::Vec2, Waiting)> {
         if place == 0 || place > self.settings.queue_depth.max(1) {
             return None;
         }
         let (point, far) = self.waiting_point(r, frame, bounds);
-        if let Some(q) = self.queue_point(r, frame, far, poses) {
+        if let Some(q) = self.queue_point(r, frame, far, poses, claimed) {
             let approach = self.plan.approach.get(self.plan.slot_of[r]).copied();
             let approach = approach.unwrap_or(1);
             return Some((
@@ -1453,7 +1483,14 @@ impl Schedule {
             }
         }
         let places = self.places_in_line();
-        for r in 0..n {
+        let place_of = |r: usize| self.pair_of_slot[self.plan.slot_of[r]].map_or(0, |k| places[k]);
+        // Nearest first in line first: each queue point chosen is taken, so two robots of one
+        // lane wait one behind the other, not both at the point nearest their slots (they
+        // met there, a line of five robots at its first tick).
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&r| place_of(r));
+        let mut claimed: Vec<puzzle_shared::Vec2> = Vec::new();
+        for r in order {
             let free = comp_size(comp, comp[r]) == 1
                 && self.live[r]
                 && !self.busy[r]
@@ -1469,9 +1506,9 @@ impl Schedule {
             // the mover ahead (from anywhere, the footprint too: the lane is its own), or, from
             // outside and far from its lane, to the lane's entry; so the dock starts with a
             // short trip. A queued robot's place moves up every tick.
-            let place = self.pair_of_slot[self.plan.slot_of[r]].map_or(0, |k| places[k]);
+            let place = place_of(r);
             let staged = if self.settings.stage_out > 0.0 {
-                self.staging_point(r, place, &frame, (lo, hi), poses)
+                self.staging_point(r, place, &frame, (lo, hi), poses, &claimed)
                     .filter(|&(_, how)| outside || how != Waiting::AtEntry)
             } else {
                 None
@@ -1484,6 +1521,9 @@ impl Schedule {
                 };
                 self.clearing[r] = Some(([goal.x, goal.y], until));
                 self.waiting[r] = Some(how);
+                if matches!(how, Waiting::Queued { .. }) {
+                    claimed.push(goal);
+                }
                 continue;
             }
             if self.waiting[r].is_some() {

@@ -345,3 +345,105 @@ fn two_robots_coupled_by_accident_off_the_goal_let_go_and_back_apart() {
         );
     }
 }
+
+/// A robot already moving (the crowd spreading out from the goal) that a blocked mover names
+/// steps off the mover's lane: that order outranks spreading out, or a robot sent out again
+/// every time its last order ran out is never free when it is asked.
+#[test]
+fn a_spreading_robot_in_a_blocked_movers_way_steps_off_its_lane() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 9 }, 0.05);
+    let mut starts = spread(&goal);
+    // Robot 8, far down the build order, starts crowded against robot 7.
+    starts[8] = starts[7].compose(&Pose::new(0.0, 0.08, 0.0));
+    let p = plan(
+        &goal,
+        &starts,
+        &body(),
+        &PlanOptions {
+            root_robot: Some(4),
+            ..PlanOptions::default()
+        },
+    )
+    .unwrap();
+    // Nobody waits in line here (no staging): every idle robot outside only spreads out.
+    let settings = ScheduleSettings {
+        stage_out: 0.0,
+        ..ScheduleSettings::default()
+    };
+    let kinds = vec![RobotKind::NonPilot; 9];
+    let mut s = Schedule::new(goal.clone(), p, kinds, body(), settings);
+    let live = [true; 9];
+    let d = s.update(&starts, 0, &[], &live);
+    let Task::Clear { goal: spreading } = d.tasks[8] else {
+        panic!("a crowded robot spreads out: {:?}", d.tasks[8]);
+    };
+    assert!(movers(&d.tasks).contains(&5), "{:?}", d.tasks);
+    let d = s.update(&starts, 1, &[(5, vec![8])], &live);
+    let Task::Clear { goal: aside } = d.tasks[8] else {
+        panic!("the blocker moves: {:?}", d.tasks[8]);
+    };
+    assert_ne!(aside, spreading);
+    // Across the mover's lane (its slot faces θ = 0: across is y), 0.2 m.
+    let step = Pose::new(aside[0], aside[1], 0.0).position() - starts[8].position();
+    assert!(
+        step.x.abs() < 1e-9 && (step.y.abs() - 0.2).abs() < 1e-9,
+        "{step:?}"
+    );
+}
+
+/// Robots of one lane queue one behind the other: a queue point taken is not handed out again.
+#[test]
+fn two_robots_in_one_lanes_queue_wait_apart() {
+    let (mut s, starts) = line_of_five_with_a_robot_from_the_side();
+    let d = s.update(&starts, 0, &[], &[true; 5]);
+    let queued: Vec<[f64; 2]> = d
+        .tasks
+        .iter()
+        .filter_map(|t| match t {
+            Task::Wait { goal, .. } => Some(*goal),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(queued.len(), 2, "{:?}", d.tasks);
+    let apart = Pose::new(queued[0][0], queued[0][1], 0.0).distance(&Pose::new(
+        queued[1][0],
+        queued[1][1],
+        0.0,
+    ));
+    // A body and a half between them (bodies are 5 cm).
+    assert!(apart >= 1.5 * 0.05 - 1e-9, "{queued:?}");
+}
+
+/// A line of five from spread starts with robot 3 coming in from the side, root robot 2: two
+/// pairs start at once and the two robots left wait in one lane, behind one mover.
+fn line_of_five_with_a_robot_from_the_side() -> (Schedule, Vec<Pose>) {
+    let goal = Goal::generate(&GoalLayout::Line { n: 5 }, 0.05);
+    let mut starts = spread(&goal);
+    starts[3] = Pose::new(0.2, 0.15, 0.0);
+    (schedule_with_root(&goal, &starts, 2), starts)
+}
+
+/// A blocked mover's way stays reserved until its pair may start again: the robot queued
+/// behind it keeps its place, so the queue does not reshuffle around a way that is about to be
+/// taken again.
+#[test]
+fn a_blocked_movers_way_stays_clear_of_the_queue_behind_it() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 5 }, 0.05);
+    let mut starts = spread(&goal);
+    // Robot 1 (slot 1) comes in from the side of its lane, whose corridor entry is 15 cm out
+    // on the left; robot 0 (slot 0) queues in the same lane behind it.
+    starts[1] = Pose::new(-0.2, 0.12, 0.0);
+    let mut s = schedule_with_root(&goal, &starts, 2);
+    let live = [true; 5];
+    let d = s.update(&starts, 0, &[], &live);
+    let Task::Wait { goal: queued, .. } = d.tasks[0] else {
+        panic!("robot 0 queues: {:?}", d.tasks);
+    };
+    assert!(movers(&d.tasks).contains(&1), "{:?}", d.tasks);
+    let d = s.update(&starts, 1, &[(1, vec![2])], &live);
+    assert!(!movers(&d.tasks).contains(&1), "{:?}", d.tasks);
+    let Task::Wait { goal: still, .. } = d.tasks[0] else {
+        panic!("robot 0 still queues: {:?}", d.tasks);
+    };
+    assert_eq!(still, queued);
+}
