@@ -42,6 +42,9 @@ pub struct Dropped {
     pub stale: u64,
     /// Messages about a robot the scenario lacks.
     pub foreign: u64,
+    /// Messages on a topic not theirs (robot 2's command on robot 3's topic, or robot 3's on
+    /// robot 2's): what a peer allowed one topic could otherwise say for another robot.
+    pub misrouted: u64,
 }
 
 /// How the world's clock runs.
@@ -194,6 +197,7 @@ impl<'t> Endpoint<'t> {
             };
             let at = Instant::now();
             match decode(&r.bytes) {
+                Ok((_, m)) if !names::matches_topic(&r.topic, &m) => self.dropped.misrouted += 1,
                 Ok((
                     h,
                     Message::PoseFrame(PoseFrame {

@@ -103,6 +103,34 @@ pub fn agent_of_alive(swarm: &str, name: &str) -> Option<RobotId> {
         .map(RobotId)
 }
 
+/// Whether `msg` may come on `topic`: a robot's own message (command, û) only on that robot's
+/// topics, the others only on the topic of their kind. zenoh's access control binds a topic to
+/// a certificate, not a payload to a topic, so this is the other half: robot 2's agent cannot
+/// command robot 3 by putting robot 3's command on its own topic. Topics not built here (tests)
+/// are not judged.
+pub fn matches_topic(topic: &str, msg: &crate::wire::Message) -> bool {
+    use crate::wire::Message as M;
+    let parts: Vec<&str> = topic.split('/').collect();
+    let [root, _swarm, rest @ ..] = parts.as_slice() else {
+        return true;
+    };
+    if *root != "puzzle" {
+        return true;
+    }
+    let robot =
+        |r: RobotId| rest.first() == Some(&"agent") && rest.get(1) == Some(&r.to_string().as_str());
+    match (msg, rest) {
+        (M::PoseFrame(_), ["world", "poses"]) => true,
+        (M::Directive(_), ["coordinator", "directive"]) => true,
+        (M::Status(_), ["coordinator", "status"]) => true,
+        (M::UStar(_), ["agent", _, "ustar"]) => true,
+        (M::UHat(u), ["agent", _, "uhat" | "lead"]) => robot(u.robot),
+        (M::Command(c), ["agent", _, "command"]) => robot(c.robot),
+        (M::Stop(_), ["stop"]) => true,
+        _ => false,
+    }
+}
+
 /// Who reads a topic, which decides how a transport sizes it (iceoryx2 fixes a service's
 /// reader slots when it creates it, and every publish walks all of them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -151,6 +179,32 @@ mod tests {
         );
         assert_eq!(host_of_alive("lab", &alive_agent("lab", RobotId(3))), None);
         assert!(!valid_swarm("a/b") && !valid_swarm(""));
+    }
+
+    #[test]
+    fn a_robot_s_messages_only_on_its_own_topics() {
+        use crate::wire::{Command, Message, Stop};
+        use puzzle_shared::Pwm;
+        let command = |r: u32| {
+            Message::Command(Command {
+                robot: RobotId(r),
+                pwm: Pwm::default(),
+            })
+        };
+        assert!(matches_topic(
+            &agent_command("lab", RobotId(3)),
+            &command(3)
+        ));
+        assert!(!matches_topic(
+            &agent_command("lab", RobotId(2)),
+            &command(3)
+        ));
+        assert!(!matches_topic(&agent_uhat("lab", RobotId(3)), &command(3)));
+        assert!(!matches_topic(&world_poses("lab"), &command(3)));
+        assert!(matches_topic(&emergency_stop("lab"), &Message::Stop(Stop)));
+        assert!(!matches_topic(&world_poses("lab"), &Message::Stop(Stop)));
+        // Topics the project does not build are not judged.
+        assert!(matches_topic("conformance/topic", &command(3)));
     }
 
     #[test]
