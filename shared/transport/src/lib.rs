@@ -18,6 +18,7 @@ pub mod conformance;
 pub mod ice;
 pub mod memory;
 pub mod names;
+pub mod secure;
 pub mod wire;
 pub mod zenoh_backend;
 

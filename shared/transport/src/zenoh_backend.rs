@@ -80,6 +80,7 @@
 //! - Delivery is best effort, as the trait says: subscribers that appear later miss earlier
 //!   messages, and a receiver whose inbox is full loses new ones.
 
+pub use crate::secure::TlsConfig;
 use crate::{Received, Transport, TransportError};
 use std::collections::{BTreeSet, HashMap};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -144,6 +145,9 @@ pub struct ZenohConfig {
     /// Lease announced to peers, ms: a peer that hears nothing from this process for this long
     /// (a hung process, a silent partition) closes the link and drops its tokens.
     pub lease_ms: u64,
+    /// TLS with mutual certificates and access control (every endpoint then `tls/…`); None:
+    /// plain TCP, for one host's loopback and closed networks.
+    pub tls: Option<TlsConfig>,
 }
 
 impl Default for ZenohConfig {
@@ -154,6 +158,7 @@ impl Default for ZenohConfig {
             connect: Vec::new(),
             multicast_scouting: false,
             lease_ms: 2000,
+            tls: None,
         }
     }
 }
@@ -185,30 +190,73 @@ impl ZenohConfig {
             "connect/retry",
             "{ period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2 }".to_string(),
         )?;
+        self.check_endpoints()?;
+        if let Some(tls) = &self.tls {
+            let one = |p: &std::path::Path| json_string(&p.display().to_string());
+            set("transport/link/tls/root_ca_certificate", one(&tls.ca))?;
+            for side in ["listen", "connect"] {
+                set(
+                    &format!("transport/link/tls/{side}_certificate"),
+                    one(&tls.cert),
+                )?;
+                set(
+                    &format!("transport/link/tls/{side}_private_key"),
+                    one(&tls.key),
+                )?;
+            }
+            set("transport/link/tls/enable_mtls", "true".into())?;
+            // A certificate names a role, not a host: peers are trusted by the CA and the
+            // role's rights, whatever address they answer on.
+            set("transport/link/tls/verify_name_on_connect", "false".into())?;
+            if let Some(acl) = &tls.access_control {
+                set("access_control", acl.clone())?;
+            }
+        }
         Ok(c)
+    }
+
+    /// With TLS every endpoint must be `tls/…` (a plain one would let any peer in); without
+    /// it none may be (it would need certificates).
+    fn check_endpoints(&self) -> Result<(), TransportError> {
+        for e in self.listen.iter().chain(&self.connect) {
+            match (&self.tls, e.starts_with("tls/")) {
+                (Some(_), false) => {
+                    return Err(backend(format!(
+                        "endpoint {e}: with certificates every endpoint is tls/ADDRESS:PORT"
+                    )));
+                }
+                (None, true) => {
+                    return Err(backend(format!(
+                        "endpoint {e}: a tls/ endpoint needs the swarm's certificates (--tls DIR)"
+                    )));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
     }
 }
 
 /// A JSON array of strings.
 fn json_strings(items: &[String]) -> String {
-    let quoted: Vec<String> = items
-        .iter()
-        .map(|s| {
-            let mut q = String::with_capacity(s.len() + 2);
-            q.push('"');
-            for ch in s.chars() {
-                match ch {
-                    '"' => q.push_str("\\\""),
-                    '\\' => q.push_str("\\\\"),
-                    c if c.is_control() => q.push_str(&format!("\\u{:04x}", c as u32)),
-                    c => q.push(c),
-                }
-            }
-            q.push('"');
-            q
-        })
-        .collect();
+    let quoted: Vec<String> = items.iter().map(|s| json_string(s)).collect();
     format!("[{}]", quoted.join(", "))
+}
+
+/// A JSON string.
+fn json_string(s: &str) -> String {
+    let mut q = String::with_capacity(s.len() + 2);
+    q.push('"');
+    for ch in s.chars() {
+        match ch {
+            '"' => q.push_str("\\\""),
+            '\\' => q.push_str("\\\\"),
+            c if c.is_control() => q.push_str(&format!("\\u{:04x}", c as u32)),
+            c => q.push(c),
+        }
+    }
+    q.push('"');
+    q
 }
 
 fn backend(message: impl Into<String>) -> TransportError {
