@@ -310,6 +310,7 @@ pub fn cmd_bench(
             listen: vec!["tcp/127.0.0.1:0".into()],
             connect: a.connect.clone(),
             multicast: false,
+            tls: None,
         })?;
         agent_side(t.as_mut(), &a.swarm, Duration::from_secs(10), spin).map_err(bench_failure)?;
         return Ok(0);
@@ -367,6 +368,7 @@ fn two_processes(
         listen,
         connect: Vec::new(),
         multicast: false,
+        tls: None,
     })?;
     let mut child = std::process::Command::new(&exe)
         .args(&child_args)

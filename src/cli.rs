@@ -61,6 +61,53 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Re-run a recording's scenario from its start and compare every tick with the recording.
     Replay(ReplayArgs),
+    /// Make a swarm's certificate authority and one key and certificate per role (world,
+    /// coordinator, observer, each robot's agent, each host's bridge), for zenoh over TLS.
+    Certs(CertsArgs),
+    /// Put messages on a swarm's topic as a stranger would, with any certificate and no access
+    /// control of its own (tests of the swarm's defences).
+    #[command(hide = true)]
+    Inject(InjectArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct CertsArgs {
+    /// Directory to write the files to (made if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The robots' ids, as the scenario gives them: 1-4, or 1,2,3,4.
+    #[arg(long, value_name = "IDS")]
+    pub robots: String,
+    /// A host with a bridge and the roles that run on it (its bridge may speak for those
+    /// only): LABEL=ROLE,…, a role being world, coordinator, observer or a robot id. Once per
+    /// host, e.g. --host base=world,coordinator,1,2 --host companion-1=3.
+    #[arg(long, value_name = "LABEL=ROLES")]
+    pub host: Vec<String>,
+    /// Replace the files of an earlier set (every certificate of the old CA stops working).
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct InjectArgs {
+    /// Where to reach the swarm (zenoh; --tls DIR for the certificate directory).
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    /// The common name whose key and certificate to present (from --tls DIR).
+    #[arg(long = "as", value_name = "CN")]
+    pub identity: Option<String>,
+    /// The topic under puzzle/<swarm>/, e.g. agent/3/command.
+    #[arg(long)]
+    pub topic: String,
+    /// Put a command for this robot (full speed, spinning) on every pose frame's tick.
+    #[arg(long)]
+    pub robot: u32,
+    /// Put bytes that are no message instead.
+    #[arg(long)]
+    pub garbage: bool,
+    /// How long to keep putting, ms.
+    #[arg(long, default_value_t = 3000)]
+    pub for_ms: u64,
 }
 
 #[derive(Args, Debug)]
@@ -254,6 +301,11 @@ pub struct ZenohArgs {
     /// zenoh: find peers by multicast scouting as well (off: explicit endpoints only).
     #[arg(long)]
     pub multicast: bool,
+    /// zenoh over TLS with mutual certificates and access control: the swarm's certificate
+    /// directory (`puzzle certs`; this process's role's key and certificate, ca.pem and
+    /// swarm.toml). Every endpoint is then tls/ADDRESS:PORT.
+    #[arg(long, value_name = "DIR")]
+    pub tls: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -390,6 +442,10 @@ pub struct BridgeArgs {
     /// connect to another host's bridge.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
+    /// This host's label in the swarm's roster (`puzzle certs --host LABEL=…`): with --tls, the
+    /// bridge presents the certificate bridge-LABEL and may speak for that host's roles only.
+    #[arg(long, value_name = "LABEL")]
+    pub host_name: Option<String>,
     /// How often it lists this host's topics and liveness names, ms.
     #[arg(long, default_value_t = 50, value_name = "MS")]
     pub discovery_ms: u64,

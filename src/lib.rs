@@ -22,11 +22,13 @@
 pub mod animate;
 pub mod bench;
 pub mod calibrate;
+pub mod certs;
 pub mod cli;
 pub mod commands;
 pub mod experiment;
 pub mod formation;
 pub mod hardware;
+pub mod inject;
 pub mod input;
 pub mod launch;
 pub mod observe;

@@ -3,7 +3,6 @@
 use clap::Parser;
 use puzzleswarm::cli::Cli;
 use puzzleswarm::commands::run_cli;
-use tracing_subscriber::EnvFilter;
 
 fn main() {
     let cli = match Cli::try_parse() {
@@ -18,13 +17,7 @@ fn main() {
     // Diagnostics go to stderr, filtered by PUZZLE_LOG (default: warnings, and what the process
     // loops and the transports report; PUZZLE_LOG=debug shows collisions). iceoryx2 logs on
     // its own, errors only unless IOX2_LOG_LEVEL says otherwise.
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            EnvFilter::try_from_env("PUZZLE_LOG")
-                .unwrap_or_else(|_| EnvFilter::new("warn,puzzleswarm=info,puzzle_transport=info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    puzzle_process::init_logging("warn,puzzleswarm=info,puzzle_transport=info");
     // Unlocked handles, locked per write: a lock held for the whole command would block every
     // other thread that logs (zenoh's runtime threads do), and a session close that waits on
     // such a thread would then never return.

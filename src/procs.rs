@@ -278,6 +278,9 @@ pub struct BridgeCommand {
     pub listen: Vec<String>,
     pub connect: Vec<String>,
     pub multicast: bool,
+    /// The swarm's certificate directory, and this host's label in its roster.
+    pub tls: Option<std::path::PathBuf>,
+    pub host_name: Option<String>,
     pub discovery_ms: u64,
     pub json: bool,
 }
@@ -299,15 +302,26 @@ pub fn cmd_bridge(
             a.discovery_ms
         )));
     }
-    let zenoh = puzzle_transport::zenoh_backend::ZenohConfig {
+    let tls = match (&a.tls, &a.host_name) {
+        (Some(dir), Some(host)) => Some(puzzle_process::TlsOptions {
+            dir: dir.clone(),
+            role: puzzle_transport::secure::Role::Bridge(host.clone()),
+        }),
+        (Some(_), None) => {
+            return Err(Failure::bad_input(
+                "--tls: a bridge needs --host-name LABEL, its host's label in the roster (its certificate is bridge-LABEL)",
+            ));
+        }
+        (None, _) => None,
+    };
+    let zenoh = puzzle_process::zenoh_config(&TransportOptions {
+        kind: TransportKind::Zenoh,
+        swarm: a.swarm.clone(),
         listen: a.listen.clone(),
         connect: a.connect.clone(),
-        multicast_scouting: a.multicast,
-        ..Default::default()
-    };
-    zenoh
-        .check()
-        .map_err(|e| Failure::bad_input(format!("--listen / --connect: {e}")))?;
+        multicast: a.multicast,
+        tls,
+    })?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     puzzle_bridge::stop_on_signal(std::sync::Arc::clone(&stop)).map_err(Failure::from)?;
     let _ = writeln!(
@@ -325,12 +339,14 @@ pub fn cmd_bridge(
         serde_json::to_string(&stats).expect("stats serialise")
     } else {
         format!(
-            "bridge: {} messages to zenoh ({:.1} µs each), {} to iceoryx2 ({:.1} µs each), {} echoes dropped, CPU {:.0} ms",
+            "bridge: {} messages to zenoh ({:.1} µs each), {} to iceoryx2 ({:.1} µs each), {} echoes dropped, {} denied by access control, {} links refused, CPU {:.0} ms",
             stats.to_zenoh,
             stats.to_zenoh_mean_us,
             stats.to_ice,
             stats.to_ice_mean_us,
             stats.echoes,
+            stats.refusals.denied,
+            stats.refusals.refused_links,
             stats.cpu_ms
         )
     };

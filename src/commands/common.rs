@@ -5,7 +5,9 @@ use crate::cli::{LawArg, ObserveArgs, ProcessArgs, TransportArg, TransportArgs};
 use crate::input::Failure;
 use crate::observe::ObserveOptions;
 use crate::procs::{ProcessOptions, TransportKind, TransportOptions};
+use puzzle_process::TlsOptions;
 use puzzle_shared::AlignLaw;
+use puzzle_transport::secure::Role;
 
 pub fn transport_kind(t: TransportArg) -> TransportKind {
     match t {
@@ -14,20 +16,22 @@ pub fn transport_kind(t: TransportArg) -> TransportKind {
     }
 }
 
-pub fn transport_options(a: TransportArgs) -> TransportOptions {
+/// The transport options of a process that plays `role` (its certificate, with --tls).
+pub fn transport_options(a: TransportArgs, role: Role) -> TransportOptions {
     TransportOptions {
         kind: transport_kind(a.transport),
         swarm: a.swarm,
         listen: a.zenoh.listen,
         connect: a.zenoh.connect,
         multicast: a.zenoh.multicast,
+        tls: a.zenoh.tls.map(|dir| TlsOptions { dir, role }),
     }
 }
 
-pub fn process_options(a: ProcessArgs) -> ProcessOptions {
+pub fn process_options(a: ProcessArgs, role: Role) -> ProcessOptions {
     ProcessOptions {
         scenario: a.scenario.scenario,
-        transport: transport_options(a.transport),
+        transport: transport_options(a.transport, role),
         spin_us: a.spin_us,
     }
 }

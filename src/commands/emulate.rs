@@ -27,7 +27,7 @@ pub fn run(
         &EmulateOptions {
             scenario: a.scenario.scenario,
             hardware: a.hardware,
-            transport: transport_options(a.transport),
+            transport: transport_options(a.transport, puzzle_transport::secure::Role::Observer),
             emulator: EmulatorOptions {
                 delay_ms: a.delay_ms,
                 jitter_ms: a.jitter_ms,

@@ -17,6 +17,7 @@ use crate::cli::{BenchTransportArg, Cli, Command, ExperimentKind};
 use crate::launch::RunOptions;
 use crate::procs::{StatusOptions, TransportKind, WorldOptions};
 use common::{observe_options, process_options, transport_kind, transport_options};
+use puzzle_transport::secure::Role;
 use std::io::Write;
 
 /// Runs one parsed command; returns the exit code, having printed its output (a failure as
@@ -43,7 +44,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         ),
         Command::World(a) => crate::procs::cmd_world(
             &WorldOptions {
-                process: process_options(a.process),
+                process: process_options(a.process, Role::World),
                 json: a.json,
                 plot: a.plot,
                 lockstep: a.lockstep,
@@ -53,16 +54,18 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             out,
             err,
         ),
-        Command::Coordinator(a) => crate::procs::cmd_coordinator(&process_options(a), err),
+        Command::Coordinator(a) => {
+            crate::procs::cmd_coordinator(&process_options(a, Role::Coordinator), err)
+        }
         Command::Agent(a) => crate::procs::cmd_agent(
-            &process_options(a.process),
+            &process_options(a.process, Role::Agent(a.id)),
             a.id,
             a.host_name.as_deref(),
             err,
         ),
         Command::Status(a) => crate::procs::cmd_status(
             &StatusOptions {
-                transport: transport_options(a.transport),
+                transport: transport_options(a.transport, Role::Observer),
                 json: a.json,
                 wait_s: a.wait,
             },
@@ -75,6 +78,8 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 listen: a.zenoh.listen,
                 connect: a.zenoh.connect,
                 multicast: a.zenoh.multicast,
+                tls: a.zenoh.tls,
+                host_name: a.host_name,
                 discovery_ms: a.discovery_ms,
                 json: a.json,
             },
@@ -82,7 +87,7 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             err,
         ),
         Command::Stop(a) => crate::hardware::cmd_stop(
-            &transport_options(a.transport),
+            &transport_options(a.transport, Role::Observer),
             std::time::Duration::from_millis(a.for_ms),
             out,
         ),
@@ -125,6 +130,8 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Experiment(ExperimentKind::Formation(a)) => experiment::formation(&a, out, err),
         Command::Inspect(a) => inspect::run(&a, out),
         Command::Replay(a) => replay::run(&a, out, err),
+        Command::Certs(a) => certs(a, out),
+        Command::Inject(a) => inject(a, out),
     };
     match result {
         Ok(code) => code,
@@ -133,4 +140,32 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             f.code
         }
     }
+}
+
+/// `puzzle certs`.
+fn certs(a: crate::cli::CertsArgs, out: &mut dyn Write) -> Result<i32, crate::input::Failure> {
+    crate::certs::cmd_certs(
+        &crate::certs::CertsOptions {
+            out: a.out,
+            robots: a.robots,
+            hosts: a.host,
+            force: a.force,
+        },
+        out,
+    )
+}
+
+/// `puzzle inject` (hidden: the tests' intruder).
+fn inject(a: crate::cli::InjectArgs, out: &mut dyn Write) -> Result<i32, crate::input::Failure> {
+    crate::inject::cmd_inject(
+        &crate::inject::InjectOptions {
+            transport: transport_options(a.transport, Role::Observer),
+            identity: a.identity,
+            topic: a.topic,
+            robot: a.robot,
+            garbage: a.garbage,
+            for_ms: a.for_ms,
+        },
+        out,
+    )
 }

@@ -4,10 +4,10 @@
 //! planner, pictures or experiments.
 
 use clap::{Parser, ValueEnum};
-use puzzle_process::{Failure, TransportKind, TransportOptions};
+use puzzle_process::{Failure, TlsOptions, TransportKind, TransportOptions};
 use puzzle_shared::Scenario;
+use puzzle_transport::secure::Role;
 use std::path::PathBuf;
-use tracing_subscriber::EnvFilter;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -36,6 +36,10 @@ struct Args {
     /// zenoh: find peers by multicast scouting as well (off: explicit endpoints only).
     #[arg(long)]
     multicast: bool,
+    /// zenoh over TLS: the swarm's certificate directory (ca.pem, swarm.toml and this robot's
+    /// agent-ID.pem and agent-ID.key); every endpoint is then tls/ADDRESS:PORT.
+    #[arg(long, value_name = "DIR")]
+    tls: Option<PathBuf>,
     /// Poll for up to this many µs before each receive blocks (0: block at once); for a
     /// companion computer with a core to spare.
     #[arg(long, default_value_t = 0, value_name = "US")]
@@ -62,12 +66,7 @@ fn main() {
             std::process::exit(code);
         }
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(EnvFilter::try_from_env("PUZZLE_LOG").unwrap_or_else(|_| {
-            EnvFilter::new("warn,puzzle_agent_process=info,puzzle_transport=info")
-        }))
-        .with_writer(std::io::stderr)
-        .init();
+    puzzle_process::init_logging("warn,puzzle_agent_process=info,puzzle_transport=info");
     let code = match run(&args) {
         Ok(code) => code,
         Err(f) => {
@@ -89,6 +88,10 @@ fn run(a: &Args) -> Result<i32, Failure> {
         listen: a.listen.clone(),
         connect: a.connect.clone(),
         multicast: a.multicast,
+        tls: a.tls.clone().map(|dir| TlsOptions {
+            dir,
+            role: Role::Agent(a.id),
+        }),
     };
     puzzle_agent_process::agent_process(
         &s,

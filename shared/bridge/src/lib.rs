@@ -38,6 +38,7 @@
 //! callbacks run on zenoh's own tokio runtime; the bridge adds no thread per topic.
 
 use puzzle_transport::ice::{IceConfig, IceTransport, Interest, PublisherSet};
+use puzzle_transport::secure::{Refusals, refusals};
 use puzzle_transport::zenoh_backend::{ZenohConfig, close_session, open_session};
 use puzzle_transport::{Received, Transport, TransportError, names};
 use std::collections::{BTreeSet, HashMap, HashSet};
@@ -94,6 +95,10 @@ pub struct BridgeStats {
     pub cpu_ms: f64,
     /// Every topic it read on iceoryx2 at some time (someone elsewhere read it then), sorted.
     pub read: Vec<String>,
+    /// What zenoh refused to peers on the way in (with --tls): messages their certificate's
+    /// role may not send, and links without a certificate of the swarm's CA.
+    #[serde(flatten)]
+    pub refusals: Refusals,
 }
 
 /// Counters both threads and zenoh's callbacks add to.
@@ -437,6 +442,7 @@ pub fn run_bridge(o: &BridgeOptions, stop: &AtomicBool) -> Result<BridgeStats, T
         discovery_mean_us: mean_us(&counters.discovery_ns, &counters.discoveries),
         cpu_ms: process_cpu_ms(),
         read: reader.ever_read.iter().cloned().collect(),
+        refusals: Refusals::default(),
     };
     drop(watch);
     drop(reader);
@@ -446,6 +452,7 @@ pub fn run_bridge(o: &BridgeOptions, stop: &AtomicBool) -> Result<BridgeStats, T
         tracing::warn!("bridge: the zenoh session did not close in time");
     }
     stats.cpu_ms = process_cpu_ms();
+    stats.refusals = refusals();
     result.map(|()| stats)
 }
 

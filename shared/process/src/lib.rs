@@ -11,7 +11,9 @@ pub mod open;
 pub use loops::{
     Clock, Dropped, Latency, LoopError, LoopSettings, WARM_UP_TICKS, WARM_UP_TIMEOUT, scenario_hash,
 };
+mod logging;
+pub use logging::init_logging;
 pub use open::{
-    Failure, MAX_SPIN_US, TransportKind, TransportOptions, check_swarm, open_transport,
-    process_settings,
+    Failure, MAX_SPIN_US, TlsOptions, TransportKind, TransportOptions, check_swarm, open_transport,
+    process_settings, zenoh_config,
 };

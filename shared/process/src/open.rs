@@ -4,6 +4,7 @@
 use crate::loops::{LoopError, LoopSettings};
 use puzzle_shared::ScenarioError;
 use puzzle_transport::ice::{IceConfig, IceTransport};
+use puzzle_transport::secure::{Role, TlsConfig};
 use puzzle_transport::zenoh_backend::{ZenohConfig, ZenohTransport};
 use puzzle_transport::{Transport, TransportError, names};
 use std::time::Duration;
@@ -91,6 +92,36 @@ pub struct TransportOptions {
     pub connect: Vec<String>,
     /// zenoh: find peers by multicast scouting as well.
     pub multicast: bool,
+    /// zenoh: TLS with the certificates of a directory, as this role (None: plain TCP).
+    pub tls: Option<TlsOptions>,
+}
+
+/// A process's certificates: the swarm's certificate directory and the role it plays.
+#[derive(Debug, Clone)]
+pub struct TlsOptions {
+    pub dir: std::path::PathBuf,
+    pub role: Role,
+}
+
+/// The zenoh session these options ask for; bad input names the flag.
+pub fn zenoh_config(a: &TransportOptions) -> Result<ZenohConfig, Failure> {
+    let tls = match &a.tls {
+        Some(t) => Some(
+            TlsConfig::for_role(&t.dir, &a.swarm, &t.role)
+                .map_err(|e| Failure::bad_input(format!("--tls: {e}")))?,
+        ),
+        None => None,
+    };
+    let cfg = ZenohConfig {
+        listen: a.listen.clone(),
+        connect: a.connect.clone(),
+        multicast_scouting: a.multicast,
+        tls,
+        ..ZenohConfig::default()
+    };
+    cfg.check()
+        .map_err(|e| Failure::bad_input(format!("--listen / --connect / --tls: {e}")))?;
+    Ok(cfg)
 }
 
 /// Checks a swarm name given on the command line (`--swarm`).
@@ -107,16 +138,13 @@ pub fn check_swarm(swarm: &str) -> Result<(), Failure> {
 /// Opens the transport the options ask for.
 pub fn open_transport(a: &TransportOptions) -> Result<Box<dyn Transport>, Failure> {
     check_swarm(&a.swarm)?;
+    if a.tls.is_some() && a.kind != TransportKind::Zenoh {
+        return Err(Failure::bad_input(
+            "--tls: certificates are for zenoh (--transport zenoh); iceoryx2 stays on this host",
+        ));
+    }
     Ok(match a.kind {
-        TransportKind::Zenoh => {
-            let cfg = ZenohConfig {
-                listen: a.listen.clone(),
-                connect: a.connect.clone(),
-                multicast_scouting: a.multicast,
-                ..ZenohConfig::default()
-            };
-            Box::new(ZenohTransport::new(&cfg)?)
-        }
+        TransportKind::Zenoh => Box::new(ZenohTransport::new(&zenoh_config(a)?)?),
         TransportKind::Iceoryx2 => Box::new(IceTransport::new(&IceConfig::for_swarm(&a.swarm))?),
     })
 }
