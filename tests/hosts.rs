@@ -15,11 +15,14 @@ use std::time::{Duration, Instant};
 /// Every wait of these tests ends here at the latest; a test that needs longer has hung.
 const PATIENCE: Duration = Duration::from_secs(300);
 
-/// The hosts' addresses on the switch, base first.
-const ADDRESSES: [&str; 3] = ["10.77.0.1", "10.77.0.2", "10.77.0.3"];
+/// The hosts' addresses on the switch, base first; the fourth is the intruder's.
+const ADDRESSES: [&str; 4] = ["10.77.0.1", "10.77.0.2", "10.77.0.3", "10.77.0.4"];
 
 /// The hosts' labels, as their agents give them (`--host-name`) and `puzzle status` shows them.
 const LABELS: [&str; 3] = ["base", "companion-1", "companion-2"];
+
+/// The intruder's host (with [`Hosts::up`]'s `intruder`).
+const INTRUDER: usize = 3;
 
 /// One network host: its namespace, its address, and the process that holds its mount
 /// namespace (every process of the host enters that one, so they share one `/dev/shm`).
@@ -40,6 +43,8 @@ struct Hosts {
     made: Vec<String>,
     hosts: Vec<Host>,
     procs: Vec<(String, Proc)>,
+    /// The swarm's certificate directory when its zenoh sessions speak TLS.
+    tls: Option<std::path::PathBuf>,
 }
 
 /// Runs `ip` with `args`; its error output on failure.
@@ -75,9 +80,10 @@ fn namespaces_of(tag: &str) -> Vec<String> {
 }
 
 impl Hosts {
-    /// Three hosts on one switch, or why they cannot be made here (the test then returns).
-    /// `letter` tells the tests of one run apart; the pid, runs apart.
-    fn up(letter: char) -> Result<Hosts, String> {
+    /// Three hosts on one switch (and a fourth, the intruder's, with `intruder`), or why they
+    /// cannot be made here (the test then returns). `letter` tells the tests of one run apart;
+    /// the pid, runs apart.
+    fn up(letter: char, intruder: bool) -> Result<Hosts, String> {
         let tag = format!("pz{}{letter}", std::process::id() % 100_000);
         let mut net = Hosts {
             swarm: format!("hosts-{tag}"),
@@ -85,6 +91,7 @@ impl Hosts {
             made: Vec::new(),
             hosts: Vec::new(),
             procs: Vec::new(),
+            tls: None,
         };
         let switch = format!("{tag}s");
         // The first namespace decides whether this test has the rights at all.
@@ -94,7 +101,8 @@ impl Hosts {
         let must = |r: Result<(), String>| r.unwrap_or_else(|e| panic!("{e}"));
         must(ip(&["-n", &switch, "link", "add", "br0", "type", "bridge"]));
         must(ip(&["-n", &switch, "link", "set", "br0", "up"]));
-        for (i, address) in ADDRESSES.iter().enumerate() {
+        let count = if intruder { 4 } else { 3 };
+        for (i, address) in ADDRESSES.iter().enumerate().take(count) {
             let ns = format!("{tag}h{i}");
             must(ip(&["netns", "add", &ns]));
             net.made.push(ns.clone());
@@ -188,8 +196,26 @@ impl Hosts {
         self.procs.remove(k).1
     }
 
+    /// Host `h`'s address and `port` as a zenoh endpoint (tls/ with certificates).
+    fn locator(&self, h: usize, port: u16) -> String {
+        let scheme = if self.tls.is_some() { "tls" } else { "tcp" };
+        format!("{scheme}/{}:{port}", self.hosts[h].address)
+    }
+
     fn endpoint(&self, h: usize) -> String {
-        format!("tcp/{}:7447", self.hosts[h].address)
+        self.locator(h, 7447)
+    }
+
+    /// `--tls DIR` when the swarm has certificates, and a bridge's `--host-name`.
+    fn tls_flags(&self, bridge_of: Option<usize>) -> Vec<String> {
+        let Some(dir) = &self.tls else {
+            return Vec::new();
+        };
+        let mut f = vec!["--tls".to_string(), dir.display().to_string()];
+        if let Some(h) = bridge_of {
+            f.extend(["--host-name".to_string(), LABELS[h].to_string()]);
+        }
+        f
     }
 
     /// The whole swarm: bridges on the base and the first companion, then the world (with
@@ -203,23 +229,19 @@ impl Hosts {
             a
         };
         let (base, companion) = (self.endpoint(0), self.endpoint(1));
-        self.start(
-            0,
-            "bridge 0",
-            &args(&["bridge", "--listen", &base, "--json"]),
-        );
-        self.start(
-            1,
-            "bridge 1",
-            &args(&[
-                "bridge",
-                "--listen",
-                &companion,
-                "--connect",
-                &base,
-                "--json",
-            ]),
-        );
+        let mut bridge = args(&["bridge", "--listen", &base, "--json"]);
+        bridge.extend(self.tls_flags(Some(0)));
+        self.start(0, "bridge 0", &bridge);
+        let mut bridge = args(&[
+            "bridge",
+            "--listen",
+            &companion,
+            "--connect",
+            &base,
+            "--json",
+        ]);
+        bridge.extend(self.tls_flags(Some(1)));
+        self.start(1, "bridge 1", &bridge);
         let mut world = args(&["world", &scenario, "--json"]);
         world.extend(world_flags.iter().map(|s| s.to_string()));
         self.start(0, "world", &world);
@@ -236,11 +258,11 @@ impl Hosts {
     /// How a process on host `h` without iceoryx2 joins: zenoh, listening on its own address
     /// (port 0: any free one) and connecting to the base host's bridge.
     fn zenoh_flags(&self, h: usize, port: u16) -> Vec<String> {
-        let listen = format!("tcp/{}:{port}", self.hosts[h].address);
         ["--transport", "zenoh", "--listen"]
             .iter()
             .map(|s| s.to_string())
-            .chain([listen, "--connect".into(), self.endpoint(0)])
+            .chain([self.locator(h, port), "--connect".into(), self.endpoint(0)])
+            .chain(self.tls_flags(None))
             .collect()
     }
 
@@ -309,7 +331,8 @@ impl Hosts {
         }
     }
 
-    /// Stops both bridges with SIGTERM and returns what each reported.
+    /// Stops both bridges with SIGTERM and returns what each reported (and, as `log`, what it
+    /// logged).
     fn stop_bridges(&mut self) -> Vec<Value> {
         let mut stats = Vec::new();
         for label in ["bridge 0", "bridge 1"] {
@@ -318,7 +341,11 @@ impl Hosts {
             let _ = Command::new("kill").args(["-TERM", &pid]).status();
             let o = p.output(label, PATIENCE);
             assert_eq!(o.status.code(), Some(0), "{label}: {}", stderr(&o));
-            stats.push(serde_json::from_str(stdout(&o).trim()).expect("the bridge prints JSON"));
+            let mut s: Value =
+                serde_json::from_str(stdout(&o).trim()).expect("the bridge prints JSON");
+            // What it logged, for the tests that read it.
+            s["log"] = Value::String(stderr(&o));
+            stats.push(s);
         }
         stats
     }
@@ -364,7 +391,12 @@ impl Drop for Hosts {
 
 /// The hosts, or None after saying why this machine cannot make them.
 fn hosts_or_skip(letter: char) -> Option<Hosts> {
-    match Hosts::up(letter) {
+    hosts_or_skip_with(letter, false)
+}
+
+/// The same with the intruder's fourth host when `intruder`.
+fn hosts_or_skip_with(letter: char, intruder: bool) -> Option<Hosts> {
+    match Hosts::up(letter, intruder) {
         Ok(h) => Some(h),
         Err(why) => {
             eprintln!("skipped: separate network hosts need root (CI runs as root): {why}");
@@ -382,8 +414,8 @@ fn simulate_final_poses() -> Value {
 
 /// What the run must leave true once its world has ended: each host's iceoryx2 files stayed on
 /// that host, every other process ended by itself, and both bridges forwarded both ways
-/// without an echo.
-fn check_hosts_and_bridges(net: &mut Hosts) {
+/// without an echo. Returns what the bridges reported.
+fn check_hosts_and_bridges(net: &mut Hosts) -> Vec<Value> {
     // The base host's shared memory is its own: the swarm's iceoryx2 files exist in its
     // namespace, not on the machine's own /dev/shm, and not on the host without iceoryx2.
     assert!(
@@ -438,12 +470,13 @@ fn check_hosts_and_bridges(net: &mut Hosts) {
         "{}",
         stats[1]
     );
-    for (h, out) in net.clean().iter().enumerate() {
+    for (h, out) in net.clean().iter().enumerate().take(LABELS.len()) {
         assert!(
             !net.ice_root(h).exists(),
             "host {h} keeps iceoryx2 files: {out}"
         );
     }
+    stats
 }
 
 fn torn_down(tag: &str) {
@@ -544,6 +577,171 @@ fn a_host_that_vanishes_takes_its_agent_s_liveness_with_it() {
             assert!(alive(&v, id), "robot {id} from host {h}: {v}");
         }
     }
+    let tag = net.tag.clone();
+    drop(net);
+    torn_down(&tag);
+}
+
+/// `puzzle certs` for mesh4's hosts into `dir`: the base host's bridge speaks for the world,
+/// the coordinator and agents 1 and 2, the first companion's for agent 3.
+fn make_certs(dir: &std::path::Path) {
+    let d = dir.display().to_string();
+    let o = puzzle(&[
+        "certs",
+        "--out",
+        &d,
+        "--robots",
+        "1-4",
+        "--host",
+        "base=world,coordinator,1,2",
+        "--host",
+        "companion-1=3",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+impl Hosts {
+    /// `puzzle inject` on the intruder's host, towards the base host's bridge: as `identity`
+    /// from certificate directory `tls` (None: plain TCP, no certificate), on `topic`.
+    fn inject_args(
+        &self,
+        tls: Option<(&std::path::Path, &str)>,
+        topic: &str,
+        extra: &[&str],
+    ) -> Vec<String> {
+        let scheme = if tls.is_some() { "tls" } else { "tcp" };
+        let mut a: Vec<String> = ["inject", "--transport", "zenoh", "--swarm", &self.swarm]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.extend([
+            "--listen".into(),
+            format!("{scheme}/{}:0", self.hosts[INTRUDER].address),
+            "--connect".into(),
+            format!("{scheme}/{}:7447", self.hosts[0].address),
+            "--topic".into(),
+            topic.into(),
+        ]);
+        if let Some((dir, cn)) = tls {
+            a.extend([
+                "--tls".into(),
+                dir.display().to_string(),
+                "--as".into(),
+                cn.into(),
+            ]);
+        }
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    }
+
+    /// What an injector reported once it ended.
+    fn injected(&mut self, label: &str) -> Value {
+        let o = self.take(label).output(label, PATIENCE);
+        assert_eq!(o.status.code(), Some(0), "{label}: {}", stderr(&o));
+        serde_json::from_str(stdout(&o).trim()).expect("inject prints JSON")
+    }
+}
+
+#[test]
+fn three_hosts_with_certificates_form_mesh4_in_lock_step_and_refuse_an_intruder() {
+    let Some(mut net) = hosts_or_skip_with('t', true) else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let (swarm_certs, foreign) = (dir.path().join("swarm"), dir.path().join("foreign"));
+    make_certs(&swarm_certs);
+    // Another CA's certificates, with the same names: a name alone is not trust.
+    make_certs(&foreign);
+    net.tls = Some(swarm_certs.clone());
+    let long = PATIENCE.as_millis().to_string();
+    // Holding agent 2's certificate: commands for robot 3 on robot 3's topic (zenoh's access
+    // control must stop them), robot 3's commands on its own topic (the world must drop them),
+    // and garbage on its own topic (the codec must refuse it). Each follows the frames' ticks.
+    let agent2 = Some((swarm_certs.as_path(), "agent-2"));
+    for (label, topic, extra) in [
+        ("robot 3's topic", "agent/3/command", vec!["--robot", "3"]),
+        (
+            "robot 3 on 2's topic",
+            "agent/2/command",
+            vec!["--robot", "3"],
+        ),
+        (
+            "garbage",
+            "agent/2/command",
+            vec!["--robot", "2", "--garbage"],
+        ),
+    ] {
+        let mut extra = extra;
+        extra.extend(["--for-ms", long.as_str()]);
+        let args = net.inject_args(agent2, topic, &extra);
+        net.start(INTRUDER, label, &args);
+    }
+    net.start_swarm(&["--lockstep"]);
+    // Without a certificate, and with one of another CA: no link, so no frame is ever seen.
+    let strangers = [
+        (
+            "plain TCP",
+            net.inject_args(
+                None,
+                "agent/3/command",
+                &["--robot", "3", "--for-ms", "3000"],
+            ),
+        ),
+        (
+            "foreign CA",
+            net.inject_args(
+                Some((foreign.as_path(), "agent-2")),
+                "agent/3/command",
+                &["--robot", "3", "--for-ms", "3000"],
+            ),
+        ),
+    ];
+    for (label, args) in strangers {
+        net.start(INTRUDER, label, &args);
+        let v = net.injected(label);
+        assert_eq!(v["frames"].as_u64(), Some(0), "{label} saw the swarm: {v}");
+    }
+    let v = net.world_report();
+    assert_eq!(v["summary"]["formed"], Value::Bool(true), "{v}");
+    assert_eq!(v["missed_commands"].as_u64(), Some(0), "lock-step: {v}");
+    // Bit for bit what one process computes: nothing the intruder sent moved a robot.
+    assert_eq!(v["summary"]["final_poses"], simulate_final_poses(), "{v}");
+    assert!(
+        v["dropped"]["garbage"].as_u64() > Some(0),
+        "garbage counted: {v}"
+    );
+    assert!(
+        v["dropped"]["misrouted"].as_u64() > Some(0),
+        "robot 3's command on 2's topic: {v}"
+    );
+    for label in ["robot 3's topic", "robot 3 on 2's topic", "garbage"] {
+        let i = net.injected(label);
+        // With a certificate of the swarm it reads the frames (reading is open to members)
+        // and puts on every tick.
+        assert!(
+            i["frames"].as_u64() > Some(0) && i["published"].as_u64() > Some(0),
+            "{label}: {i}"
+        );
+    }
+    let stats = check_hosts_and_bridges(&mut net);
+    let log = stats[0]["log"].as_str().unwrap_or_default().to_string();
+    eprintln!("base bridge with an intruder: {}", stats[0]);
+    // The denial is logged, naming the peer's certificate and the key.
+    let denial = log
+        .lines()
+        .find(|l| l.contains("access control: peer") && l.contains("agent/3/command"))
+        .unwrap_or_else(|| panic!("no denial logged: {log}"));
+    assert!(denial.contains("agent-2"), "{denial}");
+    assert!(
+        stats[0]["denied"].as_u64() > Some(0),
+        "access control counted: {}",
+        stats[0]
+    );
+    assert!(
+        stats[0]["refused_links"].as_u64() > Some(0),
+        "refused links counted: {}",
+        stats[0]
+    );
     let tag = net.tag.clone();
     drop(net);
     torn_down(&tag);

@@ -1,6 +1,7 @@
 //! Integration tests of the `puzzle` front command and the closed loop.
 
 mod calibrate;
+mod certs;
 mod cli;
 mod formation;
 mod hardware;
