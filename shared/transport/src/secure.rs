@@ -371,7 +371,9 @@ pub struct Refusals {
     /// Messages of a remote peer that its certificate's role may not send (puts, tokens),
     /// dropped on arrival by zenoh's access control.
     pub denied: u64,
-    /// Incoming links whose TLS handshake failed (no certificate, one of another CA, not TLS).
+    /// Incoming links whose TLS handshake failed (no certificate, one of another CA, not TLS),
+    /// and peers whose certificate of the swarm's CA names no role of the roster (linked, but
+    /// nothing they send gets through).
     pub refused_links: u64,
 }
 
