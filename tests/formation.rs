@@ -120,3 +120,52 @@ fn crowded_starts_form() {
         "only {formed} of {runs} crowded starts formed"
     );
 }
+
+/// Two robots latched flush side by side out in the open (a crowd's accident), both needed
+/// elsewhere in the goal: the schedule lets them go and they back off along their own headings,
+/// sliding past each other (sideways a unicycle cannot go, and a turn on the spot runs a corner
+/// into the neighbour), then dock. Same headings and opposite ones, a little askew.
+#[test]
+fn two_robots_latched_side_by_side_part_and_form() {
+    use puzzle_shared::Scenario;
+    for heading in [-0.78, -0.74, 2.36, 2.40] {
+        let text = format!(
+            r#"
+name = "side-by-side"
+[goal]
+layout = "line"
+n = 3
+[world]
+seed = 1
+time_limit_s = 120.0
+control_rate_hz = 100.0
+[[robot]]
+id = 1
+kind = "non-pilot"
+start = [0.0, 0.0, 0.0]
+[[robot]]
+id = 2
+kind = "non-pilot"
+start = [0.6, 0.5, -0.78]
+[[robot]]
+id = 3
+kind = "non-pilot"
+start = [0.6367, 0.5367, {heading}]
+"#
+        );
+        let scenario = Scenario::from_toml(&text, "side-by-side").expect("the scenario parses");
+        let mut sim = Simulation::new(&scenario).expect("it plans");
+        let summary = sim.run(|_| {});
+        assert!(
+            summary.formed && summary.coupling_breaks == 0,
+            "heading {heading}: {} of {} pairs, stalls {:?}",
+            summary.pairs_formed,
+            summary.pairs_goal,
+            summary.stalls
+        );
+        assert!(
+            summary.releases > 0,
+            "heading {heading}: the two latched and were let go"
+        );
+    }
+}

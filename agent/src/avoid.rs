@@ -196,6 +196,19 @@ pub fn guard_or_escape(
         .unwrap_or(g)
 }
 
+/// Whether robot `me`'s body is within [`GUARD_GAP`] of another's (touching it, or as good as).
+pub fn touches(me: &MoverBody<'_>, obstacles: &[Obstacle<'_>]) -> bool {
+    let r = me.profile.body.circumradius() + GUARD_GAP;
+    let mine = me.profile.body.outline_world(&me.pose);
+    obstacles.iter().any(|o| {
+        o.pose.distance(&me.pose) < r + o.profile.body.circumradius()
+            && puzzle_shared::geometry::polygon_distance(
+                &mine,
+                &o.profile.body.outline_world(&o.pose),
+            ) < GUARD_GAP
+    })
+}
+
 /// The contact guard's view of one tick (see [`guard`]): the mover's bodies relative to the
 /// steered point, the outlines of the bodies near enough to matter and the gap to them now,
 /// gathered once for every command tried against them.

@@ -37,6 +37,10 @@ const ASSEMBLY_BERTH: f64 = 0.25;
 const UNIT_BACK_OUT: f64 = 0.3;
 const UNIT_BACK_OUT_TICKS: u64 = 600;
 
+/// Below this cosine between a robot's heading and the way away from a robot it lets go of,
+/// the two stand side by side for backing off (see [`Schedule::back_off_goal`]).
+const SIDE_BY_SIDE: f64 = 0.5;
+
 /// Tuning of the schedule.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScheduleSettings {
@@ -168,12 +172,16 @@ pub struct Stall {
     /// The tick the pair stopped.
     pub tick: u64,
     /// `no progress` (the pose error did not shrink for `stall_ticks`), `timed out`,
-    /// `blocked` (both corridors) or `derailed` (coupled to something else on the way).
+    /// `blocked` (both corridors), `derailed` (coupled to something else on the way) or
+    /// `idle` (nothing executed; see [`Stall::why`]).
     pub reason: &'static str,
     /// The robot that takes over the mover's slot, if one was swapped in.
     pub swapped_with: Option<usize>,
-    /// The robots in the way (`blocked`).
+    /// The robots in the way (`blocked`); for `idle`, the robots letting go of another.
     pub blockers: Vec<usize>,
+    /// For `idle` (no pair executed for `stall_ticks` while pairs remain, reported for the
+    /// first pair the build order allows): why that pair could not start; empty otherwise.
+    pub why: &'static str,
 }
 
 /// What the schedule decided for one tick.
@@ -245,6 +253,11 @@ pub struct Schedule {
     unit_partner: Vec<Option<usize>>,
     /// Every pair that stopped without being done.
     stalls: Vec<Stall>,
+    /// `refusal[k]`: why pair `k` did not start on the last tick it was ready to be looked at
+    /// (see [`Schedule::watch_idle`]).
+    refusal: Vec<&'static str>,
+    /// The last tick a pair executed (or every pair was done).
+    active_tick: u64,
     /// `releasing[r]`: (the robot it caught, until when): misplaced robot `r` let go and backs
     /// away; its couplings are released (the world keeps them apart until they have
     /// separated), so C_conn leaves it out.
@@ -290,6 +303,8 @@ impl Schedule {
             pair_of_slot: Vec::new(),
             unit_partner: Vec::new(),
             stalls: Vec::new(),
+            refusal: vec![""; p],
+            active_tick: 0,
             releasing: vec![None; n],
             goal_contacts: HashSet::new(),
         }
@@ -478,6 +493,7 @@ impl Schedule {
         self.retries = vec![0; p];
         self.blocked_until = vec![0; p];
         self.yield_until = vec![0; p];
+        self.refusal = vec![""; p];
         self.held_ways.clear();
     }
 
@@ -550,6 +566,7 @@ impl Schedule {
                 reason: "blocked",
                 swapped_with: None,
                 blockers: blockers.clone(),
+                why: "",
             });
             self.blocked_until[e.pair] = tick + 300;
             self.held_ways.push((e, tick + 300));
@@ -610,6 +627,7 @@ impl Schedule {
         self.release_misplaced(poses, &conn, &comp, root, tick);
         self.release_strays(poses, &comp, root, tick);
         self.start_ready_pairs(poses, &comp, root, tick);
+        self.watch_idle(tick);
         self.make_room(poses, &comp, root, tick);
         self.directive(&comp, conn)
     }
@@ -682,6 +700,7 @@ impl Schedule {
                 reason,
                 swapped_with,
                 blockers: Vec::new(),
+                why: "",
             });
         }
     }
@@ -734,32 +753,26 @@ impl Schedule {
             if self.exec.len() >= self.settings.max_parallel {
                 break;
             }
-            if self.done[k]
-                || self.running(k)
-                || tick < self.blocked_until[k]
-                || (tick < self.yield_until[k] && !self.exec.is_empty())
-            {
+            if self.done[k] || self.running(k) {
+                continue;
+            }
+            if let Some(why) = self.not_yet(k, comp, tick) {
+                self.refusal[k] = why;
                 continue;
             }
             let (ra, rb) = self.pair_robots(k);
-            if comp[ra] == comp[rb] || self.releasing[ra].is_some() || self.releasing[rb].is_some()
-            {
-                continue;
-            }
-            // The build order: the pairs whose lanes this slot would obstruct go first.
-            if !self.plan.after[k].iter().all(|&j| self.done[j]) {
-                continue;
-            }
             // A unit's own pair, made wherever its lone pilot stands; once the pilot is in the
             // goal's assembly already (it started there, or coupled there), an ordinary dock.
             let unit = self.plan.unit_pair.get(k).copied().unwrap_or(false);
             if unit && !(comp[ra] == comp[root] || comp[rb] == comp[root]) {
-                if let Some(exec) = self.unit_dock(k, comp, tick) {
-                    self.exec.push(exec);
+                match self.unit_dock(k, comp, tick) {
+                    Some(exec) => self.exec.push(exec),
+                    None => self.refusal[k] = "no contact for the unit's dock",
                 }
                 continue;
             }
             if self.settings.grow_from_root && !anchored[comp[ra]] && !anchored[comp[rb]] {
+                self.refusal[k] = "neither side is anchored";
                 continue;
             }
             // The side holding the root never moves (the goal grows around it); otherwise the
@@ -772,6 +785,7 @@ impl Schedule {
                 self.choose_mover(ra, rb, comp)
             };
             let Some((mover, anchor)) = chosen else {
+                self.refusal[k] = "neither side may move";
                 continue;
             };
             // An assembly is a still anchor (of any number of pairs) or the mover of exactly
@@ -782,15 +796,18 @@ impl Schedule {
                     .any(|e| (movers && comp[e.mover] == c) || (anchors && comp[e.anchor] == c))
             };
             if in_use(comp[mover], true, true) || in_use(comp[anchor], true, false) {
+                self.refusal[k] = "an assembly of it is in another pair";
                 continue;
             }
             if self.kinds[mover] == RobotKind::Pilot && comp_size(comp, comp[mover]) == 1 {
-                if let Some(exec) = self.helper_for(k, mover, poses, comp, &placed, tick) {
-                    self.exec.push(exec);
+                match self.helper_for(k, mover, poses, comp, &placed, tick) {
+                    Some(exec) => self.exec.push(exec),
+                    None => self.refusal[k] = "no free non-pilot to carry its pilot",
                 }
                 continue;
             }
             if !assembly_ok && comp_size(comp, comp[mover]) > 1 {
+                self.refusal[k] = "its mover is an assembly";
                 continue;
             }
             // A pilot is carried: the non-pilot holding it leads (it pushes, the pilot's wheels
@@ -801,9 +818,11 @@ impl Schedule {
             // û, which the contact guard rolled out (a pilot-led assembly ground against a
             // waiting robot 515 times in one 64-robot run). The pair waits for a re-plan.
             if self.kinds[mover] == RobotKind::Pilot {
+                self.refusal[k] = "a pilot would lead its mover";
                 continue;
             }
             let Some(approach) = self.choose_lane(self.plan.slot_of[mover], &placed) else {
+                self.refusal[k] = "no lane into its slot is open";
                 continue;
             };
             self.clearing[mover] = None;
@@ -826,6 +845,64 @@ impl Schedule {
             self.busy[e.mover] = true;
             self.busy[e.anchor] = true;
         }
+    }
+
+    /// Why pair `k` (not done, not running) may not start this tick whoever would move: held
+    /// after a block or a stall, its two robots one assembly already, one of them letting go of
+    /// another, or the build order's earlier pairs (those whose lanes its slot would obstruct)
+    /// not done.
+    fn not_yet(&self, k: usize, comp: &[usize], tick: u64) -> Option<&'static str> {
+        let (ra, rb) = self.pair_robots(k);
+        if tick < self.blocked_until[k] || (tick < self.yield_until[k] && !self.exec.is_empty()) {
+            Some("held after a block or stall")
+        } else if comp[ra] == comp[rb] {
+            Some("its robots are one assembly already")
+        } else if self.releasing[ra].is_some() || self.releasing[rb].is_some() {
+            Some("a robot of it is letting go of another")
+        } else if !self.plan.after[k].iter().all(|&j| self.done[j]) {
+            Some("earlier pairs of the build order are not done")
+        } else {
+            None
+        }
+    }
+
+    /// The progress guarantee's last line: while pairs remain and none has executed for
+    /// `stall_ticks`, an `idle` stall names the first pair the build order allows and why it
+    /// could not start (a swarm that stood still for minutes used to end with no reason at
+    /// all: two robots letting go of each other again and again kept every pair after theirs
+    /// waiting). Reported once per `stall_ticks` of standing still.
+    fn watch_idle(&mut self, tick: u64) {
+        if !self.exec.is_empty() || self.done.iter().all(|&d| d) {
+            self.active_tick = tick;
+            return;
+        }
+        if tick.saturating_sub(self.active_tick) <= self.settings.stall_ticks {
+            return;
+        }
+        self.active_tick = tick;
+        let pending = |k: &usize| !self.done[*k];
+        let ready = |k: &usize| self.plan.after[*k].iter().all(|&j| self.done[j]);
+        let Some(k) = (0..self.plan.pairs.len())
+            .filter(pending)
+            .find(ready)
+            .or_else(|| (0..self.plan.pairs.len()).find(pending))
+        else {
+            return;
+        };
+        let (ra, rb) = self.pair_robots(k);
+        let blockers = (0..self.releasing.len())
+            .filter(|&r| self.releasing[r].is_some())
+            .collect();
+        self.stalls.push(Stall {
+            pair: k,
+            mover: ra,
+            anchor: rb,
+            tick,
+            reason: "idle",
+            swapped_with: None,
+            blockers,
+            why: self.refusal[k],
+        });
     }
 
     /// This tick's tasks and assemblies (and C_conn).
@@ -1035,13 +1112,29 @@ impl Schedule {
         }
     }
 
-    /// The non-pilot that carries pilot `r`: the other member of its two-robot assembly.
+    /// The non-pilot that carries pilot `r`: the other member of its two-robot assembly, or in
+    /// a larger one the non-pilot nearest it (in its goal slots: the assembly's robots stand in
+    /// the goal's shape). Leading with the pilot is never done (see `start_ready_pairs`), and
+    /// an assembly of three with its pilot at the pair's slot used to wait for a re-plan that
+    /// never came (a 16-robot line stood still for 230 s).
     fn carrier_of(&self, r: usize, comp: &[usize]) -> Option<usize> {
-        if self.kinds[r] != RobotKind::Pilot || comp_size(comp, comp[r]) != 2 {
+        if self.kinds[r] != RobotKind::Pilot || comp_size(comp, comp[r]) < 2 {
             return None;
         }
+        // (A robot the executed plan leaves out has no slot: it counts as farthest.)
+        let at = |o: usize| {
+            let slot = self
+                .plan
+                .slot_of
+                .get(o)
+                .and_then(|&s| self.goal.poses.get(s));
+            slot.map(Pose::position)
+        };
+        let from = at(r)?;
+        let far = |o: usize| at(o).map_or(f64::INFINITY, |p| (p - from).norm());
         (0..comp.len())
-            .find(|&o| o != r && comp[o] == comp[r] && self.kinds[o] == RobotKind::NonPilot)
+            .filter(|&o| o != r && comp[o] == comp[r] && self.kinds[o] == RobotKind::NonPilot)
+            .min_by(|&a, &b| far(a).total_cmp(&far(b)))
     }
 
     /// The non-pilot of the idle unit robot `r` belongs to: a two-robot assembly of a pilot and
@@ -1141,8 +1234,8 @@ impl Schedule {
         }
         for (r, other) in caught {
             self.releasing[r] = Some((other, tick + self.settings.clear_ticks));
-            let back = poses[r].position() + away_from(&poses[r], &poses[other]) * self.body.side;
-            self.clearing[r] = Some(([back.x, back.y], tick + self.settings.clear_ticks));
+            let back = self.back_off_goal(poses, r, other);
+            self.clearing[r] = Some((back, tick + self.settings.clear_ticks));
         }
     }
 
@@ -1177,10 +1270,39 @@ impl Schedule {
                 })
                 .expect("an assembly of two or more");
             self.releasing[r] = Some((other, tick + self.settings.clear_ticks));
-            let back = poses[r].position() + away_from(&poses[r], &poses[other]) * self.body.side;
-            self.clearing[r] = Some(([back.x, back.y], tick + self.settings.clear_ticks));
+            let back = self.back_off_goal(poses, r, other);
+            self.clearing[r] = Some((back, tick + self.settings.clear_ticks));
             self.waiting[r] = None;
         }
+    }
+
+    /// Where robot `r`, letting go of `other`, backs off to: a body length straight along its
+    /// own heading, forward or in reverse, whichever leads away from `other`. A lone robot
+    /// drives along its heading without turning; told to back away sideways (two robots
+    /// latched flush side by side), it had to turn on the spot against its neighbour, which
+    /// the contact guard forbids, and two released robots of a 144-cell polyomino stood so,
+    /// released again and again, for 670 s. Side by side, neither direction leads away: the
+    /// two slide past each other, the lower index forward along its heading and the other
+    /// the opposite way in the world (whatever its own heading is, so antiparallel
+    /// neighbours do not drive off together).
+    fn back_off_goal(&self, poses: &[Pose], r: usize, other: usize) -> [f64; 2] {
+        let (me, them) = (&poses[r], &poses[other]);
+        let h = me.heading();
+        let along = h.dot(&away_from(me, them));
+        let sign = if along.abs() >= SIDE_BY_SIDE {
+            along.signum()
+        } else {
+            let lead = if r < other { me } else { them };
+            let world = lead.heading() * if r < other { 1.0 } else { -1.0 };
+            let s = h.dot(&world);
+            if s.abs() < SIDE_BY_SIDE {
+                1.0
+            } else {
+                s.signum()
+            }
+        };
+        let back = me.position() + h * (sign * self.body.side);
+        [back.x, back.y]
     }
 
     /// Leaves the couplings of robots that are letting go out of C_conn until they are clear of

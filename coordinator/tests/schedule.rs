@@ -346,6 +346,80 @@ fn two_robots_coupled_by_accident_off_the_goal_let_go_and_back_apart() {
     }
 }
 
+/// Two robots latched flush side by side cannot back apart sideways (a unicycle has to turn
+/// first, and its neighbour is in the way): they slide past each other along their headings,
+/// in opposite directions whichever way each faces.
+#[test]
+fn two_robots_latched_side_by_side_slide_apart_along_their_headings() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
+    let starts = spread(&goal);
+    let live = [true; 4];
+    let far = Pose::new(0.0, 0.8, 0.0);
+    for beside in [
+        Pose::new(0.0, 0.05, 0.0),
+        Pose::new(0.0, 0.05, std::f64::consts::PI),
+    ] {
+        let mut s = schedule_with_root(&goal, &starts, 0);
+        let poses = [starts[0], starts[1], far, far.compose(&beside)];
+        let d = s.update(&poses, 0, &[], &live);
+        assert!(
+            d.conn
+                .iter()
+                .any(|c| c.a.min(c.b) == 2 && c.a.max(c.b) == 3),
+            "the two latch side by side: {:?}",
+            d.conn
+        );
+        let d = s.update(&poses, 1, &[], &live);
+        let mut moves = Vec::new();
+        for r in [2, 3] {
+            let Task::Clear { goal: g } = d.tasks[r] else {
+                panic!("robot {r} should back away: {:?}", d.tasks[r]);
+            };
+            let step = puzzle_shared::Vec2::new(g[0], g[1]) - poses[r].position();
+            let h = poses[r].heading();
+            assert!(
+                (step.x * h.y - step.y * h.x).abs() < 1e-9 && step.norm() > 0.04,
+                "robot {r} backs off along its own heading: step {step:?}, heading {h:?}"
+            );
+            moves.push(step);
+        }
+        assert!(
+            moves[0].dot(&moves[1]) < 0.0,
+            "the two slide past each other, not off together: {moves:?} (beside {beside:?})"
+        );
+    }
+}
+
+/// While pairs remain and nothing executes, the schedule says which pair waits and why: here
+/// two robots that latched onto each other out in the open never part (nobody moves in this
+/// test), so they let go again and again and the goal's pairs never start.
+#[test]
+fn a_swarm_where_nothing_executes_reports_the_waiting_pair_and_why() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 3 }, 0.05);
+    let starts = spread(&goal);
+    let settings = ScheduleSettings::default();
+    let mut s = schedule_with_root(&goal, &starts, 0);
+    let far = Pose::new(0.0, 0.8, 0.0);
+    let poses = [starts[0], far, far.compose(&Pose::new(0.05, 0.0, 0.0))];
+    let live = [true; 3];
+    for tick in 0..=settings.stall_ticks {
+        let d = s.update(&poses, tick, &[], &live);
+        assert!(movers(&d.tasks).is_empty(), "tick {tick}: {:?}", d.tasks);
+    }
+    assert!(s.stalls().is_empty(), "not yet: {:?}", s.stalls());
+    s.update(&poses, settings.stall_ticks + 1, &[], &live);
+    let [stall] = s.stalls() else {
+        panic!("one idle stall: {:?}", s.stalls());
+    };
+    assert_eq!(stall.reason, "idle");
+    assert_eq!(stall.why, "a robot of it is letting go of another");
+    assert!(
+        [stall.mover, stall.anchor].contains(&1),
+        "the waiting pair holds robot 1: {stall:?}"
+    );
+    assert_eq!(stall.blockers, vec![1, 2]);
+}
+
 /// A robot already moving (the crowd spreading out from the goal) that a blocked mover names
 /// steps off the mover's lane: that order outranks spreading out, or a robot sent out again
 /// every time its last order ran out is never free when it is asked.

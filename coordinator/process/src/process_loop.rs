@@ -127,7 +127,7 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             .role
             .directive(&frame.poses, tick, &self.blocked, &frame.live, &fallen);
         for st in &self.role.schedule.stalls()[stalls_before..] {
-            tracing::info!(tick = st.tick, pair = st.pair, mover = st.mover, reason = st.reason, swapped_with = ?st.swapped_with, "pair stalled; re-planned");
+            tracing::info!(tick = st.tick, pair = st.pair, mover = st.mover, reason = st.reason, why = st.why, swapped_with = ?st.swapped_with, "pair stalled; re-planned");
         }
         self.log_steps(tick);
         let msg = self.directive_message(&frame, &decision);
