@@ -6,7 +6,8 @@
 //! zenoh directly. Namespaces are made and removed by the test (a Drop guard, however it ends);
 //! without the rights (not root) the test says why and returns.
 
-use crate::util::{Proc, puzzle, scenario_path, stderr, stdout};
+use crate::util::{Proc, puzzle, scenario_path, shipped, stderr, stdout};
+use puzzleswarm::record::read::Recording;
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Child, Command, Output, Stdio};
@@ -43,6 +44,8 @@ struct Hosts {
     made: Vec<String>,
     hosts: Vec<Host>,
     procs: Vec<(String, Proc)>,
+    /// What each process that ended by itself logged, by label.
+    ended: Vec<(String, String)>,
     /// The swarm's certificate directory when its zenoh sessions speak TLS.
     tls: Option<std::path::PathBuf>,
 }
@@ -91,6 +94,7 @@ impl Hosts {
             made: Vec::new(),
             hosts: Vec::new(),
             procs: Vec::new(),
+            ended: Vec::new(),
             tls: None,
         };
         let switch = format!("{tag}s");
@@ -315,6 +319,13 @@ impl Hosts {
         ip(&["-n", ns, "link", "set", ns, "down"]).unwrap_or_else(|e| panic!("{e}"));
     }
 
+    /// Brings host `h`'s link back up after [`Hosts::cut`]: its zenoh sessions find the others
+    /// again by their connect retry, as after a cable plugged back in.
+    fn heal(&self, h: usize) {
+        let ns = &self.hosts[h].ns;
+        ip(&["-n", ns, "link", "set", ns, "up"]).unwrap_or_else(|e| panic!("{e}"));
+    }
+
     /// The world's JSON report once it ends (it must end with exit 0: formed).
     fn world_report(&mut self) -> Value {
         let o = self.take("world").output("world", PATIENCE);
@@ -328,6 +339,7 @@ impl Hosts {
         for label in ["coordinator", "agent 1", "agent 2", "agent 3", "agent 4"] {
             let o = self.take(label).output(label, PATIENCE);
             assert_eq!(o.status.code(), Some(0), "{label}: {}", stderr(&o));
+            self.ended.push((label.to_string(), stderr(&o)));
         }
     }
 
@@ -742,6 +754,215 @@ fn three_hosts_with_certificates_form_mesh4_in_lock_step_and_refuse_an_intruder(
         "refused links counted: {}",
         stats[0]
     );
+    let tag = net.tag.clone();
+    drop(net);
+    torn_down(&tag);
+}
+
+/// A robot's pose in a recorded pose frame, and whether the frame marks its agent alive.
+fn recorded_pose(json: &[u8], id: u32) -> ([f64; 2], bool) {
+    let v: Value = serde_json::from_slice(json).expect("a recorded frame is JSON");
+    let r = v["robots"]
+        .as_array()
+        .and_then(|rs| rs.iter().find(|r| r["id"].as_u64() == Some(u64::from(id))))
+        .unwrap_or_else(|| panic!("no robot {id} in {v}"));
+    let f = |k: &str| r[k].as_f64().expect("a number");
+    ([f("x"), f("y")], r["live"] == Value::Bool(true))
+}
+
+/// What the world's recording says of robot `id` around a cut: the tick of its last command
+/// before the world stopped hearing from it, then its poses from there until its agent is heard
+/// again (robot `id` is cut off somewhere between the ticks of `window`).
+struct Silence {
+    last_command: u64,
+    next_command: u64,
+    /// (tick, position, alive) of every frame from `last_command` to `next_command`.
+    frames: Vec<(u64, [f64; 2], bool)>,
+}
+
+fn silence_of(rec: &Recording, id: u32, window: (u64, u64)) -> Silence {
+    use puzzleswarm::record::json::Kind;
+    let commands: Vec<u64> = rec
+        .ticks
+        .iter()
+        .filter(|(_, ms)| {
+            ms.iter()
+                .any(|m| m.kind == Kind::Command && m.robot.map(|r| r.0) == Some(id))
+        })
+        .map(|(t, _)| *t)
+        .collect();
+    let last_command = commands
+        .iter()
+        .copied()
+        .filter(|&t| t <= window.1)
+        .max()
+        .unwrap_or_else(|| panic!("robot {id} never commanded before tick {}", window.1));
+    assert!(
+        last_command >= window.0,
+        "robot {id}'s commands stopped at tick {last_command}, before the cut (tick {} or later)",
+        window.0
+    );
+    let next_command = commands
+        .iter()
+        .copied()
+        .find(|&t| t > last_command)
+        .unwrap_or_else(|| panic!("robot {id} was never heard again after tick {last_command}"));
+    let frames = rec
+        .ticks
+        .range(last_command..=next_command)
+        .filter_map(|(t, ms)| {
+            let f = ms.iter().find(|m| m.kind == Kind::PoseFrame)?;
+            let (p, alive) = recorded_pose(&f.json, id);
+            Some((*t, p, alive))
+        })
+        .collect();
+    Silence {
+        last_command,
+        next_command,
+        frames,
+    }
+}
+
+/// Ticks the world's command watchdog lets a robot's last command drive it: 100 ms at the
+/// scenario's 100 Hz, one more for the tick it came in, one for the frame that shows the step.
+const WATCHDOG_TICKS: u64 = 12;
+
+/// Robot `id` stopped within the watchdog after its last command and stood still until its
+/// agent was heard again; returns how far it went after its last command, metres.
+fn check_stopped(s: &Silence, id: u32, v_max: f64) -> f64 {
+    let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let at_last = s.frames.first().expect("the last command's frame").1;
+    let stopped_at = s.last_command + WATCHDOG_TICKS;
+    let stopped = s
+        .frames
+        .iter()
+        .find(|f| f.0 >= stopped_at)
+        .unwrap_or_else(|| panic!("robot {id}: no frame {WATCHDOG_TICKS} ticks after its last"))
+        .1;
+    let coasted = dist(at_last, stopped);
+    // At most 100 ms of its top speed, and a tick of it more.
+    assert!(
+        coasted <= v_max * 0.11,
+        "robot {id} went {coasted} m after its last command (tick {})",
+        s.last_command
+    );
+    for (t, p, _) in s
+        .frames
+        .iter()
+        .filter(|f| f.0 > stopped_at && f.0 < s.next_command)
+    {
+        assert!(
+            dist(*p, stopped) < 1e-6,
+            "robot {id} moved at tick {t}, {} ticks after its last command",
+            t - s.last_command
+        );
+    }
+    coasted
+}
+
+/// The coordinator's tick in a status.
+fn tick_of(status: &Value) -> u64 {
+    status["tick"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no tick in {status}"))
+}
+
+fn left_out(status: &Value) -> Vec<u64> {
+    let l = status["left_out"].as_array().cloned().unwrap_or_default();
+    l.iter().filter_map(Value::as_u64).collect()
+}
+
+/// Partition and heal in real time: the second companion's link goes down while its robot
+/// drives and comes back once the others have formed the goal without it. The world's
+/// recording shows the robot stopped by the command watchdog; the coordinator's status, the
+/// reduced goal formed; the world's report, the whole goal formed with nothing restarted.
+#[test]
+fn a_partition_stops_the_robots_behind_it_the_rest_forms_and_after_the_heal_all_of_it() {
+    let Some(mut net) = hosts_or_skip('p') else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let record = dir.path().join("partition.mcap");
+    net.start_swarm(&["--record", &record.display().to_string()]);
+    let alive = |v: &Value, id: u64| robot(v, id)["alive"] == Value::Bool(true);
+    // The second companion is cut off while its robot 4 still drives to its first pair
+    // (mesh4's robot 4 docks in its first 4 s).
+    let before = net
+        .status_until(0, &[], |v| {
+            (1..=4).all(|id| alive(v, id)) && tick_of(v) >= 100
+        })
+        .unwrap_or_else(|e| panic!("every agent alive: {e}"));
+    net.cut(2);
+    let cut = Instant::now();
+    let just_after = net
+        .status_until(0, &[], |_| true)
+        .expect("status after the cut");
+    // The base host's coordinator plans the goal without robot 4, and robots 1, 2 and 3 form
+    // what is left of it.
+    let reduced = net
+        .status_until(0, &[], |v| {
+            !alive(v, 4) && left_out(v) == [4] && v["formed_without_left_out"] == Value::Bool(true)
+        })
+        .unwrap_or_else(|e| panic!("the goal without robot 4: {e}"));
+    let reduced_after = cut.elapsed();
+    assert_eq!(reduced["formed"], Value::Bool(false), "{reduced}");
+    net.heal(2);
+    let healed = Instant::now();
+    let back = net
+        .status_until(0, &[], |v| {
+            (1..=4).all(|id| alive(v, id)) && left_out(v).is_empty()
+        })
+        .unwrap_or_else(|e| panic!("robot 4 back: {e}"));
+    let back_after = healed.elapsed();
+    let v = net.world_report();
+    let formed_after = healed.elapsed();
+    assert_eq!(v["summary"]["formed"], Value::Bool(true), "{v}");
+    assert_eq!(v["summary"]["coupling_breaks"].as_u64(), Some(0), "{v}");
+    assert_eq!(v["clock"], Value::String("real-time".into()), "{v}");
+    let rec = Recording::open(&record).unwrap_or_else(|e| panic!("{}", e.message));
+    let s = shipped("mesh4");
+    let window = (tick_of(&before), tick_of(&just_after));
+    let silence = silence_of(&rec, 4, window);
+    // Nothing of its agent reached the world while the link was down.
+    assert!(
+        silence.next_command > tick_of(&reduced),
+        "robot 4 commanded at tick {} during the partition",
+        silence.next_command
+    );
+    let coasted = check_stopped(&silence, 4, s.profile(3).v_max);
+    // Robot 4 was driving when its link went down: its stop is the watchdog's doing.
+    assert!(coasted > 0.0, "robot 4 stood still at the cut");
+    let marked = silence.frames.iter().find(|f| !f.2).map(|f| f.0);
+    let marked = marked.unwrap_or_else(|| panic!("robot 4 never marked not alive"));
+    eprintln!(
+        "partition: status ticks {} before and {} after the cut; robot 4's last command at tick \
+         {}, {:.1} mm coasted, marked not alive at tick {marked}, heard again at tick {}; the \
+         goal without it formed {:.1} s after the cut (tick {}); after the heal it was alive in \
+         {:.1} s (tick {}), the whole goal formed in {:.1} s; missed commands {}",
+        window.0,
+        window.1,
+        silence.last_command,
+        coasted * 1e3,
+        silence.next_command,
+        reduced_after.as_secs_f64(),
+        tick_of(&reduced),
+        back_after.as_secs_f64(),
+        tick_of(&back),
+        formed_after.as_secs_f64(),
+        v["missed_commands"]
+    );
+    // Every agent ended with the goal formed (exit 0); the one behind the cut saw the world go,
+    // waited for it rather than leave, and saw it again.
+    check_hosts_and_bridges(&mut net);
+    let log = &net
+        .ended
+        .iter()
+        .find(|(l, _)| l == "agent 4")
+        .expect("ended")
+        .1;
+    let went = log.find("the world is not alive");
+    let back = log.find("the world is alive again");
+    assert!(went.is_some() && back > went, "agent 4: {log}");
     let tag = net.tag.clone();
     drop(net);
     torn_down(&tag);

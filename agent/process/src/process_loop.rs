@@ -120,9 +120,13 @@ impl<'a, 't> AgentLoop<'a, 't> {
         // A leader's û is read only while following it: its lead topic is subscribed when a
         // Follow task first names it (lock-step re-sends cover the tick that subscription may
         // miss), so N agents hold O(N) subscriptions, not N².
+        let mut ep = Endpoint::new(t, id.0, scenario_hash(s), cfg.spin);
+        // A world that goes away may be behind a partition: the agent waits for it to come back
+        // rather than leave (the world's command watchdog has stopped its robot meanwhile).
+        ep.world_return = cfg.world_return;
         Ok(Self {
             cfg,
-            ep: Endpoint::new(t, id.0, scenario_hash(s), cfg.spin),
+            ep,
             role: AgentRole::new(s, index),
             ids,
             index,

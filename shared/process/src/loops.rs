@@ -80,6 +80,11 @@ pub struct LoopSettings {
     pub stale_after: Duration,
     /// How often the coordinator publishes the swarm's status.
     pub status_every: Duration,
+    /// How long an agent keeps waiting for a world that was running and is no longer alive
+    /// before it leaves. A host cut off by a partition sees the world go (its zenoh lease runs
+    /// out) exactly as if it had died, and sees it again once the link is back: an agent that
+    /// left could not rejoin.
+    pub world_return: Duration,
 }
 
 /// Lock-step ticks that wait up to [`WARM_UP_TIMEOUT`] rather than the tick timeout: a process's
@@ -112,6 +117,7 @@ impl Default for LoopSettings {
             quorum_patience: Duration::from_secs(60),
             stale_after: Duration::from_millis(100),
             status_every: Duration::from_millis(200),
+            world_return: Duration::from_secs(60),
         }
     }
 }
@@ -154,6 +160,10 @@ pub struct Endpoint<'t> {
     /// checks (kept across waits: see [`await_event`]).
     pub world_checked: Instant,
     pub world_check_every: Duration,
+    /// How long a world that is no longer alive may stay away before [`await_event`] gives up
+    /// on it (zero: at the first check that misses it), and since when it is away.
+    pub world_return: Duration,
+    pub world_away_since: Option<Instant>,
     /// How long each receive polls before it blocks.
     pub spin: Duration,
 }
@@ -169,6 +179,8 @@ impl<'t> Endpoint<'t> {
             pending: None,
             world_checked: Instant::now(),
             world_check_every: WORLD_CHECK_MIN,
+            world_return: Duration::ZERO,
+            world_away_since: None,
             spin,
         }
     }
@@ -381,8 +393,8 @@ pub const WORLD_CHECK_MIN: Duration = Duration::from_millis(200);
 
 /// The waiting both loops share: events until `take` accepts one, or `patience` passes, or —
 /// once the world has been running (`watchers` is the number of processes that watch it like
-/// this one) — soon after it stops being alive (checked every 200 ms or, with hundreds of
-/// watchers, less often). `waiting` is called every few seconds while nothing is taken.
+/// this one) — once it has not been alive for the endpoint's `world_return` (zero: soon after
+/// it stops being alive; checked every 200 ms or, with hundreds of watchers, less often). `waiting` is called every few seconds while nothing is taken.
 pub fn await_event<T>(
     ep: &mut Endpoint<'_>,
     world_name: &str,
@@ -404,16 +416,9 @@ pub fn await_event<T>(
         if let Some(watchers) = watchers
             && begun.elapsed() > WORLD_CHECK_MIN
             && ep.world_checked.elapsed() > ep.world_check_every
+            && world_gone(ep, world_name, watchers)?
         {
-            let start = Instant::now();
-            let world_alive = ep.t.alive()?.iter().any(|n| n == world_name);
-            ep.world_checked = Instant::now();
-            ep.world_check_every = ep
-                .world_check_every
-                .max(start.elapsed() * 10 * watchers.max(1));
-            if !world_alive {
-                return Ok(None);
-            }
+            return Ok(None);
         }
         if said.elapsed() > Duration::from_secs(5) {
             waiting(begun.elapsed());
@@ -429,10 +434,66 @@ pub fn await_event<T>(
         if let Some(ev) = ep.next(until)?
             && let Some(t) = take(ep, ev)
         {
+            // What the world's ticks bring is news of the world, whether or not its name is
+            // listed again yet.
+            if let Some(since) = ep.world_away_since.take() {
+                world_back(since);
+            }
             return Ok(Some(t));
         }
     }
     Ok(None)
+}
+
+/// Checks that the world is alive; true when it is gone for good (away for longer than
+/// [`Endpoint::world_return`]), saying when it goes away and when it is back.
+fn world_gone(ep: &mut Endpoint<'_>, world_name: &str, watchers: u32) -> Result<bool, LoopError> {
+    let start = Instant::now();
+    let world_alive = ep.t.alive()?.iter().any(|n| n == world_name);
+    ep.world_checked = Instant::now();
+    ep.world_check_every = ep
+        .world_check_every
+        .max(start.elapsed() * 10 * watchers.max(1));
+    let was_away = ep.world_away_since;
+    let gone = world_gone_for_good(
+        &mut ep.world_away_since,
+        world_alive,
+        ep.world_checked,
+        ep.world_return,
+    );
+    match (was_away, ep.world_away_since) {
+        (None, Some(_)) if !gone => tracing::warn!(
+            waits_s = ep.world_return.as_secs(),
+            "the world is not alive; waiting for it to come back (a partition heals)"
+        ),
+        (Some(since), None) => world_back(since),
+        _ => {}
+    }
+    Ok(gone)
+}
+
+fn world_back(away_since: Instant) {
+    tracing::warn!(
+        away_s = away_since.elapsed().as_secs_f64(),
+        "the world is alive again"
+    );
+}
+
+/// Whether a world found `alive` (or not) by a check at `now` is gone for good: not alive for
+/// longer than `patience` since `away_since`, which this keeps (None while it is alive). With no
+/// patience the first check that misses it is the end.
+pub fn world_gone_for_good(
+    away_since: &mut Option<Instant>,
+    alive: bool,
+    now: Instant,
+    patience: Duration,
+) -> bool {
+    if alive {
+        *away_since = None;
+        return false;
+    }
+    let since = *away_since.get_or_insert(now);
+    now.duration_since(since) >= patience
 }
 
 /// Waits until `deadline` for a message of `tick` that `want` accepts, keeping other messages of
@@ -497,7 +558,7 @@ pub fn coordinator_reads_uhat(task: &Task, member: bool) -> bool {
 
 /// Waits for the directive of a tick after `after` (or a re-sent one of `after` itself, which
 /// asks for the last messages again), with when it came. None when nothing comes for `patience`,
-/// or soon after a world that was running stops being alive. Other messages go to `inbox`.
+/// or once a world that was running has not been alive for the endpoint's `world_return`. Other messages go to `inbox`.
 pub fn next_directive(
     ep: &mut Endpoint<'_>,
     world_name: &str,
@@ -534,4 +595,37 @@ pub fn next_directive(
             }
         },
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_world_away_is_gone_for_good_only_after_its_patience() {
+        let t0 = Instant::now();
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        let patience = Duration::from_secs(1);
+        let mut away = None;
+        assert!(!world_gone_for_good(&mut away, true, at(0), patience));
+        assert_eq!(away, None);
+        // Away: it may come back until the patience has passed since the first miss.
+        assert!(!world_gone_for_good(&mut away, false, at(200), patience));
+        assert_eq!(away, Some(at(200)));
+        assert!(!world_gone_for_good(&mut away, false, at(1100), patience));
+        // Back: the next absence counts from its own start.
+        assert!(!world_gone_for_good(&mut away, true, at(1150), patience));
+        assert_eq!(away, None);
+        assert!(!world_gone_for_good(&mut away, false, at(1400), patience));
+        assert!(!world_gone_for_good(&mut away, false, at(2399), patience));
+        assert!(world_gone_for_good(&mut away, false, at(2400), patience));
+    }
+
+    #[test]
+    fn without_patience_the_first_miss_is_the_end() {
+        let mut away = None;
+        let now = Instant::now();
+        assert!(!world_gone_for_good(&mut away, true, now, Duration::ZERO));
+        assert!(world_gone_for_good(&mut away, false, now, Duration::ZERO));
+    }
 }
