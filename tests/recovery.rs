@@ -276,6 +276,89 @@ fn kill_and_restart_an_agent(mut swarm: Swarm) {
     assert_eq!(summary["coupling_breaks"].as_u64(), Some(0));
 }
 
+/// mesh4's plan as (a, b) robot pairs, the root's first.
+fn plan_pairs() -> Vec<(u32, u32)> {
+    let o = puzzle(&[
+        "plan",
+        "--json",
+        &scenario_path("mesh4").display().to_string(),
+    ]);
+    let v: Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let robot = |end: &Value| end["robot"].as_u64().unwrap() as u32;
+    v["pairs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (robot(&p["a"]), robot(&p["b"])))
+        .collect()
+}
+
+/// In real time, the agents of robot 3 (the goal's root) and robot 4 are killed: the goal is
+/// re-grown from another root and robots 1 and 2 couple under it. That coupling is none of the
+/// full plan's pairs, so when the two agents come back the coordinator has robots 1 and 2 let go
+/// and back off, and the whole goal forms.
+#[test]
+fn the_goal_forms_after_the_agents_holding_its_root_come_back() {
+    let pairs = plan_pairs();
+    assert_eq!(pairs[0].0, 3, "robot 3 is mesh4's root: {pairs:?}");
+    assert!(
+        !pairs.iter().any(|&(a, b)| (a.min(b), a.max(b)) == (1, 2)),
+        "1-2 is none of the full plan's pairs: {pairs:?}"
+    );
+    let ids = mesh4_ids();
+    let lost = [3, 4];
+    let mut swarm = Swarm::new("recover-root", "mesh4").in_real_time();
+    swarm.start_all(&ids);
+    swarm.status_until("the run starting", |s| s["tick"].as_u64() > Some(50));
+    for id in lost {
+        swarm.kill(&format!("agent {id}"));
+    }
+
+    // Re-planned without both: robots 1 and 2, one pair, one assembly.
+    let reduced = swarm.status_until("the goal without robots 3 and 4 forming", |s| {
+        s["formed_without_left_out"] == Value::Bool(true)
+    });
+    assert_eq!(reduced["left_out"], serde_json::json!(lost));
+    assert_eq!(reduced["formed"], Value::Bool(false), "not the whole goal");
+    assert_eq!(
+        (
+            reduced["pairs_formed"].as_u64(),
+            reduced["pairs_goal"].as_u64()
+        ),
+        (Some(1), Some(1)),
+        "two robots: one pair"
+    );
+    for id in lost {
+        assert_eq!(
+            robot(&reduced, id)["alive"],
+            Value::Bool(false),
+            "{reduced}"
+        );
+    }
+    assert!(robot(&reduced, 1)["assembly"].is_u64(), "{reduced}");
+    assert_eq!(
+        robot(&reduced, 1)["assembly"],
+        robot(&reduced, 2)["assembly"],
+        "robots 1 and 2 coupled: {reduced}"
+    );
+
+    // Both come back: 1-2 is let go and the full plan's three pairs form.
+    for id in lost {
+        swarm.start(&format!("agent {id}"), "agent", &["--id", &id.to_string()]);
+    }
+    let report = swarm.world_report();
+    let summary = &report["summary"];
+    assert_eq!(summary["formed"], Value::Bool(true), "{report}");
+    assert_eq!(summary["pairs_formed"].as_u64(), Some(3));
+    assert_eq!(report["left_out"], serde_json::json!([]));
+    assert!(
+        summary["releases"].as_u64() >= Some(1),
+        "the 1-2 coupling was released: {summary}"
+    );
+    assert_eq!(summary["coupling_breaks"].as_u64(), Some(0), "{summary}");
+    assert_eq!(summary["collisions"].as_u64(), Some(0), "{summary}");
+}
+
 #[test]
 fn a_killed_coordinator_holds_the_clock_and_a_new_one_finishes() {
     let ids = mesh4_ids();
