@@ -9,6 +9,8 @@
 # usage: sudo benches/hosts.sh             (needs root: namespaces and mounts)
 # env:   PUZZLE=path/to/puzzle              (default: target/release/puzzle, built if missing)
 #        LOCKSTEP=1                          (lock-step instead of real time)
+#        TLS=1                               (zenoh over TLS between the hosts, with the
+#                                             certificates `puzzle certs` makes for them)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -65,15 +67,26 @@ on() {
 scenario="$PWD/scenarios/mesh4.toml"
 clock=()
 [ "${LOCKSTEP:-0}" = 1 ] && clock=(--lockstep)
-on 0 bridge0 bridge --listen tcp/10.77.0.1:7447 --json
-on 1 bridge1 bridge --listen tcp/10.77.0.2:7447 --connect tcp/10.77.0.1:7447 --json
+# Only what crosses hosts speaks zenoh (the bridges, agent 4): only they hold certificates.
+scheme=tcp
+tls=()
+if [ "${TLS:-0}" = 1 ]; then
+  scheme=tls
+  "$PUZZLE" certs --out "$work/certs" --robots 1-4 --host base=world,coordinator,1,2 \
+    --host companion-1=3 >/dev/null
+  tls=(--tls "$work/certs")
+fi
+on 0 bridge0 bridge --listen "$scheme/10.77.0.1:7447" --json "${tls[@]}" \
+  ${tls[0]:+--host-name base}
+on 1 bridge1 bridge --listen "$scheme/10.77.0.2:7447" --connect "$scheme/10.77.0.1:7447" --json \
+  "${tls[@]}" ${tls[0]:+--host-name companion-1}
 on 0 world world "$scenario" --json "${clock[@]}"
 on 0 coordinator coordinator "$scenario"
 on 0 agent1 agent "$scenario" --id 1
 on 0 agent2 agent "$scenario" --id 2
 on 1 agent3 agent "$scenario" --id 3
-on 2 agent4 agent "$scenario" --id 4 --transport zenoh --listen tcp/10.77.0.3:7447 \
-  --connect tcp/10.77.0.1:7447
+on 2 agent4 agent "$scenario" --id 4 --transport zenoh --listen "$scheme/10.77.0.3:7447" \
+  --connect "$scheme/10.77.0.1:7447" "${tls[@]}"
 # shellcheck disable=SC2154 # set by `on`
 wait "$pid_world" || true
 sleep 1

@@ -560,6 +560,42 @@ fn three_hosts_form_mesh4_in_real_time() {
     torn_down(&tag);
 }
 
+/// The real-time swarm of three hosts with certificates: zenoh over TLS between the hosts (mutual
+/// certificates, each role's access control), and `puzzle status` on the zenoh-only companion
+/// with the observer's certificate.
+#[test]
+fn three_hosts_with_certificates_form_mesh4_in_real_time() {
+    let Some(mut net) = hosts_or_skip('s') else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    make_certs(dir.path());
+    net.tls = Some(dir.path().to_path_buf());
+    net.start_swarm(&[]);
+    let every_host = |v: &Value| {
+        let robots = v["robots"].as_array().cloned().unwrap_or_default();
+        robots.len() == 4 && robots.iter().all(|r| r["host"].is_string())
+    };
+    let status = net
+        .status_until(2, &net.zenoh_flags(2, 0), every_host)
+        .unwrap_or_else(|e| panic!("no status over TLS with every host from companion-2: {e}"));
+    assert_eq!(robot(&status, 4)["host"], Value::String(LABELS[2].into()), "{status}");
+    assert_eq!(robot(&status, 3)["host"], Value::String(LABELS[1].into()), "{status}");
+    let v = net.world_report();
+    assert_eq!(v["summary"]["formed"], Value::Bool(true), "{v}");
+    assert_eq!(v["clock"], Value::String("real-time".into()), "{v}");
+    assert_eq!(v["summary"]["coupling_breaks"].as_u64(), Some(0), "{v}");
+    eprintln!(
+        "real time across hosts over TLS: latency by robot {}, missed commands {} \
+         (1, 2: base host; 3: bridged; 4: zenoh)",
+        v["latency_by_robot_us"], v["missed_commands"]
+    );
+    check_hosts_and_bridges(&mut net);
+    let tag = net.tag.clone();
+    drop(net);
+    torn_down(&tag);
+}
+
 /// The status entry of robot `id`.
 fn robot(status: &Value, id: u64) -> &Value {
     status["robots"]
