@@ -579,8 +579,16 @@ fn three_hosts_with_certificates_form_mesh4_in_real_time() {
     let status = net
         .status_until(2, &net.zenoh_flags(2, 0), every_host)
         .unwrap_or_else(|e| panic!("no status over TLS with every host from companion-2: {e}"));
-    assert_eq!(robot(&status, 4)["host"], Value::String(LABELS[2].into()), "{status}");
-    assert_eq!(robot(&status, 3)["host"], Value::String(LABELS[1].into()), "{status}");
+    assert_eq!(
+        robot(&status, 4)["host"],
+        Value::String(LABELS[2].into()),
+        "{status}"
+    );
+    assert_eq!(
+        robot(&status, 3)["host"],
+        Value::String(LABELS[1].into()),
+        "{status}"
+    );
     let v = net.world_report();
     assert_eq!(v["summary"]["formed"], Value::Bool(true), "{v}");
     assert_eq!(v["clock"], Value::String("real-time".into()), "{v}");
