@@ -533,10 +533,6 @@ fn three_hosts_form_mesh4_in_real_time() {
         ("3", "companion-1"),
         ("4", "companion-2"),
     ];
-    let every_host = |v: &Value| {
-        let robots = v["robots"].as_array().cloned().unwrap_or_default();
-        robots.len() == 4 && robots.iter().all(|r| r["host"].is_string())
-    };
     for (h, extra) in [(1, Vec::new()), (2, net.zenoh_flags(2, 0))] {
         let status = net.status_until(h, &extra, every_host);
         let status =
@@ -572,10 +568,6 @@ fn three_hosts_with_certificates_form_mesh4_in_real_time() {
     make_certs(dir.path());
     net.tls = Some(dir.path().to_path_buf());
     net.start_swarm(&[]);
-    let every_host = |v: &Value| {
-        let robots = v["robots"].as_array().cloned().unwrap_or_default();
-        robots.len() == 4 && robots.iter().all(|r| r["host"].is_string())
-    };
     let status = net
         .status_until(2, &net.zenoh_flags(2, 0), every_host)
         .unwrap_or_else(|e| panic!("no status over TLS with every host from companion-2: {e}"));
@@ -604,7 +596,13 @@ fn three_hosts_with_certificates_form_mesh4_in_real_time() {
     torn_down(&tag);
 }
 
-/// The status entry of robot `id`.
+/// Whether a status shows all four robots, each with the host its agent is on.
+fn every_host(v: &Value) -> bool {
+    let robots = v["robots"].as_array().cloned().unwrap_or_default();
+    robots.len() == 4 && robots.iter().all(|r| r["host"].is_string())
+}
+
+/// The status entry of robot `id` (or its entry in a pose frame).
 fn robot(status: &Value, id: u64) -> &Value {
     status["robots"]
         .as_array()
@@ -806,10 +804,7 @@ fn three_hosts_with_certificates_form_mesh4_in_lock_step_and_refuse_an_intruder(
 /// A robot's pose in a recorded pose frame, and whether the frame marks its agent alive.
 fn recorded_pose(json: &[u8], id: u32) -> ([f64; 2], bool) {
     let v: Value = serde_json::from_slice(json).expect("a recorded frame is JSON");
-    let r = v["robots"]
-        .as_array()
-        .and_then(|rs| rs.iter().find(|r| r["id"].as_u64() == Some(u64::from(id))))
-        .unwrap_or_else(|| panic!("no robot {id} in {v}"));
+    let r = robot(&v, u64::from(id));
     let f = |k: &str| r[k].as_f64().expect("a number");
     ([f("x"), f("y")], r["live"] == Value::Bool(true))
 }

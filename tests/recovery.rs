@@ -201,14 +201,7 @@ fn mesh4_ids() -> Vec<u32> {
 
 /// The robot that closes the last goal pair of mesh4's plan (it is still free early on).
 fn last_mover() -> u32 {
-    let o = puzzle(&[
-        "plan",
-        "--json",
-        &scenario_path("mesh4").display().to_string(),
-    ]);
-    let v: Value = serde_json::from_str(stdout(&o).trim()).unwrap();
-    let pairs = v["pairs"].as_array().unwrap();
-    pairs[pairs.len() - 1]["b"]["robot"].as_u64().unwrap() as u32
+    plan_pairs().last().expect("mesh4 has pairs").1
 }
 
 fn robot(status: &Value, id: u32) -> &Value {
@@ -241,17 +234,7 @@ fn kill_and_restart_an_agent(mut swarm: Swarm) {
     let reduced = swarm.status_until("the goal without the lost robot forming", |s| {
         s["formed_without_left_out"] == Value::Bool(true)
     });
-    assert_eq!(robot(&reduced, lost)["alive"], Value::Bool(false));
-    assert_eq!(reduced["left_out"], serde_json::json!([lost]));
-    assert_eq!(reduced["formed"], Value::Bool(false), "not the whole goal");
-    assert_eq!(
-        (
-            reduced["pairs_formed"].as_u64(),
-            reduced["pairs_goal"].as_u64()
-        ),
-        (Some(2), Some(2)),
-        "an L of three: two pairs"
-    );
+    check_reduced(&reduced, &[lost], 2, "an L of three: two pairs");
     let rest: Vec<u32> = ids.iter().copied().filter(|&id| id != lost).collect();
     for &id in &rest {
         assert!(robot(&reduced, id)["assembly"].is_u64(), "{reduced}");
@@ -274,6 +257,24 @@ fn kill_and_restart_an_agent(mut swarm: Swarm) {
     assert_eq!(summary["pairs_formed"].as_u64(), Some(3));
     assert_eq!(report["left_out"], serde_json::json!([]));
     assert_eq!(summary["coupling_breaks"].as_u64(), Some(0));
+}
+
+/// The coordinator's status once it has re-planned without the robots `lost`: they are not
+/// alive and left out, and what is left formed its `pairs` pairs (`what`), not the whole goal.
+fn check_reduced(reduced: &Value, lost: &[u32], pairs: u64, what: &str) {
+    for &id in lost {
+        assert_eq!(robot(reduced, id)["alive"], Value::Bool(false), "{reduced}");
+    }
+    assert_eq!(reduced["left_out"], serde_json::json!(lost));
+    assert_eq!(reduced["formed"], Value::Bool(false), "not the whole goal");
+    assert_eq!(
+        (
+            reduced["pairs_formed"].as_u64(),
+            reduced["pairs_goal"].as_u64()
+        ),
+        (Some(pairs), Some(pairs)),
+        "{what}"
+    );
 }
 
 /// mesh4's plan as (a, b) robot pairs, the root's first.
@@ -318,23 +319,7 @@ fn the_goal_forms_after_the_agents_holding_its_root_come_back() {
     let reduced = swarm.status_until("the goal without robots 3 and 4 forming", |s| {
         s["formed_without_left_out"] == Value::Bool(true)
     });
-    assert_eq!(reduced["left_out"], serde_json::json!(lost));
-    assert_eq!(reduced["formed"], Value::Bool(false), "not the whole goal");
-    assert_eq!(
-        (
-            reduced["pairs_formed"].as_u64(),
-            reduced["pairs_goal"].as_u64()
-        ),
-        (Some(1), Some(1)),
-        "two robots: one pair"
-    );
-    for id in lost {
-        assert_eq!(
-            robot(&reduced, id)["alive"],
-            Value::Bool(false),
-            "{reduced}"
-        );
-    }
+    check_reduced(&reduced, &lost, 1, "two robots: one pair");
     assert!(robot(&reduced, 1)["assembly"].is_u64(), "{reduced}");
     assert_eq!(
         robot(&reduced, 1)["assembly"],

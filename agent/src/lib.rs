@@ -200,8 +200,9 @@ impl Agent {
             pose: view.poses[self.index],
             profile: &self.profile,
         };
-        if avoid::touches(&body, &obstacles)
-            && let Some(u) = along_heading(goal, &body, self.settings.dock.v_creep)
+        // (The axis test first: it is a few products, the contact test every near outline.)
+        if let Some(u) = along_heading(goal, &body, self.settings.dock.v_creep)
+            && avoid::touches(&body, &obstacles)
         {
             return avoid::guard(u, &body.pose, &[body], &obstacles);
         }
@@ -384,17 +385,16 @@ impl Agent {
     }
 }
 
-/// Pure pursuit to `goal`, at least as fast as the dead band lets a wheel turn.
 /// A goal straight ahead or behind on the robot's own axis (within [`ON_AXIS`]), for a robot
 /// touching another: the schedule's order to back off a body length from a robot it let go
-/// of, which it gives along the robot's heading. Driven straight at `speed` (at least what the dead band lets a wheel
-/// turn), without turning: two robots latched flush side by side slide past each other so,
-/// where pursuit steered around the neighbour's bounding circle, turned a corner into it and
-/// stood so for good. `None` off the axis, farther than [`BACK_OFF_REACH`] (the crowd's own
-/// avoidance steers longer ways), or within 1 cm of the goal. (Taken for every short goal on
-/// the axis, touching or not, it stood robots spreading out still before a guard that the
-/// dynamic window would have steered around: 16-robot goals with pilots formed 22 of 32
-/// instead of 25.)
+/// of, which it gives along the robot's heading. Driven straight at `speed` (at least what the
+/// dead band lets a wheel turn), without turning: two robots latched flush side by side slide
+/// past each other so, where pursuit steered around the neighbour's bounding circle, turned a
+/// corner into it and stood so for good. `None` off the axis, farther than [`BACK_OFF_REACH`]
+/// (the crowd's own avoidance steers longer ways), or within 1 cm of the goal. (Taken for
+/// every short goal on the axis, touching or not, it stood robots spreading out still before a
+/// guard that the dynamic window would have steered around: 16-robot goals with pilots formed
+/// 22 of 32 instead of 25.)
 fn along_heading(goal: Vec2, body: &MoverBody<'_>, speed: f64) -> Option<[f64; 2]> {
     let to = goal - body.pose.position();
     let h = body.pose.heading();
@@ -415,6 +415,7 @@ const ON_AXIS: f64 = 0.01;
 /// The longest way driven straight so, metres (a back-off is a body length, 0.05).
 const BACK_OFF_REACH: f64 = 0.08;
 
+/// Pure pursuit to `goal`, at least as fast as the dead band lets a wheel turn.
 fn pursue_to(
     state: &mut dock::GotoState,
     params: &DockParams,

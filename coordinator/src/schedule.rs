@@ -859,11 +859,17 @@ impl Schedule {
             Some("its robots are one assembly already")
         } else if self.releasing[ra].is_some() || self.releasing[rb].is_some() {
             Some("a robot of it is letting go of another")
-        } else if !self.plan.after[k].iter().all(|&j| self.done[j]) {
+        } else if !self.order_allows(k) {
             Some("earlier pairs of the build order are not done")
         } else {
             None
         }
+    }
+
+    /// Whether the build order lets pair `k` start: the pairs whose lanes its slot would
+    /// obstruct are done.
+    fn order_allows(&self, k: usize) -> bool {
+        self.plan.after[k].iter().all(|&j| self.done[j])
     }
 
     /// The progress guarantee's last line: while pairs remain and none has executed for
@@ -880,12 +886,8 @@ impl Schedule {
             return;
         }
         self.active_tick = tick;
-        let pending = |k: &usize| !self.done[*k];
-        let ready = |k: &usize| self.plan.after[*k].iter().all(|&j| self.done[j]);
-        let Some(k) = (0..self.plan.pairs.len())
-            .filter(pending)
-            .find(ready)
-            .or_else(|| (0..self.plan.pairs.len()).find(pending))
+        // (`Plan::after` is acyclic, so some pair not done has every pair it waits for done.)
+        let Some(k) = (0..self.plan.pairs.len()).find(|&k| !self.done[k] && self.order_allows(k))
         else {
             return;
         };
@@ -1289,17 +1291,15 @@ impl Schedule {
         let (me, them) = (&poses[r], &poses[other]);
         let h = me.heading();
         let along = h.dot(&away_from(me, them));
+        // Side by side, the lower index leads forward; the other goes against the leader's
+        // heading (forward where the two headings are crosswise).
+        let against_leader = -h.dot(&them.heading());
         let sign = if along.abs() >= SIDE_BY_SIDE {
             along.signum()
+        } else if r < other || against_leader.abs() < SIDE_BY_SIDE {
+            1.0
         } else {
-            let lead = if r < other { me } else { them };
-            let world = lead.heading() * if r < other { 1.0 } else { -1.0 };
-            let s = h.dot(&world);
-            if s.abs() < SIDE_BY_SIDE {
-                1.0
-            } else {
-                s.signum()
-            }
+            against_leader.signum()
         };
         let back = me.position() + h * (sign * self.body.side);
         [back.x, back.y]

@@ -394,7 +394,8 @@ pub const WORLD_CHECK_MIN: Duration = Duration::from_millis(200);
 /// The waiting both loops share: events until `take` accepts one, or `patience` passes, or —
 /// once the world has been running (`watchers` is the number of processes that watch it like
 /// this one) — once it has not been alive for the endpoint's `world_return` (zero: soon after
-/// it stops being alive; checked every 200 ms or, with hundreds of watchers, less often). `waiting` is called every few seconds while nothing is taken.
+/// it stops being alive; checked every 200 ms or, with hundreds of watchers, less often).
+/// `waiting` is called every few seconds while nothing is taken.
 pub fn await_event<T>(
     ep: &mut Endpoint<'_>,
     world_name: &str,
@@ -558,7 +559,8 @@ pub fn coordinator_reads_uhat(task: &Task, member: bool) -> bool {
 
 /// Waits for the directive of a tick after `after` (or a re-sent one of `after` itself, which
 /// asks for the last messages again), with when it came. None when nothing comes for `patience`,
-/// or once a world that was running has not been alive for the endpoint's `world_return`. Other messages go to `inbox`.
+/// or once a world that was running has not been alive for the endpoint's `world_return`.
+/// Other messages go to `inbox`.
 pub fn next_directive(
     ep: &mut Endpoint<'_>,
     world_name: &str,
