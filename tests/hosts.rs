@@ -6,6 +6,7 @@
 //! zenoh directly. Namespaces are made and removed by the test (a Drop guard, however it ends);
 //! without the rights (not root) the test says why and returns.
 
+use crate::relay::{Impair, Relay};
 use crate::util::{Proc, puzzle, scenario_path, shipped, stderr, stdout};
 use puzzleswarm::record::read::Recording;
 use serde_json::Value;
@@ -225,6 +226,18 @@ impl Hosts {
     /// The whole swarm: bridges on the base and the first companion, then the world (with
     /// `world_flags`), the coordinator and the agents.
     fn start_swarm(&mut self, world_flags: &[&str]) {
+        let agent4 = self.zenoh_flags(2, 7447);
+        self.start_swarm_with(world_flags, &[], agent4);
+    }
+
+    /// [`Hosts::start_swarm`] with more endpoints for the base bridge to listen on and agent
+    /// 4's zenoh flags.
+    fn start_swarm_with(
+        &mut self,
+        world_flags: &[&str],
+        base_listen: &[String],
+        agent4: Vec<String>,
+    ) {
         let scenario = scenario_path("mesh4").display().to_string();
         let swarm = ["--swarm".to_string(), self.swarm.clone()];
         let args = |v: &[&str]| -> Vec<String> {
@@ -234,6 +247,9 @@ impl Hosts {
         };
         let (base, companion) = (self.endpoint(0), self.endpoint(1));
         let mut bridge = args(&["bridge", "--listen", &base, "--json"]);
+        for l in base_listen {
+            bridge.extend(["--listen".to_string(), l.clone()]);
+        }
         bridge.extend(self.tls_flags(Some(0)));
         self.start(0, "bridge 0", &bridge);
         let mut bridge = args(&[
@@ -255,7 +271,7 @@ impl Hosts {
             self.start(host, &format!("agent {id}"), &args(&agent));
         }
         let mut agent = args(&["agent", &scenario, "--id", "4", "--host-name", LABELS[2]]);
-        agent.extend(self.zenoh_flags(2, 7447));
+        agent.extend(agent4);
         self.start(2, "agent 4", &agent);
     }
 
@@ -1002,6 +1018,80 @@ fn a_partition_stops_the_robots_behind_it_the_rest_forms_and_after_the_heal_all_
     let went = log.find("the world is not alive");
     let back = log.find("the world is alive again");
     assert!(went.is_some() && back > went, "agent 4: {log}");
+    let tag = net.tag.clone();
+    drop(net);
+    torn_down(&tag);
+}
+
+/// A link with 5 ms of delay each way and 1 % loss (whole datagrams) between the zenoh-only
+/// companion and the base: agent 4 speaks zenoh over UDP to a relay on its own host, which
+/// holds and drops datagrams and passes the rest to the base bridge's UDP endpoint. The swarm
+/// forms mesh4 in real time all the same, and the world reports robot 4's missed commands.
+/// Loss starts once agent 4 is alive everywhere: zenoh does not send a lost declaration (a
+/// subscription, a liveliness token) again over UDP, so a session that lost one at its start
+/// would never carry that topic.
+#[test]
+fn a_link_with_delay_and_loss_still_forms_mesh4_in_real_time_and_its_misses_are_reported() {
+    let Some(mut net) = hosts_or_skip('d') else {
+        return;
+    };
+    let base_udp: std::net::SocketAddr = format!("{}:7448", net.hosts[0].address)
+        .parse()
+        .expect("an address");
+    let near: std::net::SocketAddr = "127.0.0.1:7470".parse().expect("an address");
+    let impair = Impair {
+        delay: Duration::from_millis(5),
+        loss: 0.01,
+        seed: 7,
+    };
+    let relay = Relay::start(&net.hosts[2].ns, near, base_udp, impair);
+    // Agent 4 listens on its host's loopback only: no peer can reach it but through the relay.
+    let agent4 = ["--transport", "zenoh", "--listen", "udp/127.0.0.1:7460"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(["--connect".to_string(), format!("udp/{near}")])
+        .collect();
+    net.start_swarm_with(&[], &[format!("udp/{base_udp}")], agent4);
+    let alive = |v: &Value| robot(v, 4)["alive"] == Value::Bool(true);
+    net.status_until(0, &[], alive)
+        .unwrap_or_else(|e| panic!("agent 4 never alive through the relay: {e}"));
+    relay.lose();
+    let v = net.world_report();
+    let [out, back] = relay.finish();
+    eprintln!(
+        "5 ms and 1 % loss: relay out {out:?}, back {back:?}; missed by robot {}; latency by robot {}",
+        v["missed_by_robot"], v["latency_by_robot_us"]
+    );
+    assert_eq!(v["summary"]["formed"], Value::Bool(true), "{v}");
+    assert_eq!(v["clock"], Value::String("real-time".into()), "{v}");
+    // Both ways went through the relay and lost some.
+    for (way, c) in [("out", out), ("back", back)] {
+        assert!(c.passed > 100 && c.dropped > 0, "{way}: {c:?}");
+    }
+    // Robot 4 drove to its slot (from (-0.12, -0.04), scenarios/mesh4.toml) on what came over
+    // the link.
+    let end = &v["summary"]["final_poses"][3];
+    let (x, y) = (end[0].as_f64().expect("x"), end[1].as_f64().expect("y"));
+    assert!((x + 0.12).hypot(y + 0.04) > 0.1, "robot 4 never moved: {v}");
+    // Two legs of 5 ms lie between a frame and robot 4's command for it.
+    let p50 = v["latency_by_robot_us"]["4"]["p50"]
+        .as_u64()
+        .expect("robot 4's latency");
+    assert!(
+        p50 >= 10_000,
+        "robot 4's commands came sooner than the link allows: {v}"
+    );
+    let missed = |id: &str| v["missed_by_robot"][id].as_u64().expect("misses by robot");
+    assert!(
+        missed("4") > 0,
+        "the lost and late commands of robot 4 are not counted: {v}"
+    );
+    assert_eq!(
+        v["missed_commands"].as_u64(),
+        Some(["1", "2", "3", "4"].iter().map(|id| missed(id)).sum()),
+        "{v}"
+    );
+    net.wait_for_the_rest();
     let tag = net.tag.clone();
     drop(net);
     torn_down(&tag);

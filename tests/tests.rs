@@ -10,6 +10,7 @@ mod pilots;
 mod processes;
 mod record;
 mod recovery;
+mod relay;
 mod runtime;
 mod scenarios;
 mod sequences;

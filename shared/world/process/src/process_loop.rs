@@ -19,6 +19,10 @@ use puzzle_transport::wire::{
 use puzzle_transport::{Transport, names};
 use std::time::{Duration, Instant};
 
+/// How many ticks' frame times the world keeps to time late commands by (160 ms at 100 Hz,
+/// past the 100 ms a command stays fresh).
+const SENT_KEPT: usize = 16;
+
 /// What the world process reports when it stops.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WorldReport {
@@ -30,12 +34,15 @@ pub struct WorldReport {
     /// Commands of a live agent that did not come in time for their tick (lock-step: within the
     /// timeout; real time: before the tick's step).
     pub missed_commands: u64,
+    /// The same per robot, by robot id (the robots behind a slow or lossy link stand out).
+    pub missed_by_robot: std::collections::BTreeMap<RobotId, u64>,
     /// Real time: ticks the world itself started more than one period late.
     pub overruns: u64,
     /// Seconds from the world's start to its first tick: its own set-up, then waiting for the
     /// other processes to be ready.
     pub startup_s: f64,
-    /// From a pose frame's publication to the world's receipt of a robot's command for it.
+    /// From a pose frame's publication to the world's receipt of a robot's command for it (one
+    /// that came after its tick too: the first for its tick, newer than any before).
     pub latency_us: Latency,
     /// The same per robot, by robot id (an agent on another host against one on this host).
     pub latency_by_robot_us: std::collections::BTreeMap<RobotId, Latency>,
@@ -122,6 +129,8 @@ struct WorldLoop<'a, 't, 'b> {
     ids: Vec<RobotId>,
     frames: String,
     missed: u64,
+    /// The same per robot (by index).
+    robot_missed: Vec<u64>,
     overruns: u64,
     latency: Vec<u64>,
     /// The same samples per robot (by index).
@@ -129,6 +138,9 @@ struct WorldLoop<'a, 't, 'b> {
     seen: Progress,
     /// The newest command of each robot and its tick (real time reuses it while it is fresh).
     newest: Vec<Option<(u64, Pwm)>>,
+    /// When the frames of the last [`SENT_KEPT`] ticks were sent: a command that comes after its
+    /// tick (real time, over a slow link) is timed from its own frame too.
+    sent_at: std::collections::VecDeque<(u64, Instant)>,
     /// Since when no coordinator has been alive (lock-step holds its clock meanwhile).
     coordinator_gone: Option<Instant>,
     trajectory: Trajectory,
@@ -211,6 +223,14 @@ pub fn run_world_on(
 }
 
 impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
+    /// Counts the commands of live agents that did not come for the tick, in all and per robot.
+    fn count_missed(&mut self, inbox: &TickInbox) {
+        for k in (0..self.ids.len()).filter(|&k| inbox.live[k] && inbox.pwm[k].is_none()) {
+            self.missed += 1;
+            self.robot_missed[k] += 1;
+        }
+    }
+
     fn new(
         s: &'a Scenario,
         t: &'t mut dyn Transport,
@@ -242,11 +262,13 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             ids,
             frames: names::world_poses(&cfg.swarm),
             missed: 0,
+            robot_missed: vec![0; s.robots.len()],
             overruns: 0,
             latency: Vec::new(),
             robot_latency: vec![Vec::new(); s.robots.len()],
             seen: Progress::default(),
             newest: vec![None; n],
+            sent_at: std::collections::VecDeque::with_capacity(SENT_KEPT),
             coordinator_gone: None,
             trajectory: Trajectory::default(),
             tapped: tapping.then(Vec::new),
@@ -337,10 +359,15 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             tick,
         };
         self.keep(&header, &frame);
+        let sent = Instant::now();
+        if self.sent_at.len() == SENT_KEPT {
+            self.sent_at.pop_front();
+        }
+        self.sent_at.push_back((tick, sent));
         Ok(TickInbox {
             tick,
             frame,
-            sent: Instant::now(),
+            sent,
             pwm: vec![None; self.ids.len()],
             directive_seen: false,
             live,
@@ -400,6 +427,15 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             }
         } else {
             self.ep.dropped.stale += 1;
+            // Late, but the first for its tick and newer than any before: timed from its own
+            // frame (the step already counted it missed).
+            let first = h.tick < tick && self.newest[k].is_none_or(|(t, _)| h.tick > t);
+            let sent = self.sent_at.iter().find(|(t, _)| *t == h.tick);
+            if let (true, Some((_, at))) = (first, sent) {
+                let us = at.elapsed().as_micros() as u64;
+                self.latency.push(us);
+                self.robot_latency[k].push(us);
+            }
         }
         if h.tick <= tick && self.newest[k].is_none_or(|(t, _)| h.tick >= t) {
             self.newest[k] = Some((h.tick, p));
@@ -483,6 +519,7 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             trajectory: self.trajectory,
             clock: self.cfg.clock,
             missed_commands: self.missed,
+            missed_by_robot: self.ids.iter().copied().zip(self.robot_missed).collect(),
             overruns: self.overruns,
             startup_s: (startup.as_secs_f64() * 1e3).round() / 1e3,
             latency_us: Latency::of(self.latency),
@@ -536,7 +573,7 @@ impl LockStep {
                     directive = inbox.directive_seen,
                     "lock-step tick timed out: these robots drive zero this tick"
                 );
-                w.missed += late.len() as u64;
+                w.count_missed(inbox);
                 return Ok(());
             }
             inbox.live.refresh(&mut *w.ep.t, &cfg.swarm, &w.ids)?;
@@ -620,10 +657,7 @@ impl RealTime {
     /// Counts the tick's missing commands, and restarts the clock from now when the world fell
     /// more than a period behind rather than step the missed ticks back to back.
     fn after_tick(&mut self, w: &mut WorldLoop<'_, '_, '_>, inbox: &TickInbox) {
-        let n = w.ids.len();
-        w.missed += (0..n)
-            .filter(|&k| inbox.live[k] && inbox.pwm[k].is_none())
-            .count() as u64;
+        w.count_missed(inbox);
         if Instant::now() > self.step_at(inbox.tick) + self.period {
             w.overruns += 1;
             self.t0 = Instant::now() - self.period.mul_f64((inbox.tick + 1) as f64);
