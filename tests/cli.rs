@@ -36,6 +36,53 @@ fn plan_json_follows_the_contract() {
     assert!(v["assignment_cost"].as_f64().unwrap() > 0.0);
 }
 
+/// A plan with a pilot beyond the root says which pair is the pilot's unit (a non-pilot docks to
+/// the pilot wherever it stands), in the table and the JSON; mesh4's lone pilot is the root.
+#[test]
+fn plan_names_the_unit_pairs_that_carry_pilots_in() {
+    let unit_pairs = |name: &str| {
+        let path = scenario_path(name).display().to_string();
+        let o = puzzle(&["plan", &path, "--json"]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+        let units: Vec<usize> = v["unit_pairs"]
+            .as_array()
+            .expect("unit_pairs")
+            .iter()
+            .map(|k| k.as_u64().expect("a pair index") as usize)
+            .collect();
+        (v, units, stdout(&puzzle(&["plan", &path])))
+    };
+    let (_, units, table) = unit_pairs("mesh4");
+    assert!(units.is_empty() && !table.contains("unit"), "{table}");
+    // mesh3x3: two pilots, the root one and one carried in by a neighbour.
+    let (v, units, table) = unit_pairs("mesh3x3");
+    assert_eq!(units.len(), 1, "{v}");
+    let pair = &v["pairs"][units[0]];
+    let kinds = std::fs::read_to_string(scenario_path("mesh3x3")).expect("the scenario");
+    let pilot = |id: u64| {
+        let robot = kinds
+            .split("[[robot]]")
+            .nth(id as usize)
+            .expect("the robot");
+        robot.contains("kind = \"pilot\"")
+    };
+    let (a, b) = (pair["a"]["robot"].as_u64(), pair["b"]["robot"].as_u64());
+    let (a, b) = (a.expect("a robot"), b.expect("a robot"));
+    assert!(
+        pilot(a) != pilot(b),
+        "a unit is a pilot and a non-pilot: {pair}"
+    );
+    let line = table
+        .lines()
+        .find(|l| l.trim_start().starts_with(&format!("{}:", units[0])))
+        .expect("the unit's line");
+    assert!(
+        line.contains("unit: made where the pilot stands"),
+        "{table}"
+    );
+}
+
 #[test]
 fn simulate_json_follows_the_contract_and_exits_zero_when_formed() {
     let o = puzzle(&["simulate", "--json"]);

@@ -12,6 +12,8 @@ pub fn run(a: &PlanArgs, out: &mut dyn Write) -> Result<i32, Failure> {
     let s = load_scenario(path)?;
     let p = plan_scenario(&s).map_err(|e| plan_failure(&scenario_label(path), e))?;
     let id = |r: usize| s.robots[r].id.0;
+    // A unit's own pair: a non-pilot docks to a pilot wherever it stands, and the two arrive as one.
+    let unit = |k: usize| p.unit_pair.get(k).copied().unwrap_or(false);
     if a.json {
         let v = json!({
             "assignment": (0..s.robots.len()).map(|r| json!({"robot": id(r), "slot": p.slot_of[r]})).collect::<Vec<_>>(),
@@ -21,6 +23,7 @@ pub fn run(a: &PlanArgs, out: &mut dyn Write) -> Result<i32, Failure> {
                 "b": {"robot": id(p.robot_of[g.slot_b]), "point": g.point_b},
                 "slot_distance": g.slot_distance,
             })).collect::<Vec<_>>(),
+            "unit_pairs": (0..p.pairs.len()).filter(|&k| unit(k)).collect::<Vec<_>>(),
             "mst_weight": p.mst_weight,
         });
         writeln!(out, "{v}").map_err(io)?;
@@ -58,12 +61,17 @@ pub fn run(a: &PlanArgs, out: &mut dyn Write) -> Result<i32, Failure> {
         for (k, g) in p.pairs.iter().enumerate() {
             writeln!(
                 out,
-                "  {k:>3}: robot {} point {} ↔ robot {} point {}  ({:.3} m)",
+                "  {k:>3}: robot {} point {} ↔ robot {} point {}  ({:.3} m){}",
                 id(p.robot_of[g.slot_a]),
                 g.point_a,
                 id(p.robot_of[g.slot_b]),
                 g.point_b,
-                g.slot_distance
+                g.slot_distance,
+                if unit(k) {
+                    "  unit: made where the pilot stands"
+                } else {
+                    ""
+                }
             )
             .map_err(io)?;
         }
