@@ -11,8 +11,8 @@
 //!    C_exec and become non-busy (Alg. 3's last loop). A done pair that falls apart is redone.
 //! 3. Goal pairs start in C_goal order, every one that may (Alg. 3's "all non-busy pairs"), with
 //!    changes from the paper measured in docs/formation.md: one side of a pair moves and the other
-//!    holds still (the root's side never moves; a lone pilot docks only once a helper holds it,
-//!    §VII-B); a pair waits for the pairs its slot would wall in (`Plan::after`, the build order
+//!    holds still (the root's side never moves; a lone pilot docks only once a helper or a tug
+//!    holds it, §VII-B); a pair waits for the pairs its slot would wall in (`Plan::after`, the build order
 //!    of `crate::order`); an assembly anchors any number of pairs and moves in at most one; two
 //!    movers' lanes never overlap; `max_parallel` caps the count.
 //! 4. The mover gets a `Dock` task toward its goal pose relative to its partner; the other members
@@ -141,6 +141,10 @@ pub struct Exec {
     pub approach: i8,
     /// Set when this is not the pair itself but its pilot's helper docking to the pilot first.
     pub helper: Option<Helper>,
+    /// Set when the mover is a tug pushing the pair's pilot in (see [`Schedule::tugs`]): the
+    /// pilot, and the tug's pose relative to it as they are coupled. The tug heads for that
+    /// pose relative to the pilot's goal pose, by the pilot's lane.
+    pub tugging: Option<(usize, Pose)>,
 }
 
 /// A pilot does not move on its own (§VII-B: its dead band and turning radius make fine
@@ -150,13 +154,14 @@ pub struct Exec {
 /// non-pilot's wheels doing the fine work (the paper's pilots move only coupled).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Helper {
-    /// The helper's goal slot, a neighbour of the pilot's.
+    /// The helper's goal slot, a neighbour of the pilot's (a tug's own, elsewhere).
     pub slot: usize,
     /// The helper's connection point that meets the pilot.
     pub point: usize,
     /// The pilot's connection point that `point` meets.
     pub pilot_point: usize,
-    /// The helper's goal pose relative to the pilot's, from their two slots in the goal.
+    /// The helper's goal pose relative to the pilot's, from their two slots in the goal (a
+    /// tug's: a body length behind the pilot or in front of it).
     pub relative: Pose,
 }
 
@@ -262,6 +267,10 @@ pub struct Schedule {
     /// away; its couplings are released (the world keeps them apart until they have
     /// separated), so C_conn leaves it out.
     releasing: Vec<Option<(usize, u64)>>,
+    /// `tugs[r]`: robot `r` holds a lone pilot at a point their slots do not meet at in the goal
+    /// (it docked to the pilot only to push it in, and lets go once the pilot is in): the pilot
+    /// and `r`'s pose relative to it. Found from the tick's couplings, every tick.
+    tugs: Vec<Option<(usize, Pose)>>,
     /// Every contact of the goal as (slot, point, slot, point), both ways round: whether a
     /// latched coupling is one the goal has, looked up per coupling per tick.
     goal_contacts: HashSet<(usize, usize, usize, usize)>,
@@ -306,6 +315,7 @@ impl Schedule {
             refusal: vec![""; p],
             active_tick: 0,
             releasing: vec![None; n],
+            tugs: vec![None; n],
             goal_contacts: HashSet::new(),
         }
         .with_derived()
@@ -623,6 +633,7 @@ impl Schedule {
                     || (c.a == rb && c.point_a == p.point_b && c.b == ra && c.point_b == p.point_a)
             });
         }
+        self.tugs = self.find_tugs(poses, &comp, root);
         self.retire_pairs(poses, &comp, root, tick);
         self.release_misplaced(poses, &conn, &comp, root, tick);
         self.release_strays(poses, &comp, root, tick);
@@ -821,7 +832,16 @@ impl Schedule {
                 self.refusal[k] = "a pilot would lead its mover";
                 continue;
             }
-            let Some(approach) = self.choose_lane(self.plan.slot_of[mover], &placed) else {
+            // A tug pushes its pilot in by the pilot's lane, from the side it holds it on.
+            let tugging = self.tugs[mover];
+            let (lane, only) = match tugging {
+                Some((pilot, rel)) => (
+                    self.plan.slot_of[pilot],
+                    Some(if rel.x < 0.0 { 1 } else { -1 }),
+                ),
+                None => (self.plan.slot_of[mover], None),
+            };
+            let Some(approach) = self.choose_lane(lane, &placed, only) else {
                 self.refusal[k] = "no lane into its slot is open";
                 continue;
             };
@@ -837,6 +857,7 @@ impl Schedule {
                 best_tick: tick,
                 approach,
                 helper: None,
+                tugging,
             });
         }
         // Alg. 3's busy: the robots of the pairs in C_exec (an anchor may serve several).
@@ -859,6 +880,8 @@ impl Schedule {
             Some("its robots are one assembly already")
         } else if self.releasing[ra].is_some() || self.releasing[rb].is_some() {
             Some("a robot of it is letting go of another")
+        } else if self.tugs[ra].is_some() || self.tugs[rb].is_some() {
+            Some("a robot of it is pushing a pilot in")
         } else if !self.order_allows(k) {
             Some("earlier pairs of the build order are not done")
         } else {
@@ -966,14 +989,14 @@ impl Schedule {
             let p = self.plan.pairs[e.pair];
             let (ra, _) = self.pair_robots(e.pair);
             // The mover leads its assembly: its goal pose relative to the anchor's robot. (A
-            // carrier leads its pilot; the pair's own points share their sides' normals.)
-            let (mover_point, anchor_slot, anchor_point) = if comp[e.mover] == comp[ra] {
-                (p.point_a, p.slot_b, p.point_b)
+            // carrier or a tug leads its pilot; the pair's own points share their sides'
+            // normals.)
+            let (mover_point, anchor_point) = if comp[e.mover] == comp[ra] {
+                (p.point_a, p.point_b)
             } else {
-                (p.point_b, p.slot_a, p.point_a)
+                (p.point_b, p.point_a)
             };
-            let mover_slot = self.plan.slot_of[e.mover];
-            let relative = self.goal.poses[anchor_slot].relative(&self.goal.poses[mover_slot]);
+            let relative = self.relative_to_anchor(e);
             tasks[e.mover] = Task::Dock {
                 pair: e.pair,
                 partner: e.anchor,
@@ -1001,7 +1024,7 @@ impl Schedule {
     /// The lane a mover into `slot` arrives by (with its unit's other slot, if any): one no
     /// placed slot obstructs, whose strip overlaps no executing mover's, the build order's own
     /// lane first. `None`: none now.
-    fn choose_lane(&self, slot: usize, placed: &[bool]) -> Option<i8> {
+    fn choose_lane(&self, slot: usize, placed: &[bool], only: Option<i8>) -> Option<i8> {
         let half_body = self.body.side / 2.0;
         let half_w = half_body + self.settings.lane_margin;
         let strips = |s: usize, a: i8| -> Vec<Vec<puzzle_shared::Vec2>> {
@@ -1014,25 +1037,28 @@ impl Schedule {
             .exec
             .iter()
             .filter(|e| e.helper.is_none())
-            .flat_map(|e| strips(self.plan.slot_of[e.mover], e.approach))
+            .flat_map(|e| strips(self.lane_slot(e), e.approach))
             .collect();
         let planned = self.plan.approach.get(slot).copied().unwrap_or(1);
         let planned = if planned == 0 { 1 } else { planned };
         let cells = self.cells_of(slot);
-        [planned, -planned].into_iter().find(|&a| {
-            let k = usize::from(a < 0);
-            let free = cells.iter().all(|&c| {
-                self.plan
-                    .lanes
-                    .get(c)
-                    .is_none_or(|l| l[k].iter().all(|&t| !placed[t] || cells.contains(&t)))
-            });
-            free && strips(slot, a).iter().all(|mine| {
-                busy.iter().all(|b| {
-                    puzzle_shared::geometry::penetration(mine, b).is_none_or(|d| d <= 1e-9)
+        [planned, -planned]
+            .into_iter()
+            .filter(|&a| only.is_none_or(|o| o == a))
+            .find(|&a| {
+                let k = usize::from(a < 0);
+                let free = cells.iter().all(|&c| {
+                    self.plan
+                        .lanes
+                        .get(c)
+                        .is_none_or(|l| l[k].iter().all(|&t| !placed[t] || cells.contains(&t)))
+                });
+                free && strips(slot, a).iter().all(|mine| {
+                    busy.iter().all(|b| {
+                        puzzle_shared::geometry::penetration(mine, b).is_none_or(|d| d <= 1e-9)
+                    })
                 })
             })
-        })
     }
 
     /// A helper for the lone pilot `pilot` whose pair `k` is due: the free non-pilot of a
@@ -1047,7 +1073,7 @@ impl Schedule {
         tick: u64,
     ) -> Option<Exec> {
         let p = self.plan.slot_of[pilot];
-        let (r, contact) = (0..self.goal.len())
+        let helper = (0..self.goal.len())
             .filter(|&t| t != p && !placed[t])
             // Placed together with the pilot, the helper's slot must be one the build order
             // allows right after the pilot's: every pair it waits for done, but the pilot's.
@@ -1058,19 +1084,91 @@ impl Schedule {
             .filter_map(|t| {
                 let c = *self.goal.contacts_between(&self.body, t, p).first()?;
                 let r = self.plan.robot_of[t];
-                let free = self.kinds[r] == RobotKind::NonPilot
-                    && self.live[r]
-                    && self.in_goal[r]
-                    && comp_size(comp, comp[r]) == 1
-                    && !self.exec.iter().any(|e| e.mover == r || e.anchor == r);
-                free.then_some((r, c))
+                self.free_to_carry(r, comp).then_some((r, c))
             })
             .min_by(|a, b| {
                 poses[a.0]
                     .distance(&poses[pilot])
                     .total_cmp(&poses[b.0].distance(&poses[pilot]))
-            })?;
-        Some(self.dock_to_pilot(k, r, pilot, &contact, tick))
+            });
+        // Beside the pilot, a helper cannot steer the two (pushed from its side, the pilot's
+        // stopped wheels turn the pair toward it whatever the helper does): a tug pushes it in
+        // from behind or in front instead, where one is free.
+        let beside = |c: &puzzle_shared::goal::GoalContact| {
+            let q = self.goal.poses[p].relative(&self.goal.poses[c.a]);
+            q.y.abs() >= 0.25 * q.x.abs()
+        };
+        match helper {
+            Some((r, c)) if !beside(&c) => Some(self.dock_to_pilot(k, r, pilot, &c, tick)),
+            side => self
+                .tug_for(k, pilot, poses, comp, placed, tick)
+                .or_else(|| side.map(|(r, c)| self.dock_to_pilot(k, r, pilot, &c, tick))),
+        }
+    }
+
+    /// A tug for the lone `pilot` of pair `k`: the free non-pilot nearest the pilot's back (its
+    /// lane is behind it: it arrives driving forward) or front, whose own slot is not placed
+    /// yet, docking to it there. Once the pilot is in, the tug's coupling is none of the goal's
+    /// and it lets go (`release_misplaced`).
+    fn tug_for(
+        &self,
+        k: usize,
+        pilot: usize,
+        poses: &[Pose],
+        comp: &[usize],
+        placed: &[bool],
+        tick: u64,
+    ) -> Option<Exec> {
+        let ps = self.plan.slot_of[pilot];
+        let ahead = if self.plan.approach.get(ps).copied().unwrap_or(1) < 0 {
+            1.0
+        } else {
+            -1.0
+        };
+        let rel = Pose::new(ahead * self.body.side, 0.0, 0.0);
+        let (point, pilot_point, _) = *puzzle_shared::goal::coincident_points(
+            &self.body,
+            &rel,
+            &Pose::new(0.0, 0.0, 0.0),
+            puzzle_shared::goal::COINCIDENT_TOL,
+        )
+        .first()?;
+        let at = poses[pilot].compose(&rel);
+        let tug = (0..comp.len())
+            .filter(|&r| {
+                let unplaced = |&s: &usize| s < placed.len() && !placed[s];
+                self.free_to_carry(r, comp)
+                    && self.releasing[r].is_none()
+                    && self.plan.slot_of.get(r).is_some_and(unplaced)
+            })
+            .min_by(|&a, &b| poses[a].distance(&at).total_cmp(&poses[b].distance(&at)))?;
+        let mut exec = self.dock_to_pilot(
+            k,
+            tug,
+            pilot,
+            &puzzle_shared::goal::GoalContact {
+                a: self.plan.slot_of[tug],
+                point_a: point,
+                b: ps,
+                point_b: pilot_point,
+                distance: 0.0,
+            },
+            tick,
+        );
+        if let Some(h) = exec.helper.as_mut() {
+            h.relative = rel;
+        }
+        Some(exec)
+    }
+
+    /// Whether robot `r` may go and hold a lone pilot: a live non-pilot of the goal, alone and in
+    /// no pair now.
+    fn free_to_carry(&self, r: usize, comp: &[usize]) -> bool {
+        self.kinds[r] == RobotKind::NonPilot
+            && self.live[r]
+            && self.in_goal[r]
+            && comp_size(comp, comp[r]) == 1
+            && !self.exec.iter().any(|e| e.mover == r || e.anchor == r)
     }
 
     /// Robot `mover` docking to the lone `pilot` where it stands (pair `k` of the plan), by the
@@ -1093,6 +1191,7 @@ impl Schedule {
             best_error: f64::INFINITY,
             best_tick: tick,
             approach: 0,
+            tugging: None,
             helper: Some(Helper {
                 slot: c.a,
                 point: c.point_a,
@@ -1345,10 +1444,55 @@ impl Schedule {
         if let Some(h) = e.helper {
             return poses[e.anchor].compose(&h.relative);
         }
-        let slot = self.plan.slot_of[e.mover];
-        let anchor_slot = self.plan.slot_of[e.anchor];
-        let relative = self.goal.poses[anchor_slot].relative(&self.goal.poses[slot]);
-        poses[e.anchor].compose(&relative)
+        poses[e.anchor].compose(&self.relative_to_anchor(e))
+    }
+
+    /// A pair's mover's goal pose relative to its anchor's: from their slots, or for a tug
+    /// from its pilot's slot and how it holds the pilot.
+    fn relative_to_anchor(&self, e: &Exec) -> Pose {
+        let anchor = &self.goal.poses[self.plan.slot_of[e.anchor]];
+        match e.tugging {
+            Some((pilot, rel)) => anchor
+                .relative(&self.goal.poses[self.plan.slot_of[pilot]])
+                .compose(&rel),
+            None => anchor.relative(&self.goal.poses[self.plan.slot_of[e.mover]]),
+        }
+    }
+
+    /// The slot whose lane a pair's mover arrives by: its own, or a tug's pilot's.
+    fn lane_slot(&self, e: &Exec) -> usize {
+        let r = e.tugging.map_or(e.mover, |(pilot, _)| pilot);
+        self.plan.slot_of[r]
+    }
+
+    /// [`Schedule::tugs`] from the tick's assemblies: every non-pilot off the root's assembly
+    /// that holds a lone pilot (an assembly of the two) more than a centimetre from where its
+    /// goal slot lies from the pilot's.
+    fn find_tugs(&self, poses: &[Pose], comp: &[usize], root: usize) -> Vec<Option<(usize, Pose)>> {
+        let n = comp.len();
+        (0..n)
+            .map(|r| {
+                if self.kinds[r] != RobotKind::NonPilot
+                    || comp[r] == comp[root]
+                    || comp_size(comp, comp[r]) != 2
+                {
+                    return None;
+                }
+                let p = (0..n).find(|&o| o != r && comp[o] == comp[r])?;
+                if self.kinds[p] != RobotKind::Pilot {
+                    return None;
+                }
+                let rel = poses[p].relative(&poses[r]);
+                let slot = |x: usize| {
+                    self.plan
+                        .slot_of
+                        .get(x)
+                        .and_then(|&s| self.goal.poses.get(s))
+                };
+                let goal_rel = slot(p)?.relative(slot(r)?);
+                ((rel.position() - goal_rel.position()).norm() > 0.01).then_some((p, rel))
+            })
+            .collect()
     }
 
     /// The progress watchdog: each mover's distance to its goal pose (relative to its partner).
