@@ -7,7 +7,7 @@
 //! without the rights (not root) the test says why and returns.
 
 use crate::relay::{Impair, Relay};
-use crate::util::{Proc, puzzle, scenario_path, shipped, stderr, stdout};
+use crate::util::{Proc, puzzle, scenario_path, shipped, status_robot, stderr, stdout};
 use puzzleswarm::record::read::Recording;
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Read};
@@ -378,6 +378,13 @@ impl Hosts {
         stats
     }
 
+    /// Removes the hosts (the guard's teardown, at once) and checks that nothing of them is left.
+    fn finish(self) {
+        let tag = self.tag.clone();
+        drop(self);
+        torn_down(&tag);
+    }
+
     /// The swarm's iceoryx2 directory on host `h`, seen from outside its mount namespace.
     fn ice_root(&self, h: usize) -> std::path::PathBuf {
         std::path::PathBuf::from(format!(
@@ -530,9 +537,7 @@ fn three_hosts_form_mesh4_in_lock_step_as_simulate_does() {
         );
     }
     check_hosts_and_bridges(&mut net);
-    let tag = net.tag.clone();
-    drop(net);
-    torn_down(&tag);
+    net.finish();
 }
 
 #[test]
@@ -567,9 +572,7 @@ fn three_hosts_form_mesh4_in_real_time() {
         v["latency_by_robot_us"]
     );
     check_hosts_and_bridges(&mut net);
-    let tag = net.tag.clone();
-    drop(net);
-    torn_down(&tag);
+    net.finish();
 }
 
 /// The real-time swarm of three hosts with certificates: zenoh over TLS between the hosts (mutual
@@ -588,12 +591,12 @@ fn three_hosts_with_certificates_form_mesh4_in_real_time() {
         .status_until(2, &net.zenoh_flags(2, 0), every_host)
         .unwrap_or_else(|e| panic!("no status over TLS with every host from companion-2: {e}"));
     assert_eq!(
-        robot(&status, 4)["host"],
+        status_robot(&status, 4)["host"],
         Value::String(LABELS[2].into()),
         "{status}"
     );
     assert_eq!(
-        robot(&status, 3)["host"],
+        status_robot(&status, 3)["host"],
         Value::String(LABELS[1].into()),
         "{status}"
     );
@@ -607,9 +610,7 @@ fn three_hosts_with_certificates_form_mesh4_in_real_time() {
         v["latency_by_robot_us"], v["missed_commands"]
     );
     check_hosts_and_bridges(&mut net);
-    let tag = net.tag.clone();
-    drop(net);
-    torn_down(&tag);
+    net.finish();
 }
 
 /// Whether a status shows all four robots, each with the host its agent is on.
@@ -619,12 +620,6 @@ fn every_host(v: &Value) -> bool {
 }
 
 /// The status entry of robot `id` (or its entry in a pose frame).
-fn robot(status: &Value, id: u64) -> &Value {
-    status["robots"]
-        .as_array()
-        .and_then(|rs| rs.iter().find(|r| r["id"].as_u64() == Some(id)))
-        .unwrap_or_else(|| panic!("no robot {id} in {status}"))
-}
 
 #[test]
 fn a_host_that_vanishes_takes_its_agent_s_liveness_with_it() {
@@ -632,7 +627,7 @@ fn a_host_that_vanishes_takes_its_agent_s_liveness_with_it() {
         return;
     };
     net.start_swarm(&[]);
-    let alive = |v: &Value, id: u64| robot(v, id)["alive"] == Value::Bool(true);
+    let alive = |v: &Value, id: u64| status_robot(v, id)["alive"] == Value::Bool(true);
     let all_alive = |v: &Value| (1..=4).all(|id| alive(v, id));
     net.status_until(0, &[], all_alive)
         .unwrap_or_else(|e| panic!("every agent alive on the base host: {e}"));
@@ -647,9 +642,7 @@ fn a_host_that_vanishes_takes_its_agent_s_liveness_with_it() {
             assert!(alive(&v, id), "robot {id} from host {h}: {v}");
         }
     }
-    let tag = net.tag.clone();
-    drop(net);
-    torn_down(&tag);
+    net.finish();
 }
 
 /// `puzzle certs` for mesh4's hosts into `dir`: the base host's bridge speaks for the world,
@@ -812,15 +805,13 @@ fn three_hosts_with_certificates_form_mesh4_in_lock_step_and_refuse_an_intruder(
         "refused links counted: {}",
         stats[0]
     );
-    let tag = net.tag.clone();
-    drop(net);
-    torn_down(&tag);
+    net.finish();
 }
 
 /// A robot's pose in a recorded pose frame, and whether the frame marks its agent alive.
 fn recorded_pose(json: &[u8], id: u32) -> ([f64; 2], bool) {
     let v: Value = serde_json::from_slice(json).expect("a recorded frame is JSON");
-    let r = robot(&v, u64::from(id));
+    let r = status_robot(&v, u64::from(id));
     let f = |k: &str| r[k].as_f64().expect("a number");
     ([f("x"), f("y")], r["live"] == Value::Bool(true))
 }
@@ -939,7 +930,7 @@ fn a_partition_stops_the_robots_behind_it_the_rest_forms_and_after_the_heal_all_
     let dir = tempfile::tempdir().expect("a temporary directory");
     let record = dir.path().join("partition.mcap");
     net.start_swarm(&["--record", &record.display().to_string()]);
-    let alive = |v: &Value, id: u64| robot(v, id)["alive"] == Value::Bool(true);
+    let alive = |v: &Value, id: u64| status_robot(v, id)["alive"] == Value::Bool(true);
     // The second companion is cut off while its robot 4 still drives to its first pair
     // (mesh4's robot 4 docks in its first 4 s).
     let before = net
@@ -1018,9 +1009,7 @@ fn a_partition_stops_the_robots_behind_it_the_rest_forms_and_after_the_heal_all_
     let went = log.find("the world is not alive");
     let back = log.find("the world is alive again");
     assert!(went.is_some() && back > went, "agent 4: {log}");
-    let tag = net.tag.clone();
-    drop(net);
-    torn_down(&tag);
+    net.finish();
 }
 
 /// A link with 5 ms of delay each way and 1 % loss (whole datagrams) between the zenoh-only
@@ -1052,7 +1041,7 @@ fn a_link_with_delay_and_loss_still_forms_mesh4_in_real_time_and_its_misses_are_
         .chain(["--connect".to_string(), format!("udp/{near}")])
         .collect();
     net.start_swarm_with(&[], &[format!("udp/{base_udp}")], agent4);
-    let alive = |v: &Value| robot(v, 4)["alive"] == Value::Bool(true);
+    let alive = |v: &Value| status_robot(v, 4)["alive"] == Value::Bool(true);
     net.status_until(0, &[], alive)
         .unwrap_or_else(|e| panic!("agent 4 never alive through the relay: {e}"));
     relay.lose();
@@ -1092,7 +1081,5 @@ fn a_link_with_delay_and_loss_still_forms_mesh4_in_real_time_and_its_misses_are_
         "{v}"
     );
     net.wait_for_the_rest();
-    let tag = net.tag.clone();
-    drop(net);
-    torn_down(&tag);
+    net.finish();
 }

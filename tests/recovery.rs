@@ -3,7 +3,7 @@
 //! loss holds the world's clock and a new coordinator finishes from the poses; a process on
 //! another scenario is refused; garbage and stale messages on the bus change nothing.
 
-use crate::util::{Proc, puzzle, scenario_path, stderr, stdout};
+use crate::util::{Proc, puzzle, scenario_path, status_robot, stderr, stdout};
 use puzzle_shared::Pwm;
 use puzzle_transport::Transport;
 use puzzle_transport::codec::{decode, encode};
@@ -205,12 +205,7 @@ fn last_mover() -> u32 {
 }
 
 fn robot(status: &Value, id: u32) -> &Value {
-    status["robots"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|r| r["id"].as_u64() == Some(id as u64))
-        .unwrap_or_else(|| panic!("robot {id} in {status}"))
+    status_robot(status, u64::from(id))
 }
 
 #[test]

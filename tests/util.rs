@@ -185,3 +185,11 @@ impl Proc {
         }
     }
 }
+
+/// Robot `id`'s entry in a `puzzle status --json` object.
+pub fn status_robot(status: &serde_json::Value, id: u64) -> &serde_json::Value {
+    status["robots"]
+        .as_array()
+        .and_then(|rs| rs.iter().find(|r| r["id"].as_u64() == Some(id)))
+        .unwrap_or_else(|| panic!("no robot {id} in {status}"))
+}
