@@ -521,3 +521,60 @@ fn a_blocked_movers_way_stays_clear_of_the_queue_behind_it() {
     };
     assert_eq!(still, queued);
 }
+
+/// A lone pilot whose slot has neighbours only at its sides (a column side by side) has no
+/// unit to arrive in and no neighbour in front or behind to carry it: a tug docks to its back
+/// or its front, never beside it (pushed from its side, the pilot's stopped wheels would turn
+/// the pair toward it whatever the pusher steered).
+#[test]
+fn a_pilot_with_neighbours_only_at_its_sides_gets_a_tug_in_front_or_behind() {
+    let goal = Goal {
+        poses: (0..4)
+            .map(|k| Pose::new(0.0, -0.05 * f64::from(k), 0.0))
+            .collect(),
+    };
+    let kinds = vec![
+        RobotKind::Pilot,
+        RobotKind::Pilot,
+        RobotKind::NonPilot,
+        RobotKind::NonPilot,
+    ];
+    let starts = vec![
+        Pose::new(0.0, 0.0, 0.0),
+        Pose::new(0.3, 0.3, 0.5),
+        Pose::new(0.3, -0.3, -0.5),
+        Pose::new(-0.3, -0.3, 2.0),
+    ];
+    let options = PlanOptions {
+        root_robot: Some(0),
+        pilots: vec![true, true, false, false],
+        pilot_slots: vec![0, 1],
+        ..PlanOptions::default()
+    };
+    let p = plan(&goal, &starts, &body(), &options).unwrap();
+    assert!(
+        p.unit_pair.iter().all(|u| !u),
+        "no unit can carry the second pilot: {p:?}"
+    );
+    let mut s = Schedule::new(goal, p, kinds, body(), ScheduleSettings::default());
+    let live = [true; 4];
+    let tug = (0..50).find_map(|tick| {
+        let d = s.update(&starts, tick, &[], &live);
+        d.tasks.iter().enumerate().find_map(|(r, t)| match t {
+            Task::Dock {
+                partner: 1,
+                relative,
+                ..
+            } => Some((r, *relative)),
+            _ => None,
+        })
+    });
+    let Some((r, relative)) = tug else {
+        panic!("nobody goes to carry pilot 1: {:?}", s.stalls());
+    };
+    assert!(r >= 2, "a non-pilot carries it: robot {r}");
+    assert!(
+        relative.y.abs() < 1e-9 && (relative.x.abs() - 0.05).abs() < 1e-9,
+        "in front of the pilot or behind it, not beside: {relative:?}"
+    );
+}
