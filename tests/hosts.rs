@@ -613,13 +613,16 @@ fn three_hosts_with_certificates_form_mesh4_in_real_time() {
     net.finish();
 }
 
+/// Whether a status shows robot `id`'s agent alive.
+fn alive(status: &Value, id: u64) -> bool {
+    status_robot(status, id)["alive"] == Value::Bool(true)
+}
+
 /// Whether a status shows all four robots, each with the host its agent is on.
 fn every_host(v: &Value) -> bool {
     let robots = v["robots"].as_array().cloned().unwrap_or_default();
     robots.len() == 4 && robots.iter().all(|r| r["host"].is_string())
 }
-
-/// The status entry of robot `id` (or its entry in a pose frame).
 
 #[test]
 fn a_host_that_vanishes_takes_its_agent_s_liveness_with_it() {
@@ -627,7 +630,6 @@ fn a_host_that_vanishes_takes_its_agent_s_liveness_with_it() {
         return;
     };
     net.start_swarm(&[]);
-    let alive = |v: &Value, id: u64| status_robot(v, id)["alive"] == Value::Bool(true);
     let all_alive = |v: &Value| (1..=4).all(|id| alive(v, id));
     net.status_until(0, &[], all_alive)
         .unwrap_or_else(|e| panic!("every agent alive on the base host: {e}"));
@@ -930,7 +932,6 @@ fn a_partition_stops_the_robots_behind_it_the_rest_forms_and_after_the_heal_all_
     let dir = tempfile::tempdir().expect("a temporary directory");
     let record = dir.path().join("partition.mcap");
     net.start_swarm(&["--record", &record.display().to_string()]);
-    let alive = |v: &Value, id: u64| status_robot(v, id)["alive"] == Value::Bool(true);
     // The second companion is cut off while its robot 4 still drives to its first pair
     // (mesh4's robot 4 docks in its first 4 s).
     let before = net
@@ -1041,8 +1042,7 @@ fn a_link_with_delay_and_loss_still_forms_mesh4_in_real_time_and_its_misses_are_
         .chain(["--connect".to_string(), format!("udp/{near}")])
         .collect();
     net.start_swarm_with(&[], &[format!("udp/{base_udp}")], agent4);
-    let alive = |v: &Value| status_robot(v, 4)["alive"] == Value::Bool(true);
-    net.status_until(0, &[], alive)
+    net.status_until(0, &[], |v| alive(v, 4))
         .unwrap_or_else(|e| panic!("agent 4 never alive through the relay: {e}"));
     relay.lose();
     let v = net.world_report();

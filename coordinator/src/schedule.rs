@@ -149,13 +149,11 @@ pub struct Exec {
 
 /// A pilot does not move on its own (§VII-B: its dead band and turning radius make fine
 /// alignment impossible). Before a lone pilot's pair starts, the robot of a neighbouring slot
-/// docks to it where it stands (`slot`, `point` on the helper, `pilot_point`, the helper's goal
+/// (or a tug) docks to it where it stands (`point` on the helper, `pilot_point`, the helper's
 /// pose `relative` to the pilot's); the two then move as one assembly into the goal, the
 /// non-pilot's wheels doing the fine work (the paper's pilots move only coupled).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Helper {
-    /// The helper's goal slot, a neighbour of the pilot's (a tug's own, elsewhere).
-    pub slot: usize,
     /// The helper's connection point that meets the pilot.
     pub point: usize,
     /// The pilot's connection point that `point` meets.
@@ -1099,10 +1097,14 @@ impl Schedule {
             q.y.abs() >= 0.25 * q.x.abs()
         };
         match helper {
-            Some((r, c)) if !beside(&c) => Some(self.dock_to_pilot(k, r, pilot, &c, tick)),
+            Some((r, c)) if !beside(&c) => {
+                Some(self.dock_to_pilot(k, r, pilot, self.held_by(&c), tick))
+            }
             side => self
                 .tug_for(k, pilot, poses, comp, placed, tick)
-                .or_else(|| side.map(|(r, c)| self.dock_to_pilot(k, r, pilot, &c, tick))),
+                .or_else(|| {
+                    side.map(|(r, c)| self.dock_to_pilot(k, r, pilot, self.held_by(&c), tick))
+                }),
         }
     }
 
@@ -1142,46 +1144,48 @@ impl Schedule {
                     && self.plan.slot_of.get(r).is_some_and(unplaced)
             })
             .min_by(|&a, &b| poses[a].distance(&at).total_cmp(&poses[b].distance(&at)))?;
-        let mut exec = self.dock_to_pilot(
-            k,
-            tug,
-            pilot,
-            &puzzle_shared::goal::GoalContact {
-                a: self.plan.slot_of[tug],
-                point_a: point,
-                b: ps,
-                point_b: pilot_point,
-                distance: 0.0,
-            },
-            tick,
-        );
-        if let Some(h) = exec.helper.as_mut() {
-            h.relative = rel;
-        }
-        Some(exec)
+        let helper = Helper {
+            point,
+            pilot_point,
+            relative: rel,
+        };
+        Some(self.dock_to_pilot(k, tug, pilot, helper, tick))
     }
 
     /// Whether robot `r` may go and hold a lone pilot: a live non-pilot of the goal, alone and in
     /// no pair now.
     fn free_to_carry(&self, r: usize, comp: &[usize]) -> bool {
-        self.kinds[r] == RobotKind::NonPilot
-            && self.live[r]
+        self.kinds[r] == RobotKind::NonPilot && self.alone_and_idle(r, comp)
+    }
+
+    /// Whether robot `r` is live, in the executed goal, alone and in no pair now.
+    fn alone_and_idle(&self, r: usize, comp: &[usize]) -> bool {
+        self.live[r]
             && self.in_goal[r]
             && comp_size(comp, comp[r]) == 1
             && !self.exec.iter().any(|e| e.mover == r || e.anchor == r)
     }
 
-    /// Robot `mover` docking to the lone `pilot` where it stands (pair `k` of the plan), by the
-    /// goal contact `c` between their slots (`c.a` the mover's).
+    /// How a helper holds its pilot by the goal contact `c` between their slots (`c.a` the
+    /// helper's, `c.b` the pilot's): as the goal has the two.
+    fn held_by(&self, c: &puzzle_shared::goal::GoalContact) -> Helper {
+        Helper {
+            point: c.point_a,
+            pilot_point: c.point_b,
+            relative: self.goal.poses[c.b].relative(&self.goal.poses[c.a]),
+        }
+    }
+
+    /// Robot `mover` docking to the lone `pilot` where it stands (pair `k` of the plan), to hold
+    /// it as `helper` says.
     fn dock_to_pilot(
         &self,
         k: usize,
         mover: usize,
         pilot: usize,
-        c: &puzzle_shared::goal::GoalContact,
+        helper: Helper,
         tick: u64,
     ) -> Exec {
-        let ps = self.plan.slot_of[pilot];
         Exec {
             pair: k,
             mover,
@@ -1192,12 +1196,7 @@ impl Schedule {
             best_tick: tick,
             approach: 0,
             tugging: None,
-            helper: Some(Helper {
-                slot: c.a,
-                point: c.point_a,
-                pilot_point: c.point_b,
-                relative: self.goal.poses[ps].relative(&self.goal.poses[c.a]),
-            }),
+            helper: Some(helper),
         }
     }
 
@@ -1272,18 +1271,12 @@ impl Schedule {
         } else {
             (rb, ra)
         };
-        let free = |r: usize| {
-            self.live[r]
-                && self.in_goal[r]
-                && comp_size(comp, comp[r]) == 1
-                && !self.exec.iter().any(|e| e.mover == r || e.anchor == r)
-        };
-        if self.kinds[carrier] == RobotKind::Pilot || !free(pilot) || !free(carrier) {
+        if !self.free_to_carry(carrier, comp) || !self.alone_and_idle(pilot, comp) {
             return None;
         }
         let (ps, cs) = (self.plan.slot_of[pilot], self.plan.slot_of[carrier]);
         let c = *self.goal.contacts_between(&self.body, cs, ps).first()?;
-        Some(self.dock_to_pilot(k, carrier, pilot, &c, tick))
+        Some(self.dock_to_pilot(k, carrier, pilot, self.held_by(&c), tick))
     }
 
     /// Robots of the root's assembly coupled where the goal has no contact (a mover that

@@ -430,8 +430,7 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             // Late, but the first for its tick and newer than any before: timed from its own
             // frame (the step already counted it missed).
             let first = h.tick < tick && self.newest[k].is_none_or(|(t, _)| h.tick > t);
-            let sent = self.sent_at.iter().find(|(t, _)| *t == h.tick);
-            if let (true, Some((_, at))) = (first, sent) {
+            if first && let Some((_, at)) = self.sent_at.iter().find(|(t, _)| *t == h.tick) {
                 let us = at.elapsed().as_micros() as u64;
                 self.latency.push(us);
                 self.robot_latency[k].push(us);
