@@ -24,6 +24,7 @@
 //! 4. **Retry.** Misaligned close to contact, past the target, or not progressing: back off along
 //!    the axis to the staging distance and try the final approach again.
 
+use crate::way::{self, WayState};
 use puzzle_shared::geometry::{penetration, polygon_distance};
 use puzzle_shared::goal::coincident_points;
 use puzzle_shared::{Pose, RobotProfile, Vec2, wrap_angle};
@@ -135,6 +136,9 @@ pub struct Obstacle<'a> {
     pub pose: Pose,
     /// The robot's profile, for its body outline and connection points.
     pub profile: &'a RobotProfile,
+    /// Part of an assembly of three or more this tick, which a way is planned round
+    /// ([`crate::way`]); a free robot or a pair is left to the dynamic window and the detour.
+    pub coupled: bool,
 }
 
 /// The mover's bodies: the leader first, then the rest of its assembly, with their poses.
@@ -191,6 +195,8 @@ pub struct DockState {
     pub last_v_sign: f64,
     /// The dynamic window steered the last approach tick (see [`crate::avoid::window_command`]).
     pub windowed: bool,
+    /// The way round assemblies to the corridor's entry (see [`crate::way`]).
+    pub way: WayState,
 }
 
 impl DockState {
@@ -210,6 +216,7 @@ impl DockState {
             last_sign: 1.0,
             last_v_sign: 1.0,
             windowed: false,
+            way: WayState::default(),
         }
     }
 }
@@ -372,8 +379,8 @@ pub fn staged_command(
     let profile = movers[0].profile;
     let dir = state.dir;
     let h = target.heading();
-    let aim = aim_point(target, side_normal, profile, obstacles, params);
     let travel_axis = h * dir;
+    let aim = aim_point(target, side_normal, travel_axis, profile, obstacles, params);
     let lateral_axis = Vec2::new(-travel_axis.y, travel_axis.x);
     let d = me.position() - aim;
     let along = d.dot(&travel_axis); // negative before the target
@@ -566,12 +573,25 @@ fn approach_command(
     let entry = f.aim - f.travel_axis * f.entry_dist;
     let rejoin_point = f.aim - f.travel_axis * f.rejoin_dist;
     let target_point = if state.rejoin { rejoin_point } else { entry };
+    // A lone robot goes round the assemblies in the way, if any, by a planned path's farthest
+    // point in sight. (A pushed assembly keeps the local detour: it turns too slowly to follow
+    // a path's corners.)
+    let via = if movers.len() == 1 {
+        way::next_point(
+            &mut state.way,
+            me.position(),
+            target_point,
+            &walls(movers, obstacles, params),
+        )
+    } else {
+        target_point
+    };
     // A lone robot in a crowd picks its way out by the dynamic window.
     let crowd = (movers.len() == 1)
         .then(|| {
             crate::avoid::window_command(
                 &movers[0],
-                target_point,
+                via,
                 obstacles,
                 &crate::avoid::AvoidParams::default(),
                 state.windowed,
@@ -585,7 +605,7 @@ fn approach_command(
         }
         return Err([v, w]);
     }
-    let detour = waypoint(me.position(), target_point, movers, obstacles, params);
+    let detour = waypoint(me.position(), via, movers, obstacles, params);
     let pursuing = state.rejoin || detour != target_point;
     let heading_wanted = if pursuing {
         let to = detour - me.position();
@@ -630,16 +650,23 @@ fn approach_command(
 
 /// The point aimed at: T backed off `standoff` from the partner along the side normal, and from
 /// every other body the goal pose sits flush against, so the last centimetres of a corner
-/// docking slide past the side neighbour without rubbing it.
+/// docking slide past the side neighbour without rubbing it. A body that only touches the goal
+/// pose corner to corner (diagonally, in a lattice) is passed only when it lies on the side the
+/// mover arrives from, and is then kept off sideways; otherwise it is never beside the mover and
+/// moves the aim nowhere. (Classifying a diagonal by its larger offset, as before, broke the
+/// exact tie by rounding: a diagonal behind the goal could cancel the partner's standoff, and the
+/// mover slid along its partner with no clearance at all.)
 fn aim_point(
     target: &Pose,
     side_normal: Vec2,
+    travel_axis: Vec2,
     profile: &RobotProfile,
     obstacles: &[Obstacle<'_>],
     params: &DockParams,
 ) -> Vec2 {
     let mut aim = target.position() - side_normal * params.standoff;
     let outline = profile.body.outline_world(target);
+    let arrive_from = target.inverse_transform_point(target.position() - travel_axis);
     for o in obstacles {
         if o.pose.distance(target) > 2.0 * o.profile.body.circumradius() + 0.005 {
             continue;
@@ -648,13 +675,15 @@ fn aim_point(
         if polygon_distance(&outline, &oo) > 1e-3 {
             continue;
         }
-        // The target-frame axis that points away from the neighbour.
-        let away = target
-            .inverse_transform_point(target.position() + (target.position() - o.pose.position()));
-        let axis = if away.x.abs() >= away.y.abs() {
-            Vec2::new(away.x.signum(), 0.0)
+        // The neighbour's offset in the target frame, and the target-frame axis away from it.
+        let d = target.inverse_transform_point(o.pose.position());
+        let tie = 0.005;
+        let axis = if d.x.abs() > d.y.abs() + tie {
+            Vec2::new(-d.x.signum(), 0.0)
+        } else if d.y.abs() > d.x.abs() + tie || d.x * arrive_from.x > 0.0 {
+            Vec2::new(0.0, -d.y.signum())
         } else {
-            Vec2::new(0.0, away.y.signum())
+            continue;
         };
         let n = target.rotate(axis);
         if n.dot(&side_normal) > -0.5 {
@@ -734,6 +763,8 @@ pub struct GotoState {
     pub sign: f64,
     /// The dynamic window steered last tick (see [`crate::avoid::window_command`]).
     pub windowed: bool,
+    /// The way round assemblies to the goal (see [`crate::way`]).
+    pub way: WayState,
 }
 
 /// Drives a free robot to `goal` (position only) around other bodies; zero once within `tol`.
@@ -760,6 +791,33 @@ pub fn goto_command(
     [v, om]
 }
 
+/// How far the mover's bodies reach from the leader's centre.
+fn reach(movers: &[MoverBody<'_>]) -> f64 {
+    let leader = movers[0].pose.position();
+    movers
+        .iter()
+        .map(|m| (m.pose.position() - leader).norm() + m.profile.body.circumradius())
+        .fold(0.0, f64::max)
+}
+
+/// The assemblies' bodies as the discs a way is planned round ([`crate::way`]): each coupled
+/// body's circle grown by the mover's reach and `avoid_margin`.
+pub fn walls(
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+    params: &DockParams,
+) -> Vec<way::Disc> {
+    let reach = reach(movers);
+    obstacles
+        .iter()
+        .filter(|o| o.coupled)
+        .map(|o| way::Disc {
+            centre: o.pose.position(),
+            radius: reach + o.profile.body.circumradius() + params.avoid_margin,
+        })
+        .collect()
+}
+
 /// The next point to steer at on the way from `from` to `to`: `to` itself if the straight path is
 /// clear of every obstacle's disc, otherwise a detour point beside the first disc in the way.
 fn waypoint(
@@ -769,11 +827,7 @@ fn waypoint(
     obstacles: &[Obstacle<'_>],
     params: &DockParams,
 ) -> Vec2 {
-    let leader = movers[0].pose.position();
-    let reach = movers
-        .iter()
-        .map(|m| (m.pose.position() - leader).norm() + m.profile.body.circumradius())
-        .fold(0.0, f64::max);
+    let reach = reach(movers);
     let mut first: Option<(f64, Vec2, f64)> = None;
     for o in obstacles {
         let r = reach + o.profile.body.circumradius() + params.avoid_margin;
@@ -808,5 +862,69 @@ fn waypoint(
         cands[0]
     } else {
         cands[1]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The aim of a robot docking on its partner's right (partner at +y of the goal pose),
+    /// arriving along `travel_axis`, among neighbours at `others` (goal frame), each nudged by
+    /// `eps` the way rounding nudges a lattice.
+    fn aim_among(others: &[(f64, f64)], travel_axis: Vec2, eps: f64) -> Vec2 {
+        let np = RobotProfile::non_pilot();
+        let poses: Vec<Pose> = std::iter::once((0.0, 0.05))
+            .chain(others.iter().copied())
+            .map(|(x, y)| Pose::new(x + eps, y - eps, 0.0))
+            .collect();
+        let obstacles: Vec<Obstacle<'_>> = poses
+            .iter()
+            .enumerate()
+            .map(|(index, &pose)| Obstacle {
+                index,
+                pose,
+                profile: &np,
+                coupled: true,
+            })
+            .collect();
+        let target = Pose::new(0.0, 0.0, 0.0);
+        aim_point(
+            &target,
+            Vec2::new(0.0, 1.0),
+            travel_axis,
+            &np,
+            &obstacles,
+            &DockParams::default(),
+        )
+    }
+
+    #[test]
+    fn diagonal_neighbours_behind_the_goal_leave_the_partners_standoff_alone() {
+        let s = DockParams::default().standoff;
+        // Arriving in reverse from in front; a neighbour behind and both diagonals behind.
+        let others = [(-0.05, 0.0), (-0.05, 0.05), (-0.05, -0.05)];
+        for eps in [0.0, 1e-12, -1e-12] {
+            let aim = aim_among(&others, Vec2::new(-1.0, 0.0), eps);
+            assert!(
+                (aim.y + s).abs() < 1e-9,
+                "kept off the partner by {s}: {aim:?}"
+            );
+            assert!(
+                (aim.x - s).abs() < 1e-9,
+                "kept off the one behind by {s}: {aim:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_diagonal_neighbour_on_the_way_in_is_kept_off_sideways() {
+        // Arriving forward from behind, past a diagonal neighbour behind on the right.
+        let aim = aim_among(&[(-0.05, -0.05)], Vec2::new(1.0, 0.0), 0.0);
+        assert!(
+            aim.y.abs() < 1e-9,
+            "between the partner and the diagonal: {aim:?}"
+        );
+        assert!(aim.x.abs() < 1e-9, "nothing ahead: {aim:?}");
     }
 }

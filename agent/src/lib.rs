@@ -14,6 +14,7 @@ pub mod avoid;
 pub mod dock;
 pub mod paper;
 pub mod pwm;
+pub mod way;
 
 use dock::{DockParams, DockState, MoverBody, Obstacle, Phase};
 use puzzle_shared::kinematics::pinv_apply;
@@ -188,12 +189,14 @@ impl Agent {
     /// pure pursuit, never slower than the dead band lets a wheel turn, and never pressing into
     /// another body ([`avoid::guard`]).
     fn goto_command(&mut self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
+        let coupled = coupled(view);
         let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
             .filter(|&k| k != self.index)
             .map(|k| Obstacle {
                 index: k,
                 pose: view.poses[k],
                 profile: &view.profiles[k],
+                coupled: coupled[k],
             })
             .collect();
         let body = MoverBody {
@@ -206,16 +209,27 @@ impl Agent {
         {
             return avoid::guard(u, &body.pose, &[body], &obstacles);
         }
+        let walls = dock::walls(&[body], &obstacles, &self.settings.dock);
+        let via = way::next_point(&mut self.goto.way, body.pose.position(), goal, &walls);
         let window = avoid::window_command(
             &body,
-            goal,
+            via,
             &obstacles,
             &avoid::AvoidParams::default(),
             self.goto.windowed,
         );
         self.goto.windowed = window.is_some();
         let u = window.unwrap_or_else(|| {
-            pursue_to(&mut self.goto, &self.settings.dock, goal, &body, &obstacles)
+            // A point of the way is passed, never stopped at.
+            let tol = if via == goal { GOTO_WITHIN } else { 0.0 };
+            pursue_to(
+                &mut self.goto,
+                &self.settings.dock,
+                via,
+                tol,
+                &body,
+                &obstacles,
+            )
         });
         avoid::guard_or_escape(u, &body.pose, &[body], &obstacles)
     }
@@ -230,12 +244,14 @@ impl Agent {
                 profile: &view.profiles[m],
             })
             .collect();
+        let coupled = coupled(view);
         let obstacles = (0..view.poses.len())
             .filter(|k| !view.assembly.contains(k) && *k != self.index)
             .map(|k| Obstacle {
                 index: k,
                 pose: view.poses[k],
                 profile: &view.profiles[k],
+                coupled: coupled[k],
             })
             .collect();
         (movers, obstacles)
@@ -415,15 +431,44 @@ const ON_AXIS: f64 = 0.01;
 /// The longest way driven straight so, metres (a back-off is a body length, 0.05).
 const BACK_OFF_REACH: f64 = 0.08;
 
-/// Pure pursuit to `goal`, at least as fast as the dead band lets a wheel turn.
+/// Which robots belong to an assembly of at least three this tick (scenario order): the ones
+/// a way is planned round ([`way`]). A pair (a pilot and its carrier, two robots just coupled)
+/// is left to the local detour like a free robot: it is small, and often on the move.
+fn coupled(view: &View<'_>) -> Vec<bool> {
+    let n = view.poses.len();
+    let mut root: Vec<usize> = (0..n).collect();
+    fn find(root: &mut [usize], mut k: usize) -> usize {
+        while root[k] != k {
+            root[k] = root[root[k]];
+            k = root[k];
+        }
+        k
+    }
+    for c in view.conn {
+        let (a, b) = (find(&mut root, c.a), find(&mut root, c.b));
+        root[a] = b;
+    }
+    let mut size = vec![0usize; n];
+    for k in 0..n {
+        size[find(&mut root, k)] += 1;
+    }
+    (0..n).map(|k| size[find(&mut root, k)] >= 3).collect()
+}
+
+/// A `Goto` or `Clear` ends this near its goal, metres.
+const GOTO_WITHIN: f64 = 0.02;
+
+/// Pure pursuit to `goal` (zero within `tol`), at least as fast as the dead band lets a wheel
+/// turn.
 fn pursue_to(
     state: &mut dock::GotoState,
     params: &DockParams,
     goal: Vec2,
+    tol: f64,
     body: &MoverBody<'_>,
     obstacles: &[Obstacle<'_>],
 ) -> [f64; 2] {
-    let [v, w] = dock::goto_command(state, body, goal, obstacles, 0.02, params);
+    let [v, w] = dock::goto_command(state, body, goal, obstacles, tol, params);
     // A wheel below M_min does not turn (§V): a slower approach would stall short of
     // the goal. This matters for a pilot, whose slowest straight speed is 0.144 m/s.
     let v_min = body.profile.k_v * body.profile.m_min;

@@ -2,8 +2,11 @@
 //! it arrives at its waiting pose along the pose's axis, facing as its dock will, from a start
 //! turned across it, without touching the body ahead of it in the lane.
 
-use puzzle_agent::{Agent, AgentSettings, View, WAIT_WITHIN};
-use puzzle_shared::{ConnPair, Pose, Pwm, RobotProfile, Task, wrap_angle};
+mod common;
+
+use common::free_tick;
+use puzzle_agent::{Agent, AgentSettings, WAIT_WITHIN};
+use puzzle_shared::{Pose, RobotProfile, Task, wrap_angle};
 use puzzle_world::{World, WorldConfig};
 
 fn wait_from(start: Pose, approach: i8) -> (Pose, u32) {
@@ -25,19 +28,7 @@ fn wait_from(start: Pose, approach: i8) -> (Pose, u32) {
     };
     let mut collisions = 0;
     for _ in 0..3000 {
-        let poses = world.poses().to_vec();
-        let conn: Vec<ConnPair> = Vec::new();
-        let view = View {
-            poses: &poses,
-            profiles: &profiles,
-            assembly: &[],
-            conn: &conn,
-        };
-        let u = agent.target_command(&task, &view);
-        let u = agent.free_command(u);
-        let (left, right) = agent.wheels(u);
-        let pwm = [Pwm { left, right }, Pwm::default()];
-        collisions += world.step(&pwm, 0.01).collisions.len() as u32;
+        collisions += free_tick(&mut agent, &task, &mut world, &profiles) as u32;
     }
     (world.poses()[0], collisions)
 }

@@ -1,0 +1,30 @@
+//! What the closed-loop agent tests share: one tick of a free robot through the world.
+
+use puzzle_agent::{Agent, View};
+use puzzle_shared::{ConnPair, Pwm, RobotProfile, Task};
+use puzzle_world::World;
+
+/// One tick of robot 0, free, under `task` (every other body's wheels stopped): its agent's
+/// command from the world's poses and couplings, stepped through the world. Returns the tick's
+/// collisions.
+pub fn free_tick(
+    agent: &mut Agent,
+    task: &Task,
+    world: &mut World,
+    profiles: &[RobotProfile],
+) -> usize {
+    let poses = world.poses().to_vec();
+    let conn: Vec<ConnPair> = world.couplings().iter().map(|c| c.pair).collect();
+    let view = View {
+        poses: &poses,
+        profiles,
+        assembly: &[],
+        conn: &conn,
+    };
+    let u = agent.target_command(task, &view);
+    let u = agent.free_command(u);
+    let (left, right) = agent.wheels(u);
+    let mut pwm = vec![Pwm::default(); poses.len()];
+    pwm[0] = Pwm { left, right };
+    world.step(&pwm, 0.01).collisions.len()
+}
