@@ -352,12 +352,24 @@ impl Agent {
         let mut steered = movers.clone();
         steered[0].pose = me.compose(&pivot);
         let u = dock::staged_command(state, &target, normal, &steered, &obstacles, &params);
-        // On the way to the corridor no body may be pressed; from its entry on, the corridor
-        // search has already made sure the bodies slide flush past the goal's neighbours.
+        // On the way to the corridor no body may be pressed. From its entry on, the corridor
+        // search has already made sure the bodies slide flush past the goal's neighbours (the
+        // partner's assembly), but not past a robot that came into the corridor since, another
+        // mover crossing it on its way: for such a one the mover stands still.
         let u = if state.phase == Phase::Approach {
             avoid::guard(u, &steered[0].pose, &movers, &obstacles)
         } else {
-            u
+            let anchor = assembly_of(view, d.partner);
+            let strangers: Vec<Obstacle<'_>> = obstacles
+                .iter()
+                .filter(|o| !anchor[o.index])
+                .copied()
+                .collect();
+            if avoid::guard(u, &steered[0].pose, &movers, &strangers) == u {
+                u
+            } else {
+                [0.0, 0.0]
+            }
         };
         let far = (d.target.position() - me.position()).norm() > DRIVE_FROM;
         let aimed = far && state.phase == Phase::Approach && u[0] != 0.0;
@@ -431,23 +443,41 @@ const ON_AXIS: f64 = 0.01;
 /// The longest way driven straight so, metres (a back-off is a body length, 0.05).
 const BACK_OFF_REACH: f64 = 0.08;
 
+/// The robots of `k`'s assembly this tick (itself included), scenario order.
+fn assembly_of(view: &View<'_>, k: usize) -> Vec<bool> {
+    let mut root = components(view);
+    let r = find(&mut root, k);
+    (0..view.poses.len())
+        .map(|j| find(&mut root, j) == r)
+        .collect()
+}
+
+/// Each robot's assembly as a union-find forest over this tick's couplings ([`find`] names
+/// the assembly).
+fn components(view: &View<'_>) -> Vec<usize> {
+    let mut root: Vec<usize> = (0..view.poses.len()).collect();
+    for c in view.conn {
+        let (a, b) = (find(&mut root, c.a), find(&mut root, c.b));
+        root[a] = b;
+    }
+    root
+}
+
+/// The representative of `k`'s assembly in a [`components`] forest.
+fn find(root: &mut [usize], mut k: usize) -> usize {
+    while root[k] != k {
+        root[k] = root[root[k]];
+        k = root[k];
+    }
+    k
+}
+
 /// Which robots belong to an assembly of at least three this tick (scenario order): the ones
 /// a way is planned round ([`way`]). A pair (a pilot and its carrier, two robots just coupled)
 /// is left to the local detour like a free robot: it is small, and often on the move.
 fn coupled(view: &View<'_>) -> Vec<bool> {
     let n = view.poses.len();
-    let mut root: Vec<usize> = (0..n).collect();
-    fn find(root: &mut [usize], mut k: usize) -> usize {
-        while root[k] != k {
-            root[k] = root[root[k]];
-            k = root[k];
-        }
-        k
-    }
-    for c in view.conn {
-        let (a, b) = (find(&mut root, c.a), find(&mut root, c.b));
-        root[a] = b;
-    }
+    let mut root = components(view);
     let mut size = vec![0usize; n];
     for k in 0..n {
         size[find(&mut root, k)] += 1;
