@@ -1136,12 +1136,26 @@ impl Schedule {
         )
         .first()?;
         let at = poses[pilot].compose(&rel);
+        // A robot whose own slot lies at that face would, pushing the pilot in, place its own
+        // slot with it: only where the build order lets its pair follow the pilot's (as for a
+        // helper). Otherwise its slot comes in ahead of the order, and a slot the order keeps
+        // for later between two side neighbours is then entered through a gap one body wide.
+        let own_slot_early = |r: usize| {
+            let s = self.plan.slot_of[r];
+            let q = self.goal.poses[ps].relative(&self.goal.poses[s]);
+            let at_face = (q.position() - rel.position()).norm() < 0.01
+                && puzzle_shared::wrap_angle(q.theta).abs() < 0.1;
+            at_face
+                && !self.pair_of_slot[s]
+                    .is_some_and(|j| self.plan.after[j].iter().all(|&i| i == k || self.done[i]))
+        };
         let tug = (0..comp.len())
             .filter(|&r| {
                 let unplaced = |&s: &usize| s < placed.len() && !placed[s];
                 self.free_to_carry(r, comp)
                     && self.releasing[r].is_none()
                     && self.plan.slot_of.get(r).is_some_and(unplaced)
+                    && !own_slot_early(r)
             })
             .min_by(|&a, &b| poses[a].distance(&at).total_cmp(&poses[b].distance(&at)))?;
         let helper = Helper {
