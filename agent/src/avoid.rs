@@ -308,7 +308,7 @@ mod tests {
             .enumerate()
             .map(|(k, p)| Obstacle {
                 index: k,
-                coupled: false,
+                wall: false,
                 pose: *p,
                 profile: &np,
             })
@@ -350,7 +350,7 @@ mod tests {
         let other = Pose::new(0.0, keep + params.crowded + 0.01, 0.0);
         let obstacles = [Obstacle {
             index: 1,
-            coupled: false,
+            wall: false,
             pose: other,
             profile: &np,
         }];
@@ -389,7 +389,7 @@ mod tests {
         let ahead = Pose::new(np.body.side + 0.002, 0.0, 0.0);
         let obstacles = [Obstacle {
             index: 1,
-            coupled: false,
+            wall: false,
             pose: ahead,
             profile: &np,
         }];
@@ -402,7 +402,7 @@ mod tests {
         // Driving past it, well clear to the side, passes too.
         let beside = [Obstacle {
             index: 1,
-            coupled: false,
+            wall: false,
             pose: Pose::new(0.0, np.body.side + 0.02, 0.0),
             profile: &np,
         }];

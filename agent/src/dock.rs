@@ -138,7 +138,7 @@ pub struct Obstacle<'a> {
     pub profile: &'a RobotProfile,
     /// Part of an assembly of three or more this tick, which a way is planned round
     /// ([`crate::way`]); a free robot or a pair is left to the dynamic window and the detour.
-    pub coupled: bool,
+    pub wall: bool,
 }
 
 /// The mover's bodies: the leader first, then the rest of its assembly, with their poses.
@@ -800,7 +800,7 @@ fn reach(movers: &[MoverBody<'_>]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The assemblies' bodies as the discs a way is planned round ([`crate::way`]): each coupled
+/// The assemblies' bodies as the discs a way is planned round ([`crate::way`]): each wall
 /// body's circle grown by the mover's reach and `avoid_margin`.
 pub fn walls(
     movers: &[MoverBody<'_>],
@@ -810,7 +810,7 @@ pub fn walls(
     let reach = reach(movers);
     obstacles
         .iter()
-        .filter(|o| o.coupled)
+        .filter(|o| o.wall)
         .map(|o| way::Disc {
             centre: o.pose.position(),
             radius: reach + o.profile.body.circumradius() + params.avoid_margin,
@@ -885,7 +885,7 @@ mod tests {
                 index,
                 pose,
                 profile: &np,
-                coupled: true,
+                wall: true,
             })
             .collect();
         let target = Pose::new(0.0, 0.0, 0.0);

@@ -18,7 +18,7 @@ pub mod way;
 
 use dock::{DockParams, DockState, MoverBody, Obstacle, Phase};
 use puzzle_shared::kinematics::pinv_apply;
-use puzzle_shared::{AlignLaw, ConnPair, Pose, RobotKind, RobotProfile, Task, Vec2};
+use puzzle_shared::{AlignLaw, ConnPair, Pose, RobotKind, RobotProfile, Task, Vec2, components};
 use pwm::PwmWeights;
 
 /// Control settings of one agent.
@@ -189,14 +189,14 @@ impl Agent {
     /// pure pursuit, never slower than the dead band lets a wheel turn, and never pressing into
     /// another body ([`avoid::guard`]).
     fn goto_command(&mut self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
-        let coupled = coupled(view);
+        let wall = walls_of(view);
         let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
             .filter(|&k| k != self.index)
             .map(|k| Obstacle {
                 index: k,
                 pose: view.poses[k],
                 profile: &view.profiles[k],
-                coupled: coupled[k],
+                wall: wall[k],
             })
             .collect();
         let body = MoverBody {
@@ -244,14 +244,14 @@ impl Agent {
                 profile: &view.profiles[m],
             })
             .collect();
-        let coupled = coupled(view);
+        let wall = walls_of(view);
         let obstacles = (0..view.poses.len())
             .filter(|k| !view.assembly.contains(k) && *k != self.index)
             .map(|k| Obstacle {
                 index: k,
                 pose: view.poses[k],
                 profile: &view.profiles[k],
-                coupled: coupled[k],
+                wall: wall[k],
             })
             .collect();
         (movers, obstacles)
@@ -445,44 +445,20 @@ const BACK_OFF_REACH: f64 = 0.08;
 
 /// The robots of `k`'s assembly this tick (itself included), scenario order.
 fn assembly_of(view: &View<'_>, k: usize) -> Vec<bool> {
-    let mut root = components(view);
-    let r = find(&mut root, k);
-    (0..view.poses.len())
-        .map(|j| find(&mut root, j) == r)
-        .collect()
+    let comp = components(view.poses.len(), view.conn);
+    comp.iter().map(|&c| c == comp[k]).collect()
 }
 
-/// Each robot's assembly as a union-find forest over this tick's couplings ([`find`] names
-/// the assembly).
-fn components(view: &View<'_>) -> Vec<usize> {
-    let mut root: Vec<usize> = (0..view.poses.len()).collect();
-    for c in view.conn {
-        let (a, b) = (find(&mut root, c.a), find(&mut root, c.b));
-        root[a] = b;
-    }
-    root
-}
-
-/// The representative of `k`'s assembly in a [`components`] forest.
-fn find(root: &mut [usize], mut k: usize) -> usize {
-    while root[k] != k {
-        root[k] = root[root[k]];
-        k = root[k];
-    }
-    k
-}
-
-/// Which robots belong to an assembly of at least three this tick (scenario order): the ones
+/// Which robots belong to an assembly of at least three this tick (scenario order): the walls
 /// a way is planned round ([`way`]). A pair (a pilot and its carrier, two robots just coupled)
 /// is left to the local detour like a free robot: it is small, and often on the move.
-fn coupled(view: &View<'_>) -> Vec<bool> {
-    let n = view.poses.len();
-    let mut root = components(view);
-    let mut size = vec![0usize; n];
-    for k in 0..n {
-        size[find(&mut root, k)] += 1;
+fn walls_of(view: &View<'_>) -> Vec<bool> {
+    let comp = components(view.poses.len(), view.conn);
+    let mut size = vec![0usize; comp.len()];
+    for &c in &comp {
+        size[c] += 1;
     }
-    (0..n).map(|k| size[find(&mut root, k)] >= 3).collect()
+    comp.iter().map(|&c| size[c] >= 3).collect()
 }
 
 /// A `Goto` or `Clear` ends this near its goal, metres.

@@ -61,11 +61,19 @@ const MAX_SIDE: usize = 800;
 /// sees. A disc that holds `from` or `to` is shrunk to leave them out, so a robot beside an
 /// assembly (or a point beside one) is never inside an obstacle.
 pub fn next_point(state: &mut WayState, from: Vec2, to: Vec2, discs: &[Disc]) -> Vec2 {
-    let discs = leave_out(from, to, discs);
-    if clear(from, to, &discs) {
+    // Most ticks the straight way is clear: tested without building the shrunk list.
+    if clear_of(
+        from,
+        to,
+        discs.iter().filter_map(|d| leave_out(from, to, d)),
+    ) {
         *state = WayState::default();
         return to;
     }
+    let discs: Vec<Disc> = discs
+        .iter()
+        .filter_map(|d| leave_out(from, to, d))
+        .collect();
     let same = (Vec2::from(state.to) - to).norm() < SAME_POINT && state.age < KEEP_TICKS;
     if same {
         match state.via {
@@ -100,20 +108,17 @@ pub fn next_point(state: &mut WayState, from: Vec2, to: Vec2, discs: &[Disc]) ->
     }
 }
 
-/// The discs shrunk to leave `from` and `to` out (a disc that would hold either ends 1 mm
-/// short of it).
-fn leave_out(from: Vec2, to: Vec2, discs: &[Disc]) -> Vec<Disc> {
-    discs
-        .iter()
-        .map(|d| Disc {
-            centre: d.centre,
-            radius: d
-                .radius
-                .min((from - d.centre).norm() - 1e-3)
-                .min((to - d.centre).norm() - 1e-3),
-        })
-        .filter(|d| d.radius > 0.0)
-        .collect()
+/// Disc `d` shrunk to leave `from` and `to` out (a disc that would hold either ends 1 mm short
+/// of it), or `None` when nothing of it is left.
+fn leave_out(from: Vec2, to: Vec2, d: &Disc) -> Option<Disc> {
+    let radius = d
+        .radius
+        .min((from - d.centre).norm() - 1e-3)
+        .min((to - d.centre).norm() - 1e-3);
+    (radius > 0.0).then_some(Disc {
+        centre: d.centre,
+        radius,
+    })
 }
 
 /// The discs less [`SIGHT_SLACK`], for what a robot sees: the path runs on cell centres just
@@ -131,9 +136,14 @@ fn sight(discs: &[Disc]) -> Vec<Disc> {
 
 /// Whether the segment from `a` to `b` keeps out of every disc.
 pub fn clear(a: Vec2, b: Vec2, discs: &[Disc]) -> bool {
+    clear_of(a, b, discs.iter().copied())
+}
+
+/// [`clear`] over discs as they come.
+fn clear_of(a: Vec2, b: Vec2, discs: impl IntoIterator<Item = Disc>) -> bool {
     let seg = b - a;
     let len2 = seg.norm_squared();
-    discs.iter().all(|d| {
+    discs.into_iter().all(|d| {
         let t = if len2 > 0.0 {
             ((d.centre - a).dot(&seg) / len2).clamp(0.0, 1.0)
         } else {
@@ -365,7 +375,11 @@ mod tests {
     fn a_robot_beside_the_wall_is_not_inside_it() {
         // 4 cm from the wall's line, inside the nearest discs' reach: those shrink to leave it out.
         let (from, to) = (Vec2::new(0.04, 0.0), Vec2::new(-0.3, 0.0));
-        let path = plan(from, to, &leave_out(from, to, &wall())).expect("a way out");
+        let shrunk: Vec<Disc> = wall()
+            .iter()
+            .filter_map(|d| leave_out(from, to, d))
+            .collect();
+        let path = plan(from, to, &shrunk).expect("a way out");
         let ends = path.iter().map(|p| p.y.abs()).fold(0.0, f64::max);
         assert!(
             ends >= 0.4 + 0.08 - 1e-9,

@@ -82,28 +82,5 @@ pub fn detect_connections(poses: &[Pose], body: &BodyGeometry, eps: f64) -> Vec<
     out
 }
 
-/// Connected components of the coupling graph: `comp[r]` is the smallest robot index of r's component.
-pub fn components(n: usize, conn: &[ConnPair]) -> Vec<usize> {
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn find(p: &mut [usize], x: usize) -> usize {
-        let mut r = x;
-        while p[r] != r {
-            r = p[r];
-        }
-        let mut y = x;
-        while p[y] != r {
-            let next = p[y];
-            p[y] = r;
-            y = next;
-        }
-        r
-    }
-    for c in conn {
-        let (ra, rb) = (find(&mut parent, c.a), find(&mut parent, c.b));
-        if ra != rb {
-            let (lo, hi) = (ra.min(rb), ra.max(rb));
-            parent[hi] = lo;
-        }
-    }
-    (0..n).map(|r| find(&mut parent, r)).collect()
-}
+/// Connected components of the coupling graph (shared with the agents' view of assemblies).
+pub use puzzle_shared::components;

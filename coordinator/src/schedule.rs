@@ -1074,11 +1074,8 @@ impl Schedule {
         let helper = (0..self.goal.len())
             .filter(|&t| t != p && !placed[t])
             // Placed together with the pilot, the helper's slot must be one the build order
-            // allows right after the pilot's: every pair it waits for done, but the pilot's.
-            .filter(|&t| {
-                self.pair_of_slot[t]
-                    .is_some_and(|j| self.plan.after[j].iter().all(|&i| i == k || self.done[i]))
-            })
+            // allows right after the pilot's.
+            .filter(|&t| self.may_follow(t, k))
             .filter_map(|t| {
                 let c = *self.goal.contacts_between(&self.body, t, p).first()?;
                 let r = self.plan.robot_of[t];
@@ -1106,6 +1103,13 @@ impl Schedule {
                     side.map(|(r, c)| self.dock_to_pilot(k, r, pilot, self.held_by(&c), tick))
                 }),
         }
+    }
+
+    /// Whether slot `t` may be placed together with the pilot of pair `k`: every pair the build
+    /// order has `t`'s wait for is done, but `k`.
+    fn may_follow(&self, t: usize, k: usize) -> bool {
+        self.pair_of_slot[t]
+            .is_some_and(|j| self.plan.after[j].iter().all(|&i| i == k || self.done[i]))
     }
 
     /// A tug for the lone `pilot` of pair `k`: the free non-pilot nearest the pilot's back (its
@@ -1145,9 +1149,7 @@ impl Schedule {
             let q = self.goal.poses[ps].relative(&self.goal.poses[s]);
             let at_face = (q.position() - rel.position()).norm() < 0.01
                 && puzzle_shared::wrap_angle(q.theta).abs() < 0.1;
-            at_face
-                && !self.pair_of_slot[s]
-                    .is_some_and(|j| self.plan.after[j].iter().all(|&i| i == k || self.done[i]))
+            at_face && !self.may_follow(s, k)
         };
         let tug = (0..comp.len())
             .filter(|&r| {

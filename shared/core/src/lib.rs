@@ -39,5 +39,5 @@ pub use scenario::{
     AlignLaw, ControlSettings, RobotSpec, Scenario, ScenarioError, Step, StepAction, StepKind,
     StepOutcome, WorldSettings,
 };
-pub use task::{ConnPair, Task};
+pub use task::{ConnPair, Task, components};
 pub use terrain::{Platform, Terrain};

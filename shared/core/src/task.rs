@@ -17,6 +17,34 @@ pub struct ConnPair {
     pub point_b: usize,
 }
 
+/// Connected components of the coupling graph C_conn over `n` robots: `comp[r]` is the smallest
+/// robot index of r's assembly (a free robot is its own). The coordinator's assemblies and an
+/// agent's view of them both come from here.
+pub fn components(n: usize, conn: &[ConnPair]) -> Vec<usize> {
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], x: usize) -> usize {
+        let mut r = x;
+        while p[r] != r {
+            r = p[r];
+        }
+        let mut y = x;
+        while p[y] != r {
+            let next = p[y];
+            p[y] = r;
+            y = next;
+        }
+        r
+    }
+    for c in conn {
+        let (ra, rb) = (find(&mut parent, c.a), find(&mut parent, c.b));
+        if ra != rb {
+            let (lo, hi) = (ra.min(rb), ra.max(rb));
+            parent[hi] = lo;
+        }
+    }
+    (0..n).map(|r| find(&mut parent, r)).collect()
+}
+
 impl ConnPair {
     /// The same pair seen from robot `r` (which must be `a` or `b`): (my point, partner, partner point).
     pub fn from_side(&self, r: usize) -> Option<(usize, usize, usize)> {
