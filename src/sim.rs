@@ -5,9 +5,9 @@ use puzzle_agent_process::AgentRole;
 use puzzle_coordinator::{Plan, PlanError};
 use puzzle_coordinator_process::CoordinatorRole;
 use puzzle_process::loops::{robot_ids, scenario_hash};
-use puzzle_shared::{RobotId, RobotIndex, Scenario, StepKind, Task, Twist};
+use puzzle_shared::{RobotId, RobotIndex, Scenario, Sight, StepKind, Task, Twist};
 use puzzle_transport::wire::{
-    COORDINATOR_SENDER, Command, Header, Message, PoseFrame, UHat, UStar, WORLD_SENDER,
+    AgentSight, COORDINATOR_SENDER, Command, Header, Message, PoseFrame, UHat, UStar, WORLD_SENDER,
 };
 use puzzle_world::{Pwm, World};
 use puzzle_world_process::{Tap, WorldRole};
@@ -106,8 +106,9 @@ impl Simulation {
             &vec![true; n],
             self.world.world.fallen(),
         );
+        let sights = self.coordinator.sights(&poses, &decision);
         if let Some(tap) = tap.as_deref_mut() {
-            self.hand_frame(tap, &poses, &decision);
+            self.hand_frame(tap, &poses, &decision, &sights);
         }
         if self.coordinator.sequence.is_over() {
             return true;
@@ -116,11 +117,15 @@ impl Simulation {
             let released = self.world.world.release(&decision.release);
             tracing::debug!(tick = self.tick, pairs = released.len(), "released");
         }
+        // Agents: each sees its share of the directive (as the processes get it over the
+        // wire); û from their own task; followers then mimic their leader's; bias last.
+        for (agent, sight) in self.agents.iter_mut().zip(&sights) {
+            agent
+                .see(sight)
+                .expect("the coordinator's sights name the swarm's robots");
+        }
         let d = decision.directive;
-        // Agents: û from their own task; followers then mimic their leader's; bias last.
-        let targets: Vec<Twist> = (0..n)
-            .map(|r| self.agents[r].target(&d.tasks[r], &poses, &d.assemblies, &d.conn))
-            .collect();
+        let targets: Vec<Twist> = self.agents.iter_mut().map(AgentRole::target).collect();
         self.blocked = (0..n)
             .filter(|&r| !self.agents[r].agent.blocked_by().is_empty())
             .map(|r| (r, self.agents[r].agent.blocked_by().to_vec()))
@@ -131,14 +136,7 @@ impl Simulation {
                     Task::Follow { leader } => Some(targets[leader]),
                     _ => None,
                 };
-                self.agents[r].finish(
-                    &d.tasks[r],
-                    targets[r],
-                    leader,
-                    &poses,
-                    &d.assemblies,
-                    &d.conn,
-                )
+                self.agents[r].finish(targets[r], leader)
             })
             .collect();
         // Coordinator: one QP per assembly; free robots project their own û.
@@ -175,12 +173,13 @@ impl Simulation {
         }
     }
 
-    /// The tick's pose frame and directive, as the world and the coordinator send them.
+    /// The tick's pose frame, directive and sights, as the world and the coordinator send them.
     fn hand_frame(
         &self,
         tap: &mut dyn Tap,
         poses: &[puzzle_shared::Pose],
         decision: &puzzle_coordinator::Decision,
+        sights: &[Sight],
     ) {
         let frame = Message::from(PoseFrame {
             scenario_hash: self.hash,
@@ -194,6 +193,18 @@ impl Simulation {
             .coordinator
             .directive_message(self.hash, true, poses, decision, &self.ids);
         tap.message(self.header(COORDINATOR_SENDER), Message::from(directive));
+        let sequence = &self.coordinator.sequence;
+        for (sight, &robot) in sights.iter().zip(&self.ids) {
+            let m = AgentSight {
+                robot,
+                scenario_hash: self.hash,
+                lockstep: true,
+                over: sequence.is_over(),
+                completed: sequence.is_complete(),
+                sight: sight.clone(),
+            };
+            tap.message(self.header(COORDINATOR_SENDER), Message::from(m));
+        }
     }
 
     /// The tick's û of every robot, u* of every member of an assembly and every command.

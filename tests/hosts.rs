@@ -477,21 +477,27 @@ fn check_hosts_and_bridges(net: &mut Hosts) -> Vec<Value> {
         }
         assert_eq!(s["echoes"].as_u64(), Some(0), "bridge {h}: {s}");
     }
-    // Each bridge read on iceoryx2 only what another host reads: the base bridge the
-    // directive, never its own agents' commands or û (the world and the coordinator are on its
-    // host); the companion's its agent's command, never the directive its own writer publishes.
+    // Each bridge read on iceoryx2 only what another host reads: the base bridge the sights of
+    // the agents elsewhere, never its own agents' sights, commands or û (the world and the
+    // coordinator are on its host), nor the directive (only the world reads it); the
+    // companion's its agent's command, never the sight its own writer publishes.
     let topic = |t: &str| Value::String(format!("puzzle/{}/{t}", net.swarm));
     let read = |h: usize| stats[h]["read"].as_array().cloned().unwrap_or_default();
-    assert!(
-        read(0).contains(&topic("coordinator/directive")),
-        "{}",
-        stats[0]
-    );
+    for remote in ["agent/3/sight", "agent/4/sight"] {
+        assert!(
+            read(0).contains(&topic(remote)),
+            "base did not read {remote}: {}",
+            stats[0]
+        );
+    }
     for local in [
         "agent/1/command",
         "agent/2/command",
         "agent/1/uhat",
         "agent/2/uhat",
+        "agent/1/sight",
+        "agent/2/sight",
+        "coordinator/directive",
     ] {
         assert!(
             !read(0).contains(&topic(local)),
@@ -500,11 +506,7 @@ fn check_hosts_and_bridges(net: &mut Hosts) -> Vec<Value> {
         );
     }
     assert!(read(1).contains(&topic("agent/3/command")), "{}", stats[1]);
-    assert!(
-        !read(1).contains(&topic("coordinator/directive")),
-        "{}",
-        stats[1]
-    );
+    assert!(!read(1).contains(&topic("agent/3/sight")), "{}", stats[1]);
     for (h, out) in net.clean().iter().enumerate().take(LABELS.len()) {
         assert!(
             !net.ice_root(h).exists(),

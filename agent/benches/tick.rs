@@ -93,6 +93,7 @@ impl Scene {
             profiles: &self.profiles,
             assembly: std::slice::from_ref(&self.mover),
             conn: &self.conn,
+            sees: None,
         }
     }
 
@@ -142,6 +143,7 @@ fn blend_bias(bencher: Bencher, n: usize) {
         profiles: &scene.profiles,
         assembly: &scene.assembly,
         conn: &scene.conn,
+        sees: None,
     };
     bencher.bench(|| agent.blend_bias(black_box([0.05, 0.3]), black_box(&view)));
 }

@@ -49,19 +49,58 @@ impl Default for AgentSettings {
     }
 }
 
-/// What an agent sees in one tick: every robot's pose and profile (scenario order), the members
-/// of its own assembly (itself included) and C_conn.
+/// What an agent sees in one tick: the poses and profiles of the robots it sees (indexed in
+/// scenario order), the members of its own assembly (itself included) and C_conn among them.
 #[derive(Debug, Clone, Copy)]
 pub struct View<'a> {
-    /// Every robot's pose this tick, scenario order.
+    /// Every robot's pose this tick, scenario order (only those it sees are read).
     pub poses: &'a [Pose],
     /// Every robot's profile, scenario order.
     pub profiles: &'a [RobotProfile],
-    /// The robots of this agent's assembly, itself included (just itself when it is free): a
-    /// `Dock` task moves them as one body.
+    /// The robots of this agent's assembly it sees, itself included (just itself when it is
+    /// free): a `Dock` task moves them as one body, and sees them all.
     pub assembly: &'a [usize],
     /// C_conn of this tick: the connected point pairs, which the connection bias pulls together.
     pub conn: &'a [ConnPair],
+    /// The robots it sees, when that is part of the swarm (a [`puzzle_shared::Sight`]); `None`:
+    /// every robot, their assemblies from `conn`.
+    pub sees: Option<Sees<'a>>,
+}
+
+/// The part of the swarm an agent sees, and the assemblies of what it sees.
+#[derive(Debug, Clone, Copy)]
+pub struct Sees<'a> {
+    /// The other robots it sees, ascending.
+    pub others: &'a [usize],
+    /// `assembly[k]` for each robot k it sees: the smallest index of k's assembly (k when free).
+    pub assembly: &'a [usize],
+    /// `wall[k]` for each robot k it sees: k's assembly has three robots or more.
+    pub wall: &'a [bool],
+}
+
+impl View<'_> {
+    /// The other robots the agent of `me` sees, ascending.
+    fn others(&self, me: usize) -> Vec<usize> {
+        match &self.sees {
+            Some(s) => s.others.to_vec(),
+            None => (0..self.poses.len()).filter(|&k| k != me).collect(),
+        }
+    }
+
+    /// The assemblies of the robots it sees: (`assembly`, `wall`) as in [`Sees`].
+    fn groups(&self) -> (std::borrow::Cow<'_, [usize]>, std::borrow::Cow<'_, [bool]>) {
+        use std::borrow::Cow;
+        if let Some(s) = &self.sees {
+            return (Cow::Borrowed(s.assembly), Cow::Borrowed(s.wall));
+        }
+        let comp = components(self.poses.len(), self.conn);
+        let mut size = vec![0usize; comp.len()];
+        for &c in &comp {
+            size[c] += 1;
+        }
+        let wall = comp.iter().map(|&c| size[c] >= 3).collect();
+        (Cow::Owned(comp), Cow::Owned(wall))
+    }
 }
 
 /// One robot's agent state.
@@ -189,9 +228,10 @@ impl Agent {
     /// pure pursuit, never slower than the dead band lets a wheel turn, and never pressing into
     /// another body ([`avoid::guard`]).
     fn goto_command(&mut self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
-        let wall = walls_of(view);
-        let obstacles: Vec<Obstacle<'_>> = (0..view.poses.len())
-            .filter(|&k| k != self.index)
+        let (_, wall) = view.groups();
+        let obstacles: Vec<Obstacle<'_>> = view
+            .others(self.index)
+            .into_iter()
             .map(|k| Obstacle {
                 index: k,
                 pose: view.poses[k],
@@ -244,9 +284,11 @@ impl Agent {
                 profile: &view.profiles[m],
             })
             .collect();
-        let wall = walls_of(view);
-        let obstacles = (0..view.poses.len())
-            .filter(|k| !view.assembly.contains(k) && *k != self.index)
+        let (_, wall) = view.groups();
+        let obstacles = view
+            .others(self.index)
+            .into_iter()
+            .filter(|k| !view.assembly.contains(k))
             .map(|k| Obstacle {
                 index: k,
                 pose: view.poses[k],
@@ -359,10 +401,10 @@ impl Agent {
         let u = if state.phase == Phase::Approach {
             avoid::guard(u, &steered[0].pose, &movers, &obstacles)
         } else {
-            let anchor = assembly_of(view, d.partner);
+            let (assembly, _) = view.groups();
             let strangers: Vec<Obstacle<'_>> = obstacles
                 .iter()
-                .filter(|o| !anchor[o.index])
+                .filter(|o| assembly[o.index] != assembly[d.partner])
                 .copied()
                 .collect();
             if avoid::guard(u, &steered[0].pose, &movers, &strangers) == u {
@@ -442,24 +484,6 @@ fn along_heading(goal: Vec2, body: &MoverBody<'_>, speed: f64) -> Option<[f64; 2
 const ON_AXIS: f64 = 0.01;
 /// The longest way driven straight so, metres (a back-off is a body length, 0.05).
 const BACK_OFF_REACH: f64 = 0.08;
-
-/// The robots of `k`'s assembly this tick (itself included), scenario order.
-fn assembly_of(view: &View<'_>, k: usize) -> Vec<bool> {
-    let comp = components(view.poses.len(), view.conn);
-    comp.iter().map(|&c| c == comp[k]).collect()
-}
-
-/// Which robots belong to an assembly of at least three this tick (scenario order): the walls
-/// a way is planned round ([`way`]). A pair (a pilot and its carrier, two robots just coupled)
-/// is left to the local detour like a free robot: it is small, and often on the move.
-fn walls_of(view: &View<'_>) -> Vec<bool> {
-    let comp = components(view.poses.len(), view.conn);
-    let mut size = vec![0usize; comp.len()];
-    for &c in &comp {
-        size[c] += 1;
-    }
-    comp.iter().map(|&c| size[c] >= 3).collect()
-}
 
 /// A `Goto` or `Clear` ends this near its goal, metres.
 const GOTO_WITHIN: f64 = 0.02;

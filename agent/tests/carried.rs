@@ -61,6 +61,7 @@ fn a_pushed_pair_whose_way_grazes_a_body_reaches_its_docking_axis() {
             profiles: &profiles,
             assembly: &assembly,
             conn: &conn,
+            sees: None,
         };
         let u = pusher.target_command(&task, &view);
         let u = pusher.blend_bias(u, &view);

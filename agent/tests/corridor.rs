@@ -52,6 +52,7 @@ fn a_mover_in_its_corridor_stands_still_for_a_robot_that_crossed_into_it() {
             profiles: &profiles,
             assembly: &[],
             conn,
+            sees: None,
         };
         agent.clone().target_command(&task, &view)
     };

@@ -10,6 +10,7 @@
 //!   state machine that turns poses into per-robot tasks and assemblies.
 //! - [`sequence`]: behaviour sequences (form, drive, cross, decouple, go) step by step, each
 //!   with its completion test and time limit.
+//! - [`sight`]: each robot's share of a tick's directive, what its agent's task looks at.
 //! - [`qp`]: the assembly QP of eq. 6 with the linearised pair constraints of eq. 5, each
 //!   robot's feasibility polygon and box, solved with clarabel once per assembly.
 //!
@@ -22,6 +23,7 @@ pub mod order;
 pub mod qp;
 pub mod schedule;
 pub mod sequence;
+pub mod sight;
 
 pub use assignment::{GoalPair, Plan, PlanError, PlanOptions, plan};
 pub use connections::Connections;

@@ -32,8 +32,10 @@ impl Kind {
         Kind::Stop,
     ];
 
-    pub fn of(msg: &Message) -> Kind {
-        match msg {
+    /// The channel of `msg`; none for an agent's sight, a share of the directive, which is
+    /// recorded whole.
+    pub fn of(msg: &Message) -> Option<Kind> {
+        Some(match msg {
             Message::PoseFrame(_) => Kind::PoseFrame,
             Message::Directive(_) => Kind::Directive,
             Message::UHat(_) => Kind::UHat,
@@ -41,7 +43,8 @@ impl Kind {
             Message::Command(_) => Kind::Command,
             Message::Status(_) => Kind::Status,
             Message::Stop(_) => Kind::Stop,
-        }
+            Message::AgentSight(_) => return None,
+        })
     }
 
     /// The channel's topic.
@@ -322,8 +325,11 @@ pub fn entries(header: &Header, msg: &Message, ids: &[RobotId], dt: f64) -> Vec<
         tick,
         time_s: tick as f64 * dt,
     };
+    let Some(kind) = Kind::of(msg) else {
+        return Vec::new();
+    };
     let entry = |robot: Option<RobotId>, json| Entry {
-        kind: Kind::of(msg),
+        kind,
         tick,
         robot,
         json,
@@ -429,7 +435,7 @@ pub fn entries(header: &Header, msg: &Message, ids: &[RobotId], dt: f64) -> Vec<
             vec![entry(None, json)]
         }
         Message::Stop(_) => vec![entry(None, bytes(&at()))],
-        Message::UHat(_) | Message::Command(_) => Vec::new(),
+        Message::UHat(_) | Message::Command(_) | Message::AgentSight(_) => Vec::new(),
     }
 }
 

@@ -2,13 +2,13 @@
 //! û (after its leader's, when it follows one), sends it where it is read, waits for its u*
 //! while it is a member of an assembly, and sends its wheel command to the world.
 
-use crate::role::{AgentRole, assembly_members};
+use crate::role::AgentRole;
 use puzzle_process::loops::{
-    Dropped, Endpoint, LoopError, LoopSettings, Sent, Waited, coordinator_reads_uhat,
-    next_directive, robot_ids, scenario_hash, wait_for,
+    Dropped, Endpoint, LoopError, LoopSettings, Sent, Waited, coordinator_reads_uhat, next_sight,
+    robot_ids, scenario_hash, wait_for,
 };
-use puzzle_shared::{ConnPair, Pose, RobotId, RobotIndex, Scenario, Task, Twist};
-use puzzle_transport::wire::{self, Command, Header, Message, UHat, UStar};
+use puzzle_shared::{RobotId, RobotIndex, Scenario, Task, Twist};
+use puzzle_transport::wire::{AgentSight, Command, Header, Message, UHat, UStar};
 use puzzle_transport::{Transport, names};
 use std::time::{Duration, Instant};
 
@@ -33,16 +33,12 @@ impl AgentExit {
     }
 }
 
-/// The tick's directive as an agent reads it.
+/// The tick's sight as an agent acts on it (its content is in the role, [`AgentRole::see`]).
 struct Directive {
     tick: u64,
     lockstep: bool,
     /// When it came (real time: the tick's command is due one period later).
     at: Instant,
-    poses: Vec<Pose>,
-    tasks: Vec<Task>,
-    assemblies: Vec<Vec<usize>>,
-    conn: Vec<ConnPair>,
 }
 
 /// What an agent does with a directive.
@@ -86,7 +82,7 @@ pub fn run_agent(
     loop {
         // The world's liveness is checked while waiting, so a long patience only means that a
         // coordinator may be restarted at leisure.
-        let Some((tick, at, directive)) = next_directive(
+        let Some((tick, at, directive)) = next_sight(
             &mut a.ep,
             &world,
             a.ids.len() as u32,
@@ -114,7 +110,7 @@ impl<'a, 't> AgentLoop<'a, 't> {
         let ids = robot_ids(s);
         let id = ids[index];
         // Alive means ready: subscriptions first, so the world's start waits for them.
-        t.subscribe(&names::coordinator_directive(&cfg.swarm))?;
+        t.subscribe(&names::agent_sight(&cfg.swarm, id))?;
         t.subscribe(&names::agent_ustar(&cfg.swarm, id))?;
         t.declare_alive(&names::alive_agent(&cfg.swarm, id))?;
         // A leader's û is read only while following it: its lead topic is subscribed when a
@@ -152,14 +148,12 @@ impl<'a, 't> AgentLoop<'a, 't> {
             return Ok(Next::Wait);
         }
         self.inbox.retain(|(h, _)| h.tick >= tick);
-        let Message::Directive(wire::Directive {
+        let Message::AgentSight(AgentSight {
+            robot,
             lockstep,
-            poses,
-            tasks,
-            assemblies,
-            conn,
             over,
             completed,
+            sight,
             ..
         }) = msg
         else {
@@ -172,23 +166,12 @@ impl<'a, 't> AgentLoop<'a, 't> {
                 AgentExit::Failed
             }));
         }
-        if poses.len() != self.ids.len() {
+        if robot != self.id || self.role.see(&sight).is_err() {
+            // Another robot's sight, or indices past the swarm: nothing of it is acted on.
             self.ep.dropped.foreign += 1;
             return Ok(Next::Wait);
         }
-        let d = Directive {
-            tick,
-            lockstep,
-            at,
-            poses,
-            tasks,
-            assemblies: assemblies
-                .iter()
-                .map(|a| a.iter().map(|r| r.get()).collect())
-                .collect(),
-            conn,
-        };
-        self.act(&d)
+        self.act(&Directive { tick, lockstep, at })
     }
 
     /// û, u* and the wheel command for the directive `d`.
@@ -198,8 +181,8 @@ impl<'a, 't> AgentLoop<'a, 't> {
         } else {
             d.at + self.period
         };
-        let task = d.tasks.get(self.index).copied().unwrap_or(Task::Idle);
-        let target = self.role.target(&task, &d.poses, &d.assemblies, &d.conn);
+        let task = self.role.task();
+        let target = self.role.target();
         let leader_target = match task {
             Task::Follow { leader } if leader < self.ids.len() => {
                 match self.leader_target(d.tick, self.ids[leader], deadline)? {
@@ -209,15 +192,8 @@ impl<'a, 't> AgentLoop<'a, 't> {
             }
             _ => None,
         };
-        let u = self.role.finish(
-            &task,
-            target,
-            leader_target,
-            &d.poses,
-            &d.assemblies,
-            &d.conn,
-        );
-        let member = assembly_members(&d.assemblies, self.index).len() > 1;
+        let u = self.role.finish(target, leader_target);
+        let member = self.role.member();
         let mut sent = self.send_uhat(d, &task, member, u, target)?;
         let u_star = if member {
             match wait_for(
@@ -305,11 +281,7 @@ impl<'a, 't> AgentLoop<'a, 't> {
             self.ep.send(&self.uhat_topic, d.tick, &uhat)?;
             sent.push((self.uhat_topic.clone(), uhat.clone()));
         }
-        let leads = d
-            .tasks
-            .iter()
-            .any(|t| matches!(t, Task::Follow { leader } if *leader == self.index));
-        if leads {
+        if self.role.leads() {
             self.ep.send(&self.lead_topic, d.tick, &uhat)?;
             sent.push((self.lead_topic.clone(), uhat));
         }

@@ -20,6 +20,7 @@ pub fn free_tick(
         profiles,
         assembly: &[],
         conn: &conn,
+        sees: None,
     };
     let u = agent.target_command(task, &view);
     let u = agent.free_command(u);

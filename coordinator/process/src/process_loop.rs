@@ -9,7 +9,9 @@ use puzzle_process::loops::{
     coordinator_reads_uhat, next_frame, robot_ids, scenario_hash,
 };
 use puzzle_shared::{RobotId, RobotKind, Scenario, StepKind, StepOutcome, Twist};
-use puzzle_transport::wire::{COORDINATOR_SENDER, Message, RobotStatus, Status, UHat, UStar};
+use puzzle_transport::wire::{
+    AgentSight, COORDINATOR_SENDER, Message, RobotStatus, Status, UHat, UStar,
+};
 use puzzle_transport::{Transport, names};
 use std::time::{Duration, Instant};
 
@@ -25,7 +27,7 @@ struct CoordinatorLoop<'a, 't> {
     period: Duration,
     /// The movers that reported robots in their way last tick.
     blocked: Vec<(usize, Vec<usize>)>,
-    /// The last tick's directive and the u* messages sent for it.
+    /// The last tick's directive and the sights and u* messages sent for it.
     last: Option<(u64, Message, Sent)>,
     last_status: Instant,
     live_before: Option<Vec<bool>>,
@@ -132,21 +134,21 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         self.log_steps(tick);
         let msg = self.directive_message(&frame, &decision);
         self.ep.send(&self.directive_topic, tick, &msg)?;
+        let mut sent = self.send_sights(&frame, &decision)?;
         let over = self.role.sequence.is_over();
         if self.last_status.elapsed() >= self.cfg.status_every || over {
             self.publish_status(&frame, &decision, tick)?;
         }
         if over {
-            self.last = Some((tick, msg, Vec::new()));
+            self.last = Some((tick, msg, sent));
             return Ok(());
         }
-        let Some(u_hat) = self.collect_uhat(&frame, &decision, &msg)? else {
-            self.last = Some((tick, msg, Vec::new()));
+        let Some(u_hat) = self.collect_uhat(&frame, &decision, &msg, &sent)? else {
+            self.last = Some((tick, msg, sent));
             return Ok(());
         };
         // Each member's u* on its own topic: only members of assemblies wake for it.
         let d = &decision.directive;
-        let mut sent = Vec::new();
         for (r, u) in self
             .role
             .solve(&d.assemblies, &d.conn, &frame.poses, &u_hat, &d.tasks)
@@ -160,6 +162,33 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         }
         self.last = Some((tick, msg, sent));
         Ok(())
+    }
+
+    /// Each robot's sight of the tick on its own topic: an agent reads only what its task needs.
+    /// Returns what was sent.
+    fn send_sights(&mut self, frame: &Frame, decision: &Decision) -> Result<Sent, LoopError> {
+        let sequence = &self.role.sequence;
+        let (over, completed) = (sequence.is_over(), sequence.is_complete());
+        let mut sent = Vec::with_capacity(self.ids.len());
+        for (k, sight) in self
+            .role
+            .sights(&frame.poses, decision)
+            .into_iter()
+            .enumerate()
+        {
+            let topic = names::agent_sight(&self.cfg.swarm, self.ids[k]);
+            let m = Message::from(AgentSight {
+                robot: self.ids[k],
+                scenario_hash: self.ep.hash,
+                lockstep: frame.lockstep,
+                over,
+                completed,
+                sight,
+            });
+            self.ep.send(&topic, frame.tick, &m)?;
+            sent.push((topic, m));
+        }
+        Ok(sent)
     }
 
     /// Logs the agents lost and back since the last frame.
@@ -247,6 +276,7 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         frame: &Frame,
         decision: &Decision,
         msg: &Message,
+        sights: &Sent,
     ) -> Result<Option<Vec<Twist>>, LoopError> {
         let (cfg, tick, n) = (self.cfg, frame.tick, self.ids.len());
         let d = &decision.directive;
@@ -269,7 +299,12 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         };
         while (0..n).any(|k| awaited(k, &live, &u_hat)) && Instant::now() < deadline {
             if frame.lockstep && last_send.elapsed() > cfg.resend_every {
+                // Every sight again, not only those of the robots awaited: a leader whose û
+                // came sends it again to a follower that subscribed to it late.
                 self.ep.send(&self.directive_topic, tick, msg)?;
+                for (topic, m) in sights {
+                    self.ep.send(topic, tick, m)?;
+                }
                 last_send = Instant::now();
             }
             live.refresh(&mut *self.ep.t, &cfg.swarm, &self.ids)?;

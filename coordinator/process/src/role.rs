@@ -4,10 +4,10 @@
 use puzzle_coordinator::qp::{Member, PairConstraint, QpOutcome, QpSettings, solve_assembly};
 use puzzle_coordinator::{
     Decision, Plan, PlanError, PlanOptions, Schedule, ScheduleSettings, Sequence, SequenceSetup,
-    plan,
+    plan, sight,
 };
 use puzzle_shared::{
-    ConnPair, Pose, RobotId, RobotIndex, RobotKind, RobotProfile, Scenario, Task, Twist,
+    ConnPair, Pose, RobotId, RobotIndex, RobotKind, RobotProfile, Scenario, Sight, Task, Twist,
 };
 use puzzle_transport::wire::{Directive, StepRecord};
 use puzzle_world::WorldConfig;
@@ -136,6 +136,12 @@ impl CoordinatorRole {
                 })
                 .collect(),
         }
+    }
+
+    /// Every robot's share of `decision` (the one [`CoordinatorRole::directive`] just returned)
+    /// at `poses`, scenario order: what its agent reads of the tick.
+    pub fn sights(&self, poses: &[Pose], decision: &Decision) -> Vec<Sight> {
+        sight::sights(&decision.directive, poses, sight::SIGHT_RANGE)
     }
 
     /// u* of eq. 6 for every member of every assembly, given each robot's û (scenario order).

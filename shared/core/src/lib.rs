@@ -26,6 +26,7 @@ pub mod kinematics;
 pub mod math;
 pub mod profile;
 pub mod scenario;
+pub mod sight;
 pub mod task;
 pub mod terrain;
 
@@ -39,5 +40,6 @@ pub use scenario::{
     AlignLaw, ControlSettings, RobotSpec, Scenario, ScenarioError, Step, StepAction, StepKind,
     StepOutcome, WorldSettings,
 };
+pub use sight::{Seen, Sight};
 pub use task::{ConnPair, Task, components};
 pub use terrain::{Platform, Terrain};

@@ -231,8 +231,10 @@ impl<'t> Endpoint<'t> {
                     })));
                 }
                 Ok((h, m)) => {
-                    if let Message::Directive(d) = &m {
-                        self.check(d.scenario_hash)?;
+                    match &m {
+                        Message::Directive(d) => self.check(d.scenario_hash)?,
+                        Message::AgentSight(d) => self.check(d.scenario_hash)?,
+                        _ => {}
                     }
                     return Ok(Some(Event::Msg(h, m)));
                 }
@@ -525,7 +527,7 @@ pub fn wait_for(
                 if h.tick == tick && want(&m) {
                     return Ok(Waited::Got(m));
                 }
-                if h.tick == tick && matches!(m, Message::Directive { .. }) {
+                if h.tick == tick && tick_orders(&m) {
                     // The tick's directive again: someone misses what this process already
                     // sent for it (a follower that subscribed to its leader this tick).
                     for (topic, msg) in resend {
@@ -533,7 +535,7 @@ pub fn wait_for(
                     }
                     continue;
                 }
-                if h.tick > tick && matches!(m, Message::Directive { .. }) {
+                if h.tick > tick && tick_orders(&m) {
                     // The coordinator has moved on to a later tick: so has the world.
                     inbox.push((h, m));
                     return Ok(Waited::Preempted);
@@ -557,11 +559,16 @@ pub fn coordinator_reads_uhat(task: &Task, member: bool) -> bool {
     member || matches!(task, Task::Dock { .. })
 }
 
-/// Waits for the directive of a tick after `after` (or a re-sent one of `after` itself, which
+/// The coordinator's orders of a tick: its directive or an agent's sight of it.
+fn tick_orders(m: &Message) -> bool {
+    matches!(m, Message::Directive { .. } | Message::AgentSight { .. })
+}
+
+/// Waits for an agent's sight of a tick after `after` (or a re-sent one of `after` itself, which
 /// asks for the last messages again), with when it came. None when nothing comes for `patience`,
 /// or once a world that was running has not been alive for the endpoint's `world_return`.
 /// Other messages go to `inbox`.
-pub fn next_directive(
+pub fn next_sight(
     ep: &mut Endpoint<'_>,
     world_name: &str,
     watchers: u32,
@@ -572,7 +579,7 @@ pub fn next_directive(
 ) -> Result<Option<(u64, Instant, Message)>, LoopError> {
     let newer = |h: &Header| after.is_none_or(|a| h.tick >= a);
     if let Some(k) = inbox.iter().position(|(h, m)| {
-        matches!(m, Message::Directive { .. }) && after.is_none_or(|a| h.tick > a)
+        matches!(m, Message::AgentSight { .. }) && after.is_none_or(|a| h.tick > a)
     }) {
         let (h, m) = inbox.remove(k);
         return Ok(Some((h.tick, Instant::now(), m)));
@@ -584,7 +591,7 @@ pub fn next_directive(
         patience,
         waiting,
         |ep, ev| match ev {
-            Event::Msg(h, m @ Message::Directive { .. }) if newer(&h) => {
+            Event::Msg(h, m @ Message::AgentSight { .. }) if newer(&h) => {
                 Some((h.tick, Instant::now(), m))
             }
             Event::Msg(h, m) if newer(&h) => {

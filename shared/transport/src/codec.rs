@@ -7,15 +7,17 @@
 //! never panics: a receiver counts what it rejects and carries on.
 
 use crate::wire::{
-    Command, Directive, Header, Message, PoseFrame, RobotStatus, Status, StepRecord, Stop, UHat,
-    UStar,
+    AgentSight, Command, Directive, Header, Message, PoseFrame, RobotStatus, Status, StepRecord,
+    Stop, UHat, UStar,
 };
-use puzzle_shared::{ConnPair, Pose, Pwm, RobotId, RobotIndex, StepKind, StepOutcome, Task, Twist};
+use puzzle_shared::{
+    ConnPair, Pose, Pwm, RobotId, RobotIndex, Seen, Sight, StepKind, StepOutcome, Task, Twist,
+};
 
-/// Encoding version; a decoder refuses any other. 6: a finished step carries its kind. (Kind 7,
-/// the stop, came later without a new version: no layout changed, and a decoder that does not
-/// know the kind rejects it as unknown.)
-pub const VERSION: u8 = 6;
+/// Encoding version; a decoder refuses any other. 7: each agent reads its own sight (kind 8),
+/// not the directive. (6: a finished step carries its kind. Kind 7, the stop, came without a new
+/// version: no layout changed, and a decoder that does not know the kind rejects it as unknown.)
+pub const VERSION: u8 = 7;
 const MAGIC: [u8; 2] = *b"PZ";
 const HEADER: usize = 24;
 
@@ -30,6 +32,7 @@ impl Message {
             Message::Command(_) => 5,
             Message::Status(_) => 6,
             Message::Stop(_) => 7,
+            Message::AgentSight(_) => 8,
         }
     }
 }
@@ -78,6 +81,7 @@ pub fn encode(header: &Header, msg: &Message) -> Vec<u8> {
     match msg {
         Message::PoseFrame(m) => w.pose_frame(m),
         Message::Directive(m) => w.directive(m),
+        Message::AgentSight(m) => w.agent_sight(m),
         Message::UHat(m) => {
             w.id(m.robot);
             w.twist(m.u);
@@ -148,6 +152,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
         .into(),
         6 => r.status()?.into(),
         7 => Stop.into(),
+        8 => r.agent_sight()?.into(),
         k => return Err(DecodeError::UnknownKind(k)),
     };
     if r.at != bytes.len() {
@@ -219,13 +224,7 @@ impl Writer {
         for a in &m.assemblies {
             self.indices(a);
         }
-        self.u32(m.conn.len() as u32);
-        for c in &m.conn {
-            self.u32(c.a as u32);
-            self.u8(c.point_a as u8);
-            self.u32(c.b as u32);
-            self.u8(c.point_b as u8);
-        }
+        self.conn(&m.conn);
         self.ids(&m.left_out);
         self.indices(&m.release);
         self.flag(m.over);
@@ -236,6 +235,39 @@ impl Writer {
             self.u8(outcome_code(s.outcome));
             self.f64(s.started_s);
             self.f64(s.duration_s);
+        }
+    }
+
+    fn agent_sight(&mut self, m: &AgentSight) {
+        self.id(m.robot);
+        self.u64(m.scenario_hash);
+        self.flag(m.lockstep);
+        self.flag(m.over);
+        self.flag(m.completed);
+        let s = &m.sight;
+        self.flag(s.leads);
+        self.task(&s.task);
+        self.u32(s.assembly.len() as u32);
+        for &k in &s.assembly {
+            self.u32(k as u32);
+        }
+        self.u32(s.seen.len() as u32);
+        for k in &s.seen {
+            self.u32(k.index as u32);
+            self.pose(&k.pose);
+            self.u32(k.assembly as u32);
+            self.flag(k.wall);
+        }
+        self.conn(&s.conn);
+    }
+
+    fn conn(&mut self, conn: &[ConnPair]) {
+        self.u32(conn.len() as u32);
+        for c in conn {
+            self.u32(c.a as u32);
+            self.u8(c.point_a as u8);
+            self.u32(c.b as u32);
+            self.u8(c.point_b as u8);
         }
     }
 
@@ -278,16 +310,7 @@ impl Reader<'_> {
         let tasks = (0..n).map(|_| self.task()).collect::<Result<_, _>>()?;
         let na = self.count(4)?;
         let assemblies = (0..na).map(|_| self.indices()).collect::<Result<_, _>>()?;
-        let nc = self.count(10)?;
-        let mut conn = Vec::with_capacity(nc);
-        for _ in 0..nc {
-            conn.push(ConnPair {
-                a: self.u32()? as usize,
-                point_a: self.u8()? as usize,
-                b: self.u32()? as usize,
-                point_b: self.u8()? as usize,
-            });
-        }
+        let conn = self.conn()?;
         let left_out = self.ids()?;
         let release = self.indices()?;
         let over = self.flag("directive")?;
@@ -318,6 +341,59 @@ impl Reader<'_> {
             completed,
             steps,
         })
+    }
+
+    fn agent_sight(&mut self) -> Result<AgentSight, DecodeError> {
+        let robot = self.id()?;
+        let scenario_hash = self.u64()?;
+        let lockstep = self.flag("sight")?;
+        let over = self.flag("sight")?;
+        let completed = self.flag("sight")?;
+        let leads = self.flag("sight")?;
+        let task = self.task()?;
+        let na = self.count(4)?;
+        let assembly = (0..na)
+            .map(|_| self.u32().map(|k| k as usize))
+            .collect::<Result<_, _>>()?;
+        let ns = self.count(33)?;
+        let mut seen = Vec::with_capacity(ns);
+        for _ in 0..ns {
+            seen.push(Seen {
+                index: self.u32()? as usize,
+                pose: self.pose("sight")?,
+                assembly: self.u32()? as usize,
+                wall: self.flag("sight")?,
+            });
+        }
+        let conn = self.conn()?;
+        Ok(AgentSight {
+            robot,
+            scenario_hash,
+            lockstep,
+            over,
+            completed,
+            sight: Sight {
+                task,
+                leads,
+                assembly,
+                seen,
+                conn,
+            },
+        })
+    }
+
+    fn conn(&mut self) -> Result<Vec<ConnPair>, DecodeError> {
+        let nc = self.count(10)?;
+        let mut conn = Vec::with_capacity(nc);
+        for _ in 0..nc {
+            conn.push(ConnPair {
+                a: self.u32()? as usize,
+                point_a: self.u8()? as usize,
+                b: self.u32()? as usize,
+                point_b: self.u8()? as usize,
+            });
+        }
+        Ok(conn)
     }
 
     fn status(&mut self) -> Result<Status, DecodeError> {
@@ -743,6 +819,39 @@ mod tests {
             }
             .into(),
             Stop.into(),
+            AgentSight {
+                robot: RobotId(9),
+                scenario_hash: 11,
+                lockstep: true,
+                over: false,
+                completed: false,
+                sight: Sight {
+                    task: Task::Follow { leader: 2 },
+                    leads: true,
+                    assembly: vec![1, 4],
+                    seen: vec![
+                        Seen {
+                            index: 1,
+                            pose: Pose::new(0.1, 0.2, -0.3),
+                            assembly: 1,
+                            wall: false,
+                        },
+                        Seen {
+                            index: 4,
+                            pose: Pose::new(-0.5, 0.25, 2.0),
+                            assembly: 1,
+                            wall: true,
+                        },
+                    ],
+                    conn: vec![ConnPair {
+                        a: 1,
+                        point_a: 0,
+                        b: 4,
+                        point_b: 5,
+                    }],
+                },
+            }
+            .into(),
         ]
     }
 
@@ -750,7 +859,7 @@ mod tests {
     fn round_trip_every_kind() {
         let samples = samples();
         let kinds: Vec<u8> = samples.iter().map(Message::kind).collect();
-        assert_eq!(kinds, vec![1, 2, 3, 4, 5, 6, 7], "every kind is sampled");
+        assert_eq!(kinds, vec![1, 2, 3, 4, 5, 6, 7, 8], "every kind is sampled");
         for (k, m) in samples.into_iter().enumerate() {
             let h = Header {
                 sender: 5,

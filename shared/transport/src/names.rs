@@ -32,6 +32,12 @@ pub fn coordinator_directive(swarm: &str) -> String {
     format!("puzzle/{swarm}/coordinator/directive")
 }
 
+/// Coordinator → the agent of `robot`: its share of a tick's directive (one topic per robot, so
+/// each agent reads only what its task needs).
+pub fn agent_sight(swarm: &str, robot: RobotId) -> String {
+    format!("puzzle/{swarm}/agent/{robot}/sight")
+}
+
 /// Coordinator → the agent of `robot` while it is a member of an assembly: its u* of a tick (one
 /// topic per robot, so free robots are not woken by other robots' u*).
 pub fn agent_ustar(swarm: &str, robot: RobotId) -> String {
@@ -124,6 +130,7 @@ pub fn matches_topic(topic: &str, msg: &crate::wire::Message) -> bool {
         (M::Directive(_), ["coordinator", "directive"]) => true,
         (M::Status(_), ["coordinator", "status"]) => true,
         (M::UStar(_), ["agent", _, "ustar"]) => true,
+        (M::AgentSight(a), ["agent", _, "sight"]) => robot(a.robot),
         (M::UHat(u), ["agent", _, "uhat" | "lead"]) => robot(u.robot),
         (M::Command(c), ["agent", _, "command"]) => robot(c.robot),
         (M::Stop(_), ["stop"]) => true,
@@ -135,8 +142,8 @@ pub fn matches_topic(topic: &str, msg: &crate::wire::Message) -> bool {
 /// reader slots when it creates it, and every publish walks all of them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Readers {
-    /// One process and a few observers: a robot's û (the coordinator), u* (its agent) and
-    /// command (the world).
+    /// One process and a few observers: a robot's û (the coordinator), sight and u* (its agent)
+    /// and command (the world).
     Few,
     /// Any number, up to the whole swarm: pose frames, directives, status, a leader's û.
     Many,
@@ -149,7 +156,7 @@ pub fn readers(topic: &str) -> Readers {
         && parts.next().is_some_and(valid_swarm)
         && parts.next() == Some("agent")
         && parts.next().is_some_and(|id| id.parse::<u32>().is_ok())
-        && matches!(parts.next(), Some("uhat" | "ustar" | "command"))
+        && matches!(parts.next(), Some("uhat" | "ustar" | "sight" | "command"))
         && parts.next().is_none();
     if few { Readers::Few } else { Readers::Many }
 }
@@ -212,6 +219,7 @@ mod tests {
         for few in [
             agent_uhat("lab", RobotId(7)),
             agent_ustar("lab", RobotId(7)),
+            agent_sight("lab", RobotId(7)),
             agent_command("lab", RobotId(7)),
         ] {
             assert_eq!(readers(&few), Readers::Few, "{few}");

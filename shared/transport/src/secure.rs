@@ -175,6 +175,7 @@ impl Roster {
                     keys.insert(n::coordinator_directive(swarm));
                     keys.insert(n::coordinator_status(swarm));
                     keys.insert(format!("puzzle/{swarm}/agent/*/ustar"));
+                    keys.insert(format!("puzzle/{swarm}/agent/*/sight"));
                 }
                 Role::Agent(k) => {
                     let k = puzzle_shared::RobotId(k);
@@ -599,6 +600,7 @@ mod tests {
         let coordinator = puts(&Role::Coordinator);
         assert!(coordinator.contains("puzzle/lab/coordinator/directive"));
         assert!(coordinator.contains("puzzle/lab/agent/*/ustar"));
+        assert!(coordinator.contains("puzzle/lab/agent/*/sight"));
         assert!(!coordinator.iter().any(|k| k.ends_with("/command")));
         assert!(puts(&Role::Observer).is_empty());
     }

@@ -5,7 +5,8 @@
 //! | direction | messages |
 //! | --- | --- |
 //! | world → all | [`PoseFrame`] |
-//! | coordinator → agents | [`Directive`], [`UStar`] (and [`Status`] to anyone asking) |
+//! | coordinator → agents | [`AgentSight`] (each its own), [`UStar`] |
+//! | coordinator → world and observers | [`Directive`] (and [`Status`] to anyone asking) |
 //! | agent → coordinator (and its followers) | [`UHat`] |
 //! | agent → world | [`Command`] |
 //! | anyone → world | [`Stop`] |
@@ -15,7 +16,9 @@
 //! every per-robot list of a message is in that order). Twists and wheel PWM are [`Twist`] and
 //! [`Pwm`], never bare pairs of numbers.
 
-use puzzle_shared::{ConnPair, Pose, Pwm, RobotId, RobotIndex, StepKind, StepOutcome, Task, Twist};
+use puzzle_shared::{
+    ConnPair, Pose, Pwm, RobotId, RobotIndex, Sight, StepKind, StepOutcome, Task, Twist,
+};
 
 /// The sender field of every message the world sends (agents send their robot's id).
 pub const WORLD_SENDER: u32 = u32::MAX;
@@ -40,8 +43,10 @@ pub struct Header {
 pub enum Message {
     /// World → all.
     PoseFrame(PoseFrame),
-    /// Coordinator → agents.
+    /// Coordinator → the world and observers.
     Directive(Directive),
+    /// Coordinator → one agent.
+    AgentSight(AgentSight),
     /// Coordinator → the members of assemblies.
     UStar(UStar),
     /// Coordinator → anyone asking (`puzzle status`).
@@ -126,6 +131,26 @@ pub struct StepRecord {
     pub duration_s: f64,
 }
 
+/// One robot's share of a tick's directive: its task and what the task needs to see (a
+/// [`Sight`]: not the whole swarm, so what an agent reads per tick does not grow with it), with
+/// the scenario's hash, the world's mode of time and whether the run is over, so the agent needs
+/// no other message to act on the tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentSight {
+    /// The robot whose sight it is.
+    pub robot: RobotId,
+    /// The scenario's hash, as in [`PoseFrame`].
+    pub scenario_hash: u64,
+    /// The frame's mode of time.
+    pub lockstep: bool,
+    /// As in [`Directive`]: the run ends.
+    pub over: bool,
+    /// As in [`Directive`]: every step was done.
+    pub completed: bool,
+    /// The robot's sight of the tick.
+    pub sight: Sight,
+}
+
 /// u* of eq. 6 for members of assemblies.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UStar {
@@ -208,4 +233,6 @@ macro_rules! into_message {
         }
     )*};
 }
-into_message!(PoseFrame, Directive, UStar, Status, UHat, Command, Stop);
+into_message!(
+    PoseFrame, Directive, AgentSight, UStar, Status, UHat, Command, Stop
+);

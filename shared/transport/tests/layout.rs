@@ -3,10 +3,13 @@
 //! lists — decodes what the codec encodes, and frames built from the tables alone decode with the
 //! codec to the same messages.
 
-use puzzle_shared::{ConnPair, Pose, Pwm, RobotId, RobotIndex, StepKind, StepOutcome, Task, Twist};
+use puzzle_shared::{
+    ConnPair, Pose, Pwm, RobotId, RobotIndex, Seen, Sight, StepKind, StepOutcome, Task, Twist,
+};
 use puzzle_transport::codec::{decode, encode};
 use puzzle_transport::wire::{
-    Command, Directive, Header, Message, PoseFrame, RobotStatus, Status, StepRecord, UHat, UStar,
+    AgentSight, Command, Directive, Header, Message, PoseFrame, RobotStatus, Status, StepRecord,
+    UHat, UStar,
 };
 
 /// A reader that knows nothing but the documented layout.
@@ -85,7 +88,7 @@ impl Doc<'_> {
     /// The envelope: magic, version, kind, sender, sequence, tick (24 bytes).
     fn envelope(&mut self) -> (u8, u32, u64, u64) {
         assert_eq!(self.bytes(2), b"PZ");
-        assert_eq!(self.u8(), 6, "version");
+        assert_eq!(self.u8(), 7, "version");
         let kind = self.u8();
         let sender = self.u32();
         let seq = self.u64();
@@ -211,7 +214,7 @@ fn a_frame_built_from_the_layout_alone_decodes() {
     // A command frame, byte by byte from the tables: envelope, then robot id, left and right PWM.
     let mut b = Vec::new();
     b.extend_from_slice(b"PZ");
-    b.push(6); // version
+    b.push(7); // version
     b.push(5); // kind: command
     b.extend_from_slice(&9u32.to_le_bytes()); // sender
     b.extend_from_slice(&2u64.to_le_bytes()); // sequence
@@ -336,6 +339,68 @@ fn a_directive_frame_reads_from_the_layout_alone() {
 }
 
 #[test]
+fn a_sight_frame_reads_from_the_layout_alone() {
+    let task = Task::Goto { goal: [0.4, -0.1] };
+    let seen = [
+        (2, Pose::new(0.1, 0.2, 0.3), 2, false),
+        (5, Pose::new(-0.4, 0.0, 1.0), 3, true),
+    ];
+    let frame = encode(
+        &HEADER,
+        &AgentSight {
+            robot: RobotId(12),
+            scenario_hash: 42,
+            lockstep: true,
+            over: false,
+            completed: false,
+            sight: Sight {
+                task,
+                leads: true,
+                assembly: vec![2],
+                seen: seen
+                    .iter()
+                    .map(|&(index, pose, assembly, wall)| Seen {
+                        index,
+                        pose,
+                        assembly,
+                        wall,
+                    })
+                    .collect(),
+                conn: vec![ConnPair {
+                    a: 2,
+                    point_a: 0,
+                    b: 5,
+                    point_b: 4,
+                }],
+            },
+        }
+        .into(),
+    );
+    let mut r = Doc { b: &frame, at: 0 };
+    assert_eq!(r.envelope().0, 8);
+    assert_eq!(r.u32(), 12, "robot (id)");
+    assert_eq!(r.u64(), 42);
+    assert_eq!(
+        (r.flag(), r.flag(), r.flag(), r.flag()),
+        (true, false, false, true),
+        "lockstep, over, completed, leads"
+    );
+    assert_eq!(r.task(), task);
+    assert_eq!(r.list(Doc::u32), vec![2], "assembly in sight (indices)");
+    let at = r.at;
+    let got = r.list(|r| (r.u32(), r.pose(), r.u32(), r.flag()));
+    assert_eq!(r.at - at, 4 + 33 * got.len(), "33 bytes a robot seen");
+    let want: Vec<(u32, Pose, u32, bool)> = seen
+        .iter()
+        .map(|&(k, p, a, w)| (k as u32, p, a as u32, w))
+        .collect();
+    assert_eq!(got, want);
+    let pairs = r.list(|r| (r.u32(), r.u8(), r.u32(), r.u8()));
+    assert_eq!(pairs, vec![(2, 0, 5, 4)]);
+    r.end();
+}
+
+#[test]
 fn a_status_frame_reads_from_the_layout_alone() {
     let robot = |id: u32, pilot, alive, busy, assembly, pairs| RobotStatus {
         id: RobotId(id),
@@ -382,7 +447,7 @@ fn a_directive_built_from_the_layout_alone_decodes() {
     // A directive for one robot, byte by byte from the tables: envelope, then the body.
     let mut b = Vec::new();
     b.extend_from_slice(b"PZ");
-    b.extend_from_slice(&[6, 2]); // version, kind: directive
+    b.extend_from_slice(&[7, 2]); // version, kind: directive
     b.extend_from_slice(&0xFFFF_FFFEu32.to_le_bytes()); // sender: the coordinator
     b.extend_from_slice(&1u64.to_le_bytes()); // sequence
     b.extend_from_slice(&5u64.to_le_bytes()); // tick

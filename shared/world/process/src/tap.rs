@@ -36,6 +36,7 @@ impl Seen {
             Message::Command(c) => (5, c.robot.0),
             Message::Status(_) => (6, header.sender),
             Message::Stop(_) => (7, header.sender),
+            Message::AgentSight(a) => (8, a.robot.0),
         };
         if header.tick < self.horizon {
             return false;
