@@ -3,9 +3,9 @@
 
 use puzzle_agent_process::AgentRole;
 use puzzle_coordinator::{Plan, PlanError};
-use puzzle_coordinator_process::CoordinatorRole;
+use puzzle_coordinator_process::{CoordinatorRole, Cut};
 use puzzle_process::loops::{robot_ids, scenario_hash};
-use puzzle_shared::{RobotId, RobotIndex, Scenario, Sight, StepKind, Task, Twist};
+use puzzle_shared::{RobotId, RobotIndex, Scenario, StepKind, Task, Twist};
 use puzzle_transport::wire::{
     AgentSight, COORDINATOR_SENDER, Command, Header, Message, PoseFrame, UHat, UStar, WORLD_SENDER,
 };
@@ -32,6 +32,8 @@ pub struct Simulation {
     world: WorldRole,
     coordinator: CoordinatorRole,
     agents: Vec<AgentRole>,
+    /// Every robot's command of the last tick (a resting robot's is driven again).
+    last_pwm: Vec<Pwm>,
     tick: u64,
     trajectory: Trajectory,
     /// Record a trajectory sample every this many ticks (0: never).
@@ -56,6 +58,7 @@ impl Simulation {
             world: WorldRole::new(scenario),
             coordinator,
             agents,
+            last_pwm: vec![Pwm::default(); scenario.robots.len()],
             tick: 0,
             trajectory: Trajectory::default(),
             sample_every,
@@ -106,9 +109,9 @@ impl Simulation {
             &vec![true; n],
             self.world.world.fallen(),
         );
-        let sights = self.coordinator.sights(&poses, &decision);
+        let cut = self.coordinator.cut(&poses, &decision, &vec![true; n]);
         if let Some(tap) = tap.as_deref_mut() {
-            self.hand_frame(tap, &poses, &decision, &sights);
+            self.hand_frame(tap, &poses, &decision, &cut);
         }
         if self.coordinator.sequence.is_over() {
             return true;
@@ -118,14 +121,24 @@ impl Simulation {
             tracing::debug!(tick = self.tick, pairs = released.len(), "released");
         }
         // Agents: each sees its share of the directive (as the processes get it over the
-        // wire); û from their own task; followers then mimic their leader's; bias last.
-        for (agent, sight) in self.agents.iter_mut().zip(&sights) {
-            agent
-                .see(sight)
+        // wire); û from their own task; followers then mimic their leader's; bias last. A
+        // resting robot's agent is not woken, and its last command is driven again.
+        let rest = &cut.resting;
+        for r in (0..n).filter(|&r| !rest[r]) {
+            self.agents[r]
+                .see(&cut.sights[r])
                 .expect("the coordinator's sights name the swarm's robots");
         }
         let d = decision.directive;
-        let targets: Vec<Twist> = self.agents.iter_mut().map(AgentRole::target).collect();
+        let targets: Vec<Twist> = (0..n)
+            .map(|r| {
+                if rest[r] {
+                    Twist::ZERO
+                } else {
+                    self.agents[r].target()
+                }
+            })
+            .collect();
         self.blocked = (0..n)
             .filter(|&r| !self.agents[r].agent.blocked_by().is_empty())
             .map(|r| (r, self.agents[r].agent.blocked_by().to_vec()))
@@ -136,23 +149,34 @@ impl Simulation {
                     Task::Follow { leader } => Some(targets[leader]),
                     _ => None,
                 };
-                self.agents[r].finish(targets[r], leader)
+                if rest[r] {
+                    Twist::ZERO
+                } else {
+                    self.agents[r].finish(targets[r], leader)
+                }
             })
             .collect();
-        // Coordinator: one QP per assembly; free robots project their own û.
+        // Coordinator: one QP per assembly that does not rest; free robots project their own û.
         let mut u_star: Vec<Option<Twist>> = vec![None; n];
         for (r, u) in self
             .coordinator
-            .solve(&d.assemblies, &d.conn, &poses, &u_hat, &d.tasks)
+            .solve(&d.assemblies, &d.conn, &poses, &u_hat, &d.tasks, rest)
         {
             u_star[r.get()] = Some(u);
         }
         let pwm: Vec<Pwm> = (0..n)
-            .map(|r| self.agents[r].wheels(u_hat[r], u_star[r]))
+            .map(|r| {
+                if rest[r] {
+                    self.last_pwm[r]
+                } else {
+                    self.agents[r].wheels(u_hat[r], u_star[r])
+                }
+            })
             .collect();
         if let Some(tap) = tap {
-            self.hand_actions(tap, &targets, &u_hat, &u_star, &pwm);
+            self.hand_actions(tap, rest, &targets, &u_hat, &u_star, &pwm);
         }
+        self.last_pwm.clone_from(&pwm);
         let events = self.world.step(&pwm);
         for (a, b) in &events.collisions {
             tracing::debug!(tick = self.tick, a = %self.scenario.robots[*a].id, b = %self.scenario.robots[*b].id, "collision");
@@ -179,7 +203,7 @@ impl Simulation {
         tap: &mut dyn Tap,
         poses: &[puzzle_shared::Pose],
         decision: &puzzle_coordinator::Decision,
-        sights: &[Sight],
+        cut: &Cut,
     ) {
         let frame = Message::from(PoseFrame {
             scenario_hash: self.hash,
@@ -189,12 +213,18 @@ impl Simulation {
             fallen: self.world.world.fallen().to_vec(),
         });
         tap.message(self.header(WORLD_SENDER), frame);
-        let directive = self
-            .coordinator
-            .directive_message(self.hash, true, poses, decision, &self.ids);
+        let directive = self.coordinator.directive_message(
+            self.hash,
+            true,
+            poses,
+            decision,
+            &self.ids,
+            &cut.resting,
+        );
         tap.message(self.header(COORDINATOR_SENDER), Message::from(directive));
         let sequence = &self.coordinator.sequence;
-        for (sight, &robot) in sights.iter().zip(&self.ids) {
+        let sent = cut.sights.iter().zip(&self.ids).zip(&cut.resting);
+        for ((sight, &robot), _) in sent.filter(|(_, rest)| !**rest) {
             let m = AgentSight {
                 robot,
                 scenario_hash: self.hash,
@@ -211,12 +241,14 @@ impl Simulation {
     fn hand_actions(
         &self,
         tap: &mut dyn Tap,
+        rest: &[bool],
         targets: &[Twist],
         u_hat: &[Twist],
         u_star: &[Option<Twist>],
         pwm: &[Pwm],
     ) {
-        for (r, &robot) in self.ids.iter().enumerate() {
+        let awake = || self.ids.iter().enumerate().filter(|(r, _)| !rest[*r]);
+        for (r, &robot) in awake() {
             let blocked_by = self.agents[r].agent.blocked_by();
             let uhat = UHat {
                 robot,
@@ -234,7 +266,7 @@ impl Simulation {
                 tap.message(self.header(COORDINATOR_SENDER), Message::from(ustar));
             }
         }
-        for (r, &robot) in self.ids.iter().enumerate() {
+        for (r, &robot) in awake() {
             let cmd = Command { robot, pwm: pwm[r] };
             tap.message(self.header(robot.0), Message::from(cmd));
         }

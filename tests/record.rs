@@ -128,10 +128,17 @@ fn a_recorded_simulate_of_mesh4_has_a_schema_per_kind_and_a_frame_per_tick() {
         assert_eq!(*t, v["tick"].as_u64().unwrap() * 10_000_000, "100 Hz");
         assert_eq!(v["robots"].as_array().unwrap().len(), 4);
     }
-    // Every robot's û and command on every tick that acted (the last only decides it is over).
-    assert_eq!(by_topic["/uhat"].len() as u64, 4 * ticks);
-    assert_eq!(by_topic["/command"].len() as u64, 4 * ticks);
+    // Every robot's û and command on every tick that acted (the last only decides it is over),
+    // but for the robots the tick's directive lists as resting (their last command is driven
+    // again); some do rest (robots that wait their turn).
     assert_eq!(by_topic["/directive"].len() as u64, ticks + 1);
+    let resting: u64 = by_topic["/directive"][..ticks as usize]
+        .iter()
+        .map(|(_, v)| v["resting"].as_array().unwrap().len() as u64)
+        .sum();
+    assert!(resting > 0, "no robot ever rested");
+    assert_eq!(by_topic["/uhat"].len() as u64, 4 * ticks - resting);
+    assert_eq!(by_topic["/command"].len() as u64, 4 * ticks - resting);
     assert!(!by_topic["/ustar"].is_empty(), "assemblies got u*");
     // The scene draws every robot, the pairs and the targets, at 10 Hz.
     let (_, scene) = by_topic["/scene"].last().unwrap();

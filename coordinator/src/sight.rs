@@ -76,6 +76,39 @@ pub fn sights(d: &Directive, poses: &[Pose], range: f64) -> Vec<Sight> {
         .collect()
 }
 
+/// Which robots rest this tick: a robot standing still (`Idle` or `Hold`, leading no one) whose
+/// agent was alive on the tick before and now, with the same sight as then (`before`: the last
+/// tick's sights, empty on the first), and every other member of its assembly resting too. Its
+/// agent would compute what it computed then (those tasks keep no state across ticks), and its
+/// assembly's QP would solve the same problem, so it is not woken: the world drives its last
+/// command again. None rests on a tick that ends the run.
+pub fn resting(
+    d: &Directive,
+    now: &[Sight],
+    before: &[Sight],
+    live: &[bool],
+    live_before: &[bool],
+) -> Vec<bool> {
+    let n = now.len();
+    if before.len() != n || live.len() != n || live_before.len() != n {
+        return vec![false; n];
+    }
+    let still = |r: usize| {
+        live[r]
+            && live_before[r]
+            && matches!(now[r].task, Task::Idle | Task::Hold)
+            && !now[r].leads
+            && now[r] == before[r]
+    };
+    let eligible: Vec<bool> = (0..n).map(still).collect();
+    (0..n)
+        .map(|r| match d.assembly_of[r] {
+            Some(a) => d.assemblies[a].iter().all(|&m| eligible[m]),
+            None => eligible[r],
+        })
+        .collect()
+}
+
 /// The point a moving task heads for (a dock's goal pose, a go-to's goal), or `None` for a task
 /// that stands still or follows.
 fn heading_for(task: &Task, poses: &[Pose]) -> Option<Vec2> {
@@ -202,6 +235,43 @@ mod tests {
         assert!(s[0].leads);
         let follower: Vec<usize> = s[30].seen.iter().map(|k| k.index).collect();
         assert_eq!(follower, vec![0, 30]);
+    }
+
+    #[test]
+    fn a_robot_rests_only_while_still_seeing_the_same_and_its_whole_assembly_rests() {
+        let body = BodyGeometry::puzzlebot();
+        // Robots 0 and 1 coupled side by side (a pair), 2 and 3 free far away.
+        let mut poses = vec![Pose::new(0.0, 0.0, 0.0), Pose::new(0.0, 0.0, 0.0)];
+        poses[1] = poses[0].compose(&Pose::new(0.0, body.side, 0.0));
+        poses.push(Pose::new(2.0, 0.0, 0.0));
+        poses.push(Pose::new(3.0, 0.0, 0.0));
+        let tasks = vec![
+            Task::Hold,
+            Task::Hold,
+            Task::Idle,
+            Task::Goto { goal: [3.5, 0.0] },
+        ];
+        let d = Connections::detect(&poses, &body, 0.002).directive(tasks);
+        assert_eq!(d.assemblies, vec![vec![0, 1]], "robots 0 and 1 are coupled");
+        let now = sights(&d, &poses, SIGHT_RANGE);
+        let live = vec![true; 4];
+        // The first tick: nothing to compare with.
+        assert_eq!(resting(&d, &now, &[], &live, &live), vec![false; 4]);
+        // The same sights again: the held pair and the idle robot rest, the mover does not.
+        let rest = resting(&d, &now, &now, &live, &live);
+        assert_eq!(rest, vec![true, true, true, false]);
+        // Robot 1's agent was not alive on the tick before: neither of the pair rests.
+        let rest = resting(&d, &now, &now, &live, &[true, false, true, true]);
+        assert_eq!(rest, vec![false, false, true, false]);
+        // Robot 2 moved: its sight changed, it does not rest.
+        let mut moved = poses.clone();
+        moved[2].x += 1e-9;
+        let d2 = Connections::detect(&moved, &body, 0.002).directive(d.tasks.clone());
+        let later = sights(&d2, &moved, SIGHT_RANGE);
+        assert_eq!(
+            resting(&d2, &later, &now, &live, &live),
+            vec![true, true, false, false]
+        );
     }
 
     #[test]

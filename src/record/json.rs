@@ -2,7 +2,7 @@
 //! JSON-schema channels and plots their fields, e.g. `/poses.robots[0].x`), made from the wire
 //! messages. Robots are named by their scenario id in `robot` and `id` fields; lists in scenario
 //! order (`tasks`) and the fields the wire keeps as indices (`conn`, `assemblies`, a task's
-//! `partner` or `leader`, `release`, `blocked_by`) hold scenario indices, as on the wire.
+//! `partner` or `leader`, `release`, `resting`, `blocked_by`) hold scenario indices, as on the wire.
 
 use puzzle_shared::{ConnPair, Pose, RobotId, StepKind, StepOutcome, Task, Twist};
 use puzzle_transport::wire::{Header, Message};
@@ -190,7 +190,7 @@ fn directive_properties() -> Value {
         "conn": {"type": "array", "items": object(json!({
             "a": integer(), "point_a": integer(), "b": integer(), "point_b": integer(),
         }))},
-        "left_out": indices(), "release": indices(),
+        "left_out": indices(), "release": indices(), "resting": indices(),
         "over": {"type": "boolean"}, "completed": {"type": "boolean"},
         "steps": {"type": "array", "items": object(json!({
             "step": {"type": "string"}, "outcome": {"type": "string"},
@@ -259,6 +259,7 @@ struct DirectiveJson<'a> {
     conn: &'a [ConnPair],
     left_out: Vec<u32>,
     release: Vec<usize>,
+    resting: Vec<usize>,
     over: bool,
     completed: bool,
     steps: Vec<StepJson>,
@@ -368,6 +369,7 @@ pub fn entries(header: &Header, msg: &Message, ids: &[RobotId], dt: f64) -> Vec<
                 conn: &d.conn,
                 left_out: d.left_out.iter().map(|r| r.0).collect(),
                 release: d.release.iter().map(|r| r.get()).collect(),
+                resting: d.resting.iter().map(|r| r.get()).collect(),
                 over: d.over,
                 completed: d.completed,
                 steps: d

@@ -7,4 +7,4 @@ mod process_loop;
 mod role;
 
 pub use process_loop::run_coordinator;
-pub use role::{CoordinatorRole, plan_scenario};
+pub use role::{CoordinatorRole, Cut, plan_scenario};

@@ -8,7 +8,7 @@ use puzzle_process::loops::{
     Dropped, Endpoint, Event, Frame, LiveAgents, LoopError, LoopSettings, Sent,
     coordinator_reads_uhat, next_frame, robot_ids, scenario_hash,
 };
-use puzzle_shared::{RobotId, RobotKind, Scenario, StepKind, StepOutcome, Twist};
+use puzzle_shared::{RobotId, RobotKind, Scenario, Sight, StepKind, StepOutcome, Twist};
 use puzzle_transport::wire::{
     AgentSight, COORDINATOR_SENDER, Message, RobotStatus, Status, UHat, UStar,
 };
@@ -24,6 +24,9 @@ struct CoordinatorLoop<'a, 't> {
     ids: Vec<RobotId>,
     directive_topic: String,
     status_topic: String,
+    /// Each robot's sight and u* topic, built once.
+    sight_topics: Vec<String>,
+    ustar_topics: Vec<String>,
     period: Duration,
     /// The movers that reported robots in their way last tick.
     blocked: Vec<(usize, Vec<usize>)>,
@@ -87,8 +90,17 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             cfg,
             ep: Endpoint::new(t, COORDINATOR_SENDER, scenario_hash(s), cfg.spin),
             role,
+            sight_topics: ids
+                .iter()
+                .map(|&id| names::agent_sight(&cfg.swarm, id))
+                .collect(),
+            ustar_topics: ids
+                .iter()
+                .map(|&id| names::agent_ustar(&cfg.swarm, id))
+                .collect(),
             ids,
             directive_topic: names::coordinator_directive(&cfg.swarm),
+
             status_topic: names::coordinator_status(&cfg.swarm),
             period: Duration::from_secs_f64(s.dt()),
             blocked: Vec::new(),
@@ -132,9 +144,10 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             tracing::info!(tick = st.tick, pair = st.pair, mover = st.mover, reason = st.reason, why = st.why, swapped_with = ?st.swapped_with, "pair stalled; re-planned");
         }
         self.log_steps(tick);
-        let msg = self.directive_message(&frame, &decision);
+        let cut = self.role.cut(&frame.poses, &decision, &frame.live);
+        let msg = self.directive_message(&frame, &decision, &cut.resting);
         self.ep.send(&self.directive_topic, tick, &msg)?;
-        let mut sent = self.send_sights(&frame, &decision)?;
+        let mut sent = self.send_sights(&frame, cut.sights, &cut.resting)?;
         let over = self.role.sequence.is_over();
         if self.last_status.elapsed() >= self.cfg.status_every || over {
             self.publish_status(&frame, &decision, tick)?;
@@ -143,17 +156,21 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             self.last = Some((tick, msg, sent));
             return Ok(());
         }
-        let Some(u_hat) = self.collect_uhat(&frame, &decision, &msg, &sent)? else {
+        let Some(u_hat) = self.collect_uhat(&frame, &decision, &cut.resting, &msg, &sent)? else {
             self.last = Some((tick, msg, sent));
             return Ok(());
         };
         // Each member's u* on its own topic: only members of assemblies wake for it.
         let d = &decision.directive;
-        for (r, u) in self
-            .role
-            .solve(&d.assemblies, &d.conn, &frame.poses, &u_hat, &d.tasks)
-        {
-            let topic = names::agent_ustar(&self.cfg.swarm, self.ids[r.get()]);
+        for (r, u) in self.role.solve(
+            &d.assemblies,
+            &d.conn,
+            &frame.poses,
+            &u_hat,
+            &d.tasks,
+            &cut.resting,
+        ) {
+            let topic = self.ustar_topics[r.get()].clone();
             let ustar = Message::from(UStar {
                 commands: vec![(r, u)],
             });
@@ -164,19 +181,22 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         Ok(())
     }
 
-    /// Each robot's sight of the tick on its own topic: an agent reads only what its task needs.
-    /// Returns what was sent.
-    fn send_sights(&mut self, frame: &Frame, decision: &Decision) -> Result<Sent, LoopError> {
+    /// Each robot's sight of the tick on its own topic (an agent reads only what its task
+    /// needs), but for the robots that rest. Returns what was sent.
+    fn send_sights(
+        &mut self,
+        frame: &Frame,
+        sights: Vec<Sight>,
+        resting: &[bool],
+    ) -> Result<Sent, LoopError> {
         let sequence = &self.role.sequence;
         let (over, completed) = (sequence.is_over(), sequence.is_complete());
         let mut sent = Vec::with_capacity(self.ids.len());
-        for (k, sight) in self
-            .role
-            .sights(&frame.poses, decision)
-            .into_iter()
-            .enumerate()
-        {
-            let topic = names::agent_sight(&self.cfg.swarm, self.ids[k]);
+        for (k, sight) in sights.into_iter().enumerate() {
+            if resting[k] {
+                continue;
+            }
+            let topic = self.sight_topics[k].clone();
             let m = Message::from(AgentSight {
                 robot: self.ids[k],
                 scenario_hash: self.ep.hash,
@@ -229,13 +249,14 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
     }
 
     /// The directive answering `frame`.
-    fn directive_message(&self, frame: &Frame, decision: &Decision) -> Message {
+    fn directive_message(&self, frame: &Frame, decision: &Decision, resting: &[bool]) -> Message {
         Message::from(self.role.directive_message(
             self.ep.hash,
             frame.lockstep,
             &frame.poses,
             decision,
             &self.ids,
+            resting,
         ))
     }
 
@@ -275,6 +296,7 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         &mut self,
         frame: &Frame,
         decision: &Decision,
+        resting: &[bool],
         msg: &Message,
         sights: &Sent,
     ) -> Result<Option<Vec<Twist>>, LoopError> {
@@ -292,7 +314,7 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         let mut live = LiveAgents::new(&mut *self.ep.t, &cfg.swarm, &self.ids)?;
         let mut preempted = false;
         let reads: Vec<bool> = (0..n)
-            .map(|k| coordinator_reads_uhat(&d.tasks[k], d.assembly_of[k].is_some()))
+            .map(|k| !resting[k] && coordinator_reads_uhat(&d.tasks[k], d.assembly_of[k].is_some()))
             .collect();
         let awaited = |k: usize, live: &LiveAgents, u_hat: &[Option<Twist>]| {
             reads[k] && frame.live[k] && live[k] && u_hat[k].is_none()

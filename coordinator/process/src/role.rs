@@ -38,6 +38,17 @@ pub struct CoordinatorRole {
     pub sequence: Sequence,
     profiles: Vec<RobotProfile>,
     qp: QpSettings,
+    /// The last tick's sights and live agents, which tell who rests ([`sight::resting`]).
+    last_sights: Vec<Sight>,
+    live_before: Vec<bool>,
+}
+
+/// A tick's sights and who rests, as [`CoordinatorRole::cut`] returns them.
+pub struct Cut {
+    /// Every robot's sight, scenario order (a resting robot's is not sent).
+    pub sights: Vec<Sight>,
+    /// `resting[r]`: robot r's agent is not woken this tick; the world drives its last command.
+    pub resting: Vec<bool>,
 }
 
 impl CoordinatorRole {
@@ -73,6 +84,8 @@ impl CoordinatorRole {
             sequence,
             profiles: scenario.profiles(),
             qp: QpSettings::default(),
+            last_sights: Vec::new(),
+            live_before: Vec::new(),
         })
     }
 
@@ -100,6 +113,7 @@ impl CoordinatorRole {
         poses: &[Pose],
         decision: &Decision,
         ids: &[RobotId],
+        resting: &[bool],
     ) -> Directive {
         let d = &decision.directive;
         let (schedule, sequence) = (&self.schedule, &self.sequence);
@@ -123,6 +137,10 @@ impl CoordinatorRole {
                 .iter()
                 .map(|&r| RobotIndex::of(r))
                 .collect(),
+            resting: (0..resting.len())
+                .filter(|&r| resting[r])
+                .map(RobotIndex::of)
+                .collect(),
             over: sequence.is_over(),
             completed: sequence.is_complete(),
             steps: sequence
@@ -139,12 +157,28 @@ impl CoordinatorRole {
     }
 
     /// Every robot's share of `decision` (the one [`CoordinatorRole::directive`] just returned)
-    /// at `poses`, scenario order: what its agent reads of the tick.
-    pub fn sights(&self, poses: &[Pose], decision: &Decision) -> Vec<Sight> {
-        sight::sights(&decision.directive, poses, sight::SIGHT_RANGE)
+    /// at `poses`, scenario order, and which robots rest this tick (`live`: which agents are
+    /// alive); remembered for the next tick's comparison.
+    pub fn cut(&mut self, poses: &[Pose], decision: &Decision, live: &[bool]) -> Cut {
+        let sights = sight::sights(&decision.directive, poses, sight::SIGHT_RANGE);
+        let resting = if self.sequence.is_over() {
+            vec![false; sights.len()]
+        } else {
+            sight::resting(
+                &decision.directive,
+                &sights,
+                &self.last_sights,
+                live,
+                &self.live_before,
+            )
+        };
+        self.last_sights.clone_from(&sights);
+        self.live_before = live.to_vec();
+        Cut { sights, resting }
     }
 
-    /// u* of eq. 6 for every member of every assembly, given each robot's û (scenario order).
+    /// u* of eq. 6 for every member of every assembly that does not rest, given each robot's û
+    /// (scenario order).
     pub fn solve(
         &self,
         assemblies: &[Vec<usize>],
@@ -152,9 +186,15 @@ impl CoordinatorRole {
         poses: &[Pose],
         u_hat: &[Twist],
         tasks: &[Task],
+        resting: &[bool],
     ) -> Vec<(RobotIndex, Twist)> {
         let mut out = Vec::new();
-        for members in assemblies {
+        // A resting assembly's QP would solve last tick's problem again: its members drive
+        // their last commands.
+        for members in assemblies
+            .iter()
+            .filter(|a| !a.iter().all(|&r| resting.get(r) == Some(&true)))
+        {
             let indices = members.iter().map(|&r| RobotIndex::of(r));
             if let Some(u) = self.pushed(members, u_hat, tasks) {
                 out.extend(indices.zip(u));

@@ -134,6 +134,9 @@ pub struct Frame {
 }
 
 /// What a wait ended with.
+// A message is moved once per wait and matched in place by the loops: boxing it would cost an
+// allocation per message to save a copy of a few hundred bytes.
+#[allow(clippy::large_enum_variant)]
 pub enum Waited {
     Got(Message),
     /// A newer frame came first (kept in [`Endpoint::pending`]).

@@ -15,7 +15,7 @@ use puzzle_shared::{
 };
 
 /// Encoding version; a decoder refuses any other. 7: each agent reads its own sight (kind 8),
-/// not the directive. (6: a finished step carries its kind. Kind 7, the stop, came without a new
+/// not the directive, and the directive lists the robots that rest. (6: a finished step carries its kind. Kind 7, the stop, came without a new
 /// version: no layout changed, and a decoder that does not know the kind rejects it as unknown.)
 pub const VERSION: u8 = 7;
 const MAGIC: [u8; 2] = *b"PZ";
@@ -227,6 +227,7 @@ impl Writer {
         self.conn(&m.conn);
         self.ids(&m.left_out);
         self.indices(&m.release);
+        self.indices(&m.resting);
         self.flag(m.over);
         self.flag(m.completed);
         self.u32(m.steps.len() as u32);
@@ -313,6 +314,7 @@ impl Reader<'_> {
         let conn = self.conn()?;
         let left_out = self.ids()?;
         let release = self.indices()?;
+        let resting = self.indices()?;
         let over = self.flag("directive")?;
         let completed = self.flag("directive")?;
         let ns = self.count(18)?;
@@ -337,6 +339,7 @@ impl Reader<'_> {
             conn,
             left_out,
             release,
+            resting,
             over,
             completed,
             steps,
@@ -741,6 +744,7 @@ mod tests {
                 }],
                 left_out: vec![RobotId(3)],
                 release: vec![RobotIndex(0), RobotIndex(1)],
+                resting: vec![RobotIndex(1)],
                 over: true,
                 completed: false,
                 steps: vec![

@@ -109,6 +109,9 @@ pub struct Directive {
     /// Robots whose couplings the world releases before it steps this tick (every tick of a
     /// `decouple` step).
     pub release: Vec<RobotIndex>,
+    /// Robots that rest this tick: their agents get no sight and send nothing, and the world
+    /// drives each one's last command again (`puzzle_coordinator::sight::resting`).
+    pub resting: Vec<RobotIndex>,
     /// The behaviour sequence is over (every step done, or one failed or ran out of time): the
     /// run ends.
     pub over: bool,

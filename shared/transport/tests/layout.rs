@@ -297,6 +297,7 @@ fn a_directive_frame_reads_from_the_layout_alone() {
             conn: vec![conn],
             left_out: vec![RobotId(11)],
             release: vec![RobotIndex(5)],
+            resting: vec![RobotIndex(3), RobotIndex(4)],
             over: true,
             completed: false,
             steps: vec![
@@ -330,6 +331,7 @@ fn a_directive_frame_reads_from_the_layout_alone() {
     assert_eq!(pairs, vec![(0, 5, 2, 1)]);
     assert_eq!(r.list(Doc::u32), vec![11], "left out (ids)");
     assert_eq!(r.list(Doc::u32), vec![5], "release (indices)");
+    assert_eq!(r.list(Doc::u32), vec![3, 4], "resting (indices)");
     assert_eq!((r.flag(), r.flag()), (true, false), "over, completed");
     let at = r.at;
     let steps = r.list(|r| (r.u8(), r.u8(), r.f64(), r.f64()));
@@ -464,8 +466,8 @@ fn a_directive_built_from_the_layout_alone_decodes() {
     b.push(7);
     b.extend_from_slice(&2.0f64.to_le_bytes());
     b.extend_from_slice(&3.0f64.to_le_bytes());
-    for _ in 0..4 {
-        b.extend_from_slice(&0u32.to_le_bytes()); // assemblies, C_conn, left out, release
+    for _ in 0..5 {
+        b.extend_from_slice(&0u32.to_le_bytes()); // assemblies, C_conn, left out, release, resting
     }
     b.extend_from_slice(&[0, 0]); // over, completed
     b.extend_from_slice(&1u32.to_le_bytes()); // one finished step: form, done, 0 s, 4.5 s

@@ -106,6 +106,10 @@ fn step_reports(sequence: &[Step], seen: &Progress, sim_time_s: f64) -> Vec<Step
 /// next (see [`RealTime::collect`]).
 const GATHER_COMMANDS: Duration = Duration::from_micros(500);
 
+/// In lock-step, how long the world lets commands gather after one came while others are still
+/// missing (see [`LockStep::collect`]); the tick ends at most this much after its last command.
+const GATHER_LOCKSTEP: Duration = Duration::from_micros(200);
+
 /// What has come for the tick being collected.
 struct TickInbox {
     tick: u64,
@@ -451,6 +455,7 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             pairs_goal,
             left_out,
             release,
+            resting,
             over,
             completed,
             steps,
@@ -461,6 +466,17 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
         let robots: Vec<usize> = release.iter().map(|r| r.get()).filter(|&r| r < n).collect();
         if !robots.is_empty() {
             self.world.release(&robots);
+        }
+        // A resting robot's agent is not woken: its last command is its command of this tick,
+        // as in `simulate`.
+        for k in resting.iter().map(|r| r.get()).filter(|&k| k < n) {
+            if let (None, Some((_, p))) = (inbox.pwm[k], self.newest[k]) {
+                inbox.pwm[k] = Some(p);
+                self.newest[k] = Some((inbox.tick, p));
+                if !self.stopped {
+                    self.world.command(k, inbox.tick, p);
+                }
+            }
         }
         self.seen = Progress {
             formed,
@@ -580,8 +596,17 @@ impl LockStep {
                 w.ep.send(&w.frames, tick, &inbox.frame)?;
                 last_send = Instant::now();
             }
-            if let Some(ev) = w.ep.next(Instant::now() + Duration::from_millis(10))? {
-                w.on_event(inbox, ev);
+            if let Some(ev) = w.ep.next(Instant::now() + Duration::from_millis(10))?
+                && w.on_event(inbox, ev)
+                && (0..n).any(|k| inbox.live[k] && inbox.pwm[k].is_none())
+            {
+                // As in real time: let the other agents' commands gather, then take all that
+                // came without blocking, rather than wake once per robot (with 256 agents on
+                // two cores those wake-ups were a third of the world's time).
+                std::thread::sleep(GATHER_LOCKSTEP);
+                while let Some(ev) = w.ep.next(Instant::now())? {
+                    w.on_event(inbox, ev);
+                }
             }
         }
     }
