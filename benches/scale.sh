@@ -6,7 +6,7 @@
 #   latency p50/p99 µs, resident MiB per agent (mean, max), coordinator and world MiB,
 #   CPU s per agent per wall second.
 #
-# usage: benches/scale.sh [N …]            (default: 16 64 256; each N a square: 16, 64, 256, …)
+# usage: benches/scale.sh [N …]            (default: 16 64 256; an R × C mesh, R the largest divisor ≤ √N)
 # env:   PUZZLE=path/to/puzzle              (default: target/release/puzzle, built if missing)
 #        LOCKSTEP_LIMIT=seconds simulated    (lock-step runs; default: 60 per robot → formation)
 #        REALTIME_LIMIT=seconds              (real-time runs; default 20)
@@ -63,10 +63,12 @@ summarise_ps() {
 
 run_one() {
   local n=$1 clock=$2 rate=$3 limit=$4
-  local side
-  side=$(awk -v n="$n" 'BEGIN { printf "%d", sqrt(n) + 0.5 }')
+  # rows × cols = N with rows the largest divisor of N up to √N (16: 4 × 4, 128: 8 × 16).
+  local rows cols
+  rows=$(awk -v n="$n" 'BEGIN { r = int(sqrt(n) + 1e-9); while (n % r) r--; print r }')
+  cols=$((n / rows))
   local scenario="$work/mesh$n-$rate.toml"
-  "$PUZZLE" generate --rows "$side" --cols "$side" --seed 1 --rate "$rate" --time-limit "$limit" >"$scenario"
+  "$PUZZLE" generate --rows "$rows" --cols "$cols" --seed 1 --rate "$rate" --time-limit "$limit" >"$scenario"
   local flags=(--json --no-plot --swarm "scale$n$clock$rate")
   [ "$clock" = lockstep ] && flags+=(--lockstep)
   local start end
