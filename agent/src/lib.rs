@@ -80,10 +80,11 @@ pub struct Sees<'a> {
 
 impl View<'_> {
     /// The other robots the agent of `me` sees, ascending.
-    fn others(&self, me: usize) -> Vec<usize> {
+    fn others(&self, me: usize) -> std::borrow::Cow<'_, [usize]> {
+        use std::borrow::Cow;
         match &self.sees {
-            Some(s) => s.others.to_vec(),
-            None => (0..self.poses.len()).filter(|&k| k != me).collect(),
+            Some(s) => Cow::Borrowed(s.others),
+            None => Cow::Owned((0..self.poses.len()).filter(|&k| k != me).collect()),
         }
     }
 
@@ -228,21 +229,9 @@ impl Agent {
     /// pure pursuit, never slower than the dead band lets a wheel turn, and never pressing into
     /// another body ([`avoid::guard`]).
     fn goto_command(&mut self, goal: Vec2, view: &View<'_>) -> [f64; 2] {
-        let (_, wall) = view.groups();
-        let obstacles: Vec<Obstacle<'_>> = view
-            .others(self.index)
-            .into_iter()
-            .map(|k| Obstacle {
-                index: k,
-                pose: view.poses[k],
-                profile: &view.profiles[k],
-                wall: wall[k],
-            })
-            .collect();
-        let body = MoverBody {
-            pose: view.poses[self.index],
-            profile: &self.profile,
-        };
+        // Reached only by a robot alone (an assembly clears by `carried_clear_command`).
+        let (movers, obstacles) = self.bodies(view);
+        let body = movers[0];
         // (The axis test first: it is a few products, the contact test every near outline.)
         if let Some(u) = along_heading(goal, &body, self.settings.dock.v_creep)
             && avoid::touches(&body, &obstacles)
@@ -287,7 +276,8 @@ impl Agent {
         let (_, wall) = view.groups();
         let obstacles = view
             .others(self.index)
-            .into_iter()
+            .iter()
+            .copied()
             .filter(|k| !view.assembly.contains(k))
             .map(|k| Obstacle {
                 index: k,

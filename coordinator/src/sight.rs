@@ -141,11 +141,6 @@ fn still(task: &Task, r: usize, neighbours: &[usize], n: usize) -> (Vec<usize>, 
     {
         seen.push(leader);
     }
-    if let Task::Dock { partner, .. } = *task
-        && partner < n
-    {
-        seen.push(partner);
-    }
     seen.sort_unstable();
     seen.dedup();
     (assembly, seen)

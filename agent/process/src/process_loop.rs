@@ -1,4 +1,4 @@
-//! One agent process's loop: its robot's control, tick by tick. For each directive it computes
+//! One agent process's loop: its robot's control, tick by tick. For each sight it computes
 //! û (after its leader's, when it follows one), sends it where it is read, waits for its u*
 //! while it is a member of an assembly, and sends its wheel command to the world.
 
@@ -34,22 +34,22 @@ impl AgentExit {
 }
 
 /// The tick's sight as an agent acts on it (its content is in the role, [`AgentRole::see`]).
-struct Directive {
+struct Tick {
     tick: u64,
     lockstep: bool,
     /// When it came (real time: the tick's command is due one period later).
     at: Instant,
 }
 
-/// What an agent does with a directive.
+/// What an agent does with a sight.
 enum Next {
-    /// Wait for the next directive.
+    /// Wait for the next sight.
     Wait,
     /// Stop: the sequence is over.
     Exit(AgentExit),
 }
 
-/// The agent process's state between directives.
+/// The agent process's state between sights.
 struct AgentLoop<'a, 't> {
     cfg: &'a LoopSettings,
     ep: Endpoint<'t>,
@@ -67,8 +67,8 @@ struct AgentLoop<'a, 't> {
     inbox: Vec<(Header, Message)>,
 }
 
-/// One agent process: its robot's control, tick by tick. An agent reads only the coordinator's
-/// directives (which carry the tick's poses), u* while it is a member of an assembly, and the û
+/// One agent process: its robot's control, tick by tick. An agent reads only its own sights of
+/// the ticks (which carry the poses its task needs), u* while it is a member of an assembly, and the û
 /// of a leader it follows: one wake-up per tick for a free robot. A robot whose agent stops
 /// commanding is stopped by the world's command watchdog.
 pub fn run_agent(
@@ -82,7 +82,7 @@ pub fn run_agent(
     loop {
         // The world's liveness is checked while waiting, so a long patience only means that a
         // coordinator may be restarted at leisure.
-        let Some((tick, at, directive)) = next_sight(
+        let Some((tick, at, sight)) = next_sight(
             &mut a.ep,
             &world,
             a.ids.len() as u32,
@@ -94,7 +94,7 @@ pub fn run_agent(
         else {
             return Ok((AgentExit::Silent, a.ep.dropped));
         };
-        if let Next::Exit(exit) = a.on_directive(tick, at, directive)? {
+        if let Next::Exit(exit) = a.on_sight(tick, at, sight)? {
             return Ok((exit, a.ep.dropped));
         }
     }
@@ -136,12 +136,12 @@ impl<'a, 't> AgentLoop<'a, 't> {
         })
     }
 
-    /// One directive: the tick's û, u* and command.
-    fn on_directive(&mut self, tick: u64, at: Instant, msg: Message) -> Result<Next, LoopError> {
+    /// One sight: the tick's û, u* and command.
+    fn on_sight(&mut self, tick: u64, at: Instant, msg: Message) -> Result<Next, LoopError> {
         if let Some((lt, sent)) = &self.last
             && *lt == tick
         {
-            // The same tick's directive again: the world or the coordinator asks again.
+            // The same tick's sight again: the world or the coordinator asks again.
             for (topic, m) in sent.clone() {
                 self.ep.send(&topic, tick, &m)?;
             }
@@ -171,11 +171,11 @@ impl<'a, 't> AgentLoop<'a, 't> {
             self.ep.dropped.foreign += 1;
             return Ok(Next::Wait);
         }
-        self.act(&Directive { tick, lockstep, at })
+        self.act(&Tick { tick, lockstep, at })
     }
 
-    /// û, u* and the wheel command for the directive `d`.
-    fn act(&mut self, d: &Directive) -> Result<Next, LoopError> {
+    /// û, u* and the wheel command for the tick `d`.
+    fn act(&mut self, d: &Tick) -> Result<Next, LoopError> {
         let deadline = if d.lockstep {
             Instant::now() + self.cfg.tick_timeout_at(d.tick)
         } else {
@@ -226,7 +226,7 @@ impl<'a, 't> AgentLoop<'a, 't> {
     }
 
     /// The own target of the leader `lid` this tick (subscribing to its lead topic first); None
-    /// inside when it did not come in time, None outside when a newer directive pre-empted it.
+    /// inside when it did not come in time, None outside when a newer sight pre-empted it.
     fn leader_target(
         &mut self,
         tick: u64,
@@ -257,7 +257,7 @@ impl<'a, 't> AgentLoop<'a, 't> {
     /// message a tick; followers read it on the lead topic. Returns what was sent.
     fn send_uhat(
         &mut self,
-        d: &Directive,
+        d: &Tick,
         task: &Task,
         member: bool,
         u: Twist,

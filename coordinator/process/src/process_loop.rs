@@ -144,12 +144,9 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             tracing::info!(tick = st.tick, pair = st.pair, mover = st.mover, reason = st.reason, why = st.why, swapped_with = ?st.swapped_with, "pair stalled; re-planned");
         }
         self.log_steps(tick);
-        let mut cut = self.role.cut(&frame.poses, &decision, &frame.live);
-        if !frame.lockstep {
-            // Real time: every awake agent answers its own frame, and a robot is driven by its
-            // newest command anyway; resting is left to lock-step (see ARCHITECTURE.md).
-            cut.resting.iter_mut().for_each(|r| *r = false);
-        }
+        let cut = self
+            .role
+            .cut(&frame.poses, &decision, &frame.live, frame.lockstep);
         let msg = self.directive_message(&frame, &decision, &cut.resting);
         self.ep.send(&self.directive_topic, tick, &msg)?;
         let mut sent = self.send_sights(&frame, cut.sights, &cut.resting)?;
