@@ -112,6 +112,10 @@ impl<'a, 't> AgentLoop<'a, 't> {
         // Alive means ready: subscriptions first, so the world's start waits for them.
         t.subscribe(&names::agent_sight(&cfg.swarm, id))?;
         t.subscribe(&names::agent_ustar(&cfg.swarm, id))?;
+        // Ready to publish before the first tick (a leader's lead topic is opened when it first
+        // leads).
+        t.advertise(&names::agent_command(&cfg.swarm, id), 0)?;
+        t.advertise(&names::agent_uhat(&cfg.swarm, id), 0)?;
         t.declare_alive(&names::alive_agent(&cfg.swarm, id))?;
         // A leader's û is read only while following it: its lead topic is subscribed when a
         // Follow task first names it (lock-step re-sends cover the tick that subscription may

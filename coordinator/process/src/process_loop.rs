@@ -80,6 +80,15 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         for &id in &ids {
             t.subscribe(&names::agent_uhat(&cfg.swarm, id))?;
         }
+        // Every topic this process publishes on, ready before the first tick: with 256 agents
+        // on two cores, opening the robots' topics at their first sight made the first tick
+        // take seconds.
+        t.advertise(&names::coordinator_directive(&cfg.swarm), 0)?;
+        t.advertise(&names::coordinator_status(&cfg.swarm), 0)?;
+        for &id in &ids {
+            t.advertise(&names::agent_sight(&cfg.swarm, id), 0)?;
+            t.advertise(&names::agent_ustar(&cfg.swarm, id), 0)?;
+        }
         t.declare_alive(&names::alive_coordinator(&cfg.swarm))?;
         // The plan is a function of the scenario (Alg. 2 on its start poses), so a restarted
         // coordinator makes the same assignment; C_conn, and so every pair already done, comes

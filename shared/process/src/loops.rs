@@ -411,11 +411,12 @@ pub fn await_event<T>(
 ) -> Result<Option<T>, LoopError> {
     let begun = Instant::now();
     let deadline = begun + patience;
-    // A check lists every node of the host's swarm (55 ms for 500 nodes), and `watchers`
-    // processes check alike: together they spend at most a tenth of one core on it, however
-    // slow the ticks get (and at least 200 ms pass between two checks of one process). The
-    // interval lasts across waits: reset each wait, 256 agents listed at once on every slow
-    // tick, which made every tick slow.
+    // A check looks up the world's name (with iceoryx2 tens of µs; a transport that must list
+    // every node instead took 55 ms for 500 nodes, and seconds with 256 agents listing at once),
+    // and `watchers` processes check alike: together they spend at most a tenth of one core on
+    // it, however slow the ticks get (and at least 200 ms pass between two checks of one
+    // process). The interval lasts across waits: reset each wait, 256 agents checked at once on
+    // every slow tick, which made every tick slow.
     let mut said = Instant::now();
     while Instant::now() < deadline {
         // A world that was running and is no longer alive will not start another tick.
@@ -455,7 +456,7 @@ pub fn await_event<T>(
 /// [`Endpoint::world_return`]), saying when it goes away and when it is back.
 fn world_gone(ep: &mut Endpoint<'_>, world_name: &str, watchers: u32) -> Result<bool, LoopError> {
     let start = Instant::now();
-    let world_alive = ep.t.alive()?.iter().any(|n| n == world_name);
+    let world_alive = ep.t.is_alive(world_name)?;
     ep.world_checked = Instant::now();
     ep.world_check_every = ep
         .world_check_every

@@ -125,10 +125,17 @@ pub fn recv_times_out_when_quiet(make: &mut dyn FnMut(usize) -> Box<dyn Transpor
     );
 }
 
+/// Waits until `name` is listed alive (or not) as `want`, and then asks `is_alive` as well:
+/// the two must agree.
 fn wait_alive(t: &mut dyn Transport, name: &str, want: bool) {
     let start = Instant::now();
     while start.elapsed() < PATIENCE {
         if t.alive().expect("alive").iter().any(|n| n == name) == want {
+            assert_eq!(
+                t.is_alive(name).expect("is_alive"),
+                want,
+                "is_alive({name}) disagrees with the listing"
+            );
             return;
         }
         std::thread::sleep(Duration::from_millis(20));

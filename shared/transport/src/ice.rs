@@ -155,7 +155,9 @@ use iceoryx2::prelude::{
 };
 use iceoryx2::service::Service as _;
 use iceoryx2::service::builder::event::EventCreateError;
+use iceoryx2::service::messaging_pattern::MessagingPattern as Pattern;
 use iceoryx2::service::port_factory::{PortFactory, event, publish_subscribe};
+use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::path::PathBuf;
 use std::rc::Rc;
@@ -877,6 +879,33 @@ impl IceTransport {
             .ok_or_else(|| backend(format!("topic {topic:?} vanished")))
     }
 
+    /// A publisher on `topic` whose slices hold `len` bytes: the one there is, or a new one (and
+    /// the topic's notifier, created once).
+    fn ready_publisher(&mut self, topic: &str, len: usize) -> Result<(), TransportError> {
+        let registry = self.registry.clone();
+        let entry = self.topic(topic)?;
+        if matches!(&entry.publisher, Some((_, capacity, _)) if *capacity >= len) {
+            return Ok(());
+        }
+        let capacity = capacity_for(len);
+        let notifier = match entry.publisher.take() {
+            // Keep the notifier; free the smaller publisher's slot first.
+            Some((old, _, notifier)) => {
+                drop(old);
+                notifier
+            }
+            None => entry
+                .events
+                .notifier_builder()
+                .create()
+                .map_err(|e| backend(format!("create notifier on {topic:?}: {e:?}")))?,
+        };
+        let publisher = create_publisher(&entry.service, topic, capacity)?;
+        register(registry.as_ref(), &publisher);
+        entry.publisher = Some((publisher, capacity, notifier));
+        Ok(())
+    }
+
     /// Marks subscribed topic `index` as possibly holding messages.
     fn mark_ready(&mut self, index: usize) {
         if let Some(queued) = self.queued.get_mut(index)
@@ -1048,9 +1077,7 @@ fn list_topics(config: &Config, prefix: &str) -> Result<Vec<String>, TransportEr
     Service::list(config, |details| {
         if matches!(
             details.static_details.messaging_pattern(),
-            iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(
-                _
-            )
+            MessagingPattern::PublishSubscribe(_)
         ) {
             let name = details.static_details.name().to_string();
             if name.starts_with(prefix) {
@@ -1068,31 +1095,8 @@ fn list_topics(config: &Config, prefix: &str) -> Result<Vec<String>, TransportEr
 impl Transport for IceTransport {
     fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError> {
         crate::check_size(bytes)?;
-        let registry = self.registry.clone();
+        self.ready_publisher(topic, bytes.len())?;
         let entry = self.topic(topic)?;
-        let fits = matches!(&entry.publisher, Some((_, capacity, _)) if *capacity >= bytes.len());
-        if !fits {
-            let capacity = capacity_for(bytes.len());
-            match entry.publisher.take() {
-                // Keep the notifier; free the smaller publisher's slot first.
-                Some((old, _, notifier)) => {
-                    drop(old);
-                    let publisher = create_publisher(&entry.service, topic, capacity)?;
-                    register(registry.as_ref(), &publisher);
-                    entry.publisher = Some((publisher, capacity, notifier));
-                }
-                None => {
-                    let notifier = entry
-                        .events
-                        .notifier_builder()
-                        .create()
-                        .map_err(|e| backend(format!("create notifier on {topic:?}: {e:?}")))?;
-                    let publisher = create_publisher(&entry.service, topic, capacity)?;
-                    register(registry.as_ref(), &publisher);
-                    entry.publisher = Some((publisher, capacity, notifier));
-                }
-            }
-        }
         let Some((publisher, _, notifier)) = &entry.publisher else {
             return Err(backend(format!("no publisher on {topic:?}")));
         };
@@ -1106,6 +1110,10 @@ impl Transport for IceTransport {
         // The message is out; a failed wake-up only delays a subscriber by up to FALLBACK_POLL.
         let _ = notifier.notify();
         Ok(())
+    }
+
+    fn advertise(&mut self, topic: &str, max_len: usize) -> Result<(), TransportError> {
+        self.ready_publisher(topic, max_len.min(MAX_MESSAGE_BYTES))
     }
 
     fn subscribe(&mut self, topic: &str) -> Result<(), TransportError> {
@@ -1219,6 +1227,26 @@ impl Transport for IceTransport {
             },
         );
         Ok(())
+    }
+
+    /// One name's liveness without listing every node: the holder's lock service is looked up
+    /// by name and its nodes' states read (a node monitor each), microseconds however many
+    /// nodes the host has.
+    fn is_alive(&mut self, name: &str) -> Result<bool, TransportError> {
+        if self.liveness.contains_key(name) {
+            return Ok(true);
+        }
+        let lock_name = format!("{LIVENESS_LOCK_PREFIX}{name}");
+        let Ok(service_name) = ServiceName::new(&lock_name) else {
+            return Ok(false); // no process can hold a name that is not a service name
+        };
+        let details = Service::details(&service_name, &self.config, Pattern::Event)
+            .map_err(|e| backend(format!("look up {lock_name:?}: {e:?}")))?;
+        Ok(details.and_then(|d| d.dynamic_details).is_some_and(|d| {
+            d.nodes
+                .iter()
+                .any(|n| matches!(n, NodeState::Alive(view) if liveness_name(view) == Some(name)))
+        }))
     }
 
     fn alive(&mut self) -> Result<Vec<String>, TransportError> {

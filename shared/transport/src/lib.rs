@@ -88,6 +88,16 @@ pub trait Transport {
     /// miss it.
     fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError>;
 
+    /// Readies this process to publish messages of up to `max_len` bytes on `topic` (idempotent;
+    /// larger ones still go out). Publishing is ready without it; it moves the cost of a first
+    /// publish (with iceoryx2: opening the service and creating the publisher, about a
+    /// millisecond each, and far more on a host busy with hundreds of processes) out of the
+    /// control loop into start-up. Transports with nothing to set up do nothing.
+    fn advertise(&mut self, topic: &str, max_len: usize) -> Result<(), TransportError> {
+        let _ = (topic, max_len);
+        Ok(())
+    }
+
     /// Starts receiving `topic` (idempotent).
     fn subscribe(&mut self, topic: &str) -> Result<(), TransportError>;
 
@@ -119,4 +129,11 @@ pub trait Transport {
 
     /// Every liveness name currently held by a live process (this one included), sorted.
     fn alive(&mut self) -> Result<Vec<String>, TransportError>;
+
+    /// Whether a live process holds `name`, as [`Transport::alive`] would list it. A transport
+    /// that can look up one name without listing them all does (with iceoryx2 a listing reads
+    /// every node's files: hundreds of agents listing at once took seconds each).
+    fn is_alive(&mut self, name: &str) -> Result<bool, TransportError> {
+        Ok(self.alive()?.iter().any(|n| n == name))
+    }
 }

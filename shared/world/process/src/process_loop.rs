@@ -257,6 +257,7 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             t.subscribe(&names::coordinator_status(&cfg.swarm))?;
         }
         t.subscribe(&names::emergency_stop(&cfg.swarm))?;
+        t.advertise(&names::world_poses(&cfg.swarm), 0)?;
         let n = ids.len();
         Ok(Self {
             s,
