@@ -87,7 +87,12 @@ fn an_agent_for_a_robot_the_scenario_lacks_is_refused() {
 fn run_in_real_time_forms_mesh4_and_draws_it() {
     let dir = tempfile::tempdir().unwrap();
     let picture = dir.path().join("run.svg").display().to_string();
-    let (o, _) = puzzle_bounded(&["run", "--json", "--plot", &picture], LIMIT);
+    let file = dir.path().join("run.mcap");
+    let record = file.display().to_string();
+    let (o, _) = puzzle_bounded(
+        &["run", "--json", "--plot", &picture, "--record", &record],
+        LIMIT,
+    );
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let v: Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
     assert_eq!(v["formed"], Value::Bool(true));
@@ -99,6 +104,20 @@ fn run_in_real_time_forms_mesh4_and_draws_it() {
     assert!(
         latency["p50"].as_u64() <= latency["p99"].as_u64(),
         "{latency}"
+    );
+    // Robots that stand still rest in real time too: the directive lists them, their agents
+    // are not woken and send no command (the world drives their last one again).
+    let by_topic = crate::record::messages_by_topic(&file);
+    let ticks = v["ticks"].as_u64().unwrap();
+    let resting: u64 = by_topic["/directive"]
+        .iter()
+        .map(|(_, d)| d["resting"].as_array().unwrap().len() as u64)
+        .sum();
+    assert!(resting > 0, "no robot ever rested");
+    let commands = by_topic["/command"].len() as u64;
+    assert!(
+        commands + resting <= 4 * (ticks + 1),
+        "{commands} commands and {resting} resting robot-ticks in {ticks} ticks"
     );
     let svg = std::fs::read_to_string(&picture).expect("the picture is written");
     assert!(

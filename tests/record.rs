@@ -11,7 +11,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// Every message of a recording per topic, read with the `mcap` crate: (log time, JSON).
-fn messages_by_topic(path: &Path) -> BTreeMap<String, Vec<(u64, Value)>> {
+pub(crate) fn messages_by_topic(path: &Path) -> BTreeMap<String, Vec<(u64, Value)>> {
     let buf = std::fs::read(path).expect("the recording exists");
     let mut out: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
     for m in mcap::MessageStream::new(&buf).expect("an MCAP file") {

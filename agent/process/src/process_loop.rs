@@ -82,6 +82,7 @@ pub fn run_agent(
     loop {
         // The world's liveness is checked while waiting, so a long patience only means that a
         // coordinator may be restarted at leisure.
+        let acted = a.last.is_some();
         let Some((tick, at, sight)) = next_sight(
             &mut a.ep,
             &world,
@@ -89,7 +90,7 @@ pub fn run_agent(
             a.last.as_ref().map(|l| l.0),
             cfg.startup_patience,
             &mut a.inbox,
-            |for_| tracing::info!(robot = %a.id, swarm = %cfg.swarm, waited_s = for_.as_secs(), "agent waiting for the world and the coordinator"),
+            |for_| waiting(a.id, &cfg.swarm, acted, for_),
         )?
         else {
             return Ok((AgentExit::Silent, a.ep.dropped));
@@ -97,6 +98,18 @@ pub fn run_agent(
         if let Next::Exit(exit) = a.on_sight(tick, at, sight)? {
             return Ok((exit, a.ep.dropped));
         }
+    }
+}
+
+/// Says that an agent has had no sight for `for_`: before its first, it waits for the world and
+/// the coordinator; after it, its robot rests (a debug note: that is how a still robot spends a
+/// long formation).
+fn waiting(id: RobotId, swarm: &str, acted: bool, for_: Duration) {
+    let waited_s = for_.as_secs();
+    if acted {
+        tracing::debug!(robot = %id, swarm, waited_s, "agent resting: no sight, its robot stands still");
+    } else {
+        tracing::info!(robot = %id, swarm, waited_s, "agent waiting for the world and the coordinator");
     }
 }
 

@@ -158,18 +158,11 @@ impl CoordinatorRole {
 
     /// Every robot's share of `decision` (the one [`CoordinatorRole::directive`] just returned)
     /// at `poses`, scenario order, and which robots rest this tick (`live`: which agents are
-    /// alive); remembered for the next tick's comparison. Robots rest in lock-step only: in real
-    /// time every agent is woken every tick (resting there left four in ten commands missed
-    /// with 16 agents, a fault not found yet).
-    pub fn cut(
-        &mut self,
-        poses: &[Pose],
-        decision: &Decision,
-        live: &[bool],
-        lockstep: bool,
-    ) -> Cut {
+    /// alive); remembered for the next tick's comparison. Nobody rests once the sequence is
+    /// over: every agent must see that.
+    pub fn cut(&mut self, poses: &[Pose], decision: &Decision, live: &[bool]) -> Cut {
         let sights = sight::sights(&decision.directive, poses, sight::SIGHT_RANGE);
-        let resting = if self.sequence.is_over() || !lockstep {
+        let resting = if self.sequence.is_over() {
             vec![false; sights.len()]
         } else {
             sight::resting(

@@ -392,6 +392,10 @@ pub fn next_frame(
     )
 }
 
+/// How long an agent that has acted waits for its next sight: in effect until the world goes
+/// (a year).
+pub const RESTING_PATIENCE: Duration = Duration::from_secs(365 * 24 * 3600);
+
 /// How long a wait lasts before a process checks that the world is alive, and the shortest
 /// time between two checks.
 pub const WORLD_CHECK_MIN: Duration = Duration::from_millis(200);
@@ -569,8 +573,10 @@ fn tick_orders(m: &Message) -> bool {
 }
 
 /// Waits for an agent's sight of a tick after `after` (or a re-sent one of `after` itself, which
-/// asks for the last messages again), with when it came. None when nothing comes for `patience`,
-/// or once a world that was running has not been alive for the endpoint's `world_return`.
+/// asks for the last messages again), with when it came. None when no first sight comes for
+/// `patience`, or once a world that was running has not been alive for the endpoint's
+/// `world_return`. After the first sight no patience runs out while the world is alive: a
+/// robot that rests gets no sight for as long as it stands still, minutes in a long formation.
 /// Other messages go to `inbox`.
 pub fn next_sight(
     ep: &mut Endpoint<'_>,
@@ -592,7 +598,11 @@ pub fn next_sight(
         ep,
         world_name,
         after.map(|_| watchers),
-        patience,
+        if after.is_some() {
+            RESTING_PATIENCE
+        } else {
+            patience
+        },
         waiting,
         |ep, ev| match ev {
             Event::Msg(h, m @ Message::AgentSight { .. }) if newer(&h) => {
