@@ -109,7 +109,9 @@ impl Simulation {
             &vec![true; n],
             self.world.world.fallen(),
         );
-        let cut = self.coordinator.cut(&poses, &decision, &vec![true; n]);
+        let cut = self
+            .coordinator
+            .cut(self.tick, &poses, &decision, &vec![true; n]);
         if let Some(tap) = tap.as_deref_mut() {
             self.hand_frame(tap, &poses, &decision, &cut);
         }

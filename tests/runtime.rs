@@ -81,6 +81,31 @@ fn agents_report_a_sequence_that_was_not_done() {
     }
 }
 
+/// A run that reaches the world's time limit unformed ends there for everyone: each agent acts
+/// on the last tick (no robot rests on it), sees the world gone after it and leaves, not done,
+/// at once rather than after waiting `world_return` (a minute) for it as for a partition.
+#[test]
+fn agents_leave_with_a_world_that_reached_its_time_limit() {
+    let text = std::fs::read_to_string(scenario_path("mesh4"))
+        .unwrap()
+        .replace("time_limit_s = ", "time_limit_s = 0.5 # ");
+    let s = Scenario::from_toml(&text, "mesh4 with half a second").expect("loads");
+    assert_eq!(s.max_ticks(), 50);
+    let cfg = LoopSettings {
+        swarm: "t4".into(),
+        tick_timeout: Duration::from_secs(5),
+        ..LoopSettings::default()
+    };
+    assert_eq!(cfg.world_return, Duration::from_secs(60));
+    let (report, exits) = run_threads(&s, &cfg);
+    assert!(!report.summary.formed);
+    assert_eq!(report.summary.ticks, 51, "ticks 0 to 50");
+    assert_eq!(exits.len(), s.robots.len());
+    for exit in exits {
+        assert_eq!(exit, AgentExit::Failed, "the time limit, not a silent world");
+    }
+}
+
 #[test]
 fn a_second_agent_for_the_same_robot_is_refused() {
     let s = shipped("mesh4");

@@ -61,6 +61,11 @@ struct AgentLoop<'a, 't> {
     lead_topic: String,
     command_topic: String,
     period: Duration,
+    /// The world's last tick (the scenario's time limit).
+    last_tick: u64,
+    /// The newest tick a sight came for (acted on or not: a newer sight pre-empts a wait), which
+    /// also tells that the world is running.
+    seen: Option<u64>,
     /// The last tick worked on and what was sent for it.
     last: Option<(u64, Sent)>,
     /// Messages that arrive early (for the tick being worked on) are kept here.
@@ -82,19 +87,33 @@ pub fn run_agent(
     loop {
         // The world's liveness is checked while waiting, so a long patience only means that a
         // coordinator may be restarted at leisure.
-        let acted = a.last.is_some();
+        let seen = a.seen;
         let Some((tick, at, sight)) = next_sight(
             &mut a.ep,
             &world,
             a.ids.len() as u32,
-            a.last.as_ref().map(|l| l.0),
+            seen,
             cfg.startup_patience,
             &mut a.inbox,
-            |for_| waiting(a.id, &cfg.swarm, acted, for_),
+            |for_| waiting(a.id, &cfg.swarm, seen.is_some(), for_),
         )?
         else {
-            return Ok((AgentExit::Silent, a.ep.dropped));
+            // Past the world's time limit the world ends by itself: the sequence was not done
+            // in its time.
+            let exit = if a.ep.world_ends_at.is_some_and(|t| Instant::now() >= t) {
+                AgentExit::Failed
+            } else {
+                AgentExit::Silent
+            };
+            return Ok((exit, a.ep.dropped));
         };
+        // The world ends after its last tick (the time limit), due this many periods after this
+        // sight: an agent that finds it gone after then leaves at once, rather than wait for it
+        // as for a world cut off by a partition (in real time, an agent can miss the last
+        // tick's sight; in lock-step every agent acts on it).
+        let left = a.last_tick.saturating_sub(tick);
+        a.ep.world_ends_at = Some(at + a.period.mul_f64(left as f64));
+        a.seen = Some(tick);
         if let Next::Exit(exit) = a.on_sight(tick, at, sight)? {
             return Ok((exit, a.ep.dropped));
         }
@@ -104,9 +123,9 @@ pub fn run_agent(
 /// Says that an agent has had no sight for `for_`: before its first, it waits for the world and
 /// the coordinator; after it, its robot rests (a debug note: that is how a still robot spends a
 /// long formation).
-fn waiting(id: RobotId, swarm: &str, acted: bool, for_: Duration) {
+fn waiting(id: RobotId, swarm: &str, started: bool, for_: Duration) {
     let waited_s = for_.as_secs();
-    if acted {
+    if started {
         tracing::debug!(robot = %id, swarm, waited_s, "agent resting: no sight, its robot stands still");
     } else {
         tracing::info!(robot = %id, swarm, waited_s, "agent waiting for the world and the coordinator");
@@ -148,6 +167,8 @@ impl<'a, 't> AgentLoop<'a, 't> {
             lead_topic: names::agent_lead(&cfg.swarm, id),
             command_topic: names::agent_command(&cfg.swarm, id),
             period: Duration::from_secs_f64(s.dt()),
+            last_tick: s.max_ticks(),
+            seen: None,
             last: None,
             inbox: Vec::new(),
         })

@@ -153,7 +153,7 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             tracing::info!(tick = st.tick, pair = st.pair, mover = st.mover, reason = st.reason, why = st.why, swapped_with = ?st.swapped_with, "pair stalled; re-planned");
         }
         self.log_steps(tick);
-        let cut = self.role.cut(&frame.poses, &decision, &frame.live);
+        let cut = self.role.cut(tick, &frame.poses, &decision, &frame.live);
         let msg = self.directive_message(&frame, &decision, &cut.resting);
         self.ep.send(&self.directive_topic, tick, &msg)?;
         let mut sent = self.send_sights(&frame, cut.sights, &cut.resting)?;

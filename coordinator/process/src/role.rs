@@ -41,6 +41,9 @@ pub struct CoordinatorRole {
     /// The last tick's sights and live agents, which tell who rests ([`sight::resting`]).
     last_sights: Vec<Sight>,
     live_before: Vec<bool>,
+    /// The world's last tick (the scenario's time limit): nobody rests on it, so every agent
+    /// acts on it and knows the run is over.
+    last_tick: u64,
 }
 
 /// A tick's sights and who rests, as [`CoordinatorRole::cut`] returns them.
@@ -86,6 +89,7 @@ impl CoordinatorRole {
             qp: QpSettings::default(),
             last_sights: Vec::new(),
             live_before: Vec::new(),
+            last_tick: scenario.max_ticks(),
         })
     }
 
@@ -159,10 +163,10 @@ impl CoordinatorRole {
     /// Every robot's share of `decision` (the one [`CoordinatorRole::directive`] just returned)
     /// at `poses`, scenario order, and which robots rest this tick (`live`: which agents are
     /// alive); remembered for the next tick's comparison. Nobody rests once the sequence is
-    /// over: every agent must see that.
-    pub fn cut(&mut self, poses: &[Pose], decision: &Decision, live: &[bool]) -> Cut {
+    /// over, nor on the world's last tick: every agent must see that.
+    pub fn cut(&mut self, tick: u64, poses: &[Pose], decision: &Decision, live: &[bool]) -> Cut {
         let sights = sight::sights(&decision.directive, poses, sight::SIGHT_RANGE);
-        let resting = if self.sequence.is_over() {
+        let resting = if self.sequence.is_over() || tick >= self.last_tick {
             vec![false; sights.len()]
         } else {
             sight::resting(

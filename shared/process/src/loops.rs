@@ -167,6 +167,9 @@ pub struct Endpoint<'t> {
     /// on it (zero: at the first check that misses it), and since when it is away.
     pub world_return: Duration,
     pub world_away_since: Option<Instant>,
+    /// When the world is due to end by its time limit, as far as this process can tell: past
+    /// it, a world that is not alive has ended, and is not waited for as if cut off.
+    pub world_ends_at: Option<Instant>,
     /// How long each receive polls before it blocks.
     pub spin: Duration,
 }
@@ -184,7 +187,19 @@ impl<'t> Endpoint<'t> {
             world_check_every: WORLD_CHECK_MIN,
             world_return: Duration::ZERO,
             world_away_since: None,
+            world_ends_at: None,
             spin,
+        }
+    }
+
+    /// How long this process waits between two checks that the world is alive: spaced by what
+    /// a check costs, but every [`WORLD_CHECK_MIN`] once the world is due to have ended (so that
+    /// hundreds of agents leave with it, not seconds later).
+    pub fn check_every(&self) -> Duration {
+        if self.world_ends_at.is_some_and(|t| Instant::now() >= t) {
+            WORLD_CHECK_MIN
+        } else {
+            self.world_check_every
         }
     }
 
@@ -426,7 +441,7 @@ pub fn await_event<T>(
         // A world that was running and is no longer alive will not start another tick.
         if let Some(watchers) = watchers
             && begun.elapsed() > WORLD_CHECK_MIN
-            && ep.world_checked.elapsed() > ep.world_check_every
+            && ep.world_checked.elapsed() > ep.check_every()
             && world_gone(ep, world_name, watchers)?
         {
             return Ok(None);
@@ -439,8 +454,7 @@ pub fn await_event<T>(
         // hundreds of agents on one host, timer wake-ups are a cost of their own).
         let mut until = deadline.min(said + Duration::from_secs(5));
         if watchers.is_some() {
-            until =
-                until.min((ep.world_checked + ep.world_check_every).max(begun + WORLD_CHECK_MIN));
+            until = until.min((ep.world_checked + ep.check_every()).max(begun + WORLD_CHECK_MIN));
         }
         if let Some(ev) = ep.next(until)?
             && let Some(t) = take(ep, ev)
@@ -462,16 +476,18 @@ fn world_gone(ep: &mut Endpoint<'_>, world_name: &str, watchers: u32) -> Result<
     let start = Instant::now();
     let world_alive = ep.t.is_alive(world_name)?;
     ep.world_checked = Instant::now();
-    ep.world_check_every = ep
-        .world_check_every
-        .max(start.elapsed() * 10 * watchers.max(1));
+    // From this check's cost, not the dearest ever: one slow check on a busy host (the end of
+    // a run, when hundreds of processes leave at once) would otherwise space every later one
+    // out by seconds.
+    ep.world_check_every = WORLD_CHECK_MIN.max(start.elapsed() * 10 * watchers.max(1));
     let was_away = ep.world_away_since;
+    let ended = !world_alive && ep.world_ends_at.is_some_and(|t| ep.world_checked >= t);
     let gone = world_gone_for_good(
         &mut ep.world_away_since,
         world_alive,
         ep.world_checked,
         ep.world_return,
-    );
+    ) || ended;
     match (was_away, ep.world_away_since) {
         (None, Some(_)) if !gone => tracing::warn!(
             waits_s = ep.world_return.as_secs(),

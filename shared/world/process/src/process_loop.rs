@@ -121,7 +121,17 @@ struct TickInbox {
     /// This tick's directive: in lock-step the world steps only once it has it, so a release it
     /// carries acts on this tick, as in `simulate`.
     directive_seen: bool,
+    /// The robots the tick's directive lists as resting: their agents send nothing.
+    resting: Vec<bool>,
     live: LiveAgents,
+}
+
+impl TickInbox {
+    /// Whether robot `k`'s command is still awaited: its agent is alive, it has not come, and
+    /// the robot does not rest.
+    fn awaits(&self, k: usize) -> bool {
+        self.live[k] && self.pwm[k].is_none() && !self.resting[k]
+    }
 }
 
 /// The world process's state between ticks.
@@ -229,7 +239,9 @@ pub fn run_world_on(
 impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
     /// Counts the commands of live agents that did not come for the tick, in all and per robot.
     fn count_missed(&mut self, inbox: &TickInbox) {
-        for k in (0..self.ids.len()).filter(|&k| inbox.live[k] && inbox.pwm[k].is_none()) {
+        // A resting robot sends nothing by design (one that rests before its agent ever sent a
+        // command stands still).
+        for k in (0..self.ids.len()).filter(|&k| inbox.awaits(k)) {
             self.missed += 1;
             self.robot_missed[k] += 1;
         }
@@ -375,6 +387,7 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
             sent,
             pwm: vec![None; self.ids.len()],
             directive_seen: false,
+            resting: vec![false; self.ids.len()],
             live,
         })
     }
@@ -471,6 +484,7 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
         // A resting robot's agent is not woken: its last command is its command of this tick,
         // as in `simulate`.
         for k in resting.iter().map(|r| r.get()).filter(|&k| k < n) {
+            inbox.resting[k] = true;
             if let (None, Some((_, p))) = (inbox.pwm[k], self.newest[k]) {
                 inbox.pwm[k] = Some(p);
                 self.newest[k] = Some((inbox.tick, p));
@@ -563,7 +577,7 @@ impl LockStep {
         let mut started = Instant::now();
         let mut last_send = Instant::now();
         loop {
-            let waiting = (0..n).any(|k| inbox.live[k] && inbox.pwm[k].is_none())
+            let waiting = (0..n).any(|k| inbox.awaits(k))
                 || (inbox.live.coordinator && !inbox.directive_seen);
             if !waiting || w.seen.over {
                 return Ok(());
@@ -580,7 +594,7 @@ impl LockStep {
             }
             if started.elapsed() > cfg.tick_timeout_at(tick) {
                 let late: Vec<u32> = (0..n)
-                    .filter(|&k| inbox.live[k] && inbox.pwm[k].is_none())
+                    .filter(|&k| inbox.awaits(k))
                     .map(|k| w.ids[k].0)
                     .collect();
                 tracing::warn!(
@@ -599,7 +613,7 @@ impl LockStep {
             }
             if let Some(ev) = w.ep.next(Instant::now() + Duration::from_millis(10))?
                 && w.on_event(inbox, ev)
-                && (0..n).any(|k| inbox.live[k] && inbox.pwm[k].is_none())
+                && (0..n).any(|k| inbox.awaits(k))
             {
                 // As in real time: let the other agents' commands gather, then take all that
                 // came without blocking, rather than wake once per robot (with 256 agents on
