@@ -102,7 +102,11 @@ fn agents_leave_with_a_world_that_reached_its_time_limit() {
     assert_eq!(report.summary.ticks, 51, "ticks 0 to 50");
     assert_eq!(exits.len(), s.robots.len());
     for exit in exits {
-        assert_eq!(exit, AgentExit::Failed, "the time limit, not a silent world");
+        assert_eq!(
+            exit,
+            AgentExit::Failed,
+            "the time limit, not a silent world"
+        );
     }
 }
 
