@@ -14,6 +14,7 @@ pub const PATIENCE: Duration = Duration::from_secs(10);
 /// Runs every check with fresh endpoints from `make`.
 pub fn run_all(make: &mut dyn FnMut(usize) -> Box<dyn Transport>) {
     delivers_to_subscribers_only(make);
+    advertised_topics_reach_later_subscribers(make);
     keeps_order_of_one_publisher(make);
     refuses_oversized_messages(make);
     recv_times_out_when_quiet(make);
@@ -59,6 +60,27 @@ pub fn delivers_to_subscribers_only(make: &mut dyn FnMut(usize) -> Box<dyn Trans
             "delivered a topic that was never subscribed"
         );
     }
+}
+
+/// A topic advertised before anyone subscribes (as every process does before it is alive)
+/// still reaches a subscriber that comes later, and a message larger than the advertised size
+/// still goes out.
+///
+/// # Panics
+///
+/// If a backend call fails, or delivery does not happen so.
+pub fn advertised_topics_reach_later_subscribers(
+    make: &mut dyn FnMut(usize) -> Box<dyn Transport>,
+) {
+    let mut a = make(0);
+    let mut b = make(1);
+    b.advertise("puzzle/test/early", 16).unwrap();
+    b.advertise("puzzle/test/early", 16).unwrap(); // idempotent
+    a.subscribe("puzzle/test/early").unwrap();
+    deliver(b.as_mut(), a.as_mut(), "puzzle/test/early", b"small");
+    drain(a.as_mut());
+    let big = vec![7u8; 5000];
+    deliver(b.as_mut(), a.as_mut(), "puzzle/test/early", &big);
 }
 
 /// Twenty messages of one publisher on one topic, 2 ms apart, all arrive, in the order sent.
