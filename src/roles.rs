@@ -3,6 +3,6 @@
 //! `puzzle-world-process`); the in-process closed loop (`sim`) and the separate processes call
 //! exactly these.
 
-pub use puzzle_agent_process::{AgentRole, assembly_members};
+pub use puzzle_agent_process::AgentRole;
 pub use puzzle_coordinator_process::{CoordinatorRole, plan_scenario};
 pub use puzzle_world_process::WorldRole;

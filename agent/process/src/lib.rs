@@ -8,7 +8,7 @@ mod process_loop;
 mod role;
 
 pub use process_loop::{AgentExit, run_agent};
-pub use role::{AgentRole, assembly_members};
+pub use role::AgentRole;
 
 use puzzle_process::{Failure, TransportOptions, open_transport, process_settings};
 use puzzle_shared::Scenario;

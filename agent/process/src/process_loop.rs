@@ -100,7 +100,7 @@ pub fn run_agent(
         else {
             // Past the world's time limit the world ends by itself: the sequence was not done
             // in its time.
-            let exit = if a.ep.world_ends_at.is_some_and(|t| Instant::now() >= t) {
+            let exit = if a.ep.past_world_end(Instant::now()) {
                 AgentExit::Failed
             } else {
                 AgentExit::Silent

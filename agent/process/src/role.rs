@@ -6,15 +6,6 @@
 use puzzle_agent::{Agent, AgentSettings, Sees, View, mimic};
 use puzzle_shared::{ConnPair, Pose, Pwm, RobotProfile, Scenario, Sight, Task, Twist};
 
-/// The members of robot `r`'s assembly (itself alone when free).
-pub fn assembly_members(assemblies: &[Vec<usize>], r: usize) -> Vec<usize> {
-    assemblies
-        .iter()
-        .find(|a| a.contains(&r))
-        .cloned()
-        .unwrap_or_else(|| vec![r])
-}
-
 /// Why a sight cannot be acted on.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum SightError {

@@ -80,14 +80,25 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
         for &id in &ids {
             t.subscribe(&names::agent_uhat(&cfg.swarm, id))?;
         }
+        let directive_topic = names::coordinator_directive(&cfg.swarm);
+        let status_topic = names::coordinator_status(&cfg.swarm);
+        let sight_topics: Vec<String> = ids
+            .iter()
+            .map(|&id| names::agent_sight(&cfg.swarm, id))
+            .collect();
+        let ustar_topics: Vec<String> = ids
+            .iter()
+            .map(|&id| names::agent_ustar(&cfg.swarm, id))
+            .collect();
         // Every topic this process publishes on, ready before the first tick: with 256 agents
         // on two cores, opening the robots' topics at their first sight made the first tick
         // take seconds.
-        t.advertise(&names::coordinator_directive(&cfg.swarm), 0)?;
-        t.advertise(&names::coordinator_status(&cfg.swarm), 0)?;
-        for &id in &ids {
-            t.advertise(&names::agent_sight(&cfg.swarm, id), 0)?;
-            t.advertise(&names::agent_ustar(&cfg.swarm, id), 0)?;
+        for topic in [&directive_topic, &status_topic]
+            .into_iter()
+            .chain(&sight_topics)
+            .chain(&ustar_topics)
+        {
+            t.advertise(topic, 0)?;
         }
         t.declare_alive(&names::alive_coordinator(&cfg.swarm))?;
         // The plan is a function of the scenario (Alg. 2 on its start poses), so a restarted
@@ -99,18 +110,11 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             cfg,
             ep: Endpoint::new(t, COORDINATOR_SENDER, scenario_hash(s), cfg.spin),
             role,
-            sight_topics: ids
-                .iter()
-                .map(|&id| names::agent_sight(&cfg.swarm, id))
-                .collect(),
-            ustar_topics: ids
-                .iter()
-                .map(|&id| names::agent_ustar(&cfg.swarm, id))
-                .collect(),
+            sight_topics,
+            ustar_topics,
             ids,
-            directive_topic: names::coordinator_directive(&cfg.swarm),
-
-            status_topic: names::coordinator_status(&cfg.swarm),
+            directive_topic,
+            status_topic,
             period: Duration::from_secs_f64(s.dt()),
             blocked: Vec::new(),
             last: None,

@@ -192,11 +192,16 @@ impl<'t> Endpoint<'t> {
         }
     }
 
+    /// Whether the world is due to have ended by `now` (its time limit, [`Self::world_ends_at`]).
+    pub fn past_world_end(&self, now: Instant) -> bool {
+        self.world_ends_at.is_some_and(|t| now >= t)
+    }
+
     /// How long this process waits between two checks that the world is alive: spaced by what
     /// a check costs, but every [`WORLD_CHECK_MIN`] once the world is due to have ended (so that
     /// hundreds of agents leave with it, not seconds later).
     pub fn check_every(&self) -> Duration {
-        if self.world_ends_at.is_some_and(|t| Instant::now() >= t) {
+        if self.past_world_end(Instant::now()) {
             WORLD_CHECK_MIN
         } else {
             self.world_check_every
@@ -407,8 +412,8 @@ pub fn next_frame(
     )
 }
 
-/// How long an agent that has acted waits for its next sight: in effect until the world goes
-/// (a year).
+/// How long an agent that has had a sight waits for its next one: in effect until the world
+/// goes (a year; a resting robot gets none for as long as it stands still).
 pub const RESTING_PATIENCE: Duration = Duration::from_secs(365 * 24 * 3600);
 
 /// How long a wait lasts before a process checks that the world is alive, and the shortest
@@ -481,7 +486,7 @@ fn world_gone(ep: &mut Endpoint<'_>, world_name: &str, watchers: u32) -> Result<
     // out by seconds.
     ep.world_check_every = WORLD_CHECK_MIN.max(start.elapsed() * 10 * watchers.max(1));
     let was_away = ep.world_away_since;
-    let ended = !world_alive && ep.world_ends_at.is_some_and(|t| ep.world_checked >= t);
+    let ended = !world_alive && ep.past_world_end(ep.world_checked);
     let gone = world_gone_for_good(
         &mut ep.world_away_since,
         world_alive,

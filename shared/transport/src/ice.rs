@@ -879,13 +879,13 @@ impl IceTransport {
             .ok_or_else(|| backend(format!("topic {topic:?} vanished")))
     }
 
-    /// A publisher on `topic` whose slices hold `len` bytes: the one there is, or a new one (and
-    /// the topic's notifier, created once).
-    fn ready_publisher(&mut self, topic: &str, len: usize) -> Result<(), TransportError> {
+    /// `topic`, with a publisher whose slices hold `len` bytes: the one there is, or a new one
+    /// (and the topic's notifier, created once).
+    fn ready_publisher(&mut self, topic: &str, len: usize) -> Result<&mut Topic, TransportError> {
         let registry = self.registry.clone();
         let entry = self.topic(topic)?;
         if matches!(&entry.publisher, Some((_, capacity, _)) if *capacity >= len) {
-            return Ok(());
+            return Ok(entry);
         }
         let capacity = capacity_for(len);
         let notifier = match entry.publisher.take() {
@@ -903,7 +903,7 @@ impl IceTransport {
         let publisher = create_publisher(&entry.service, topic, capacity)?;
         register(registry.as_ref(), &publisher);
         entry.publisher = Some((publisher, capacity, notifier));
-        Ok(())
+        Ok(entry)
     }
 
     /// Marks subscribed topic `index` as possibly holding messages.
@@ -1095,8 +1095,7 @@ fn list_topics(config: &Config, prefix: &str) -> Result<Vec<String>, TransportEr
 impl Transport for IceTransport {
     fn publish(&mut self, topic: &str, bytes: &[u8]) -> Result<(), TransportError> {
         crate::check_size(bytes)?;
-        self.ready_publisher(topic, bytes.len())?;
-        let entry = self.topic(topic)?;
+        let entry = self.ready_publisher(topic, bytes.len())?;
         let Some((publisher, _, notifier)) = &entry.publisher else {
             return Err(backend(format!("no publisher on {topic:?}")));
         };
@@ -1114,6 +1113,7 @@ impl Transport for IceTransport {
 
     fn advertise(&mut self, topic: &str, max_len: usize) -> Result<(), TransportError> {
         self.ready_publisher(topic, max_len.min(MAX_MESSAGE_BYTES))
+            .map(|_| ())
     }
 
     fn subscribe(&mut self, topic: &str) -> Result<(), TransportError> {
