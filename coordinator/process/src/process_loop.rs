@@ -324,14 +324,22 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             // Leave the agents of assemblies half a period to act on u*.
             frame.at + self.period / 2
         };
-        let mut live = LiveAgents::new(&mut *self.ep.t, &cfg.swarm, &self.ids)?;
+        // Which agents are alive is the frame's (the world's at the tick's start) until a wait
+        // outlasts a resend interval; only then does the coordinator list the live agents
+        // itself, and only in lock-step, where an agent that died mid-tick would otherwise hold
+        // the tick for its whole timeout (in real time the wait ends at half a period anyway).
+        // Listing every tick cost nothing in steady state, but the first listings of 258 nodes
+        // took 70-80 ms each while 256 agents ran their first ticks, and every robot missed the
+        // first four ticks at 30 Hz.
+        let mut live: Option<LiveAgents> = None;
         let mut preempted = false;
         let reads: Vec<bool> = (0..n)
             .map(|k| !resting[k] && coordinator_reads_uhat(&d.tasks[k], d.assembly_of[k].is_some()))
             .collect();
-        let awaited = |k: usize, live: &LiveAgents, u_hat: &[Option<Twist>]| {
-            reads[k] && frame.live[k] && live[k] && u_hat[k].is_none()
+        let awaited = |k: usize, live: &Option<LiveAgents>, u_hat: &[Option<Twist>]| {
+            reads[k] && frame.live[k] && live.as_ref().is_none_or(|l| l[k]) && u_hat[k].is_none()
         };
+        let begun = Instant::now();
         while (0..n).any(|k| awaited(k, &live, &u_hat)) && Instant::now() < deadline {
             if frame.lockstep && last_send.elapsed() > cfg.resend_every {
                 // Every sight again, not only those of the robots awaited: a leader whose û
@@ -342,7 +350,13 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
                 }
                 last_send = Instant::now();
             }
-            live.refresh(&mut *self.ep.t, &cfg.swarm, &self.ids)?;
+            match live.as_mut() {
+                Some(l) => l.refresh(&mut *self.ep.t, &cfg.swarm, &self.ids)?,
+                None if frame.lockstep && begun.elapsed() > cfg.resend_every => {
+                    live = Some(LiveAgents::new(&mut *self.ep.t, &cfg.swarm, &self.ids)?);
+                }
+                None => {}
+            }
             let until = deadline.min(Instant::now() + Duration::from_millis(10));
             let Some(ev) = self.ep.next(until)? else {
                 continue;
