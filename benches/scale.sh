@@ -6,7 +6,10 @@
 #   latency p50/p99 µs, resident MiB per agent (mean, max), coordinator and world MiB,
 #   CPU s per agent per wall second.
 #
-# usage: benches/scale.sh [N …]            (default: 16 64 256; an R × C mesh, R the largest divisor ≤ √N)
+# usage: benches/scale.sh [N | FILE.toml …]  (default: 16 64 256; N: an R × C mesh, R the largest
+#                                             divisor ≤ √N; FILE: that scenario, e.g. one written by
+#                                             `puzzle experiment formation --scenarios-only`, with
+#                                             its time limit and control rate set per run)
 # env:   PUZZLE=path/to/puzzle              (default: target/release/puzzle, built if missing)
 #        LOCKSTEP_LIMIT=seconds simulated    (lock-step runs; default: 60 per robot → formation)
 #        REALTIME_LIMIT=seconds              (real-time runs; default 20)
@@ -38,7 +41,7 @@ sample() {
       [ -r "/proc/$pid/stat" ] || continue
       rss=$(awk '/^VmRSS:/ { print $2 }' "/proc/$pid/status" 2>/dev/null || echo 0)
       cpu=$(awk -v t="$tck" '{ sub(/^.*\) /, ""); printf "%.2f", ($12 + $13) / t }' "/proc/$pid/stat" 2>/dev/null || echo 0)
-      role=$(tr '\0' ' ' <"/proc/$pid/cmdline" 2>/dev/null | awk '{ print $2 }')
+      role=$(tr '\0' ' ' 2>/dev/null <"/proc/$pid/cmdline" | awk '{ print $2 }')
       echo "$pid ${rss:-0} ${cpu:-0} $role" >>"$out"
     done
     sleep 1
@@ -61,14 +64,33 @@ summarise_ps() {
     }' "$1"
 }
 
+# The scenario of one run, at `rate` Hz with `limit` simulated seconds: a generated mesh of N
+# robots, or a copy of FILE with its [world] time limit and control rate replaced.
+scenario_of() {
+  local what=$1 rate=$2 limit=$3 out=$4
+  if [[ "$what" == *.toml ]]; then
+    awk -v rate="$rate" -v limit="$limit" '
+      /^\[/ { world = ($0 == "[world]") }
+      world && /^time_limit_s *=/ { print "time_limit_s = " limit; next }
+      world && /^control_rate_hz *=/ { print "control_rate_hz = " rate; next }
+      { print }' "$what" >"$out"
+  else
+    # rows × cols = N with rows the largest divisor of N up to √N (16: 4 × 4, 128: 8 × 16).
+    local rows cols
+    rows=$(awk -v n="$what" 'BEGIN { r = int(sqrt(n) + 1e-9); while (n % r) r--; print r }')
+    cols=$((what / rows))
+    "$PUZZLE" generate --rows "$rows" --cols "$cols" --seed 1 --rate "$rate" --time-limit "$limit" >"$out"
+  fi
+}
+
 run_one() {
-  local n=$1 clock=$2 rate=$3 limit=$4
-  # rows × cols = N with rows the largest divisor of N up to √N (16: 4 × 4, 128: 8 × 16).
-  local rows cols
-  rows=$(awk -v n="$n" 'BEGIN { r = int(sqrt(n) + 1e-9); while (n % r) r--; print r }')
-  cols=$((n / rows))
-  local scenario="$work/mesh$n-$rate.toml"
-  "$PUZZLE" generate --rows "$rows" --cols "$cols" --seed 1 --rate "$rate" --time-limit "$limit" >"$scenario"
+  local what=$1 clock=$2 rate=$3 limit=$4
+  local scenario="$work/run-$rate.toml"
+  scenario_of "$what" "$rate" "$limit" "$scenario"
+  local n label
+  n=$(grep -c '^\[\[robot\]\]' "$scenario")
+  label=$n
+  [[ "$what" == *.toml ]] && label="$n ($(basename "$what" .toml))"
   local flags=(--json --no-plot --swarm "scale$n$clock$rate")
   [ "$clock" = lockstep ] && flags+=(--lockstep)
   local start end
@@ -85,21 +107,21 @@ run_one() {
   wall=$(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }')
   local mem
   mem=$(summarise_ps "$work/ps.txt")
-  python3 - "$work/out.json" "$n" "$clock" "$rate" "$wall" "$status" $mem <<'EOF'
+  python3 - "$work/out.json" "$n" "$clock" "$rate" "$wall" "$status" "$label" $mem <<'EOF'
 import json, sys
-path, n, clock, rate, wall, status = sys.argv[1:7]
-agent_mean, agent_max, coord, world, cpu, agents = sys.argv[7:13]
+path, n, clock, rate, wall, status, label = sys.argv[1:8]
+agent_mean, agent_max, coord, world, cpu, agents = sys.argv[8:14]
 try:
     v = json.load(open(path))
 except Exception:
-    print(f"| {n} | {clock} | {rate} | run failed (exit {status}) | | | | | | | | | | | | |")
+    print(f"| {label} | {clock} | {rate} | run failed (exit {status}) | | | | | | | | | | | | |")
     sys.exit(0)
 n, wall = int(n), float(wall)
 ticks = v["ticks"]
 missed = v["missed_commands"] / max(1, ticks * n)
 lat = v["latency_us"]
 cpu_per_wall = float(cpu) / wall if wall > 0 else 0.0
-print(f"| {n} | {clock} | {rate} | {'yes' if v['formed'] else 'no'} ({v['pairs_formed']}/{v['pairs_goal']}) "
+print(f"| {label} | {clock} | {rate} | {'yes' if v['formed'] else 'no'} ({v['pairs_formed']}/{v['pairs_goal']}) "
       f"| {v['sim_time_s']:.1f} | {ticks} | {wall:.1f} | {v['startup_s']:.1f} | {ticks / max(1e-9, wall - v['startup_s']):.0f} | {100 * missed:.2f} % "
       f"| {v['overruns']} | {lat['p50']} / {lat['p99']} | {agent_mean} / {agent_max} | {coord} | {world} "
       f"| {cpu_per_wall:.3f} |")
@@ -108,9 +130,16 @@ EOF
 
 echo "| N | clock | rate Hz | formed (pairs) | sim s | ticks | wall s | startup s | ticks/s after startup | missed | overruns | latency p50 / p99 µs | agent MiB mean / max | coordinator MiB | world MiB | CPU s per agent per wall s |"
 echo "| ---: | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | ---: | ---: |"
-for n in "${sizes[@]}"; do
-  run_one "$n" lockstep 100 "${LOCKSTEP_LIMIT:-$((60 * n))}"
+for what in "${sizes[@]}"; do
+  if [[ "$what" == *.toml ]]; then
+    [ -r "$what" ] || { echo "benches/scale.sh: $what: no such scenario file" >&2; exit 2; }
+    n=$(grep -c '^\[\[robot\]\]' "$what")
+  else
+    [[ "$what" =~ ^[1-9][0-9]*$ ]] || { echo "benches/scale.sh: $what: not a number of robots nor a .toml file" >&2; exit 2; }
+    n=$what
+  fi
+  run_one "$what" lockstep 100 "${LOCKSTEP_LIMIT:-$((60 * n))}"
   for rate in $rates; do
-    run_one "$n" realtime "$rate" "$realtime_limit"
+    run_one "$what" realtime "$rate" "$realtime_limit"
   done
 done

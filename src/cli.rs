@@ -194,6 +194,10 @@ pub struct FormationArgs {
     /// Print the per-size rows as one JSON array instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Only write every case's scenario to OUT/scenarios/ and stop, running none (to run them
+    /// elsewhere, e.g. as processes with `puzzle run`).
+    #[arg(long)]
+    pub scenarios_only: bool,
 }
 
 #[derive(Args, Debug)]

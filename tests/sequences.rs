@@ -333,6 +333,38 @@ fn the_formation_experiment_writes_every_run_and_repeats_from_its_seed() {
     );
     let (_, again) = run("b");
     assert_eq!(rows, again, "same seeds, same result");
+    // --scenarios-only writes the same scenario files, prints their paths and runs none.
+    let only = dir.path().join("only");
+    let o = puzzle(&[
+        "experiment",
+        "formation",
+        "--shapes",
+        "line,mesh",
+        "--sizes",
+        "2,4",
+        "--seeds",
+        "1",
+        "--pilot-every",
+        "0",
+        "--scenarios-only",
+        "--out",
+        &only.display().to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let listed = stdout(&o);
+    let printed: Vec<&str> = listed.lines().map(str::trim).collect();
+    assert_eq!(printed.len(), 4, "one path per run:\n{listed}");
+    for path in printed {
+        let path = std::path::Path::new(path);
+        let name = path.file_name().unwrap();
+        assert_eq!(
+            std::fs::read_to_string(path).unwrap(),
+            std::fs::read_to_string(a.join("scenarios").join(name)).unwrap(),
+            "{}",
+            path.display()
+        );
+    }
+    assert!(!only.join("runs.csv").exists(), "nothing was run");
     // Bad input names the flag, exit 2.
     let o = puzzle(&[
         "experiment",

@@ -151,6 +151,9 @@ pub fn formation(
     }
     let scenarios = a.out.join("scenarios");
     create_out_dir(&scenarios)?;
+    if a.scenarios_only {
+        return write_formation_scenarios(&cases, &scenarios, out);
+    }
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -191,6 +194,21 @@ pub fn formation(
 /// Runs the formation cases on `jobs` threads, larger ones first, writing each case's scenario
 /// into `scenarios` (so any run can be repeated with `puzzle simulate`) and a line per finished
 /// run to `err`. Returns the runs in case order.
+/// `--scenarios-only`: every case's scenario file, one path printed per line.
+fn write_formation_scenarios(
+    cases: &[Case],
+    scenarios: &std::path::Path,
+    out: &mut dyn Write,
+) -> Result<i32, Failure> {
+    for case in cases {
+        let scenario = formation::scenario(case);
+        let path = scenarios.join(format!("{}.toml", scenario.name));
+        write_out(&path, scenario.to_toml())?;
+        writeln!(out, "{}", path.display()).map_err(io)?;
+    }
+    Ok(0)
+}
+
 fn run_formation_cases(
     cases: &[Case],
     jobs: usize,
