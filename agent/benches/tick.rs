@@ -28,6 +28,7 @@ fn main() {
 struct Scene {
     poses: Vec<Pose>,
     profiles: Vec<RobotProfile>,
+    radii: Vec<f64>,
     conn: Vec<ConnPair>,
     /// Every robot but the mover, ascending.
     assembly: Vec<usize>,
@@ -69,9 +70,11 @@ impl Scene {
                 point_b: c.point_b,
             })
             .collect();
+        let profiles = vec![RobotProfile::for_kind(RobotKind::NonPilot); n];
         Self {
             poses,
-            profiles: vec![RobotProfile::for_kind(RobotKind::NonPilot); n],
+            radii: puzzle_agent::radii(&profiles),
+            profiles,
             conn,
             assembly: (0..n - 1).collect(),
             mover,
@@ -91,6 +94,7 @@ impl Scene {
         View {
             poses: &self.poses,
             profiles: &self.profiles,
+            radii: &self.radii,
             assembly: std::slice::from_ref(&self.mover),
             conn: &self.conn,
             sees: None,
@@ -141,6 +145,7 @@ fn blend_bias(bencher: Bencher, n: usize) {
     let view = View {
         poses: &scene.poses,
         profiles: &scene.profiles,
+        radii: &scene.radii,
         assembly: &scene.assembly,
         conn: &scene.conn,
         sees: None,

@@ -52,20 +52,29 @@ impl Default for AvoidParams {
 
 /// The pose after driving (v, ω) for `t` from `p` (exact arc).
 pub fn roll(p: &Pose, v: f64, w: f64, t: f64) -> Pose {
-    if w.abs() < 1e-9 {
-        return Pose::new(
-            p.x + v * t * p.theta.cos(),
-            p.y + v * t * p.theta.sin(),
-            p.theta,
-        );
-    }
-    let th = p.theta + w * t;
-    Pose::new(
-        p.x + v / w * (th.sin() - p.theta.sin()),
-        p.y - v / w * (th.cos() - p.theta.cos()),
-        wrap_angle(th),
-    )
+    let (sin0, cos0) = p.theta.sin_cos();
+    let q = roll_position(p, sin0, cos0, v, w, t);
+    let theta = if w.abs() < 1e-9 {
+        p.theta
+    } else {
+        wrap_angle(p.theta + w * t)
+    };
+    Pose::new(q.x, q.y, theta)
 }
+
+/// Where [`roll`] ends, given the sine and cosine of `p`'s heading: the window rolls hundreds
+/// of arcs from one pose each tick, so it takes them once.
+fn roll_position(p: &Pose, sin0: f64, cos0: f64, v: f64, w: f64, t: f64) -> Vec2 {
+    if w.abs() < 1e-9 {
+        return Vec2::new(p.x + v * t * cos0, p.y + v * t * sin0);
+    }
+    let (sin1, cos1) = (p.theta + w * t).sin_cos();
+    Vec2::new(p.x + v / w * (sin1 - sin0), p.y - v / w * (cos1 - cos0))
+}
+
+/// The most clearance along an arc the window's score counts, metres: beyond it one arc is as
+/// clear as another.
+const CLEAR_COUNTED: f64 = 0.03;
 
 /// The best command toward `goal` that keeps the robot's bounding circle clear of every
 /// obstacle's over the horizon (an obstacle already closer may only get farther), or `None`
@@ -83,10 +92,12 @@ pub fn window_command(
     let r = me.profile.body.circumradius();
     let near: Vec<(Vec2, f64, f64)> = obstacles
         .iter()
-        .filter(|o| o.pose.distance(&p) < params.near)
-        .map(|o| {
-            let keep = r + o.profile.body.circumradius() + params.margin;
-            (o.pose.position(), keep, o.pose.distance(&p))
+        .filter_map(|o| {
+            let start = o.pose.distance(&p);
+            (start < params.near).then(|| {
+                let keep = r + o.radius + params.margin;
+                (o.pose.position(), keep, start)
+            })
         })
         .collect();
     let d_goal = (goal - p.position()).norm();
@@ -110,8 +121,27 @@ pub fn window_command(
     let d0 = (goal - p.position()).norm();
     let mut best: Option<(f64, [f64; 2])> = None;
     let steps = (params.horizon / params.step).round().max(1.0) as usize;
+    let (sin0, cos0) = p.theta.sin_cos();
+    // An arc at `speed` ends within speed × horizon of the robot (its chord is no longer than
+    // it), so an obstacle farther than that plus its keep plus the clearance the score counts
+    // (0.03, below) can neither make the arc unsafe nor change its score: it is left out of
+    // that speed's arcs, which changes no choice (the 1 mm more is for rounding). In a crowd
+    // the disc of `near` holds some 60 bodies, and this was most of an agent's time.
+    // The same holds at each step for the distance travelled by then, so with the bodies
+    // nearest (by gap) first a step looks at bodies only until the first out of its reach.
+    let mut near = near;
+    near.sort_by(|a, b| (a.2 - a.1).total_cmp(&(b.2 - b.1)));
+    let out_of_reach =
+        |keep: f64, start: f64, travel: f64| start - keep - travel > CLEAR_COUNTED + 0.001;
+    let mut reach = Vec::with_capacity(near.len());
     for k in 0..5 {
         let speed = v_min + (v_max - v_min) * k as f64 / 4.0;
+        let horizon = speed.abs() * params.step * steps as f64;
+        reach.clear();
+        reach.extend(
+            near.iter()
+                .take_while(|&&(_, keep, start)| !out_of_reach(keep, start, horizon)),
+        );
         for sign in [1.0, -1.0] {
             let v = sign * speed;
             let lim = prof.omega_limit(v);
@@ -120,8 +150,13 @@ pub fn window_command(
                 let mut clear = f64::INFINITY;
                 let mut safe = true;
                 for s in 1..=steps {
-                    let q = roll(&p, v, w, params.step * s as f64).position();
-                    for &(c, keep, start) in &near {
+                    let t = params.step * s as f64;
+                    let q = roll_position(&p, sin0, cos0, v, w, t);
+                    let travel = speed.abs() * t;
+                    for &(c, keep, start) in &reach {
+                        if out_of_reach(keep, start, travel) {
+                            break;
+                        }
                         let d = (q - c).norm();
                         if d < keep.min(start) - 1e-6 {
                             safe = false;
@@ -136,9 +171,9 @@ pub fn window_command(
                 if !safe {
                     continue;
                 }
-                let end = roll(&p, v, w, params.horizon).position();
+                let end = roll_position(&p, sin0, cos0, v, w, params.horizon);
                 let progress = d0 - (goal - end).norm();
-                let score = progress + 0.3 * clear.clamp(-0.02, 0.03) - 0.002 * w.abs();
+                let score = progress + 0.3 * clear.clamp(-0.02, CLEAR_COUNTED) - 0.002 * w.abs();
                 if best.is_none_or(|(b, _)| score > b) {
                     best = Some((score, [v, w]));
                 }
@@ -201,7 +236,7 @@ pub fn touches(me: &MoverBody<'_>, obstacles: &[Obstacle<'_>]) -> bool {
     let r = me.profile.body.circumradius() + GUARD_GAP;
     let mine = me.profile.body.outline_world(&me.pose);
     obstacles.iter().any(|o| {
-        o.pose.distance(&me.pose) < r + o.profile.body.circumradius()
+        o.pose.distance(&me.pose) < r + o.radius
             && puzzle_shared::geometry::polygon_distance(
                 &mine,
                 &o.profile.body.outline_world(&o.pose),
@@ -231,7 +266,7 @@ impl<'a> Guard<'a> {
             .fold(0.0, f64::max);
         let outlines: Vec<Vec<Vec2>> = obstacles
             .iter()
-            .filter(|o| o.pose.distance(&leader) < reach + o.profile.body.circumradius() + 0.05)
+            .filter(|o| o.pose.distance(&leader) < reach + o.radius + 0.05)
             .map(|o| o.profile.body.outline_world(&o.pose))
             .collect();
         let mut guard = Self {
@@ -288,7 +323,116 @@ impl<'a> Guard<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
     use puzzle_shared::RobotProfile;
+
+    /// The window as first written: every near body at every step of every arc, each roll-out
+    /// from the pose alone. The window's pruning must choose exactly as this does.
+    fn window_reference(
+        me: &MoverBody<'_>,
+        goal: Vec2,
+        obstacles: &[Obstacle<'_>],
+        params: &AvoidParams,
+        engaged: bool,
+    ) -> Option<[f64; 2]> {
+        let p = me.pose;
+        let r = me.profile.body.circumradius();
+        let near: Vec<(Vec2, f64, f64)> = obstacles
+            .iter()
+            .filter(|o| o.pose.distance(&p) < params.near)
+            .map(|o| {
+                let keep = r + o.profile.body.circumradius() + params.margin;
+                (o.pose.position(), keep, o.pose.distance(&p))
+            })
+            .collect();
+        let within = params.crowded + if engaged { params.release } else { 0.0 };
+        let crowded = near
+            .iter()
+            .any(|&(c, keep, _)| (c - p.position()).norm() - keep < within);
+        if !crowded || (goal - p.position()).norm() < params.open_goal {
+            return None;
+        }
+        let prof = me.profile;
+        let v_min = (prof.k_v * prof.m_min).max(0.2 * prof.a_v);
+        let v_max = prof
+            .v_max
+            .min(prof.b_v)
+            .min(2.0 * prof.a_v.max(v_min))
+            .min(v_min.max(0.1));
+        let d0 = (goal - p.position()).norm();
+        let mut best: Option<(f64, [f64; 2])> = None;
+        let steps = (params.horizon / params.step).round().max(1.0) as usize;
+        for k in 0..5 {
+            let speed = v_min + (v_max - v_min) * k as f64 / 4.0;
+            for sign in [1.0, -1.0] {
+                let v = sign * speed;
+                let lim = prof.omega_limit(v);
+                for j in 0..9 {
+                    let w = lim * (j as f64 / 4.0 - 1.0);
+                    let mut clear = f64::INFINITY;
+                    let mut safe = true;
+                    for s in 1..=steps {
+                        let q = roll(&p, v, w, params.step * s as f64).position();
+                        for &(c, keep, start) in &near {
+                            let d = (q - c).norm();
+                            if d < keep.min(start) - 1e-6 {
+                                safe = false;
+                                break;
+                            }
+                            clear = clear.min(d - keep);
+                        }
+                        if !safe {
+                            break;
+                        }
+                    }
+                    if !safe {
+                        continue;
+                    }
+                    let end = roll(&p, v, w, params.horizon).position();
+                    let progress = d0 - (goal - end).norm();
+                    let score = progress + 0.3 * clear.clamp(-0.02, 0.03) - 0.002 * w.abs();
+                    if best.is_none_or(|(b, _)| score > b) {
+                        best = Some((score, [v, w]));
+                    }
+                }
+            }
+        }
+        Some(best.map_or([0.0, 0.0], |(_, u)| u))
+    }
+
+    proptest! {
+        /// In random crowds (a few to 60 bodies within 0.1 to 0.4 m, any headings, pilots among
+        /// them), the window with its pruning gives the very command of the plain one.
+        #[test]
+        fn the_pruned_window_chooses_as_the_plain_one(
+            spread in 0.1f64..0.4,
+            others in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0, -3.2f64..3.2, any::<bool>()), 1..60),
+            me_pilot in any::<bool>(),
+            heading in -3.2f64..3.2,
+            goal in (-1.0f64..1.0, -1.0f64..1.0),
+            engaged in any::<bool>(),
+        ) {
+            let (np, pilot) = (RobotProfile::non_pilot(), RobotProfile::pilot());
+            let me = MoverBody {
+                pose: Pose::new(0.0, 0.0, heading),
+                profile: if me_pilot { &pilot } else { &np },
+            };
+            let obstacles: Vec<Obstacle<'_>> = others
+                .iter()
+                .enumerate()
+                .map(|(k, &(x, y, t, is_pilot))| {
+                    let pose = Pose::new(spread * x, spread * y, t);
+                    Obstacle::new(k, pose, if is_pilot { &pilot } else { &np }, false)
+                })
+                .collect();
+            let goal = Vec2::new(goal.0, goal.1);
+            let params = AvoidParams::default();
+            prop_assert_eq!(
+                window_command(&me, goal, &obstacles, &params, engaged),
+                window_reference(&me, goal, &obstacles, &params, engaged)
+            );
+        }
+    }
 
     #[test]
     fn a_boxed_in_robot_backs_out_the_only_open_way() {
@@ -306,12 +450,7 @@ mod tests {
         let obstacles: Vec<Obstacle<'_>> = others
             .iter()
             .enumerate()
-            .map(|(k, p)| Obstacle {
-                index: k,
-                wall: false,
-                pose: *p,
-                profile: &np,
-            })
+            .map(|(k, p)| Obstacle::new(k, *p, &np, false))
             .collect();
         let u = window_command(
             &me,
@@ -348,12 +487,7 @@ mod tests {
         // away to the side.
         let keep = 2.0 * np.body.circumradius() + params.margin;
         let other = Pose::new(0.0, keep + params.crowded + 0.01, 0.0);
-        let obstacles = [Obstacle {
-            index: 1,
-            wall: false,
-            pose: other,
-            profile: &np,
-        }];
+        let obstacles = [Obstacle::new(1, other, &np, false)];
         let goal = Vec2::new(0.3, 0.0);
         // Not steering yet: plain pursuit will do there.
         assert!(window_command(&me, goal, &obstacles, &params, false).is_none());
@@ -387,12 +521,7 @@ mod tests {
         };
         // A body 2 mm ahead of the pilot's front face.
         let ahead = Pose::new(np.body.side + 0.002, 0.0, 0.0);
-        let obstacles = [Obstacle {
-            index: 1,
-            wall: false,
-            pose: ahead,
-            profile: &np,
-        }];
+        let obstacles = [Obstacle::new(1, ahead, &np, false)];
         // The pilot's slowest straight speed would close the gap within the horizon.
         let v = pilot.k_v * pilot.m_min;
         assert_eq!(guard([v, 0.0], &me.pose, &[me], &obstacles), [0.0, 0.0]);
@@ -400,12 +529,12 @@ mod tests {
         assert_eq!(guard([-v, 0.0], &me.pose, &[me], &obstacles), [-v, 0.0]);
         assert_eq!(guard([v, 0.0], &me.pose, &[me], &[]), [v, 0.0]);
         // Driving past it, well clear to the side, passes too.
-        let beside = [Obstacle {
-            index: 1,
-            wall: false,
-            pose: Pose::new(0.0, np.body.side + 0.02, 0.0),
-            profile: &np,
-        }];
+        let beside = [Obstacle::new(
+            1,
+            Pose::new(0.0, np.body.side + 0.02, 0.0),
+            &np,
+            false,
+        )];
         assert_eq!(guard([v, 0.0], &me.pose, &[me], &beside), [v, 0.0]);
         // A lone robot pressed from ahead backs away instead of standing still.
         let np_me = MoverBody {

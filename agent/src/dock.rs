@@ -139,6 +139,21 @@ pub struct Obstacle<'a> {
     /// Part of an assembly of three or more this tick, which a way is planned round
     /// ([`crate::way`]); a free robot or a pair is left to the dynamic window and the detour.
     pub wall: bool,
+    /// The body's circumradius (its profile's body's, [`crate::View::radii`]).
+    pub radius: f64,
+}
+
+impl<'a> Obstacle<'a> {
+    /// An obstacle of `profile`'s body at `pose`.
+    pub fn new(index: usize, pose: Pose, profile: &'a RobotProfile, wall: bool) -> Self {
+        Self {
+            index,
+            pose,
+            profile,
+            wall,
+            radius: profile.body.circumradius(),
+        }
+    }
 }
 
 /// The mover's bodies: the leader first, then the rest of its assembly, with their poses.
@@ -668,7 +683,7 @@ fn aim_point(
     let outline = profile.body.outline_world(target);
     let arrive_from = target.inverse_transform_point(target.position() - travel_axis);
     for o in obstacles {
-        if o.pose.distance(target) > 2.0 * o.profile.body.circumradius() + 0.005 {
+        if o.pose.distance(target) > 2.0 * o.radius + 0.005 {
             continue;
         }
         let oo = o.profile.body.outline_world(&o.pose);
@@ -813,7 +828,7 @@ pub fn walls(
         .filter(|o| o.wall)
         .map(|o| way::Disc {
             centre: o.pose.position(),
-            radius: reach + o.profile.body.circumradius() + params.avoid_margin,
+            radius: reach + o.radius + params.avoid_margin,
         })
         .collect()
 }
@@ -830,7 +845,7 @@ fn waypoint(
     let reach = reach(movers);
     let mut first: Option<(f64, Vec2, f64)> = None;
     for o in obstacles {
-        let r = reach + o.profile.body.circumradius() + params.avoid_margin;
+        let r = reach + o.radius + params.avoid_margin;
         let c = o.pose.position();
         let seg = to - from;
         let t = if seg.norm_squared() > 0.0 {
@@ -881,12 +896,7 @@ mod tests {
         let obstacles: Vec<Obstacle<'_>> = poses
             .iter()
             .enumerate()
-            .map(|(index, &pose)| Obstacle {
-                index,
-                pose,
-                profile: &np,
-                wall: true,
-            })
+            .map(|(index, &pose)| Obstacle::new(index, pose, &np, true))
             .collect();
         let target = Pose::new(0.0, 0.0, 0.0);
         aim_point(

@@ -59,6 +59,7 @@ fn a_pushed_pair_whose_way_grazes_a_body_reaches_its_docking_axis() {
         let view = View {
             poses: &poses,
             profiles: &profiles,
+            radii: &puzzle_agent::radii(&profiles),
             assembly: &assembly,
             conn: &conn,
             sees: None,

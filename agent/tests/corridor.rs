@@ -50,6 +50,7 @@ fn a_mover_in_its_corridor_stands_still_for_a_robot_that_crossed_into_it() {
         let view = View {
             poses,
             profiles: &profiles,
+            radii: &puzzle_agent::radii(&profiles),
             assembly: &[],
             conn,
             sees: None,

@@ -28,6 +28,7 @@ pub struct AgentRole {
 /// them.
 struct Sighted {
     profiles: Vec<RobotProfile>,
+    radii: Vec<f64>,
     poses: Vec<Pose>,
     assembly_of: Vec<usize>,
     wall: Vec<bool>,
@@ -43,6 +44,7 @@ impl Sighted {
         View {
             poses: &self.poses,
             profiles: &self.profiles,
+            radii: &self.radii,
             assembly: &self.members,
             conn: &self.conn,
             sees: Some(Sees {
@@ -70,10 +72,12 @@ impl AgentRole {
             ..AgentSettings::default()
         };
         let n = scenario.robots.len();
+        let profiles: Vec<_> = (0..n).map(|k| scenario.profile(k)).collect();
         Self {
             agent: Agent::new(index, scenario.profile(index), settings),
             sighted: Sighted {
-                profiles: (0..n).map(|k| scenario.profile(k)).collect(),
+                radii: puzzle_agent::radii(&profiles),
+                profiles,
                 poses: vec![UNSEEN; n],
                 assembly_of: (0..n).collect(),
                 wall: vec![false; n],

@@ -18,6 +18,7 @@ pub fn free_tick(
     let view = View {
         poses: &poses,
         profiles,
+        radii: &puzzle_agent::radii(profiles),
         assembly: &[],
         conn: &conn,
         sees: None,

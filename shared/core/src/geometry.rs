@@ -99,10 +99,13 @@ impl BodyGeometry {
 
     /// Radius of the smallest circle about the body origin that contains the outline.
     pub fn circumradius(&self) -> f64 {
+        // One square root of the largest square: the same value (a square root is monotone),
+        // and this is asked for every body near every mover every tick.
         self.outline
             .iter()
-            .map(|v| (v[0] * v[0] + v[1] * v[1]).sqrt())
+            .map(|v| v[0] * v[0] + v[1] * v[1])
             .fold(0.0, f64::max)
+            .sqrt()
     }
 }
 
