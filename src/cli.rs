@@ -31,7 +31,7 @@ pub enum Command {
     /// The world process: bodies, pose stream and the lock-step clock.
     World(WorldArgs),
     /// The coordinator process: assignment, pair schedule and the assembly QPs.
-    Coordinator(ProcessArgs),
+    Coordinator(CoordinatorArgs),
     /// One agent process: the control of one robot.
     Agent(AgentArgs),
     /// Ask a running swarm how it is doing (read off the bus from its coordinator).
@@ -323,6 +323,16 @@ pub struct ProcessArgs {
     /// kernel's wake-up on every message. Not for a host that runs many agents.
     #[arg(long, default_value_t = 0, value_name = "US")]
     pub spin_us: u64,
+}
+
+#[derive(Args, Debug)]
+pub struct CoordinatorArgs {
+    #[command(flatten)]
+    pub process: ProcessArgs,
+    /// Keep every pair that stalled (and was re-planned) in this file, as the JSON array of
+    /// `simulate --json`'s `stalls`, written again at each new stall.
+    #[arg(long, value_name = "FILE.json")]
+    pub stalls: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]

@@ -95,6 +95,8 @@ struct Launch {
     world_endpoints: Vec<String>,
     peer_endpoints: Vec<String>,
     hardware: Option<PathBuf>,
+    /// Where the coordinator keeps the pairs that stalled (`coordinator --stalls`).
+    stalls_file: PathBuf,
 }
 
 impl Launch {
@@ -164,6 +166,10 @@ impl Launch {
         ));
         let mut coordinator = self.args_for("coordinator");
         coordinator.extend(self.peer_endpoints.iter().cloned());
+        coordinator.extend([
+            "--stalls".to_string(),
+            self.stalls_file.display().to_string(),
+        ]);
         children.0.push((
             "coordinator".into(),
             self.spawn(coordinator, Stdio::null(), Stdio::null())?,
@@ -262,6 +268,7 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
         world_endpoints,
         peer_endpoints,
         hardware: a.hardware.clone(),
+        stalls_file: dir.join("stalls.json"),
     };
     let clock = if a.lockstep { "lock-step" } else { "real time" };
     if !a.json {
@@ -277,6 +284,12 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
     let processes = children.0.len();
     let (report_text, world_status) = await_world(&mut children)?;
     drop(children);
+    // The world's summary has no stalls (the coordinator re-plans them): the coordinator's file.
+    let stalls = std::fs::read_to_string(&launch.stalls_file)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .filter(serde_json::Value::is_array)
+        .unwrap_or_else(|| serde_json::json!([]));
     let _ = std::fs::remove_dir_all(&dir);
     if a.transport == TransportKind::Iceoryx2 {
         // The root directory and the swarm's shared-memory segments, including those of a
@@ -296,6 +309,7 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
     let report: ReportBack = serde_json::from_value(raw.clone()).map_err(|_| no_report())?;
     if a.json {
         let mut v = raw["summary"].clone();
+        v["stalls"] = stalls;
         v["processes"] = serde_json::json!(processes);
         v["picture"] = serde_json::json!(picture.as_ref().map(|p| p.display().to_string()));
         for key in [
@@ -326,8 +340,34 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
             a.transport.name(),
         );
         print_run_summary(out, &header, &report, !s.steps.is_empty(), picture.as_ref())?;
+        if let Some(line) = stalls_line(&s, &stalls) {
+            writeln!(out, "{line}").map_err(io)?;
+        }
     }
     Ok(if report.summary.completed { 0 } else { 1 })
+}
+
+/// The summary's line on stalls, as `simulate` prints it: how many, and the last one.
+fn stalls_line(s: &puzzle_shared::Scenario, stalls: &serde_json::Value) -> Option<String> {
+    let all = stalls.as_array()?;
+    let last = all.last()?;
+    let robot = |key: &str| {
+        last[key]
+            .as_u64()
+            .and_then(|k| s.robots.get(k as usize))
+            .map_or_else(|| "?".to_string(), |r| r.id.to_string())
+    };
+    let why = last["why"].as_str().filter(|w| !w.is_empty());
+    Some(format!(
+        "  stalls           {} (last at {:.1} s: pair {}, robots {} and {}, {}{})",
+        all.len(),
+        last["tick"].as_u64().unwrap_or(0) as f64 * s.dt(),
+        last["pair"],
+        robot("mover"),
+        robot("anchor"),
+        last["reason"].as_str().unwrap_or("?"),
+        why.map(|w| format!(": {w}")).unwrap_or_default()
+    ))
 }
 
 /// Waits for the world to end (its stdout carries the report), then gives the others a moment

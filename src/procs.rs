@@ -234,8 +234,16 @@ pub fn left_out_note(left_out: &[RobotId]) -> String {
     }
 }
 
-pub fn cmd_coordinator(a: &ProcessOptions, err: &mut dyn Write) -> Result<i32, Failure> {
+pub fn cmd_coordinator(
+    a: &ProcessOptions,
+    stalls: Option<&std::path::Path>,
+    err: &mut dyn Write,
+) -> Result<i32, Failure> {
     let s = scenario_of(a, true)?;
+    if let Some(p) = stalls {
+        // Checked before the swarm waits on this process: an unwritable path is bad input.
+        write_stalls(p, &[]).map_err(Failure::bad_input)?;
+    }
     let mut t = make_transport(&a.transport)?;
     let _ = writeln!(
         err,
@@ -244,12 +252,34 @@ pub fn cmd_coordinator(a: &ProcessOptions, err: &mut dyn Write) -> Result<i32, F
         s.robots.len(),
         a.transport.swarm
     );
-    let dropped = run_coordinator(&s, t.as_mut(), &settings(a)?).map_err(Failure::from)?;
+    let mut kept = |all: &[puzzle_coordinator::schedule::Stall]| {
+        if let Some(p) = stalls
+            && let Err(e) = write_stalls(p, all)
+        {
+            tracing::warn!("{e}");
+        }
+    };
+    let dropped =
+        run_coordinator(&s, t.as_mut(), &settings(a)?, &mut kept).map_err(Failure::from)?;
     let _ = writeln!(
         err,
         "coordinator: the world has stopped; dropped {dropped:?}"
     );
     Ok(0)
+}
+
+/// Writes `stalls` to `path` as one JSON array, whole or not at all (a reader never sees half a
+/// file: written beside it, then renamed over it).
+fn write_stalls(
+    path: &std::path::Path,
+    stalls: &[puzzle_coordinator::schedule::Stall],
+) -> Result<(), String> {
+    let text = serde_json::to_string(stalls).map_err(|e| format!("stalls: {e}"))?;
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".part");
+    std::fs::write(&tmp, text)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| format!("--stalls {}: cannot write: {e}", path.display()))
 }
 
 /// The agent process of robot `id` (the same as the lean `puzzle-agent` binary's).

@@ -68,6 +68,51 @@ fn run_forms_mesh4_over_zenoh_on_loopback() {
     check_run("zenoh");
 }
 
+/// A goal whose pairs stall on the way (the formation experiment's 9-cell polyomino with a
+/// pilot, seed 1, from crowded starts): `run --json` lists the stalls the coordinator re-planned,
+/// as `simulate --json` does, and the summary line says how many.
+#[test]
+fn run_reports_the_stalls_of_simulate() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().display().to_string();
+    let o = puzzle(&[
+        "experiment",
+        "formation",
+        "--shapes",
+        "polyomino",
+        "--sizes",
+        "9",
+        "--seeds",
+        "1",
+        "--scenarios-only",
+        "--out",
+        &out,
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let scenario = stdout(&o).trim().to_string();
+    let o = puzzle(&["simulate", &scenario, "--json"]);
+    let expected: Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let stalls = expected["stalls"].as_array().expect("stalls");
+    assert!(!stalls.is_empty(), "this goal stalls in simulate");
+    let run = |json: bool| {
+        let mut args = vec!["run", scenario.as_str(), "--lockstep", "--no-plot"];
+        if json {
+            args.push("--json");
+        }
+        let (o, _) = puzzle_bounded(&args, LIMIT);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        stdout(&o)
+    };
+    let v: Value = serde_json::from_str(run(true).trim()).expect("one JSON object");
+    assert_eq!(v["stalls"], expected["stalls"]);
+    assert_eq!(v["final_poses"], expected["final_poses"]);
+    let text = run(false);
+    assert!(
+        text.contains(&format!("stalls           {} (last at", stalls.len())),
+        "{text}"
+    );
+}
+
 #[test]
 fn an_agent_for_a_robot_the_scenario_lacks_is_refused() {
     let path = scenario_path("mesh4").display().to_string();

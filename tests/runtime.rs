@@ -13,7 +13,8 @@ use puzzleswarm::sim::Simulation;
 use std::time::Duration;
 
 /// Runs the world on this thread and the coordinator and every agent on threads of their own,
-/// all over one in-memory bus; returns the world's report and each agent's exit.
+/// all over one in-memory bus; returns the world's report, with the stalls the coordinator
+/// kept (as `puzzle run` reports them), and each agent's exit.
 fn run_threads(s: &Scenario, cfg: &LoopSettings) -> (WorldReport, Vec<AgentExit>) {
     let bus = MemoryBus::new();
     std::thread::scope(|scope| {
@@ -24,16 +25,19 @@ fn run_threads(s: &Scenario, cfg: &LoopSettings) -> (WorldReport, Vec<AgentExit>
         }
         let coordinator = {
             let mut t = bus.endpoint();
-            scope.spawn(move || run_coordinator(s, &mut t, cfg))
+            scope.spawn(move || {
+                let mut kept = Vec::new();
+                run_coordinator(s, &mut t, cfg, &mut |all| kept = all.to_vec()).map(|_| kept)
+            })
         };
         let mut t = bus.endpoint();
-        let report = run_world(s, &mut t, cfg, |_, _, _| {}).expect("world runs");
+        let mut report = run_world(s, &mut t, cfg, |_, _, _| {}).expect("world runs");
         drop(t);
         let exits = agents
             .into_iter()
             .map(|a| a.join().unwrap().expect("agent runs"))
             .collect();
-        assert!(coordinator.join().unwrap().is_ok());
+        report.summary.stalls = coordinator.join().unwrap().expect("coordinator runs");
         (report, exits)
     })
 }
@@ -57,6 +61,32 @@ fn lockstep_threads_match_the_closed_loop() {
         assert_eq!(exit, AgentExit::Completed);
         assert_eq!(exit.code(), 0);
     }
+}
+
+/// A goal whose pairs stall on the way (a 9-cell random polyomino with a pilot, from crowded
+/// starts: three stalls in `simulate`): the coordinator hands over every stall it re-planned,
+/// and they are the closed loop's, bit for bit with the rest of the summary.
+#[test]
+fn lockstep_threads_keep_the_stalls_of_the_closed_loop() {
+    use puzzleswarm::formation::{Case, Shape, scenario};
+    let s = scenario(&Case {
+        shape: Shape::Polyomino,
+        size: 9,
+        seed: 1,
+        pilot_every: 8,
+        time_limit_s: 300.0,
+        law: puzzle_shared::AlignLaw::Staged,
+    });
+    let expected = Simulation::new(&s).unwrap().run(|_| {});
+    assert!(!expected.stalls.is_empty(), "this goal stalls in simulate");
+    let cfg = LoopSettings {
+        swarm: "t5".into(),
+        tick_timeout: Duration::from_secs(5),
+        ..LoopSettings::default()
+    };
+    let (report, _) = run_threads(&s, &cfg);
+    assert_eq!(report.summary.stalls, expected.stalls);
+    assert_eq!(report.summary, expected);
 }
 
 /// A sequence whose `form` step runs out of time ends there, not done: every agent says so and

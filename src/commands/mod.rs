@@ -55,7 +55,8 @@ pub fn run_cli(cli: Cli, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             err,
         ),
         Command::Coordinator(a) => {
-            crate::procs::cmd_coordinator(&process_options(a, Role::Coordinator), err)
+            let p = process_options(a.process, Role::Coordinator);
+            crate::procs::cmd_coordinator(&p, a.stalls.as_deref(), err)
         }
         Command::Agent(a) => crate::procs::cmd_agent(
             &process_options(a.process, Role::Agent(a.id)),

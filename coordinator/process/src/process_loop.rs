@@ -4,6 +4,7 @@
 
 use crate::role::CoordinatorRole;
 use puzzle_coordinator::Decision;
+use puzzle_coordinator::schedule::Stall;
 use puzzle_process::loops::{
     Dropped, Endpoint, Event, Frame, LiveAgents, LoopError, LoopSettings, Sent,
     coordinator_reads_uhat, next_frame, robot_ids, scenario_hash,
@@ -40,10 +41,13 @@ struct CoordinatorLoop<'a, 't> {
 }
 
 /// The coordinator process: Alg. 3 and one QP per assembly per tick.
+/// `stalled` is told every pair that stalled so far whenever another one does (to keep them:
+/// the process's only other record of them is its log).
 pub fn run_coordinator(
     s: &Scenario,
     t: &mut dyn Transport,
     cfg: &LoopSettings,
+    stalled: &mut dyn FnMut(&[Stall]),
 ) -> Result<Dropped, LoopError> {
     let mut c = CoordinatorLoop::new(s, t, cfg)?;
     let world = names::alive_world(&cfg.swarm);
@@ -64,7 +68,7 @@ pub fn run_coordinator(
         else {
             return Ok(c.ep.dropped); // the world is gone
         };
-        c.on_frame(frame)?;
+        c.on_frame(frame, stalled)?;
     }
 }
 
@@ -126,7 +130,11 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
     }
 
     /// One pose frame: the tick's directive, status, û and u*.
-    fn on_frame(&mut self, frame: Frame) -> Result<(), LoopError> {
+    fn on_frame(
+        &mut self,
+        frame: Frame,
+        stalled: &mut dyn FnMut(&[Stall]),
+    ) -> Result<(), LoopError> {
         let (tick, n) = (frame.tick, self.ids.len());
         if let Some((lt, d, u)) = &self.last
             && *lt == tick
@@ -155,6 +163,11 @@ impl<'a, 't> CoordinatorLoop<'a, 't> {
             .directive(&frame.poses, tick, &self.blocked, &frame.live, &fallen);
         for st in &self.role.schedule.stalls()[stalls_before..] {
             tracing::info!(tick = st.tick, pair = st.pair, mover = st.mover, reason = st.reason, why = st.why, swapped_with = ?st.swapped_with, "pair stalled; re-planned");
+        }
+        if self.role.schedule.stalls().len() > stalls_before {
+            // Before the directive goes out, so in lock-step the world cannot end the run
+            // before the stall is kept.
+            stalled(self.role.schedule.stalls());
         }
         self.log_steps(tick);
         let cut = self.role.cut(tick, &frame.poses, &decision, &frame.live);
