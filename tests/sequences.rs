@@ -284,7 +284,8 @@ fn the_gap_experiment_writes_its_table_and_figure_and_repeats_from_its_seed() {
 #[test]
 fn the_formation_experiment_writes_every_run_and_repeats_from_its_seed() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |name: &str| {
+    // The sweep of these tests into `name`, with `last` as its last flag; its stdout.
+    let sweep = |name: &str, last: &str| {
         let out = dir.path().join(name);
         let o = puzzle(&[
             "experiment",
@@ -297,12 +298,16 @@ fn the_formation_experiment_writes_every_run_and_repeats_from_its_seed() {
             "1",
             "--pilot-every",
             "0",
-            "--json",
             "--out",
             &out.display().to_string(),
+            last,
         ]);
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        let rows: Value = serde_json::from_str(stdout(&o).trim()).expect("JSON rows");
+        (out, stdout(&o))
+    };
+    let run = |name: &str| {
+        let (out, text) = sweep(name, "--json");
+        let rows: Value = serde_json::from_str(text.trim()).expect("JSON rows");
         (out, rows)
     };
     let (a, rows) = run("a");
@@ -334,24 +339,7 @@ fn the_formation_experiment_writes_every_run_and_repeats_from_its_seed() {
     let (_, again) = run("b");
     assert_eq!(rows, again, "same seeds, same result");
     // --scenarios-only writes the same scenario files, prints their paths and runs none.
-    let only = dir.path().join("only");
-    let o = puzzle(&[
-        "experiment",
-        "formation",
-        "--shapes",
-        "line,mesh",
-        "--sizes",
-        "2,4",
-        "--seeds",
-        "1",
-        "--pilot-every",
-        "0",
-        "--scenarios-only",
-        "--out",
-        &only.display().to_string(),
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let listed = stdout(&o);
+    let (only, listed) = sweep("only", "--scenarios-only");
     let printed: Vec<&str> = listed.lines().map(str::trim).collect();
     assert_eq!(printed.len(), 4, "one path per run:\n{listed}");
     for path in printed {
