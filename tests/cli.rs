@@ -285,10 +285,10 @@ fn bench_transport_completes_every_round_trip_on_each_backend() {
     }
 }
 
-/// A bridge or an agent given what cannot work: exit 2 and a message naming the flag, before
-/// anything opens.
+/// A bridge, an agent or a coordinator given what cannot work: exit 2 and a message naming the
+/// flag, before anything opens.
 #[test]
-fn a_bridge_or_agent_with_bad_flags_is_refused_naming_the_flag() {
+fn a_bridge_agent_or_coordinator_with_bad_flags_is_refused_naming_the_flag() {
     let mesh4 = scenario_path("mesh4").display().to_string();
     for (args, flag) in [
         (vec!["bridge", "--listen", "not an endpoint"], "--listen"),
@@ -297,6 +297,15 @@ fn a_bridge_or_agent_with_bad_flags_is_refused_naming_the_flag() {
         (
             vec!["agent", &mesh4, "--id", "1", "--host-name", "a/b"],
             "--host-name",
+        ),
+        (
+            vec![
+                "coordinator",
+                &mesh4,
+                "--stalls",
+                "/no/such/dir/stalls.json",
+            ],
+            "--stalls /no/such/dir/stalls.json",
         ),
     ] {
         let o = puzzle(&args);
