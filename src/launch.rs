@@ -6,7 +6,7 @@
 use crate::input::{Failure, io, load_scenario, plan_failure, scenario_label, with_random_starts};
 use crate::observe::ObserveOptions;
 use crate::plot;
-use crate::procs::{TransportKind, formed_word, free_loopback_port, left_out_note};
+use crate::procs::{LastStall, TransportKind, formed_word, free_loopback_port, left_out_note};
 use crate::runtime::Latency;
 use puzzle_transport::ice::IceConfig;
 use std::io::{Read, Write};
@@ -340,34 +340,12 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
             a.transport.name(),
         );
         print_run_summary(out, &header, &report, !s.steps.is_empty(), picture.as_ref())?;
-        if let Some(line) = stalls_line(&s, &stalls) {
-            writeln!(out, "{line}").map_err(io)?;
+        let all: Vec<LastStall> = serde_json::from_value(stalls).unwrap_or_default();
+        if let Some(last) = all.last() {
+            writeln!(out, "{}", last.line(&s, all.len())).map_err(io)?;
         }
     }
     Ok(if report.summary.completed { 0 } else { 1 })
-}
-
-/// The summary's line on stalls, as `simulate` prints it: how many, and the last one.
-fn stalls_line(s: &puzzle_shared::Scenario, stalls: &serde_json::Value) -> Option<String> {
-    let all = stalls.as_array()?;
-    let last = all.last()?;
-    let robot = |key: &str| {
-        last[key]
-            .as_u64()
-            .and_then(|k| s.robots.get(k as usize))
-            .map_or_else(|| "?".to_string(), |r| r.id.to_string())
-    };
-    let why = last["why"].as_str().filter(|w| !w.is_empty());
-    Some(format!(
-        "  stalls           {} (last at {:.1} s: pair {}, robots {} and {}, {}{})",
-        all.len(),
-        last["tick"].as_u64().unwrap_or(0) as f64 * s.dt(),
-        last["pair"],
-        robot("mover"),
-        robot("anchor"),
-        last["reason"].as_str().unwrap_or("?"),
-        why.map(|w| format!(": {w}")).unwrap_or_default()
-    ))
 }
 
 /// Waits for the world to end (its stdout carries the report), then gives the others a moment

@@ -234,6 +234,53 @@ pub fn left_out_note(left_out: &[RobotId]) -> String {
     }
 }
 
+/// The last stall as the summaries in words print it (`simulate`'s from its schedule, `run`'s
+/// from the coordinator's `--stalls` file).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct LastStall {
+    pub tick: u64,
+    pub pair: usize,
+    pub mover: usize,
+    pub anchor: usize,
+    pub reason: String,
+    pub why: String,
+}
+
+impl LastStall {
+    pub fn of(st: &puzzle_coordinator::schedule::Stall) -> Self {
+        Self {
+            tick: st.tick,
+            pair: st.pair,
+            mover: st.mover,
+            anchor: st.anchor,
+            reason: st.reason.to_string(),
+            why: st.why.to_string(),
+        }
+    }
+
+    /// The summary's line: how many stalls there were (`count`), and this last one.
+    pub fn line(&self, s: &puzzle_shared::Scenario, count: usize) -> String {
+        let robot = |k: usize| {
+            s.robots
+                .get(k)
+                .map_or_else(|| "?".to_string(), |r| r.id.to_string())
+        };
+        let why = if self.why.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", self.why)
+        };
+        format!(
+            "  stalls           {count} (last at {:.1} s: pair {}, robots {} and {}, {}{why})",
+            self.tick as f64 * s.dt(),
+            self.pair,
+            robot(self.mover),
+            robot(self.anchor),
+            self.reason
+        )
+    }
+}
+
 pub fn cmd_coordinator(
     a: &ProcessOptions,
     stalls: Option<&std::path::Path>,

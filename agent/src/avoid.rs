@@ -72,6 +72,19 @@ fn roll_position(p: &Pose, sin0: f64, cos0: f64, v: f64, w: f64, t: f64) -> Vec2
     Vec2::new(p.x + v / w * (sin1 - sin0), p.y - v / w * (cos1 - cos0))
 }
 
+/// The straight speeds the window samples, slowest and fastest: from the slowest the wheels
+/// turn at (the dead band); a pilot crosses a crowd at its slowest, a non-pilot up to twice the
+/// speed of its sharpest turn.
+fn speed_range(prof: &puzzle_shared::RobotProfile) -> (f64, f64) {
+    let v_min = (prof.k_v * prof.m_min).max(0.2 * prof.a_v);
+    let v_max = prof
+        .v_max
+        .min(prof.b_v)
+        .min(2.0 * prof.a_v.max(v_min))
+        .min(v_min.max(0.1));
+    (v_min, v_max)
+}
+
 /// The most clearance along an arc the window's score counts, metres: beyond it one arc is as
 /// clear as another.
 const CLEAR_COUNTED: f64 = 0.03;
@@ -109,15 +122,7 @@ pub fn window_command(
         return None;
     }
     let prof = me.profile;
-    // Slowest straight speed the wheels turn at (the dead band), up to cruise.
-    let v_min = (prof.k_v * prof.m_min).max(0.2 * prof.a_v);
-    // A pilot crosses a crowd at its slowest (its dead band), a non-pilot up to twice the
-    // speed of its sharpest turn.
-    let v_max = prof
-        .v_max
-        .min(prof.b_v)
-        .min(2.0 * prof.a_v.max(v_min))
-        .min(v_min.max(0.1));
+    let (v_min, v_max) = speed_range(prof);
     let d0 = (goal - p.position()).norm();
     let mut best: Option<(f64, [f64; 2])> = None;
     let steps = (params.horizon / params.step).round().max(1.0) as usize;
@@ -353,12 +358,7 @@ mod tests {
             return None;
         }
         let prof = me.profile;
-        let v_min = (prof.k_v * prof.m_min).max(0.2 * prof.a_v);
-        let v_max = prof
-            .v_max
-            .min(prof.b_v)
-            .min(2.0 * prof.a_v.max(v_min))
-            .min(v_min.max(0.1));
+        let (v_min, v_max) = speed_range(prof);
         let d0 = (goal - p.position()).norm();
         let mut best: Option<(f64, [f64; 2])> = None;
         let steps = (params.horizon / params.step).round().max(1.0) as usize;

@@ -123,22 +123,8 @@ fn print_summary(out: &mut dyn Write, s: &Scenario, summary: &Summary) -> Result
     writeln!(out, "  coupling breaks  {}", summary.coupling_breaks).map_err(io)?;
     writeln!(out, "  collisions       {}", summary.collisions).map_err(io)?;
     if let Some(last) = summary.stalls.last() {
-        let why = if last.why.is_empty() {
-            String::new()
-        } else {
-            format!(": {}", last.why)
-        };
-        writeln!(
-            out,
-            "  stalls           {} (last at {:.1} s: pair {}, robots {} and {}, {}{why})",
-            summary.stalls.len(),
-            last.tick as f64 * s.dt(),
-            last.pair,
-            s.robots[last.mover].id,
-            s.robots[last.anchor].id,
-            last.reason
-        )
-        .map_err(io)?;
+        let line = crate::procs::LastStall::of(last).line(s, summary.stalls.len());
+        writeln!(out, "{line}").map_err(io)?;
     }
     writeln!(out, "  final poses (x m, y m, θ rad):").map_err(io)?;
     for (r, p) in summary.final_poses.iter().enumerate() {
