@@ -24,7 +24,7 @@
 use crate::assignment::Plan;
 use crate::connections::{Connections, components};
 use puzzle_shared::geometry::point_segment_distance;
-use puzzle_shared::{BodyGeometry, ConnPair, Goal, Pose, RobotKind, Task};
+use puzzle_shared::{BodyGeometry, ConnPair, Goal, Pose, RobotKind, Task, Vec2};
 use std::collections::HashSet;
 
 /// How much farther a robot waiting in its lane keeps from the way of an assembly that docks
@@ -584,6 +584,9 @@ impl Schedule {
             let target = self.target_of(&e, poses);
             let axis = target.heading();
             let across = puzzle_shared::Vec2::new(-axis.y, axis.x);
+            if e.helper.is_some() {
+                self.drive_walled_pilot(e.anchor, blockers, poses, &comp, root, tick);
+            }
             for &b in blockers {
                 let free = comp_size(&comp, comp[b]) == 1
                     && self.live[b]
@@ -639,6 +642,56 @@ impl Schedule {
         self.watch_idle(tick);
         self.make_room(poses, &comp, root, tick);
         self.directive(&comp, conn)
+    }
+
+    /// A lone pilot whose helper was blocked by a body that will not step aside (the root,
+    /// another pilot, an assembly) drives straight along its own heading, away from those
+    /// bodies: it cannot turn in place, and across its axis it cannot move at all, so the
+    /// sideways step the other robots in the way take would leave it where it is. Two pilots
+    /// side by side in a crowd, the face one's helper had to dock to against the other (the
+    /// root), stayed so for 15 minutes (a 36-robot mesh, 3 of 35 pairs).
+    fn drive_walled_pilot(
+        &mut self,
+        pilot: usize,
+        blockers: &[usize],
+        poses: &[Pose],
+        comp: &[usize],
+        root: usize,
+        tick: u64,
+    ) {
+        if self.kinds[pilot] != RobotKind::Pilot
+            || comp_size(comp, comp[pilot]) != 1
+            || pilot == root
+            || !self.live[pilot]
+            || tick < self.aside_until[pilot]
+        {
+            return;
+        }
+        let fixed: Vec<Vec2> = blockers
+            .iter()
+            .filter(|&&b| {
+                b != pilot
+                    && (b == root
+                        || self.kinds[b] == RobotKind::Pilot
+                        || comp_size(comp, comp[b]) > 1)
+            })
+            .map(|&b| poses[b].position())
+            .collect();
+        if fixed.is_empty() {
+            return;
+        }
+        let from = fixed.iter().sum::<Vec2>() / fixed.len() as f64;
+        let h = poses[pilot].heading();
+        let sign = if (poses[pilot].position() - from).dot(&h) >= 0.0 {
+            1.0
+        } else {
+            -1.0
+        };
+        let goal = poses[pilot].position() + h * (sign * self.settings.clear_distance);
+        let until = tick + self.settings.clear_ticks;
+        self.clearing[pilot] = Some(([goal.x, goal.y], until));
+        self.aside_until[pilot] = until;
+        self.waiting[pilot] = None;
     }
 
     /// Pairs leave C_exec: done, or given up (derailed, no progress, timed out) and re-planned.

@@ -2,7 +2,7 @@
 //! lanes nor a slot before the slots it would wall in; a mover that makes no progress is
 //! re-planned (another robot takes its slot) and the stall is reported.
 
-use puzzle_coordinator::{PlanOptions, Schedule, ScheduleSettings, plan};
+use puzzle_coordinator::{Plan, PlanOptions, Schedule, ScheduleSettings, plan};
 use puzzle_shared::{Goal, GoalLayout, Pose, RobotKind, Task};
 
 mod common;
@@ -24,6 +24,29 @@ fn schedule_of_kinds(goal: &Goal, starts: &[Pose], root: usize, kinds: Vec<Robot
     )
     .unwrap();
     Schedule::new(goal.clone(), p, kinds, body(), ScheduleSettings::default())
+}
+
+/// Robots 0 and 1 pilots at `pilot_slots`, 2 and 3 non-pilots, the goal grown from robot 0.
+fn two_pilots_rooted_at_the_first(
+    goal: Goal,
+    starts: &[Pose],
+    pilot_slots: Vec<usize>,
+) -> (Plan, Schedule) {
+    let kinds = vec![
+        RobotKind::Pilot,
+        RobotKind::Pilot,
+        RobotKind::NonPilot,
+        RobotKind::NonPilot,
+    ];
+    let options = PlanOptions {
+        root_robot: Some(0),
+        pilots: kinds.iter().map(|k| *k == RobotKind::Pilot).collect(),
+        pilot_slots,
+        ..PlanOptions::default()
+    };
+    let p = plan(&goal, starts, &body(), &options).unwrap();
+    let s = Schedule::new(goal, p.clone(), kinds, body(), ScheduleSettings::default());
+    (p, s)
 }
 
 fn movers(tasks: &[Task]) -> Vec<usize> {
@@ -533,30 +556,17 @@ fn a_pilot_with_neighbours_only_at_its_sides_gets_a_tug_in_front_or_behind() {
             .map(|k| Pose::new(0.0, -0.05 * f64::from(k), 0.0))
             .collect(),
     };
-    let kinds = vec![
-        RobotKind::Pilot,
-        RobotKind::Pilot,
-        RobotKind::NonPilot,
-        RobotKind::NonPilot,
-    ];
     let starts = vec![
         Pose::new(0.0, 0.0, 0.0),
         Pose::new(0.3, 0.3, 0.5),
         Pose::new(0.3, -0.3, -0.5),
         Pose::new(-0.3, -0.3, 2.0),
     ];
-    let options = PlanOptions {
-        root_robot: Some(0),
-        pilots: vec![true, true, false, false],
-        pilot_slots: vec![0, 1],
-        ..PlanOptions::default()
-    };
-    let p = plan(&goal, &starts, &body(), &options).unwrap();
+    let (p, mut s) = two_pilots_rooted_at_the_first(goal, &starts, vec![0, 1]);
     assert!(
         p.unit_pair.iter().all(|u| !u),
         "no unit can carry the second pilot: {p:?}"
     );
-    let mut s = Schedule::new(goal, p, kinds, body(), ScheduleSettings::default());
     let live = [true; 4];
     let tug = (0..50).find_map(|tick| {
         let d = s.update(&starts, tick, &[], &live);
@@ -577,4 +587,40 @@ fn a_pilot_with_neighbours_only_at_its_sides_gets_a_tug_in_front_or_behind() {
         relative.y.abs() < 1e-9 && (relative.x.abs() - 0.05).abs() < 1e-9,
         "in front of the pilot or behind it, not beside: {relative:?}"
     );
+}
+
+/// A lone pilot whose helper finds the pilot's face walled by a body that will not step aside
+/// (here the root, beside it) drives straight along its own heading, away from that body: it
+/// cannot turn in place, and the sideways step a free robot in the way takes would not move it.
+#[test]
+fn a_lone_pilot_walled_in_by_the_root_drives_out_along_its_heading() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
+    // Pilot 1 stands beside the root, a little ahead of it, heading as it does.
+    let starts = vec![
+        Pose::new(0.0, 0.0, 0.0),
+        Pose::new(0.03, 0.06, 0.0),
+        Pose::new(0.4, -0.3, 1.0),
+        Pose::new(-0.4, -0.3, 2.0),
+    ];
+    let (_, mut s) = two_pilots_rooted_at_the_first(goal, &starts, vec![0, 2]);
+    let live = [true; 4];
+    let d = s.update(&starts, 0, &[], &live);
+    let helper = (2..4)
+        .find(|&r| matches!(d.tasks[r], Task::Dock { partner: 1, .. }))
+        .unwrap_or_else(|| panic!("a non-pilot goes to hold pilot 1: {:?}", d.tasks));
+    let d = s.update(&starts, 1, &[(helper, vec![0, 1])], &live);
+    let Task::Clear { goal: to } = d.tasks[1] else {
+        panic!("the walled pilot drives out: {:?}", d.tasks);
+    };
+    let step = Pose::new(to[0], to[1], 0.0).position() - starts[1].position();
+    assert!(
+        step.y.abs() < 1e-9 && (step.x - 0.2).abs() < 1e-9,
+        "forward along its heading, away from the root: {step:?}"
+    );
+    assert!(
+        matches!(d.tasks[0], Task::Idle | Task::Hold),
+        "the root stays: {:?}",
+        d.tasks
+    );
+    assert_eq!(s.stalls().last().map(|st| st.reason), Some("blocked"));
 }
