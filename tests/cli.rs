@@ -55,6 +55,7 @@ fn plan_names_the_unit_pairs_that_carry_pilots_in() {
     };
     let (_, units, table) = unit_pairs("mesh4");
     assert!(units.is_empty() && !table.contains("unit"), "{table}");
+    assert!(table.contains("goal: 2 × 2 mesh"), "{table}");
     // mesh3x3: two pilots, the root one and one carried in by a neighbour.
     let (v, units, table) = unit_pairs("mesh3x3");
     assert_eq!(units.len(), 1, "{v}");

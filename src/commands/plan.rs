@@ -30,7 +30,7 @@ pub fn run(a: &PlanArgs, out: &mut dyn Write) -> Result<i32, Failure> {
     } else {
         writeln!(
             out,
-            "scenario {} — {} robots, goal {:?}",
+            "scenario {} — {} robots, goal: {}",
             s.name,
             s.robots.len(),
             s.layout

@@ -23,6 +23,18 @@ pub enum GoalLayout {
     Poses(Vec<Pose>),
 }
 
+/// In words, short at any size: `line of 4`, `3 × 3 mesh`, `36 poses` (a goal of poses is
+/// not listed: `puzzle plan` printed 10 KB of them at 256 robots).
+impl std::fmt::Display for GoalLayout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Line { n } => write!(f, "line of {n}"),
+            Self::Mesh { rows, cols } => write!(f, "{rows} × {cols} mesh"),
+            Self::Poses(p) => write!(f, "{} poses", p.len()),
+        }
+    }
+}
+
 /// Two connection points that coincide in a goal: point `point_a` of slot `a`, `point_b` of `b`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GoalContact {
@@ -180,6 +192,17 @@ pub fn coincident_points(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_layout_in_words_counts_its_poses_rather_than_listing_them() {
+        let poses = Goal::generate(&GoalLayout::Line { n: 256 }, 0.05).poses;
+        assert_eq!(GoalLayout::Poses(poses).to_string(), "256 poses");
+        assert_eq!(GoalLayout::Line { n: 4 }.to_string(), "line of 4");
+        assert_eq!(
+            GoalLayout::Mesh { rows: 2, cols: 3 }.to_string(),
+            "2 × 3 mesh"
+        );
+    }
 
     #[test]
     fn mesh_2x2_has_four_contacting_sides() {
