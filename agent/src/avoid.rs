@@ -85,6 +85,25 @@ fn speed_range(prof: &puzzle_shared::RobotProfile) -> (f64, f64) {
     (v_min, v_max)
 }
 
+/// The five straight speeds the window samples, evenly across [`speed_range`] (each is tried
+/// forward and in reverse).
+fn sampled_speeds(prof: &puzzle_shared::RobotProfile) -> [f64; 5] {
+    let (v_min, v_max) = speed_range(prof);
+    std::array::from_fn(|k| v_min + (v_max - v_min) * k as f64 / 4.0)
+}
+
+/// The nine turn rates the window samples at speed `v`, evenly across the polygon's limits.
+fn sampled_turns(prof: &puzzle_shared::RobotProfile, v: f64) -> impl Iterator<Item = f64> {
+    let lim = prof.omega_limit(v);
+    (0..9).map(move |j| lim * (j as f64 / 4.0 - 1.0))
+}
+
+/// The window's score of a safe arc: its progress toward the goal, its clearance (counted up to
+/// [`CLEAR_COUNTED`]) and a little against turning.
+fn arc_score(progress: f64, clear: f64, w: f64) -> f64 {
+    progress + 0.3 * clear.clamp(-0.02, CLEAR_COUNTED) - 0.002 * w.abs()
+}
+
 /// The most clearance along an arc the window's score counts, metres: beyond it one arc is as
 /// clear as another.
 const CLEAR_COUNTED: f64 = 0.03;
@@ -122,14 +141,12 @@ pub fn window_command(
         return None;
     }
     let prof = me.profile;
-    let (v_min, v_max) = speed_range(prof);
-    let d0 = (goal - p.position()).norm();
     let mut best: Option<(f64, [f64; 2])> = None;
     let steps = (params.horizon / params.step).round().max(1.0) as usize;
     let (sin0, cos0) = p.theta.sin_cos();
     // An arc at `speed` ends within speed × horizon of the robot (its chord is no longer than
     // it), so an obstacle farther than that plus its keep plus the clearance the score counts
-    // (0.03, below) can neither make the arc unsafe nor change its score: it is left out of
+    // (`CLEAR_COUNTED`) can neither make the arc unsafe nor change its score: it is left out of
     // that speed's arcs, which changes no choice (the 1 mm more is for rounding). In a crowd
     // the disc of `near` holds some 60 bodies, and this was most of an agent's time.
     // The same holds at each step for the distance travelled by then, so with the bodies
@@ -139,8 +156,7 @@ pub fn window_command(
     let out_of_reach =
         |keep: f64, start: f64, travel: f64| start - keep - travel > CLEAR_COUNTED + 0.001;
     let mut reach = Vec::with_capacity(near.len());
-    for k in 0..5 {
-        let speed = v_min + (v_max - v_min) * k as f64 / 4.0;
+    for speed in sampled_speeds(prof) {
         let horizon = speed.abs() * params.step * steps as f64;
         reach.clear();
         reach.extend(
@@ -149,9 +165,7 @@ pub fn window_command(
         );
         for sign in [1.0, -1.0] {
             let v = sign * speed;
-            let lim = prof.omega_limit(v);
-            for j in 0..9 {
-                let w = lim * (j as f64 / 4.0 - 1.0);
+            for w in sampled_turns(prof, v) {
                 let mut clear = f64::INFINITY;
                 let mut safe = true;
                 for s in 1..=steps {
@@ -177,8 +191,7 @@ pub fn window_command(
                     continue;
                 }
                 let end = roll_position(&p, sin0, cos0, v, w, params.horizon);
-                let progress = d0 - (goal - end).norm();
-                let score = progress + 0.3 * clear.clamp(-0.02, CLEAR_COUNTED) - 0.002 * w.abs();
+                let score = arc_score(d_goal - (goal - end).norm(), clear, w);
                 if best.is_none_or(|(b, _)| score > b) {
                     best = Some((score, [v, w]));
                 }
@@ -358,17 +371,13 @@ mod tests {
             return None;
         }
         let prof = me.profile;
-        let (v_min, v_max) = speed_range(prof);
         let d0 = (goal - p.position()).norm();
         let mut best: Option<(f64, [f64; 2])> = None;
         let steps = (params.horizon / params.step).round().max(1.0) as usize;
-        for k in 0..5 {
-            let speed = v_min + (v_max - v_min) * k as f64 / 4.0;
+        for speed in sampled_speeds(prof) {
             for sign in [1.0, -1.0] {
                 let v = sign * speed;
-                let lim = prof.omega_limit(v);
-                for j in 0..9 {
-                    let w = lim * (j as f64 / 4.0 - 1.0);
+                for w in sampled_turns(prof, v) {
                     let mut clear = f64::INFINITY;
                     let mut safe = true;
                     for s in 1..=steps {
@@ -389,8 +398,7 @@ mod tests {
                         continue;
                     }
                     let end = roll(&p, v, w, params.horizon).position();
-                    let progress = d0 - (goal - end).norm();
-                    let score = progress + 0.3 * clear.clamp(-0.02, 0.03) - 0.002 * w.abs();
+                    let score = arc_score(d0 - (goal - end).norm(), clear, w);
                     if best.is_none_or(|(b, _)| score > b) {
                         best = Some((score, [v, w]));
                     }

@@ -588,11 +588,8 @@ impl Schedule {
                 self.drive_walled_pilot(e.anchor, blockers, poses, &comp, root, tick);
             }
             for &b in blockers {
-                let free = comp_size(&comp, comp[b]) == 1
-                    && self.live[b]
-                    && !self.busy[b]
-                    && b != root
-                    && (self.kinds[b] == RobotKind::NonPilot || comp_size(&comp, comp[b]) == 1);
+                let free =
+                    comp_size(&comp, comp[b]) == 1 && self.live[b] && !self.busy[b] && b != root;
                 // (A robot waiting in line steps aside too: its waiting point was in the way.)
                 if free && tick >= self.aside_until[b] && self.releasing[b].is_none() {
                     let side = (poses[b].position() - target.position()).dot(&across);

@@ -191,9 +191,6 @@ pub fn formation(
     Ok(0)
 }
 
-/// Runs the formation cases on `jobs` threads, larger ones first, writing each case's scenario
-/// into `scenarios` (so any run can be repeated with `puzzle simulate`) and a line per finished
-/// run to `err`. Returns the runs in case order.
 /// `--scenarios-only`: every case's scenario file, one path printed per line.
 fn write_formation_scenarios(
     cases: &[Case],
@@ -201,14 +198,26 @@ fn write_formation_scenarios(
     out: &mut dyn Write,
 ) -> Result<i32, Failure> {
     for case in cases {
-        let scenario = formation::scenario(case);
-        let path = scenarios.join(format!("{}.toml", scenario.name));
+        let (scenario, path) = scenario_file(case, scenarios);
         write_out(&path, scenario.to_toml())?;
         writeln!(out, "{}", path.display()).map_err(io)?;
     }
     Ok(0)
 }
 
+/// Case `case`'s scenario and the file it is kept in: `NAME.toml` in `scenarios`.
+fn scenario_file(
+    case: &Case,
+    scenarios: &std::path::Path,
+) -> (puzzle_shared::Scenario, std::path::PathBuf) {
+    let scenario = formation::scenario(case);
+    let path = scenarios.join(format!("{}.toml", scenario.name));
+    (scenario, path)
+}
+
+/// Runs the formation cases on `jobs` threads, larger ones first, writing each case's scenario
+/// into `scenarios` (so any run can be repeated with `puzzle simulate`) and a line per finished
+/// run to `err`. Returns the runs in case order.
 fn run_formation_cases(
     cases: &[Case],
     jobs: usize,
@@ -228,8 +237,7 @@ fn run_formation_cases(
                 loop {
                     let next = queue.lock().expect("queue").pop();
                     let Some(k) = next else { break };
-                    let scenario = formation::scenario(&cases[k]);
-                    let path = scenarios.join(format!("{}.toml", scenario.name));
+                    let (scenario, path) = scenario_file(&cases[k], scenarios);
                     let saved = write_out(&path, scenario.to_toml()).err();
                     let run = formation::run_scenario(&cases[k], &scenario);
                     let _ = tx.send((k, run, saved));
