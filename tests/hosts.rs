@@ -11,7 +11,7 @@ use crate::util::{Proc, puzzle, scenario_path, shipped, status_robot, stderr, st
 use puzzleswarm::record::read::Recording;
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Read};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Every wait of these tests ends here at the latest; a test that needs longer has hung.
@@ -345,9 +345,46 @@ impl Hosts {
     /// The world's JSON report once it ends (it must end with exit 0: formed).
     fn world_report(&mut self) -> Value {
         let o = self.take("world").output("world", PATIENCE);
-        let log = |label: &str, o: &Output| format!("{label}: {}", stderr(o));
-        assert_eq!(o.status.code(), Some(0), "{}", log("world", &o));
+        if o.status.code() != Some(0) {
+            panic!(
+                "the world ended with {}: {}\n{}",
+                o.status,
+                stderr(&o),
+                self.postmortem()
+            );
+        }
         serde_json::from_str(stdout(&o).trim()).expect("the world prints one JSON object")
+    }
+
+    /// Which of the other processes had already ended, how, and the end of what each logged: a
+    /// failed run then names the process that went first (a bridge that died takes every
+    /// name of the hosts beyond it with it).
+    fn postmortem(&mut self) -> String {
+        let mut lines = Vec::new();
+        for (label, p) in &mut self.procs {
+            let state = match p.child.try_wait() {
+                Ok(Some(status)) => format!("had ended: {status}"),
+                Ok(None) => "still running".to_string(),
+                Err(e) => format!("unknown: {e}"),
+            };
+            lines.push(format!("{label}: {state}"));
+        }
+        let ended: Vec<String> = std::mem::take(&mut self.procs)
+            .into_iter()
+            .map(|(label, mut p)| {
+                let _ = p.child.kill();
+                let o = p.output(&label, PATIENCE);
+                let log = stderr(&o);
+                let tail: Vec<&str> = log.lines().rev().take(15).collect();
+                let tail: Vec<&str> = tail.into_iter().rev().collect();
+                format!(
+                    "--- {label} ({}), its last lines:\n{}",
+                    o.status,
+                    tail.join("\n")
+                )
+            })
+            .collect();
+        format!("{}\n{}", lines.join("\n"), ended.join("\n"))
     }
 
     /// Every agent and the coordinator end by themselves once the world has ended.
