@@ -180,7 +180,8 @@ pub struct Stall {
     pub reason: &'static str,
     /// The robot that takes over the mover's slot, if one was swapped in.
     pub swapped_with: Option<usize>,
-    /// The robots in the way (`blocked`); for `idle`, the robots letting go of another.
+    /// The robots in the way (`blocked`), those standing where the mover was to end up (`no
+    /// progress`, sent out of it); for `idle`, the robots letting go of another.
     pub blockers: Vec<usize>,
     /// For `idle` (no pair executed for `stall_ticks` while pairs remain, reported for the
     /// first pair the build order allows): why that pair could not start; empty otherwise.
@@ -582,37 +583,10 @@ impl Schedule {
             // steps off it sideways (away from the axis), which also keeps it off the lanes of
             // the slots beside it for the distance it moves.
             let target = self.target_of(&e, poses);
-            let axis = target.heading();
-            let across = puzzle_shared::Vec2::new(-axis.y, axis.x);
             if e.helper.is_some() {
                 self.drive_walled_pilot(e.anchor, blockers, poses, &comp, root, tick);
             }
-            for &b in blockers {
-                let free =
-                    comp_size(&comp, comp[b]) == 1 && self.live[b] && !self.busy[b] && b != root;
-                // (A robot waiting in line steps aside too: its waiting point was in the way.)
-                if free && tick >= self.aside_until[b] && self.releasing[b].is_none() {
-                    let side = (poses[b].position() - target.position()).dot(&across);
-                    let sign = if side >= 0.0 { 1.0 } else { -1.0 };
-                    let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
-                    let until = tick + self.settings.clear_ticks;
-                    self.clearing[b] = Some(([goal.x, goal.y], until));
-                    self.aside_until[b] = until;
-                    self.waiting[b] = None;
-                }
-                // A unit waiting for its turn (a pilot and the non-pilot holding it) drives
-                // straight along its own heading, away from the mover's goal pose: it turns
-                // slowly, and it may stand where only it can leave (beside another pilot).
-                if let Some(c) = self.idle_unit_carrier(b, &comp, root)
-                    && self.clearing[c].is_none()
-                {
-                    let h = poses[c].heading();
-                    let side = (poses[c].position() - target.position()).dot(&h);
-                    let sign = if side >= 0.0 { 1.0 } else { -1.0 };
-                    let goal = poses[c].position() + h * (sign * self.settings.clear_distance);
-                    self.clearing[c] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
-                }
-            }
+            self.step_aside(blockers, &target, poses, &comp, root, tick);
         }
         self.held_ways.retain(|(_, until)| tick < *until);
         for (r, c) in self.clearing.iter_mut().enumerate() {
@@ -639,6 +613,61 @@ impl Schedule {
         self.watch_idle(tick);
         self.make_room(poses, &comp, root, tick);
         self.directive(&comp, conn)
+    }
+
+    /// Robots in the way of a mover bound for `target` make room. The mover's lane runs along
+    /// its goal pose's heading axis: a free robot steps off it sideways (away from the axis),
+    /// which also keeps it off the lanes of the slots beside it for the distance it moves.
+    fn step_aside(
+        &mut self,
+        blockers: &[usize],
+        target: &Pose,
+        poses: &[Pose],
+        comp: &[usize],
+        root: usize,
+        tick: u64,
+    ) {
+        let axis = target.heading();
+        let across = puzzle_shared::Vec2::new(-axis.y, axis.x);
+        for &b in blockers {
+            let free = comp_size(comp, comp[b]) == 1 && self.live[b] && !self.busy[b] && b != root;
+            // (A robot waiting in line steps aside too: its waiting point was in the way.)
+            if free && tick >= self.aside_until[b] && self.releasing[b].is_none() {
+                let side = (poses[b].position() - target.position()).dot(&across);
+                let sign = if side >= 0.0 { 1.0 } else { -1.0 };
+                let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
+                let until = tick + self.settings.clear_ticks;
+                self.clearing[b] = Some(([goal.x, goal.y], until));
+                self.aside_until[b] = until;
+                self.waiting[b] = None;
+            }
+            // A unit waiting for its turn (a pilot and the non-pilot holding it) drives
+            // straight along its own heading, away from the mover's goal pose: it turns
+            // slowly, and it may stand where only it can leave (beside another pilot).
+            if let Some(c) = self.idle_unit_carrier(b, comp, root)
+                && self.clearing[c].is_none()
+            {
+                let h = poses[c].heading();
+                let side = (poses[c].position() - target.position()).dot(&h);
+                let sign = if side >= 0.0 { 1.0 } else { -1.0 };
+                let goal = poses[c].position() + h * (sign * self.settings.clear_distance);
+                self.clearing[c] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+            }
+        }
+    }
+
+    /// The robots standing where pair `e`'s mover is to end up: off both sides' assemblies,
+    /// nearer its goal pose than two body circumradii (their bodies may overlap the slot's).
+    /// The contact guard holds a mover still short of such a one, in a phase where it reports
+    /// no corridor blocked, so the pair only ever stalls (a 36-robot ring: an idle unit parked
+    /// across the next slot held two movers 14 mm short of their slot, aligned, for 60 s, and
+    /// each touch of the partner on the way counted as a collision).
+    fn in_the_slot(&self, e: &Exec, target: &Pose, poses: &[Pose], comp: &[usize]) -> Vec<usize> {
+        let reach = 2.0 * self.body.circumradius();
+        (0..poses.len())
+            .filter(|&r| comp[r] != comp[e.mover] && comp[r] != comp[e.anchor])
+            .filter(|&r| (poses[r].position() - target.position()).norm() < reach)
+            .collect()
     }
 
     /// A lone pilot whose helper was blocked by a body that will not step aside (the root,
@@ -740,6 +769,12 @@ impl Schedule {
         // tick would swap their robots and swap them back.
         let stalled: Vec<usize> = stopped.iter().map(|(e, _)| e.mover).collect();
         for (e, reason) in stopped {
+            let mut blockers = Vec::new();
+            if reason == "no progress" && e.helper.is_none() {
+                let target = self.target_of(&e, poses);
+                blockers = self.in_the_slot(&e, &target, poses, comp);
+                self.step_aside(&blockers, &target, poses, comp, root, tick);
+            }
             let swapped_with = if reason == "derailed" {
                 None
             } else {
@@ -758,7 +793,7 @@ impl Schedule {
                 tick,
                 reason,
                 swapped_with,
-                blockers: Vec::new(),
+                blockers,
                 why: "",
             });
         }

@@ -2,7 +2,7 @@
 //! lanes nor a slot before the slots it would wall in; a mover that makes no progress is
 //! re-planned (another robot takes its slot) and the stall is reported.
 
-use puzzle_coordinator::{Plan, PlanOptions, Schedule, ScheduleSettings, plan};
+use puzzle_coordinator::{Directive, Plan, PlanOptions, Schedule, ScheduleSettings, plan};
 use puzzle_shared::{Goal, GoalLayout, Pose, RobotKind, Task};
 
 mod common;
@@ -189,25 +189,32 @@ fn a_robot_caught_on_the_goal_where_it_has_no_contact_lets_go_and_its_pair_start
     );
 }
 
-/// A pilot and the non-pilot holding it, waiting for their turn, stand in a mover's way: the
-/// two drive out of it together, the non-pilot leading straight along its own heading, away from
-/// the mover's goal pose.
-#[test]
-fn a_waiting_unit_in_a_movers_way_drives_out_of_it() {
+/// A line of four grown from robot 0, with robots 2 (a pilot) and 3 coupled side by side (no
+/// contact of this goal) off the root: the schedule after its first tick, the starts, that
+/// tick's directive and the mover of a pair outside the unit.
+fn line_of_four_with_a_unit_off_the_root() -> (Schedule, Vec<Pose>, Directive, usize) {
     let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
     let mut starts = spread(&goal);
-    // Robots 2 (a pilot) and 3 coupled side by side (no contact of this goal), off the root.
     starts[3] = starts[2].compose(&Pose::new(0.0, 0.05, 0.0));
     let mut kinds = vec![RobotKind::NonPilot; 4];
     kinds[2] = RobotKind::Pilot;
     let mut s = schedule_of_kinds(&goal, &starts, 0, kinds);
-    let live = [true; 4];
-    let d = s.update(&starts, 0, &[], &live);
+    let d = s.update(&starts, 0, &[], &[true; 4]);
     assert_eq!(d.assemblies, vec![vec![2, 3]], "{d:?}");
     let mover = *movers(&d.tasks)
         .iter()
         .find(|&&m| m != 2 && m != 3)
         .unwrap_or_else(|| panic!("a pair outside the unit starts: {:?}", d.tasks));
+    (s, starts, d, mover)
+}
+
+/// A pilot and the non-pilot holding it, waiting for their turn, stand in a mover's way: the
+/// two drive out of it together, the non-pilot leading straight along its own heading, away from
+/// the mover's goal pose.
+#[test]
+fn a_waiting_unit_in_a_movers_way_drives_out_of_it() {
+    let (mut s, starts, _, mover) = line_of_four_with_a_unit_off_the_root();
+    let live = [true; 4];
     let d = s.update(&starts, 1, &[(mover, vec![2])], &live);
     let Task::Clear { goal: to } = d.tasks[3] else {
         panic!("the non-pilot leads the unit out: {:?}", d.tasks);
@@ -623,4 +630,53 @@ fn a_lone_pilot_walled_in_by_the_root_drives_out_along_its_heading() {
         d.tasks
     );
     assert_eq!(s.stalls().last().map(|st| st.reason), Some("blocked"));
+}
+
+/// A mover held short of its slot by an idle unit parked across it (the contact guard stops it
+/// there, and it reports no corridor blocked) stalls, and the stall names the unit's robots and
+/// sends the unit out of the slot along its heading.
+#[test]
+fn a_unit_parked_in_a_stalled_movers_slot_is_named_and_drives_out_of_it() {
+    let (mut s, starts, d, mover) = line_of_four_with_a_unit_off_the_root();
+    let live = [true; 4];
+    let Task::Dock {
+        partner, relative, ..
+    } = d.tasks[mover]
+    else {
+        unreachable!()
+    };
+    let target = starts[partner].compose(&relative);
+    // The unit stands 3 cm beside the mover's goal pose, turned across it; the mover stands
+    // still 2 cm short of it, and so it stays.
+    let mut poses = starts.clone();
+    poses[2] = target.compose(&Pose::new(0.0, 0.03, 1.0));
+    poses[3] = poses[2].compose(&Pose::new(0.0, 0.05, 0.0));
+    poses[mover] = target.compose(&Pose::new(-0.02, 0.0, 0.0));
+    let limit = ScheduleSettings::default().stall_ticks;
+    let mut cleared = None;
+    for tick in 1..=limit + 5 {
+        let d = s.update(&poses, tick, &[], &live);
+        if let Task::Clear { goal: to } = d.tasks[3] {
+            cleared.get_or_insert((tick, to, d.tasks[2]));
+        }
+    }
+    let stall = s
+        .stalls()
+        .iter()
+        .find(|st| st.mover == mover && st.reason == "no progress")
+        .unwrap_or_else(|| panic!("the stall is reported: {:?}", s.stalls()));
+    assert!(
+        stall.blockers.contains(&2),
+        "the pilot in the slot is named: {stall:?}"
+    );
+    let (tick, to, pilot_task) = cleared.expect("the unit is sent out");
+    assert!(tick >= stall.tick, "sent out by the stall, at {tick}");
+    assert_eq!(pilot_task, Task::Follow { leader: 3 });
+    // Along its own heading, 0.2 m, away from the slot.
+    let step = Pose::new(to[0], to[1], 0.0).position() - poses[3].position();
+    let h = poses[3].heading();
+    assert!((step.dot(&h).abs() - 0.2).abs() < 1e-9, "{step:?}");
+    let before = (poses[3].position() - target.position()).norm();
+    let after = (Pose::new(to[0], to[1], 0.0).position() - target.position()).norm();
+    assert!(after > before, "away from the slot: {before} -> {after}");
 }
