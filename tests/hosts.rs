@@ -360,6 +360,7 @@ impl Hosts {
     /// failed run then names the process that went first (a bridge that died takes every
     /// name of the hosts beyond it with it).
     fn postmortem(&mut self) -> String {
+        // Every state is read before any process is killed: the rest may end because one did.
         let mut lines = Vec::new();
         for (label, p) in &mut self.procs {
             let state = match p.child.try_wait() {
@@ -375,13 +376,9 @@ impl Hosts {
                 let _ = p.child.kill();
                 let o = p.output(&label, PATIENCE);
                 let log = stderr(&o);
-                let tail: Vec<&str> = log.lines().rev().take(15).collect();
-                let tail: Vec<&str> = tail.into_iter().rev().collect();
-                format!(
-                    "--- {label} ({}), its last lines:\n{}",
-                    o.status,
-                    tail.join("\n")
-                )
+                let lines: Vec<&str> = log.lines().collect();
+                let tail = lines[lines.len().saturating_sub(15)..].join("\n");
+                format!("--- {label} ({}), its last lines:\n{tail}", o.status)
             })
             .collect();
         format!("{}\n{}", lines.join("\n"), ended.join("\n"))

@@ -579,9 +579,6 @@ impl Schedule {
             });
             self.blocked_until[e.pair] = tick + 300;
             self.held_ways.push((e, tick + 300));
-            // The mover's lane runs along its goal pose's heading axis: a robot in the way
-            // steps off it sideways (away from the axis), which also keeps it off the lanes of
-            // the slots beside it for the distance it moves.
             let target = self.target_of(&e, poses);
             if e.helper.is_some() {
                 self.drive_walled_pilot(e.anchor, blockers, poses, &comp, root, tick);
@@ -628,14 +625,13 @@ impl Schedule {
         tick: u64,
     ) {
         let axis = target.heading();
-        let across = puzzle_shared::Vec2::new(-axis.y, axis.x);
+        let across = Vec2::new(-axis.y, axis.x);
+        let step = self.settings.clear_distance;
         for &b in blockers {
             let free = comp_size(comp, comp[b]) == 1 && self.live[b] && !self.busy[b] && b != root;
             // (A robot waiting in line steps aside too: its waiting point was in the way.)
             if free && tick >= self.aside_until[b] && self.releasing[b].is_none() {
-                let side = (poses[b].position() - target.position()).dot(&across);
-                let sign = if side >= 0.0 { 1.0 } else { -1.0 };
-                let goal = poses[b].position() + across * (sign * self.settings.clear_distance);
+                let goal = step_away(poses[b].position(), across, target.position(), step);
                 let until = tick + self.settings.clear_ticks;
                 self.clearing[b] = Some(([goal.x, goal.y], until));
                 self.aside_until[b] = until;
@@ -647,10 +643,12 @@ impl Schedule {
             if let Some(c) = self.idle_unit_carrier(b, comp, root)
                 && self.clearing[c].is_none()
             {
-                let h = poses[c].heading();
-                let side = (poses[c].position() - target.position()).dot(&h);
-                let sign = if side >= 0.0 { 1.0 } else { -1.0 };
-                let goal = poses[c].position() + h * (sign * self.settings.clear_distance);
+                let goal = step_away(
+                    poses[c].position(),
+                    poses[c].heading(),
+                    target.position(),
+                    step,
+                );
                 self.clearing[c] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
             }
         }
@@ -707,13 +705,8 @@ impl Schedule {
             return;
         }
         let from = fixed.iter().sum::<Vec2>() / fixed.len() as f64;
-        let h = poses[pilot].heading();
-        let sign = if (poses[pilot].position() - from).dot(&h) >= 0.0 {
-            1.0
-        } else {
-            -1.0
-        };
-        let goal = poses[pilot].position() + h * (sign * self.settings.clear_distance);
+        let (at, h) = (poses[pilot].position(), poses[pilot].heading());
+        let goal = step_away(at, h, from, self.settings.clear_distance);
         let until = tick + self.settings.clear_ticks;
         self.clearing[pilot] = Some(([goal.x, goal.y], until));
         self.aside_until[pilot] = until;
@@ -769,12 +762,14 @@ impl Schedule {
         // tick would swap their robots and swap them back.
         let stalled: Vec<usize> = stopped.iter().map(|(e, _)| e.mover).collect();
         for (e, reason) in stopped {
-            let mut blockers = Vec::new();
-            if reason == "no progress" && e.helper.is_none() {
+            let blockers = if reason == "no progress" && e.helper.is_none() {
                 let target = self.target_of(&e, poses);
-                blockers = self.in_the_slot(&e, &target, poses, comp);
-                self.step_aside(&blockers, &target, poses, comp, root, tick);
-            }
+                let in_the_slot = self.in_the_slot(&e, &target, poses, comp);
+                self.step_aside(&in_the_slot, &target, poses, comp, root, tick);
+                in_the_slot
+            } else {
+                Vec::new()
+            };
             let swapped_with = if reason == "derailed" {
                 None
             } else {
@@ -1987,6 +1982,17 @@ fn away_from(pose: &Pose, from: &Pose) -> puzzle_shared::Vec2 {
     (pose.position() - from.position())
         .try_normalize(1e-9)
         .unwrap_or_else(|| pose.heading())
+}
+
+/// `step` metres from `at` along the line `dir` (a unit vector), on the side away from `from`
+/// (forward where `at` is level with it): where a body in the way is sent.
+fn step_away(at: Vec2, dir: Vec2, from: Vec2, step: f64) -> Vec2 {
+    let sign = if (at - from).dot(&dir) >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    };
+    at + dir * (sign * step)
 }
 
 fn comp_size(comp: &[usize], c: usize) -> usize {
