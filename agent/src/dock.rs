@@ -588,19 +588,16 @@ fn approach_command(
     let entry = f.aim - f.travel_axis * f.entry_dist;
     let rejoin_point = f.aim - f.travel_axis * f.rejoin_dist;
     let target_point = if state.rejoin { rejoin_point } else { entry };
-    // A lone robot goes round the assemblies in the way, if any, by a planned path's farthest
-    // point in sight. (A pushed assembly keeps the local detour: it turns too slowly to follow
-    // a path's corners.)
-    let via = if movers.len() == 1 {
-        way::next_point(
-            &mut state.way,
-            me.position(),
-            target_point,
-            &walls(movers, obstacles, params),
-        )
-    } else {
-        target_point
-    };
+    // Round the assemblies in the way, if any, by a planned path's farthest point in sight. A
+    // pushed pair too: it follows a path's corners slowly, but steered only round the first
+    // body in the way it pressed against an assembly between it and its slot for good (a tug in
+    // mesh36-seed1 with pilots, ten minutes).
+    let via = way::next_point(
+        &mut state.way,
+        me.position(),
+        target_point,
+        &walls(movers, obstacles, params),
+    );
     // A lone robot in a crowd picks its way out by the dynamic window.
     let crowd = (movers.len() == 1)
         .then(|| {

@@ -32,6 +32,65 @@ fn start() -> (Vec<Pose>, Vec<RobotProfile>) {
 const PILOT: usize = 0;
 const PUSHER: usize = 6;
 
+/// Steps the pushed pair (`pusher` pushing `PILOT`) under `task` until `done` holds or `ticks`
+/// run out: the pusher's û made feasible as the coordinator does for a pushed pair, the pilot's
+/// wheels standing still, or just above the dead band while the pusher drives straight at top
+/// speed. Returns the tick `done` first held, and the collisions counted.
+fn push(
+    world: &mut World,
+    profiles: &[RobotProfile],
+    pusher: &mut Agent,
+    task: &Task,
+    ticks: usize,
+    done: impl Fn(&World, &Agent) -> bool,
+) -> (Option<usize>, usize) {
+    let me = pusher.index;
+    let pilot = Agent::new(PILOT, profiles[PILOT].clone(), AgentSettings::default());
+    let assembly = [PILOT, me];
+    let mut collisions = 0;
+    for tick in 0..ticks {
+        let poses = world.poses().to_vec();
+        let conn: Vec<ConnPair> = world.couplings().iter().map(|c| c.pair).collect();
+        let view = View {
+            poses: &poses,
+            profiles,
+            radii: &puzzle_agent::radii(profiles),
+            assembly: &assembly,
+            conn: &conn,
+            sees: None,
+        };
+        let u = pusher.target_command(task, &view);
+        let u = pusher.blend_bias(u, &view);
+        let (v, w) = profiles[me].clamp_keep_speed(u[0], u[1]);
+        let p = &profiles[PILOT];
+        let pilot_u = if v.abs() > CARRY_SPEED + 1e-9 && w == 0.0 {
+            [v.signum() * p.k_v * p.m_min * 1.02, 0.0]
+        } else {
+            [0.0, 0.0]
+        };
+        let mut pwm = vec![Pwm::default(); poses.len()];
+        let (left, right) = pusher.wheels([v, w]);
+        pwm[me] = Pwm { left, right };
+        let (left, right) = pilot.wheels(pilot_u);
+        pwm[PILOT] = Pwm { left, right };
+        collisions += world.step(&pwm, 0.01).collisions.len();
+        if tick == 0 {
+            assert!(coupled(world, PILOT, me), "the pair starts coupled");
+        }
+        if done(world, pusher) {
+            return (Some(tick), collisions);
+        }
+    }
+    (None, collisions)
+}
+
+fn coupled(world: &World, a: usize, b: usize) -> bool {
+    world
+        .couplings()
+        .iter()
+        .any(|c| (c.pair.a == a && c.pair.b == b) || (c.pair.a == b && c.pair.b == a))
+}
+
 #[test]
 fn a_pushed_pair_whose_way_grazes_a_body_reaches_its_docking_axis() {
     let (poses, profiles) = start();
@@ -41,7 +100,6 @@ fn a_pushed_pair_whose_way_grazes_a_body_reaches_its_docking_axis() {
     };
     let mut world = World::new(poses, profiles.clone(), config);
     let mut pusher = Agent::new(PUSHER, profiles[PUSHER].clone(), AgentSettings::default());
-    let pilot = Agent::new(PILOT, profiles[PILOT].clone(), AgentSettings::default());
     let task = Task::Dock {
         pair: 0,
         partner: 1,
@@ -50,52 +108,72 @@ fn a_pushed_pair_whose_way_grazes_a_body_reaches_its_docking_axis() {
         relative: Pose::new(-0.05, -0.05, 0.0),
         approach: 1,
     };
-    let assembly = [PILOT, PUSHER];
-    let dt = 0.01;
-    let mut final_at = None;
-    for tick in 0..6000 {
-        let poses = world.poses().to_vec();
-        let conn: Vec<ConnPair> = world.couplings().iter().map(|c| c.pair).collect();
-        let view = View {
-            poses: &poses,
-            profiles: &profiles,
-            radii: &puzzle_agent::radii(&profiles),
-            assembly: &assembly,
-            conn: &conn,
-            sees: None,
-        };
-        let u = pusher.target_command(&task, &view);
-        let u = pusher.blend_bias(u, &view);
-        // The coordinator's pushed pair: the pusher's û made feasible; the pilot's wheels stand
-        // still, or just above the dead band while the pusher drives straight at top speed.
-        let (v, w) = profiles[PUSHER].clamp_keep_speed(u[0], u[1]);
-        let p = &profiles[PILOT];
-        let pilot_u = if v.abs() > CARRY_SPEED + 1e-9 && w == 0.0 {
-            [v.signum() * p.k_v * p.m_min * 1.02, 0.0]
-        } else {
-            [0.0, 0.0]
-        };
-        let mut pwm = vec![Pwm::default(); poses.len()];
-        let (left, right) = pusher.wheels([v, w]);
-        pwm[PUSHER] = Pwm { left, right };
-        let (left, right) = pilot.wheels(pilot_u);
-        pwm[PILOT] = Pwm { left, right };
-        world.step(&pwm, dt);
-        if tick == 0 {
-            assert!(!world.couplings().is_empty(), "the pair starts coupled");
-        }
-        if pusher.dock_phase() == Some(Phase::Final) {
-            final_at = Some(tick);
-            break;
-        }
-    }
-    let pair = world.couplings().iter().any(|c| {
-        (c.pair.a == PILOT && c.pair.b == PUSHER) || (c.pair.a == PUSHER && c.pair.b == PILOT)
+    let (final_at, _) = push(&mut world, &profiles, &mut pusher, &task, 6000, |_, a| {
+        a.dock_phase() == Some(Phase::Final)
     });
-    assert!(pair, "the pusher still holds its pilot");
+    assert!(
+        coupled(&world, PILOT, PUSHER),
+        "the pusher still holds its pilot"
+    );
     assert!(
         final_at.is_some(),
         "the pushed pair never reached its docking axis in 60 s: pusher at {:?}",
         world.poses()[PUSHER]
     );
+}
+
+/// A pushed pair on the far side of an assembly from its slot: the pilot is to dock onto the
+/// back of the middle robot of a wall of seven coupled robots, and the pair stands in front of
+/// the wall. (mesh36-seed1 with pilots: a tug pressed its pilot against the goal's assembly for
+/// ten minutes, its slot on the far side.) The pair goes round the wall's end by a planned way
+/// ([`puzzle_agent::way`]) and docks; steering only round the first body in the way, it pressed
+/// against the wall.
+#[test]
+fn a_pushed_pair_goes_round_an_assembly_between_it_and_its_slot() {
+    let pusher_at = Pose::new(0.2, -0.05, std::f64::consts::FRAC_PI_2);
+    let mut poses = vec![pusher_at.compose(&Pose::new(0.05, 0.0, 0.0))];
+    poses.extend((-3..=3).map(|k| Pose::new(0.0, 0.05 * f64::from(k), 0.0)));
+    poses.push(pusher_at);
+    let mut profiles = vec![RobotProfile::non_pilot(); poses.len()];
+    profiles[PILOT] = RobotProfile::pilot();
+    let me = poses.len() - 1;
+    let config = WorldConfig {
+        noise: false,
+        ..WorldConfig::default()
+    };
+    let mut world = World::new(poses, profiles.clone(), config);
+    let middle = 4;
+    let mut pusher = Agent::new(me, profiles[me].clone(), AgentSettings::default());
+    // The pilot's front meets the middle robot's back: pusher 10 cm behind it, arriving forward.
+    let task = Task::Dock {
+        pair: 0,
+        partner: middle,
+        my_point: 0,
+        partner_point: 5,
+        relative: Pose::new(-0.10, 0.0, 0.0),
+        approach: 1,
+    };
+    let (docked_at, collisions) =
+        push(&mut world, &profiles, &mut pusher, &task, 30_000, |w, _| {
+            coupled(w, PILOT, middle)
+        });
+    assert!(
+        (1..7).all(|k| coupled(&world, k, k + 1)),
+        "the wall is one assembly"
+    );
+    assert!(
+        coupled(&world, PILOT, me),
+        "the pusher still holds its pilot"
+    );
+    assert!(
+        docked_at.is_some(),
+        "the pilot never docked in 300 s: pusher at {:?}",
+        world.poses()[me]
+    );
+    let at = world.poses()[middle].relative(&world.poses()[PILOT]);
+    assert!(
+        (at.x + 0.05).abs() < 0.005 && at.y.abs() < 0.005 && at.theta.abs() < 0.05,
+        "the pilot docked at {at:?} from the middle robot, not behind it"
+    );
+    assert_eq!(collisions, 0);
 }
