@@ -249,6 +249,32 @@ pub fn guard_or_escape(
         .unwrap_or(g)
 }
 
+/// A lone robot that stands still for want of a safe arc, close beside another body: straight
+/// ahead or straight back at `speed`, whichever opens the gap to the bodies near it more, where
+/// the guard lets it; `None` where neither opens it. Two squares side by side and a few degrees
+/// from parallel can each hold the other: every arc of the one swings a corner into the other,
+/// the dynamic window keeps their bounding circles (which overlap) from closing, and the robot
+/// whose goal lies the way the gap closes stood there for good beside a pushed pair that could
+/// not move either (polyomino16-seed2 with pilots: 230 s). Driving straight the way the gap
+/// opens is the one way out.
+pub fn unwedge(
+    steered: &Pose,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+    speed: f64,
+) -> Option<[f64; 2]> {
+    let guard = Guard::new(steered, movers, obstacles);
+    if guard.outlines.is_empty() {
+        return None;
+    }
+    [speed, -speed]
+        .into_iter()
+        .map(|v| (v, guard.gap(&roll(&guard.leader, v, 0.0, GUARD_HORIZON))))
+        .filter(|&(v, g)| g > guard.now + 1e-5 && guard.keeps_clear([v, 0.0], 1.0))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(v, _)| [v, 0.0])
+}
+
 /// Whether robot `me`'s body is within [`GUARD_GAP`] of another's (touching it, or as good as).
 pub fn touches(me: &MoverBody<'_>, obstacles: &[Obstacle<'_>]) -> bool {
     let r = me.profile.body.circumradius() + GUARD_GAP;

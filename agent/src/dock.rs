@@ -777,6 +777,11 @@ pub struct GotoState {
     pub windowed: bool,
     /// The way round assemblies to the goal (see [`crate::way`]).
     pub way: WayState,
+    /// Ticks in a row the robot has stood still short of its goal.
+    pub still: u32,
+    /// Backing straight out of a wedge (see [`crate::avoid::unwedge`]): the speed along the
+    /// heading, and the ticks left.
+    pub unwedge: Option<(f64, u32)>,
 }
 
 /// Drives a free robot to `goal` (position only) around other bodies; zero once within `tol`.

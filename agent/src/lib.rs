@@ -269,7 +269,45 @@ impl Agent {
                 &obstacles,
             )
         });
-        avoid::guard_or_escape(u, &body.pose, &[body], &obstacles)
+        let u = avoid::guard_or_escape(u, &body.pose, &[body], &obstacles);
+        self.unwedged(u, goal, &body, &obstacles)
+    }
+
+    /// A robot on its way that has stood still for [`UNWEDGE_AFTER`] ticks short of its goal
+    /// drives straight out the way the gap to its neighbours opens, for up to
+    /// [`UNWEDGE_TICKS`] while the guard lets it ([`avoid::unwedge`]); `u` otherwise.
+    fn unwedged(
+        &mut self,
+        u: [f64; 2],
+        goal: Vec2,
+        body: &MoverBody<'_>,
+        obstacles: &[Obstacle<'_>],
+    ) -> [f64; 2] {
+        let short = (goal - body.pose.position()).norm() > GOTO_WITHIN;
+        if let Some((v, left)) = self.goto.unwedge {
+            let g = avoid::guard([v, 0.0], &body.pose, std::slice::from_ref(body), obstacles);
+            if left > 0 && g == [v, 0.0] && short {
+                self.goto.unwedge = Some((v, left - 1));
+                return g;
+            }
+            self.goto.unwedge = None;
+        }
+        self.goto.still = if u == [0.0, 0.0] && short {
+            self.goto.still + 1
+        } else {
+            0
+        };
+        if self.goto.still >= UNWEDGE_AFTER {
+            let speed = self.settings.dock.v_creep;
+            if let Some(w) =
+                avoid::unwedge(&body.pose, std::slice::from_ref(body), obstacles, speed)
+            {
+                self.goto.still = 0;
+                self.goto.unwedge = Some((w[0], UNWEDGE_TICKS));
+                return w;
+            }
+        }
+        u
     }
 
     /// The bodies that move with this robot (itself first, then the rest of its assembly) and
@@ -487,6 +525,13 @@ const BACK_OFF_REACH: f64 = 0.08;
 
 /// A `Goto` or `Clear` ends this near its goal, metres.
 const GOTO_WITHIN: f64 = 0.02;
+
+/// Ticks a robot on its way stands still short of its goal before it tries driving straight
+/// out of a wedge ([`Agent::unwedged`]).
+const UNWEDGE_AFTER: u32 = 100;
+
+/// Most ticks a robot drives straight out of a wedge (at creep speed, 4.5 cm).
+const UNWEDGE_TICKS: u32 = 100;
 
 /// Pure pursuit to `goal` (zero within `tol`), at least as fast as the dead band lets a wheel
 /// turn.
