@@ -23,6 +23,10 @@ use std::time::{Duration, Instant};
 /// past the 100 ms a command stays fresh).
 const SENT_KEPT: usize = 16;
 
+/// How many times the world sends its last pose frame again once the sequence is over (see
+/// [`WorldLoop::linger`]): with 1 % of datagrams lost, all of six are lost about once in 10¹².
+const OVER_RESENDS: usize = 5;
+
 /// What the world process reports when it stops.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WorldReport {
@@ -214,6 +218,9 @@ pub fn run_world_on(
             || w.coordinator_gone
                 .is_some_and(|t| t.elapsed() > cfg.startup_patience)
         {
+            if w.seen.over && cfg.clock == Clock::RealTime {
+                w.linger(tick, &inbox.frame, real_time.period)?;
+            }
             break;
         }
         if cfg.clock == Clock::RealTime {
@@ -353,6 +360,19 @@ impl<'a, 't, 'b> WorldLoop<'a, 't, 'b> {
     fn sample(&mut self, tick: u64) {
         self.trajectory.times.push(tick as f64 * self.s.dt());
         self.trajectory.poses.push(self.world.poses());
+    }
+
+    /// The sequence is over: the last tick's pose frame again, [`OVER_RESENDS`] times a period
+    /// apart, before the world ends. Each makes the coordinator send that tick's sights again,
+    /// the ones that tell every agent the run is over; an agent behind a lossy link that lost
+    /// the one sight took the silent world for one cut off by a partition, waited a minute for
+    /// it to come back and then left with a failure (one run of the 1 %-loss hosts test).
+    fn linger(&mut self, tick: u64, frame: &Message, period: Duration) -> Result<(), LoopError> {
+        for _ in 0..OVER_RESENDS {
+            std::thread::sleep(period);
+            self.ep.send(&self.frames, tick, frame)?;
+        }
+        Ok(())
     }
 
     /// Publishes the tick's pose frame, with which agents are alive now (and whose robots the
