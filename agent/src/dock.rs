@@ -588,10 +588,10 @@ fn approach_command(
     let entry = f.aim - f.travel_axis * f.entry_dist;
     let rejoin_point = f.aim - f.travel_axis * f.rejoin_dist;
     let target_point = if state.rejoin { rejoin_point } else { entry };
-    // Round the assemblies in the way, if any, by a planned path's farthest point in sight. A
-    // pushed pair too: it follows a path's corners slowly, but steered only round the first
-    // body in the way it pressed against an assembly between it and its slot for good (a tug in
-    // mesh36-seed1 with pilots, ten minutes).
+    // Every mover goes round the assemblies in the way, if any, by a planned path's farthest
+    // point in sight, a pushed pair too: it follows a path's corners slowly, but steered only
+    // round the first body in the way it pressed against an assembly between it and its slot
+    // for good (a tug in mesh36-seed1 with pilots, ten minutes).
     let via = way::next_point(
         &mut state.way,
         me.position(),
@@ -779,8 +779,8 @@ pub struct GotoState {
     pub way: WayState,
     /// Ticks in a row the robot has stood still short of its goal.
     pub still: u32,
-    /// Backing straight out of a wedge (see [`crate::avoid::unwedge`]): the speed along the
-    /// heading, and the ticks left.
+    /// Driving straight out of a wedge (see [`crate::avoid::unwedge`]): the speed along the
+    /// heading (ahead or back), and the ticks left.
     pub unwedge: Option<(f64, u32)>,
 }
 

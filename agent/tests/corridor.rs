@@ -5,11 +5,10 @@
 
 mod common;
 
-use common::free_tick;
+use common::{free_tick, noiseless_world};
 use puzzle_agent::dock::Phase;
 use puzzle_agent::{Agent, AgentSettings, View};
 use puzzle_shared::{ConnPair, Pose, RobotProfile, Task};
-use puzzle_world::{World, WorldConfig};
 
 #[test]
 fn a_mover_in_its_corridor_stands_still_for_a_robot_that_crossed_into_it() {
@@ -18,11 +17,7 @@ fn a_mover_in_its_corridor_stands_still_for_a_robot_that_crossed_into_it() {
     let partner = Pose::new(0.0, 0.0, 0.0);
     let start = Pose::new(-0.3, -0.05, 0.0);
     let profiles = vec![RobotProfile::non_pilot(); 2];
-    let config = WorldConfig {
-        noise: false,
-        ..WorldConfig::default()
-    };
-    let mut world = World::new(vec![start, partner], profiles.clone(), config);
+    let mut world = noiseless_world(vec![start, partner], &profiles);
     let mut agent = Agent::new(0, profiles[0].clone(), AgentSettings::default());
     let task = Task::Dock {
         pair: 0,

@@ -4,10 +4,9 @@
 
 mod common;
 
-use common::free_tick;
+use common::{free_tick, noiseless_world};
 use puzzle_agent::{Agent, AgentSettings, WAIT_WITHIN};
 use puzzle_shared::{Pose, RobotProfile, Task, wrap_angle};
-use puzzle_world::{World, WorldConfig};
 
 fn wait_from(start: Pose, approach: i8) -> (Pose, u32) {
     // The waiting pose, and the end of the line it waits behind: 0.2 m farther along the way
@@ -15,11 +14,7 @@ fn wait_from(start: Pose, approach: i8) -> (Pose, u32) {
     let at = Pose::new(0.0, 0.0, 0.3);
     let ahead = at.compose(&Pose::new(f64::from(approach) * 0.2, 0.0, 0.0));
     let profiles = vec![RobotProfile::non_pilot(); 2];
-    let config = WorldConfig {
-        noise: false,
-        ..WorldConfig::default()
-    };
-    let mut world = World::new(vec![start, ahead], profiles.clone(), config);
+    let mut world = noiseless_world(vec![start, ahead], &profiles);
     let mut agent = Agent::new(0, profiles[0].clone(), AgentSettings::default());
     let task = Task::Wait {
         goal: [at.x, at.y],

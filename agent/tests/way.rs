@@ -5,10 +5,9 @@
 
 mod common;
 
-use common::free_tick;
+use common::{free_tick, noiseless_world};
 use puzzle_agent::{Agent, AgentSettings};
 use puzzle_shared::{Pose, RobotProfile, Task};
-use puzzle_world::{World, WorldConfig};
 
 /// The U: a base along y at x = 0 from y = −0.2 to 0.2, arms along +x from both ends.
 fn u_shape() -> Vec<Pose> {
@@ -33,11 +32,7 @@ fn a_robot_in_the_pocket_of_a_u_goes_round_an_arm_to_a_point_behind_the_base() {
     let mut poses = vec![start];
     poses.extend(wall.iter().copied());
     let profiles = vec![RobotProfile::non_pilot(); poses.len()];
-    let config = WorldConfig {
-        noise: false,
-        ..WorldConfig::default()
-    };
-    let mut world = World::new(poses, profiles.clone(), config);
+    let mut world = noiseless_world(poses, &profiles);
     let mut agent = Agent::new(0, profiles[0].clone(), AgentSettings::default());
     let task = Task::Goto { goal };
     let mut collisions = 0;

@@ -6,10 +6,9 @@
 
 mod common;
 
-use common::free_tick;
+use common::{free_tick, noiseless_world};
 use puzzle_agent::{Agent, AgentSettings};
 use puzzle_shared::{Pose, RobotProfile, Task};
-use puzzle_world::{World, WorldConfig};
 
 #[test]
 fn a_robot_wedged_beside_a_pushed_pair_drives_out_and_reaches_its_goal() {
@@ -21,11 +20,7 @@ fn a_robot_wedged_beside_a_pushed_pair_drives_out_and_reaches_its_goal() {
     ];
     let mut profiles = vec![RobotProfile::non_pilot(); poses.len()];
     profiles[2] = RobotProfile::pilot();
-    let config = WorldConfig {
-        noise: false,
-        ..WorldConfig::default()
-    };
-    let mut world = World::new(poses, profiles.clone(), config);
+    let mut world = noiseless_world(poses, &profiles);
     let mut agent = Agent::new(0, profiles[0].clone(), AgentSettings::default());
     let goal = [0.272, 0.302];
     let task = Task::Clear { goal };

@@ -1,8 +1,9 @@
-//! What the closed-loop agent tests share: one tick of a free robot through the world.
+//! What the closed-loop agent tests share: a world without actuation noise, and one tick of a
+//! free robot through it.
 
 use puzzle_agent::{Agent, View};
 use puzzle_shared::{ConnPair, Pwm, RobotProfile, Task};
-use puzzle_world::World;
+use puzzle_world::{World, WorldConfig};
 
 /// One tick of robot 0, free, under `task` (every other body's wheels stopped): its agent's
 /// command from the world's poses and couplings, stepped through the world. Returns the tick's
@@ -29,4 +30,13 @@ pub fn free_tick(
     let mut pwm = vec![Pwm::default(); poses.len()];
     pwm[0] = Pwm { left, right };
     world.step(&pwm, 0.01).collisions.len()
+}
+
+/// A world of `poses` and `profiles` without actuation noise, so a test's run is exact.
+pub fn noiseless_world(poses: Vec<puzzle_shared::Pose>, profiles: &[RobotProfile]) -> World {
+    let config = WorldConfig {
+        noise: false,
+        ..WorldConfig::default()
+    };
+    World::new(poses, profiles.to_vec(), config)
 }
