@@ -212,6 +212,9 @@ pub struct DockState {
     pub windowed: bool,
     /// The way round assemblies to the corridor's entry (see [`crate::way`]).
     pub way: WayState,
+    /// How far the point the last approach tick steered for (the entry, the rejoin point or a
+    /// detour's corner) was, metres (zero outside the approach).
+    pub to_go: f64,
 }
 
 impl DockState {
@@ -232,6 +235,7 @@ impl DockState {
             last_v_sign: 1.0,
             windowed: false,
             way: WayState::default(),
+            to_go: 0.0,
         }
     }
 }
@@ -393,6 +397,7 @@ pub fn staged_command(
     let me = movers[0].pose;
     let profile = movers[0].profile;
     let dir = state.dir;
+    state.to_go = 0.0;
     let h = target.heading();
     let travel_axis = h * dir;
     let aim = aim_point(target, side_normal, travel_axis, profile, obstacles, params);
@@ -618,6 +623,7 @@ fn approach_command(
         return Err([v, w]);
     }
     let detour = waypoint(me.position(), via, movers, obstacles, params);
+    state.to_go = (detour - me.position()).norm();
     let pursuing = state.rejoin || detour != target_point;
     let heading_wanted = if pursuing {
         let to = detour - me.position();

@@ -451,7 +451,8 @@ impl Agent {
                 [0.0, 0.0]
             }
         };
-        let far = (d.target.position() - me.position()).norm() > DRIVE_FROM;
+        let far =
+            (d.target.position() - me.position()).norm() > DRIVE_FROM || state.to_go > DRIVE_TO_GO;
         let aimed = far && state.phase == Phase::Approach && u[0] != 0.0;
         match carried_gains(&movers) {
             // Far out and heading straight for where the law steers: both drive.
@@ -601,13 +602,20 @@ pub const CARRY_SPEED: f64 = 0.03;
 /// How fast a non-pilot that pushes a pilot may turn, rad/s (see [`CARRY_SPEED`]).
 pub const CARRY_TURN: f64 = 1.0;
 
-/// A carried pilot's pair farther than this from its goal pose (metres), heading within
-/// `DRIVE_AIM` (radians) of where the docking law steers, drives instead of being pushed: the
-/// non-pilot at its top speed straight ahead and the pilot just above its dead band, their
-/// speeds close enough (0.034 m/s apart) for the coupling's play. Neither can turn so (the
-/// pilot's slower wheel would drop into the dead band, the non-pilot's polygon allows no turn at
-/// top speed), so it aims first, pushed, and then drives.
+/// A carried pilot's pair farther than this from its goal pose (metres), or than
+/// [`DRIVE_TO_GO`] from the point its approach steers for, heading within `DRIVE_AIM` (radians)
+/// of where the docking law steers, drives instead of being pushed: the non-pilot at its top
+/// speed straight ahead and the pilot just above its dead band, their speeds close enough
+/// (0.034 m/s apart) for the coupling's play. Neither can turn so (the pilot's slower wheel
+/// would drop into the dead band, the non-pilot's polygon allows no turn at top speed), so it
+/// aims first, pushed, and then drives.
 pub const DRIVE_FROM: f64 = 0.2;
+/// A pushed pair's approach drives (see [`DRIVE_FROM`]) while the point it steers for (the
+/// corridor's entry, the rejoin point behind it, a detour's corner) is farther than this, metres,
+/// even within [`DRIVE_FROM`] of its goal pose: the rejoin point alone lies 0.23 m out along the
+/// lane, and pushed the whole way (1 cm/s) a unit's approaches round its slot took most of its
+/// 60-130 s docks, where a lone robot docks in 10 s.
+pub const DRIVE_TO_GO: f64 = 0.05;
 /// How closely a carried pilot's pair must head where the docking law steers before it drives
 /// (see [`DRIVE_FROM`]), radians: the law's approach turns at 4 rad/s per radian off, so the test
 /// is |ω| < 4 · `DRIVE_AIM`.

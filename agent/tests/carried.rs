@@ -161,8 +161,20 @@ fn a_pushed_pair_goes_round_an_assembly_between_it_and_its_slot() {
         (1..7).all(|k| coupled(&world, k, k + 1)),
         "the wall is one assembly"
     );
+    assert_docked_behind(&world, middle, me, docked_at, collisions);
+}
+
+/// The pusher `me` still holds its pilot, the pilot docked (at `docked_at`) with its front
+/// against `partner`'s back, flush and square, and nothing collided on the way.
+fn assert_docked_behind(
+    world: &World,
+    partner: usize,
+    me: usize,
+    docked_at: Option<usize>,
+    collisions: usize,
+) {
     assert!(
-        coupled(&world, PILOT, me),
+        coupled(world, PILOT, me),
         "the pusher still holds its pilot"
     );
     assert!(
@@ -170,10 +182,61 @@ fn a_pushed_pair_goes_round_an_assembly_between_it_and_its_slot() {
         "the pilot never docked in 300 s: pusher at {:?}",
         world.poses()[me]
     );
-    let at = world.poses()[middle].relative(&world.poses()[PILOT]);
+    let at = world.poses()[partner].relative(&world.poses()[PILOT]);
     assert!(
         (at.x + 0.05).abs() < 0.005 && at.y.abs() < 0.005 && at.theta.abs() < 0.05,
-        "the pilot docked at {at:?} from the middle robot, not behind it"
+        "the pilot docked at {at:?} from robot {partner}, not behind it"
     );
     assert_eq!(collisions, 0);
+}
+
+/// A pushed pair beside its lane, 13 cm from its goal pose: its approach steers for the
+/// corridor's entry 16 cm away and drives there (both robots rolling, a tick's move above
+/// what a push makes) though it is within `DRIVE_FROM` of its goal pose, then docks. Pushed
+/// the whole way at 1 cm/s, as before, a unit's approach round its slot took most of its
+/// dock.
+#[test]
+fn a_pushed_pair_near_its_slot_drives_to_its_corridor_and_docks() {
+    let pusher_at = Pose::new(-0.15, 0.12, 0.0);
+    let poses = vec![
+        pusher_at.compose(&Pose::new(0.05, 0.0, 0.0)),
+        Pose::new(0.0, 0.0, 0.0),
+        pusher_at,
+    ];
+    let mut profiles = vec![RobotProfile::non_pilot(); poses.len()];
+    profiles[PILOT] = RobotProfile::pilot();
+    let (anchor, me) = (1, 2);
+    let config = WorldConfig {
+        noise: false,
+        ..WorldConfig::default()
+    };
+    let mut world = World::new(poses, profiles.clone(), config);
+    let mut pusher = Agent::new(me, profiles[me].clone(), AgentSettings::default());
+    // The pilot's front meets the anchor's back: the pusher 10 cm behind the anchor.
+    let task = Task::Dock {
+        pair: 0,
+        partner: anchor,
+        my_point: 0,
+        partner_point: 5,
+        relative: Pose::new(-0.10, 0.0, 0.0),
+        approach: 1,
+    };
+    let goal = Pose::new(-0.10, 0.0, 0.0);
+    let last = std::cell::Cell::new(pusher_at);
+    let drove = std::cell::Cell::new(false);
+    let (docked_at, collisions) =
+        push(&mut world, &profiles, &mut pusher, &task, 30_000, |w, _| {
+            let now = w.poses()[me];
+            let step = now.distance(&last.replace(now));
+            // A push moves the pair at most CARRY_SPEED (0.3 mm a tick); driving, about 1 mm.
+            if now.distance(&goal) < puzzle_agent::DRIVE_FROM && step > 2.0 * CARRY_SPEED * 0.01 {
+                drove.set(true);
+            }
+            coupled(w, PILOT, anchor)
+        });
+    assert!(
+        drove.get(),
+        "the pair never drove within DRIVE_FROM of its goal pose"
+    );
+    assert_docked_behind(&world, anchor, me, docked_at, collisions);
 }
