@@ -275,6 +275,31 @@ pub fn unwedge(
         .map(|(v, _)| [v, 0.0])
 }
 
+/// The bodies of `obstacles` within `gap` of any of the bodies `movers` (indices, scenario
+/// order).
+pub fn bodies_within(movers: &[MoverBody<'_>], obstacles: &[Obstacle<'_>], gap: f64) -> Vec<usize> {
+    let mine: Vec<(Pose, f64, Vec<Vec2>)> = movers
+        .iter()
+        .map(|m| {
+            let r = m.profile.body.circumradius();
+            (m.pose, r, m.profile.body.outline_world(&m.pose))
+        })
+        .collect();
+    obstacles
+        .iter()
+        .filter(|o| {
+            mine.iter().any(|(p, r, outline)| {
+                o.pose.distance(p) < r + o.radius + gap
+                    && puzzle_shared::geometry::polygon_distance(
+                        outline,
+                        &o.profile.body.outline_world(&o.pose),
+                    ) < gap
+            })
+        })
+        .map(|o| o.index)
+        .collect()
+}
+
 /// Whether robot `me`'s body is within [`GUARD_GAP`] of another's (touching it, or as good as).
 pub fn touches(me: &MoverBody<'_>, obstacles: &[Obstacle<'_>]) -> bool {
     let r = me.profile.body.circumradius() + GUARD_GAP;

@@ -215,6 +215,9 @@ pub struct DockState {
     /// How far the point the last approach tick steered for (the entry, the rejoin point or a
     /// detour's corner) was, metres (zero outside the approach).
     pub to_go: f64,
+    /// Approach ticks the contact guard has held the mover's command back since it last let a
+    /// command through as it was (see `Agent`'s report of the bodies in the way).
+    pub guard_held: u32,
 }
 
 impl DockState {
@@ -236,6 +239,7 @@ impl DockState {
             windowed: false,
             way: WayState::default(),
             to_go: 0.0,
+            guard_held: 0,
         }
     }
 }

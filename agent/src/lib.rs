@@ -143,7 +143,8 @@ impl Agent {
         }
     }
 
-    /// Robots that block both corridors of the current docking task (empty when not blocked).
+    /// Robots that block both corridors of the current docking task, or hold a moving
+    /// assembly's approach back (see [`GUARD_HELD_REPORT`]); empty when not blocked.
     pub fn blocked_by(&self) -> &[usize] {
         &self.blocked_by
     }
@@ -437,20 +438,37 @@ impl Agent {
         // partner's assembly), but not past a robot that came into the corridor since, another
         // mover crossing it on its way: for such a one the mover stands still.
         let u = if state.phase == Phase::Approach {
-            avoid::guard(u, &steered[0].pose, &movers, &obstacles)
+            let g = avoid::guard(u, &steered[0].pose, &movers, &obstacles);
+            if g != u {
+                state.guard_held += 1;
+            } else if u != [0.0, 0.0] {
+                state.guard_held = 0;
+            }
+            g
         } else {
-            let (assembly, _) = view.groups();
-            let strangers: Vec<Obstacle<'_>> = obstacles
-                .iter()
-                .filter(|o| assembly[o.index] != assembly[d.partner])
-                .copied()
-                .collect();
+            let strangers = strangers_to(d.partner, &obstacles, view);
             if avoid::guard(u, &steered[0].pose, &movers, &strangers) == u {
                 u
             } else {
                 [0.0, 0.0]
             }
         };
+        // An assembly the guard has held back on its way for GUARD_HELD_REPORT ticks names the
+        // bodies in its way as blocking it, as for a blocked corridor, so that the coordinator
+        // moves them: an idle unit parked across its way (which holds still until told to
+        // move) held a unit behind it backing out and pressing in again for minutes
+        // (mesh36-seed3 with pilots, the unit beside the root). A lone robot steers round
+        // bodies by the dynamic window instead.
+        if movers.len() > 1 && state.guard_held >= GUARD_HELD_REPORT {
+            state.guard_held = 0;
+            let strangers = strangers_to(d.partner, &obstacles, view);
+            let in_the_way = avoid::bodies_within(&movers, &strangers, IN_THE_WAY_GAP);
+            if !in_the_way.is_empty() {
+                self.dock = None;
+                self.blocked_by = in_the_way;
+                return [0.0, 0.0];
+            }
+        }
         let far =
             (d.target.position() - me.position()).norm() > DRIVE_FROM || state.to_go > DRIVE_TO_GO;
         let aimed = far && state.phase == Phase::Approach && u[0] != 0.0;
@@ -620,6 +638,26 @@ pub const DRIVE_TO_GO: f64 = 0.05;
 /// (see [`DRIVE_FROM`]), radians: the law's approach turns at 4 rad/s per radian off, so the test
 /// is |ω| < 4 · `DRIVE_AIM`.
 pub const DRIVE_AIM: f64 = 0.05;
+
+/// The bodies of `obstacles` outside `partner`'s assembly.
+fn strangers_to<'a>(
+    partner: usize,
+    obstacles: &[Obstacle<'a>],
+    view: &View<'_>,
+) -> Vec<Obstacle<'a>> {
+    let (assembly, _) = view.groups();
+    obstacles
+        .iter()
+        .filter(|o| assembly[o.index] != assembly[partner])
+        .copied()
+        .collect()
+}
+
+/// Approach ticks a moving assembly's command may be held back by the contact guard before
+/// it reports the bodies in its way as blocking it (2 s of the law's tries).
+pub const GUARD_HELD_REPORT: u32 = 200;
+/// A body nearer than this to a held-back assembly (metres, body to body) is in its way.
+const IN_THE_WAY_GAP: f64 = 0.02;
 
 /// A robot on its way to a `Wait` pose stops this near it, metres: a queue's place moves up a
 /// few millimetres a tick behind the mover ahead, and chasing each step would never stop.

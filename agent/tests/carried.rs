@@ -84,6 +84,26 @@ fn push(
     (None, collisions)
 }
 
+/// A world without actuation noise of `poses`, the robots in `pilots` pilots and the others
+/// non-pilots, and the agent of the pusher `me`.
+fn pushed_world(
+    poses: Vec<Pose>,
+    pilots: &[usize],
+    me: usize,
+) -> (World, Vec<RobotProfile>, Agent) {
+    let mut profiles = vec![RobotProfile::non_pilot(); poses.len()];
+    for &p in pilots {
+        profiles[p] = RobotProfile::pilot();
+    }
+    let config = WorldConfig {
+        noise: false,
+        ..WorldConfig::default()
+    };
+    let world = World::new(poses, profiles.clone(), config);
+    let pusher = Agent::new(me, profiles[me].clone(), AgentSettings::default());
+    (world, profiles, pusher)
+}
+
 fn coupled(world: &World, a: usize, b: usize) -> bool {
     world
         .couplings()
@@ -134,16 +154,9 @@ fn a_pushed_pair_goes_round_an_assembly_between_it_and_its_slot() {
     let mut poses = vec![pusher_at.compose(&Pose::new(0.05, 0.0, 0.0))];
     poses.extend((-3..=3).map(|k| Pose::new(0.0, 0.05 * f64::from(k), 0.0)));
     poses.push(pusher_at);
-    let mut profiles = vec![RobotProfile::non_pilot(); poses.len()];
-    profiles[PILOT] = RobotProfile::pilot();
     let me = poses.len() - 1;
-    let config = WorldConfig {
-        noise: false,
-        ..WorldConfig::default()
-    };
-    let mut world = World::new(poses, profiles.clone(), config);
+    let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT], me);
     let middle = 4;
-    let mut pusher = Agent::new(me, profiles[me].clone(), AgentSettings::default());
     // The pilot's front meets the middle robot's back: pusher 10 cm behind it, arriving forward.
     let task = Task::Dock {
         pair: 0,
@@ -203,15 +216,8 @@ fn a_pushed_pair_near_its_slot_drives_to_its_corridor_and_docks() {
         Pose::new(0.0, 0.0, 0.0),
         pusher_at,
     ];
-    let mut profiles = vec![RobotProfile::non_pilot(); poses.len()];
-    profiles[PILOT] = RobotProfile::pilot();
     let (anchor, me) = (1, 2);
-    let config = WorldConfig {
-        noise: false,
-        ..WorldConfig::default()
-    };
-    let mut world = World::new(poses, profiles.clone(), config);
-    let mut pusher = Agent::new(me, profiles[me].clone(), AgentSettings::default());
+    let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT], me);
     // The pilot's front meets the anchor's back: the pusher 10 cm behind the anchor.
     let task = Task::Dock {
         pair: 0,
@@ -239,4 +245,53 @@ fn a_pushed_pair_near_its_slot_drives_to_its_corridor_and_docks() {
         "the pair never drove within DRIVE_FROM of its goal pose"
     );
     assert_docked_behind(&world, anchor, me, docked_at, collisions);
+}
+
+/// A unit (a pilot and the non-pilot pushing it) whose way to its slot beside the root is
+/// crossed by another unit waiting for its turn, 1 cm off: mesh36-seed3 with pilots, where
+/// the contact guard held the pushed pair back and it backed out and pressed in again until
+/// its pair stalled, again and again, while the idle unit never moved (it holds still until
+/// told to). Held back for 2 s of tries, the pusher names the waiting unit's robots as
+/// blocking it (so that the coordinator moves them, as for a blocked corridor), and stops.
+#[test]
+fn a_pushed_pair_held_back_by_a_waiting_unit_names_it_as_blocking() {
+    let poses = vec![
+        Pose::new(-0.1802, -0.2524, 1.8439),
+        Pose::new(-0.2178, 0.0502, 1.9459),
+        Pose::new(-0.1026, -0.3092, -1.2489),
+        Pose::new(-0.1185, -0.2618, -1.2489),
+        Pose::new(-0.1667, -0.3005, 1.8439),
+    ];
+    let (root, me) = (1, 4);
+    let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT, 1, 2], me);
+    // The pilot's side meets the root's: the pusher behind and beside the root.
+    let task = Task::Dock {
+        pair: 0,
+        partner: root,
+        my_point: 7,
+        partner_point: 2,
+        relative: Pose::new(-0.05, 0.05, 0.0),
+        approach: 1,
+    };
+    let (named_at, collisions) = push(&mut world, &profiles, &mut pusher, &task, 6000, |_, a| {
+        !a.blocked_by().is_empty()
+    });
+    assert!(
+        named_at.is_some(),
+        "the pusher never named what holds it back in 60 s: at {:?}",
+        world.poses()[me]
+    );
+    let mut named = pusher.blocked_by().to_vec();
+    named.sort_unstable();
+    assert_eq!(
+        named,
+        vec![2, 3],
+        "the waiting unit's robots, and only they"
+    );
+    assert!(coupled(&world, 2, 3), "the waiting unit is one assembly");
+    assert!(
+        coupled(&world, PILOT, me),
+        "the pusher still holds its pilot"
+    );
+    assert_eq!(collisions, 0);
 }
