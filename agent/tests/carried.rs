@@ -3,10 +3,13 @@
 //! handling of a pushed pair (the pusher's command made feasible, the pilot's wheels still),
 //! the §V wheel mapping and the world's skid-steer motion of the rigid pair.
 
+mod common;
+
+use common::noiseless_world;
 use puzzle_agent::dock::Phase;
 use puzzle_agent::{Agent, AgentSettings, CARRY_SPEED, View};
 use puzzle_shared::{ConnPair, Pose, Pwm, RobotProfile, Task};
-use puzzle_world::{World, WorldConfig};
+use puzzle_world::World;
 
 /// The pilot being carried, the anchor's assembly (a pilot and three non-pilots), a robot
 /// standing by and the pusher: mesh16-seed15 with pilots (one pilot in eight, seed 15) where
@@ -95,11 +98,7 @@ fn pushed_world(
     for &p in pilots {
         profiles[p] = RobotProfile::pilot();
     }
-    let config = WorldConfig {
-        noise: false,
-        ..WorldConfig::default()
-    };
-    let world = World::new(poses, profiles.clone(), config);
+    let world = noiseless_world(poses, &profiles);
     let pusher = Agent::new(me, profiles[me].clone(), AgentSettings::default());
     (world, profiles, pusher)
 }
@@ -114,11 +113,7 @@ fn coupled(world: &World, a: usize, b: usize) -> bool {
 #[test]
 fn a_pushed_pair_whose_way_grazes_a_body_reaches_its_docking_axis() {
     let (poses, profiles) = start();
-    let config = WorldConfig {
-        noise: false,
-        ..WorldConfig::default()
-    };
-    let mut world = World::new(poses, profiles.clone(), config);
+    let mut world = noiseless_world(poses, &profiles);
     let mut pusher = Agent::new(PUSHER, profiles[PUSHER].clone(), AgentSettings::default());
     let task = Task::Dock {
         pair: 0,

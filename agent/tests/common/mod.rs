@@ -7,7 +7,8 @@ use puzzle_world::{World, WorldConfig};
 
 /// One tick of robot 0, free, under `task` (every other body's wheels stopped): its agent's
 /// command from the world's poses and couplings, stepped through the world. Returns the tick's
-/// collisions.
+/// collisions. (`carried.rs` steps a pushed pair its own way and never calls it.)
+#[allow(dead_code)]
 pub fn free_tick(
     agent: &mut Agent,
     task: &Task,
