@@ -1,0 +1,384 @@
+//! The physical world for terrain: PuzzleBots as rigid bodies on wheels in a rigid-body engine
+//! (rapier3d), couplings as joints that break beyond a holding limit, platforms and gaps as
+//! static blocks.
+//!
+//! Where the kinematic world (`puzzle-world`) follows rules for support, steps and tipping, here
+//! the engine decides them: a wheel over a gap bears nothing because nothing is under it, a step
+//! stops a caster because its face pushes back, an assembly tips because its weight acts beyond
+//! its contacts. What this crate decides is the robot (its bodies, wheels, masses and motors,
+//! [`robot`]) and when a coupling breaks ([`PhysicsConfig::hold_moment_nm`]).
+//!
+//! Pure and deterministic: no threads, no clocks; the same inputs and the same fixed step give
+//! the same poses bit for bit on one machine.
+
+pub mod robot;
+
+use puzzle_shared::goal::coincident_points;
+use puzzle_shared::{Pose, Pwm, RobotProfile, Terrain};
+use rapier3d::prelude::*;
+use robot::{Robot, RobotBuild};
+
+/// Unknown physical parameters: the ones the paper does not give. Each default says where it
+/// comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhysicsConfig {
+    /// Bending and twisting moment one connection pair (a knob in its hole) holds before the
+    /// coupling breaks, N·m. Fitted to one point of Fig. 7 (docs/gap-experiment.md).
+    pub hold_moment_nm: f64,
+    /// Pulling force one connection pair holds, newtons.
+    pub hold_force_n: f64,
+    /// Wheel–ground friction coefficient (rubber tyre on a printed or wooden platform: 0.9).
+    pub wheel_friction: f64,
+    /// Caster–ground friction coefficient: a ball caster rolls every way, so its contact carries
+    /// almost no tangential force (0.02).
+    pub caster_friction: f64,
+    /// Body–ground friction coefficient (printed plastic on a platform: 0.3).
+    pub body_friction: f64,
+    /// Stall torque of a non-pilot's drive motor at full PWM, at the wheel, N·m (0.04: a micro
+    /// gear motor of the size that fits the 5 cm body). A pilot's calibrated k_v is four times a
+    /// non-pilot's (§VI-A) with the same electronics, so its gearing gives a quarter of this.
+    pub stall_torque_nm: f64,
+    /// Platforms and gaps; without platforms a floor without end at height 0.
+    pub terrain: Terrain,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        Self {
+            hold_moment_nm: 0.03,
+            hold_force_n: 5.0,
+            wheel_friction: 0.9,
+            caster_friction: 0.02,
+            body_friction: 0.3,
+            stall_torque_nm: 0.04,
+            terrain: Terrain::default(),
+        }
+    }
+}
+
+/// A coupling between two robots: a fixed joint at their shared side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Joint {
+    /// The two robots, a < b.
+    pub bodies: (usize, usize),
+    /// Connection pairs the coupling holds by (1 or 2).
+    pub pairs: usize,
+    handle: ImpulseJointHandle,
+    /// The shared side's midpoint in a's frame, metres.
+    anchor: [f64; 3],
+    /// The coupling's load as a fraction of what it holds, averaged over [`LOAD_TIME_S`].
+    pub load: f64,
+}
+
+/// What happened in one step.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PhysicsEvents {
+    /// Couplings (their robots) that broke this step.
+    pub broken: Vec<(usize, usize)>,
+    /// Robots that fell this step.
+    pub fallen: Vec<usize>,
+}
+
+/// Time over which a coupling's load is averaged before it is held against its limit, seconds:
+/// a knob in a printed hole gives way under a load that lasts, not under the millisecond peak of
+/// a wheel landing on a platform (which a rigid engine contact makes far sharper than it is).
+pub const LOAD_TIME_S: f64 = 0.02;
+
+/// Depth below the lowest platform top at which a robot counts as fallen, metres: it has
+/// dropped into the gap, not just sagged on its couplings.
+const FALL_DEPTH_M: f64 = 0.02;
+/// Depth of the floor under every gap, metres: something for fallen robots to lie on.
+const PIT_DEPTH_M: f64 = 0.2;
+
+/// The physical world.
+pub struct PhysicsWorld {
+    config: PhysicsConfig,
+    world: rapier3d::pipeline::PhysicsWorld,
+    robots: Vec<Robot>,
+    joints: Vec<Joint>,
+    fallen: Vec<bool>,
+    breaks: u64,
+    steps: u64,
+}
+
+impl std::fmt::Debug for PhysicsWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PhysicsWorld")
+            .field("robots", &self.robots.len())
+            .field("joints", &self.joints)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PhysicsWorld {
+    /// A world of robots at `poses` (each on the ground under it), one profile each, at rest
+    /// and uncoupled.
+    ///
+    /// # Panics
+    ///
+    /// If `poses` and `profiles` differ in length.
+    pub fn new(poses: &[Pose], profiles: &[RobotProfile], config: PhysicsConfig) -> Self {
+        assert_eq!(poses.len(), profiles.len(), "one profile per robot");
+        let mut world = rapier3d::pipeline::PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -9.81);
+        // Lengths here are millimetres to centimetres: the engine's tolerances scale with it.
+        world.integration_parameters.length_unit = 0.02;
+        world.integration_parameters.num_solver_iterations = 8;
+        add_terrain(&mut world, &config.terrain);
+        let low = lowest_top(&config.terrain);
+        let robots = poses
+            .iter()
+            .zip(profiles)
+            .map(|(pose, profile)| {
+                let ground = ground_height(&config.terrain, pose).unwrap_or(low);
+                RobotBuild {
+                    profile,
+                    pose: *pose,
+                    ground,
+                    config: &config,
+                }
+                .insert(&mut world)
+            })
+            .collect();
+        Self {
+            fallen: vec![false; poses.len()],
+            config,
+            world,
+            robots,
+            joints: Vec::new(),
+            breaks: 0,
+            steps: 0,
+        }
+    }
+
+    /// Couples every two robots whose connection points meet (within 2 mm, facing) with one
+    /// joint each, holding by as many pairs as meet. Returns the number of joints made.
+    pub fn couple_touching(&mut self) -> usize {
+        let poses = self.poses();
+        let mut made = 0;
+        for a in 0..poses.len() {
+            for b in a + 1..poses.len() {
+                if self.joints.iter().any(|j| j.bodies == (a, b)) {
+                    continue;
+                }
+                let body = &self.robots[a].profile.body;
+                let pairs = coincident_points(body, &poses[a], &poses[b], 0.002).len();
+                if pairs > 0 {
+                    self.couple(a, b, pairs);
+                    made += 1;
+                }
+            }
+        }
+        made
+    }
+
+    /// Couples robots `a` and `b` rigidly where they stand now, holding by `pairs` connection
+    /// pairs.
+    pub fn couple(&mut self, a: usize, b: usize, pairs: usize) {
+        let (a, b) = (a.min(b), a.max(b));
+        let (ha, hb) = (self.robots[a].chassis, self.robots[b].chassis);
+        let pa = *self.world.bodies[ha].position();
+        let pb = *self.world.bodies[hb].position();
+        // The joint's frame sits halfway between the two centres, level with a's frame.
+        let mid = (pa.translation + pb.translation) * 0.5;
+        let world_frame = Pose3::from_parts(mid, pa.rotation);
+        let frame1 = pa.inverse() * world_frame;
+        let t = frame1.translation;
+        let joint = FixedJointBuilder::new()
+            .local_frame1(frame1)
+            .local_frame2(pb.inverse() * world_frame)
+            .contacts_enabled(false);
+        let handle = self.world.insert_impulse_joint(ha, hb, joint);
+        self.joints.push(Joint {
+            bodies: (a, b),
+            pairs,
+            handle,
+            anchor: [f64::from(t.x), f64::from(t.y), f64::from(t.z)],
+            load: 0.0,
+        });
+    }
+
+    /// Advances the world by `dt` seconds with one wheel command per robot (§V PWM counts).
+    pub fn step(&mut self, pwm: &[Pwm], dt: f64) -> PhysicsEvents {
+        for (k, robot) in self.robots.iter_mut().enumerate() {
+            let cmd = pwm.get(k).copied().unwrap_or_default();
+            robot.drive(&mut self.world, cmd, self.config.stall_torque_nm);
+        }
+        self.world.integration_parameters.dt = dt as f32;
+        self.world.step();
+        self.steps += 1;
+        let mut events = PhysicsEvents::default();
+        self.break_overloaded(dt, &mut events);
+        let floor = lowest_top(&self.config.terrain) - FALL_DEPTH_M;
+        for k in 0..self.robots.len() {
+            if !self.fallen[k] && self.height(k) < floor {
+                self.fallen[k] = true;
+                events.fallen.push(k);
+            }
+        }
+        events
+    }
+
+    /// Removes every joint whose moment or force last step exceeded what its pairs hold.
+    fn break_overloaded(&mut self, dt: f64, events: &mut PhysicsEvents) {
+        let (moment, force) = (self.config.hold_moment_nm, self.config.hold_force_n);
+        let world = &mut self.world;
+        let mut broken = Vec::new();
+        // The engine solves in substeps and keeps each joint's impulses of the last one, in the
+        // joint's frame (body a's axes) with the moment about a's centre.
+        let substep = dt / world.integration_parameters.num_solver_iterations as f64;
+        self.joints.retain_mut(|j| {
+            let Some(joint) = world.impulse_joints.get(j.handle) else {
+                return false;
+            };
+            let i = joint.impulses.map(|x| f64::from(x) / substep);
+            let f = [i[0], i[1], i[2]];
+            // The moment about the shared side, where the knobs hold: M − t × F.
+            let t = j.anchor;
+            let m = [
+                i[3] - (t[1] * f[2] - t[2] * f[1]),
+                i[4] - (t[2] * f[0] - t[0] * f[2]),
+                i[5] - (t[0] * f[1] - t[1] * f[0]),
+            ];
+            let lin = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+            let ang = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+            let pairs = j.pairs as f64;
+            let ratio = (ang / (moment * pairs)).max(lin / (force * pairs));
+            j.load += (ratio - j.load) * (dt / LOAD_TIME_S).min(1.0);
+            let holds = j.load <= 1.0;
+            if !holds {
+                broken.push(*j);
+            }
+            holds
+        });
+        for j in broken {
+            world.remove_impulse_joint(j.handle);
+            events.broken.push(j.bodies);
+            self.breaks += 1;
+        }
+    }
+
+    /// Every robot's planar pose: its chassis centre's x, y and the heading of its forward axis.
+    pub fn poses(&self) -> Vec<Pose> {
+        (0..self.robots.len()).map(|k| self.pose(k)).collect()
+    }
+
+    /// Robot `k`'s planar pose.
+    pub fn pose(&self, k: usize) -> Pose {
+        let p = self.world.bodies[self.robots[k].chassis].position();
+        let fwd = p.rotation * Vector::X;
+        Pose::new(
+            f64::from(p.translation.x),
+            f64::from(p.translation.y),
+            f64::from(fwd.y).atan2(f64::from(fwd.x)),
+        )
+    }
+
+    /// Height of robot `k`'s lowest ground contact (wheel or caster bottom) above the reference
+    /// level, metres, with the chassis taken as level.
+    pub fn height(&self, k: usize) -> f64 {
+        let z = self.world.bodies[self.robots[k].chassis].translation().z;
+        f64::from(z) - self.robots[k].centre_height
+    }
+
+    /// Robot `k`'s forward speed along its heading, m/s.
+    pub fn speed(&self, k: usize) -> f64 {
+        let b = &self.world.bodies[self.robots[k].chassis];
+        f64::from(b.linvel().dot(b.rotation() * Vector::X))
+    }
+
+    /// Which robots have fallen into a gap.
+    pub fn fallen(&self) -> &[bool] {
+        &self.fallen
+    }
+
+    /// The platform robot `k` stands on: every ground contact over it and the robot at its
+    /// height (within 3 mm); `None` when fallen, hanging or between platforms.
+    pub fn standing_on(&self, k: usize) -> Option<usize> {
+        if self.fallen[k] || self.config.terrain.is_flat() {
+            return None;
+        }
+        let pose = self.pose(k);
+        let points: Vec<_> = self.robots[k]
+            .footprint
+            .iter()
+            .map(|&o| pose.transform_point(o))
+            .collect();
+        let on = self.config.terrain.platform_under_all(&points)?;
+        let top = self.config.terrain.platforms[on].height;
+        ((self.height(k) - top).abs() < 0.003).then_some(on)
+    }
+
+    /// The couplings that hold now.
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+
+    /// Couplings broken since the world was made.
+    pub fn breaks(&self) -> u64 {
+        self.breaks
+    }
+
+    /// Sets robot `k`'s motor gains (left, right): each wheel's duty is scaled by its gain, the
+    /// spread between real motors of one type.
+    pub fn set_motor_gains(&mut self, k: usize, gains: [f64; 2]) {
+        self.robots[k].gains = gains;
+    }
+}
+
+/// Collision groups: terrain, chassis, wheels and casters.
+pub(crate) const TERRAIN: Group = Group::GROUP_1;
+/// See [`TERRAIN`].
+pub(crate) const CHASSIS: Group = Group::GROUP_2;
+/// See [`TERRAIN`].
+pub(crate) const WHEELS: Group = Group::GROUP_3;
+
+/// Each platform a fixed block with its top at the platform's height; a flat terrain one floor
+/// without end; under gaps a pit floor [`PIT_DEPTH_M`] down.
+fn add_terrain(world: &mut rapier3d::pipeline::PhysicsWorld, terrain: &Terrain) {
+    let groups = InteractionGroups::new(TERRAIN, CHASSIS | WHEELS, InteractionTestMode::And);
+    let mut block = |x: [f64; 2], y: [f64; 2], top: f64, depth: f64| {
+        let half = Vector::new(
+            ((x[1] - x[0]) / 2.0) as f32,
+            ((y[1] - y[0]) / 2.0) as f32,
+            (depth / 2.0) as f32,
+        );
+        let centre = Vector::new(
+            ((x[0] + x[1]) / 2.0) as f32,
+            ((y[0] + y[1]) / 2.0) as f32,
+            (top - depth / 2.0) as f32,
+        );
+        let body = world.insert_body(RigidBodyBuilder::fixed().translation(centre));
+        let collider = ColliderBuilder::cuboid(half.x, half.y, half.z)
+            .friction(1.0)
+            .collision_groups(groups);
+        world.insert_collider(collider, Some(body));
+    };
+    if terrain.is_flat() {
+        block([-50.0, 50.0], [-50.0, 50.0], 0.0, 0.1);
+        return;
+    }
+    for p in &terrain.platforms {
+        block(p.x, p.y, p.height, 0.1);
+    }
+    let low = lowest_top(terrain);
+    block([-50.0, 50.0], [-50.0, 50.0], low - PIT_DEPTH_M, 0.1);
+}
+
+/// The lowest platform top (0 for a flat floor).
+fn lowest_top(terrain: &Terrain) -> f64 {
+    terrain
+        .platforms
+        .iter()
+        .map(|p| p.height)
+        .reduce(f64::min)
+        .unwrap_or(0.0)
+}
+
+/// Height of the ground under a robot's centre; `None` over a gap.
+fn ground_height(terrain: &Terrain, pose: &Pose) -> Option<f64> {
+    terrain.height_at(pose.position())
+}
+
+#[cfg(test)]
+mod tests;
