@@ -202,9 +202,17 @@ pub struct FormationArgs {
 
 #[derive(Args, Debug)]
 pub struct GapArgs {
-    /// Seeded trials per configuration and gap.
-    #[arg(long, default_value_t = 3)]
-    pub trials: u32,
+    /// Seeded trials per configuration and gap (3; 5 with --physics, as the paper).
+    #[arg(long)]
+    pub trials: Option<u32>,
+    /// Run in the physical world (rigid bodies on wheels, breakable couplings); each trial's
+    /// maximum gap is found by bisection over the gaps.
+    #[arg(long)]
+    pub physics: bool,
+    /// With --physics: the moment one connection pair holds before its coupling breaks, N·m
+    /// (the value fitted in docs/gap-experiment.md when not given).
+    #[arg(long)]
+    pub hold_moment: Option<f64>,
     /// Seed of the sweep (every trial's noise seed derives from it).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

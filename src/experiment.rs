@@ -12,11 +12,14 @@
 //! Everything here is a function of its inputs; the command writes the files.
 
 use puzzle_agent::pwm::{PwmWeights, map_to_pwm};
+use puzzle_physics::PhysicsConfig;
 use puzzle_shared::goal::{Goal, GoalLayout};
 use puzzle_shared::{Platform, Pose, RobotKind, RobotProfile, Terrain};
 use puzzle_world::{Pwm, World, WorldConfig};
 use serde::Serialize;
 use std::fmt::Write as _;
+
+mod physical;
 
 /// Layout of the assembly.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -70,6 +73,11 @@ pub struct Sweep {
     pub step_height: f64,
     /// Heading of the assembly off the gap's normal, radians (the paper: 20°).
     pub heading: f64,
+    /// Run in the physical world with these parameters (`None`: the kinematic world).
+    pub physics: Option<PhysicsConfig>,
+    /// Find each trial's maximum gap by bisection over [`Self::gaps`] instead of trying every
+    /// gap (a configuration that crosses a gap is taken to cross every smaller one).
+    pub bisect: bool,
 }
 
 impl Default for Sweep {
@@ -85,6 +93,8 @@ impl Default for Sweep {
             seed: 1,
             step_height: 0.006,
             heading: 20f64.to_radians(),
+            physics: None,
+            bisect: false,
         }
     }
 }
@@ -162,57 +172,22 @@ const RATE_HZ: f64 = 100.0;
 /// Commanded speed of every robot, m/s.
 const SPEED: f64 = 0.1;
 
-/// Runs one trial of `config` across a gap of `gap` metres.
+/// Runs one trial of `config` across a gap of `gap` metres: in the physical world when the
+/// sweep has one ([`Sweep::physics`]), otherwise in the kinematic world.
 pub fn trial(config: Config, gap: f64, trial: u32, seed: u64, sweep: &Sweep) -> Option<Trial> {
+    if let Some(physics) = &sweep.physics {
+        return physical::trial(config, gap, trial, seed, sweep, physics);
+    }
     let kinds = config.kinds()?;
-    let (rows, cols) = config.shape();
-    let body = RobotProfile::non_pilot().body;
-    let side = body.side;
-    let goal = Goal::generate(&GoalLayout::Mesh { rows, cols }, side);
-    // The assembly turned by the heading, its front-most corner 3 cm before the edge at x = 0.
-    let turn = Pose::new(0.0, 0.0, sweep.heading);
-    let turned: Vec<Pose> = goal.poses.iter().map(|p| turn.compose(p)).collect();
-    let front = turned
-        .iter()
-        .flat_map(|p| body.outline_world(p))
-        .map(|q| q.x)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let mid_y = turned.iter().map(|p| p.y).sum::<f64>() / turned.len() as f64;
-    let starts: Vec<Pose> = turned
-        .iter()
-        .map(|p| Pose::new(p.x - front - 0.03, p.y - mid_y, p.theta))
-        .collect();
-    let profiles: Vec<RobotProfile> = kinds.iter().map(|&k| RobotProfile::for_kind(k)).collect();
-    let terrain = Terrain {
-        platforms: vec![
-            Platform {
-                x: [-3.0, 0.0],
-                y: [-3.0, 3.0],
-                height: 0.0,
-            },
-            Platform {
-                x: [gap, 3.0],
-                y: [-3.0, 3.0],
-                height: sweep.step_height,
-            },
-        ],
-    };
+    let (starts, profiles) = starts(config, &kinds, sweep);
     let config_w = WorldConfig {
         seed,
-        terrain,
+        terrain: gap_terrain(gap, sweep),
         ..WorldConfig::default()
     };
     let mut world = World::new(starts, profiles.clone(), config_w);
-    let pwm: Vec<Pwm> = profiles
-        .iter()
-        .map(|p| {
-            let (left, right) = map_to_pwm(p, SPEED, 0.0, PwmWeights::for_profile(p));
-            Pwm { left, right }
-        })
-        .collect();
-    // Long enough for the rear to reach the far side at half the commanded speed.
-    let distance = (config.length(side) + gap + 0.1) / sweep.heading.cos();
-    let max_ticks = ((distance / (SPEED / 2.0) + 5.0) * RATE_HZ) as u64;
+    let pwm = straight_pwm(&profiles);
+    let max_ticks = max_ticks(config, gap, sweep, RATE_HZ);
     let far = 1;
     let mut stuck_ticks = 0;
     let mut tick = 0;
@@ -239,12 +214,6 @@ pub fn trial(config: Config, gap: f64, trial: u32, seed: u64, sweep: &Sweep) -> 
     }
     let stats = world.stats();
     Some(Trial {
-        layout: config.layout,
-        robots: config.robots,
-        pilots: config.pilots,
-        gap_mm: (gap * 1e4).round() / 10.0,
-        trial,
-        seed,
         crossed: (0..config.robots)
             .filter(|&k| world.standing_on(k) == Some(far))
             .count(),
@@ -252,7 +221,86 @@ pub fn trial(config: Config, gap: f64, trial: u32, seed: u64, sweep: &Sweep) -> 
         stalls: stats.stalls,
         breaks: stats.breaks,
         time_s: tick as f64 / RATE_HZ,
+        ..Trial::start(config, gap, trial, seed)
     })
+}
+
+impl Trial {
+    /// Trial number `trial` of `config` at a gap of `gap` metres, nothing counted yet.
+    fn start(config: Config, gap: f64, trial: u32, seed: u64) -> Self {
+        Trial {
+            layout: config.layout,
+            robots: config.robots,
+            pilots: config.pilots,
+            gap_mm: (gap * 1e4).round() / 10.0,
+            trial,
+            seed,
+            crossed: 0,
+            fell: 0,
+            stalls: 0,
+            breaks: 0,
+            time_s: 0.0,
+        }
+    }
+}
+
+/// Ticks at `hz` long enough for the rear of `config` to reach the far side of `gap` at half the
+/// commanded speed, and 5 s more.
+fn max_ticks(config: Config, gap: f64, sweep: &Sweep, hz: f64) -> u64 {
+    let side = RobotProfile::non_pilot().body.side;
+    let distance = (config.length(side) + gap + 0.1) / sweep.heading.cos();
+    ((distance / (SPEED / 2.0) + 5.0) * hz) as u64
+}
+
+/// The assembly of `config` turned by the sweep's heading, its front-most corner 3 cm before the
+/// edge at x = 0, centred on y = 0; and each slot's profile.
+fn starts(config: Config, kinds: &[RobotKind], sweep: &Sweep) -> (Vec<Pose>, Vec<RobotProfile>) {
+    let (rows, cols) = config.shape();
+    let body = RobotProfile::non_pilot().body;
+    let goal = Goal::generate(&GoalLayout::Mesh { rows, cols }, body.side);
+    let turn = Pose::new(0.0, 0.0, sweep.heading);
+    let turned: Vec<Pose> = goal.poses.iter().map(|p| turn.compose(p)).collect();
+    let front = turned
+        .iter()
+        .flat_map(|p| body.outline_world(p))
+        .map(|q| q.x)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mid_y = turned.iter().map(|p| p.y).sum::<f64>() / turned.len() as f64;
+    let starts = turned
+        .iter()
+        .map(|p| Pose::new(p.x - front - 0.03, p.y - mid_y, p.theta))
+        .collect();
+    let profiles = kinds.iter().map(|&k| RobotProfile::for_kind(k)).collect();
+    (starts, profiles)
+}
+
+/// The near platform up to x = 0 and the far one from x = `gap`, the sweep's step higher.
+fn gap_terrain(gap: f64, sweep: &Sweep) -> Terrain {
+    Terrain {
+        platforms: vec![
+            Platform {
+                x: [-3.0, 0.0],
+                y: [-3.0, 3.0],
+                height: 0.0,
+            },
+            Platform {
+                x: [gap, 3.0],
+                y: [-3.0, 3.0],
+                height: sweep.step_height,
+            },
+        ],
+    }
+}
+
+/// Each robot's §V PWM for the straight û = (0.1 m/s, 0).
+fn straight_pwm(profiles: &[RobotProfile]) -> Vec<Pwm> {
+    profiles
+        .iter()
+        .map(|p| {
+            let (left, right) = map_to_pwm(p, SPEED, 0.0, PwmWeights::for_profile(p));
+            Pwm { left, right }
+        })
+        .collect()
 }
 
 /// Every configuration of the sweep that exists (placements that need more robots are left out).
@@ -286,23 +334,65 @@ pub fn trial_seed(base: u64, index: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Runs the whole sweep; `progress(done, total)` after each trial.
+/// Runs the whole sweep; `progress(done, total)` after each trial (with [`Sweep::bisect`], after
+/// each trial number's bisection).
 pub fn run(sweep: &Sweep, mut progress: impl FnMut(usize, usize)) -> Vec<Trial> {
     let configs = configs(sweep);
-    let total = configs.len() * sweep.gaps.len() * sweep.trials as usize;
+    let trials = sweep.trials as usize;
+    let per_config = sweep.gaps.len() * trials;
+    let total = configs.len() * if sweep.bisect { trials } else { per_config };
     let mut out = Vec::with_capacity(total);
-    let mut index = 0u64;
-    for c in &configs {
-        for &gap in &sweep.gaps {
-            for t in 0..sweep.trials {
-                let seed = trial_seed(sweep.seed, index);
-                index += 1;
-                if let Some(r) = trial(*c, gap, t, seed, sweep) {
-                    out.push(r);
-                }
-                progress(out.len(), total);
+    let mut done = 0;
+    // Trial t at gap g of configuration c has the seed of its place in the full grid, so a
+    // bisection runs the very trials a full sweep would.
+    let seed = |c: usize, g: usize, t: u32| {
+        trial_seed(
+            sweep.seed,
+            (c * per_config + g * trials + t as usize) as u64,
+        )
+    };
+    for (ci, c) in configs.iter().enumerate() {
+        for t in 0..sweep.trials {
+            if sweep.bisect {
+                out.extend(bisect(*c, t, sweep, |g| seed(ci, g, t)));
+                done += 1;
+                progress(done, total);
             }
         }
+        if sweep.bisect {
+            continue;
+        }
+        for (gi, &gap) in sweep.gaps.iter().enumerate() {
+            for t in 0..sweep.trials {
+                if let Some(r) = trial(*c, gap, t, seed(ci, gi, t), sweep) {
+                    out.push(r);
+                }
+                done += 1;
+                progress(done, total);
+            }
+        }
+    }
+    out
+}
+
+/// The trials a bisection over the sweep's gaps runs for trial number `t` of `config`: the
+/// largest gap crossed lies between the largest success and the smallest failure.
+fn bisect(config: Config, t: u32, sweep: &Sweep, seed: impl Fn(usize) -> u64) -> Vec<Trial> {
+    let mut out = Vec::new();
+    // Invariant: gap index `lo` crossed (−1: none known), `hi` did not (len: none known).
+    let (mut lo, mut hi) = (-1i64, sweep.gaps.len() as i64);
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        let g = mid as usize;
+        let Some(r) = trial(config, sweep.gaps[g], t, seed(g), sweep) else {
+            return out;
+        };
+        if r.crossed == r.robots {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        out.push(r);
     }
     out
 }

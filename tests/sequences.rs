@@ -282,6 +282,61 @@ fn the_gap_experiment_writes_its_table_and_figure_and_repeats_from_its_seed() {
 }
 
 #[test]
+fn the_physical_gap_experiment_bisects_each_trial_and_repeats_from_its_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str| {
+        let out = dir.path().join(name);
+        let o = puzzle(&[
+            "experiment",
+            "gap",
+            "--physics",
+            "--trials",
+            "2",
+            "--robots",
+            "1",
+            "--layouts",
+            "line",
+            "--gaps-mm",
+            "10:40:10",
+            "--json",
+            "--out",
+            &out.display().to_string(),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let rows: Value = serde_json::from_str(stdout(&o).trim()).expect("JSON rows");
+        (
+            std::fs::read_to_string(out.join("trials.csv")).unwrap(),
+            rows,
+        )
+    };
+    let (trials, rows) = run("a");
+    // One robot: no pilot and a front pilot; a bisection over 4 gaps tries at most 3 of them.
+    let rows = rows.as_array().unwrap().clone();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    let runs = trials.lines().count() - 1;
+    assert!((2 * 2..=2 * 2 * 3).contains(&runs), "{trials}");
+    // A lone non-pilot's caster meets the 6 mm step face; a lone pilot climbs onto it.
+    assert_eq!(rows[0]["pilots"], "none");
+    assert_eq!(rows[0]["max_mm"].as_f64(), Some(0.0), "{:?}", rows[0]);
+    assert!(rows[1]["min_mm"].as_f64().unwrap() >= 10.0, "{:?}", rows[1]);
+    let (again, _) = run("b");
+    assert_eq!(trials, again, "same seed, same trials");
+    // The holding limit is a physical parameter: only with --physics, and positive.
+    for args in [
+        &["--hold-moment", "0.05"][..],
+        &["--physics", "--hold-moment", "-1"][..],
+        &["--physics", "--trials", "0"][..],
+    ] {
+        let mut all = vec!["experiment", "gap", "--robots", "1"];
+        all.extend_from_slice(args);
+        let out = dir.path().join("bad").display().to_string();
+        all.extend_from_slice(&["--out", &out]);
+        let o = puzzle(&all);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    }
+}
+
+#[test]
 fn the_formation_experiment_writes_every_run_and_repeats_from_its_seed() {
     let dir = tempfile::tempdir().unwrap();
     // The sweep of these tests into `name`, with `last` as its last flag; its stdout.

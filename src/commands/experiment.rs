@@ -6,13 +6,30 @@ use crate::cli::{FormationArgs, GapArgs, LayoutArg, PilotsArg, ShapeArg};
 use crate::experiment::{self, Layout, Pilots, Sweep};
 use crate::formation::{self, Case, Shape};
 use crate::input::{Failure, io};
+use puzzle_physics::PhysicsConfig;
 use std::io::Write;
 
 /// `puzzle experiment gap`.
 pub fn gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, Failure> {
-    if a.trials == 0 {
+    let trials = a.trials.unwrap_or(if a.physics { 5 } else { 3 });
+    if trials == 0 {
         return Err(Failure::bad_input("--trials: must be at least 1"));
     }
+    if a.hold_moment.is_some() && !a.physics {
+        return Err(Failure::bad_input("--hold-moment: only with --physics"));
+    }
+    let physics = match a.hold_moment {
+        Some(m) if !(m.is_finite() && m > 0.0) => {
+            return Err(Failure::bad_input(format!(
+                "--hold-moment: {m} is not a positive number of N·m"
+            )));
+        }
+        Some(m) => Some(PhysicsConfig {
+            hold_moment_nm: m,
+            ..PhysicsConfig::default()
+        }),
+        None => a.physics.then(PhysicsConfig::default),
+    };
     if let Some(n) = a.robots.iter().find(|&&n| n == 0 || n > 64) {
         return Err(Failure::bad_input(format!(
             "--robots: {n} is not between 1 and 64"
@@ -39,19 +56,31 @@ pub fn gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32,
             })
             .collect(),
         gaps: gap_range(&a.gaps_mm)?,
-        trials: a.trials,
+        trials,
         seed: a.seed,
+        bisect: physics.is_some(),
+        physics,
         ..Sweep::default()
     };
     create_out_dir(&a.out)?;
-    let total = experiment::configs(&sweep).len() * sweep.gaps.len() * sweep.trials as usize;
-    let _ = writeln!(
-        err,
-        "gap experiment: {} configurations × {} gaps × {} trials = {total} trials",
-        experiment::configs(&sweep).len(),
-        sweep.gaps.len(),
-        sweep.trials
-    );
+    let configs = experiment::configs(&sweep).len();
+    let _ = if sweep.bisect {
+        writeln!(
+            err,
+            "gap experiment (physical world): {configs} configurations × {} trials, each a \
+             bisection over {} gaps",
+            sweep.trials,
+            sweep.gaps.len()
+        )
+    } else {
+        let total = configs * sweep.gaps.len() * sweep.trials as usize;
+        writeln!(
+            err,
+            "gap experiment: {configs} configurations × {} gaps × {} trials = {total} trials",
+            sweep.gaps.len(),
+            sweep.trials
+        )
+    };
     let mut last = 0;
     let trials = experiment::run(&sweep, |done, total| {
         let tenth = done * 10 / total.max(1);

@@ -23,8 +23,15 @@ use robot::{Robot, RobotBuild};
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhysicsConfig {
     /// Bending and twisting moment one connection pair (a knob in its hole) holds before the
-    /// coupling breaks, N·m. Fitted to one point of Fig. 7 (docs/gap-experiment.md).
+    /// coupling breaks, N·m (0.1: chosen with the play on one point of Fig. 7, where it does
+    /// not bind; docs/gap-experiment.md).
     pub hold_moment_nm: f64,
+    /// Play of a coupling in pitch, radians: a knob sits loosely enough in its hole that two
+    /// coupled robots bend about their shared side by this much either way before the knobs
+    /// bear (0.25°, fitted with the holding limit to one point of Fig. 7, the 8-robot line
+    /// with two pilots: docs/gap-experiment.md; the paper describes the drop this play gives,
+    /// §VII-C).
+    pub play_rad: f64,
     /// Pulling force one connection pair holds, newtons.
     pub hold_force_n: f64,
     /// Wheel–ground friction coefficient (rubber tyre on a printed or wooden platform: 0.9).
@@ -34,9 +41,9 @@ pub struct PhysicsConfig {
     pub caster_friction: f64,
     /// Body–ground friction coefficient (printed plastic on a platform: 0.3).
     pub body_friction: f64,
-    /// Stall torque of a non-pilot's drive motor at full PWM, at the wheel, N·m (0.04: a micro
-    /// gear motor of the size that fits the 5 cm body). A pilot's calibrated k_v is four times a
-    /// non-pilot's (§VI-A) with the same electronics, so its gearing gives a quarter of this.
+    /// Stall torque of one drive motor at full PWM, at the wheels, N·m (0.2: a micro metal gear
+    /// motor of the size that fits the 5 cm body and turns a wheel at the speed eq. 7 gives;
+    /// an estimate). A pilot's motor drives its side's two wheels, half each.
     pub stall_torque_nm: f64,
     /// Platforms and gaps; without platforms a floor without end at height 0.
     pub terrain: Terrain,
@@ -45,18 +52,19 @@ pub struct PhysicsConfig {
 impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
-            hold_moment_nm: 0.03,
+            hold_moment_nm: 0.1,
+            play_rad: 0.25f64.to_radians(),
             hold_force_n: 5.0,
             wheel_friction: 0.9,
             caster_friction: 0.02,
             body_friction: 0.3,
-            stall_torque_nm: 0.04,
+            stall_torque_nm: 0.2,
             terrain: Terrain::default(),
         }
     }
 }
 
-/// A coupling between two robots: a fixed joint at their shared side.
+/// A coupling between two robots: a joint at their shared side, rigid but for the pitch play.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Joint {
     /// The two robots, a < b.
@@ -179,15 +187,22 @@ impl PhysicsWorld {
         let (ha, hb) = (self.robots[a].chassis, self.robots[b].chassis);
         let pa = *self.world.bodies[ha].position();
         let pb = *self.world.bodies[hb].position();
-        // The joint's frame sits halfway between the two centres, level with a's frame.
+        // The joint's frame sits halfway between the two centres, its x axis from a to b in
+        // a's plane, its y axis along the shared side: the axis the knobs' play lets the pair
+        // bend about.
         let mid = (pa.translation + pb.translation) * 0.5;
-        let world_frame = Pose3::from_parts(mid, pa.rotation);
+        let towards = pa.inverse_transform_point(pb.translation);
+        let along = Rotation::from_rotation_z(towards.y.atan2(towards.x));
+        let world_frame = Pose3::from_parts(mid, pa.rotation * along);
         let frame1 = pa.inverse() * world_frame;
         let t = frame1.translation;
-        let joint = FixedJointBuilder::new()
-            .local_frame1(frame1)
-            .local_frame2(pb.inverse() * world_frame)
-            .contacts_enabled(false);
+        let play = self.config.play_rad as f32;
+        let joint =
+            GenericJointBuilder::new(JointAxesMask::LOCKED_FIXED_AXES - JointAxesMask::ANG_Y)
+                .limits(JointAxis::AngY, [-play, play])
+                .local_frame1(frame1)
+                .local_frame2(pb.inverse() * world_frame)
+                .contacts_enabled(false);
         let handle = self.world.insert_impulse_joint(ha, hb, joint);
         self.joints.push(Joint {
             bodies: (a, b),
@@ -381,4 +396,195 @@ fn ground_height(terrain: &Terrain, pose: &Pose) -> Option<f64> {
 }
 
 #[cfg(test)]
-mod tests;
+mod tests {
+    use super::*;
+    use puzzle_shared::Platform;
+
+    const DT: f64 = 1.0 / 500.0;
+
+    fn run(world: &mut PhysicsWorld, pwm: &[Pwm], seconds: f64) {
+        for _ in 0..(seconds / DT).round() as usize {
+            world.step(pwm, DT);
+        }
+    }
+
+    fn pwm(m: f64) -> Pwm {
+        Pwm { left: m, right: m }
+    }
+
+    /// A floor up to x = 0 and another from x = `gap` at `rise` higher.
+    fn gap_terrain(gap: f64, rise: f64) -> Terrain {
+        Terrain {
+            platforms: vec![
+                Platform {
+                    x: [-2.0, 0.0],
+                    y: [-2.0, 2.0],
+                    height: 0.0,
+                },
+                Platform {
+                    x: [gap, 2.0],
+                    y: [-2.0, 2.0],
+                    height: rise,
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn a_non_pilot_driven_straight_moves_at_the_speed_of_eq_7() {
+        let profile = RobotProfile::non_pilot();
+        let mut w = PhysicsWorld::new(
+            &[Pose::new(0.0, 0.0, 0.0)],
+            std::slice::from_ref(&profile),
+            PhysicsConfig::default(),
+        );
+        run(&mut w, &[pwm(150.0)], 1.0);
+        let x0 = w.pose(0).x;
+        run(&mut w, &[pwm(150.0)], 2.0);
+        let v = (w.pose(0).x - x0) / 2.0;
+        let expected = profile.k_v * 150.0;
+        assert!(
+            (v - expected).abs() < 0.15 * expected,
+            "v = {v}, eq. 7 gives {expected}"
+        );
+        assert!(
+            w.pose(0).y.abs() < 0.01 && w.pose(0).theta.abs() < 0.05,
+            "{:?}",
+            w.pose(0)
+        );
+    }
+
+    #[test]
+    fn below_the_start_up_pwm_a_robot_stands_and_a_pilot_is_faster() {
+        let np = RobotProfile::non_pilot();
+        let pilot = RobotProfile::pilot();
+        let poses = [
+            Pose::new(0.0, 0.0, 0.0),
+            Pose::new(0.0, 0.3, 0.0),
+            Pose::new(0.0, -0.3, 0.0),
+        ];
+        let mut w = PhysicsWorld::new(&poses, &[np.clone(), np, pilot], PhysicsConfig::default());
+        run(&mut w, &[pwm(50.0), pwm(100.0), pwm(100.0)], 2.0);
+        assert!(w.pose(0).x.abs() < 1e-3, "dead band: {:?}", w.pose(0));
+        assert!(
+            w.pose(2).x > 2.0 * w.pose(1).x && w.pose(1).x > 0.05,
+            "{:?}",
+            w.poses()
+        );
+    }
+
+    #[test]
+    fn a_coupled_pair_stays_coupled_driving_on_flat_ground() {
+        let p = RobotProfile::non_pilot();
+        let poses = [Pose::new(0.05, 0.0, 0.0), Pose::new(0.0, 0.0, 0.0)];
+        let mut w = PhysicsWorld::new(&poses, &[p.clone(), p], PhysicsConfig::default());
+        assert_eq!(w.couple_touching(), 1);
+        assert_eq!(w.joints()[0].pairs, 2);
+        run(&mut w, &[pwm(150.0), pwm(150.0)], 2.0);
+        assert_eq!(w.joints().len(), 1, "broke on flat ground");
+        let (a, b) = (w.pose(0), w.pose(1));
+        assert!(a.x > 0.2, "{a:?}");
+        assert!(
+            ((a.x - b.x).hypot(a.y - b.y) - 0.05).abs() < 1e-3,
+            "{a:?} {b:?}"
+        );
+    }
+
+    #[test]
+    fn a_lone_robot_drives_off_an_edge_and_falls() {
+        let p = RobotProfile::non_pilot();
+        let config = PhysicsConfig {
+            terrain: gap_terrain(0.08, 0.0),
+            ..PhysicsConfig::default()
+        };
+        let mut w = PhysicsWorld::new(&[Pose::new(-0.06, 0.0, 0.0)], &[p], config);
+        assert_eq!(w.standing_on(0), Some(0));
+        run(&mut w, &[pwm(150.0)], 3.0);
+        assert!(w.fallen()[0], "height {}", w.height(0));
+        assert_eq!(w.standing_on(0), None);
+    }
+
+    #[test]
+    fn a_robot_crosses_a_gap_narrower_than_its_wheels_span() {
+        let p = RobotProfile::non_pilot();
+        let config = PhysicsConfig {
+            terrain: gap_terrain(0.005, 0.0),
+            ..PhysicsConfig::default()
+        };
+        let mut w = PhysicsWorld::new(&[Pose::new(-0.06, 0.0, 0.0)], &[p], config);
+        run(&mut w, &[pwm(150.0)], 3.0);
+        assert!(!w.fallen()[0]);
+        assert_eq!(w.standing_on(0), Some(1), "{:?}", w.pose(0));
+    }
+
+    /// Robots 0 and 1 on the platform, robot 1's front caster 2 mm before the edge, and robot 2
+    /// coupled ahead of robot 1 over the gap (its rear caster ball clear of the edge).
+    fn cantilever(hold: f64) -> PhysicsWorld {
+        let p = RobotProfile::non_pilot();
+        let config = PhysicsConfig {
+            terrain: gap_terrain(0.5, 0.0),
+            hold_moment_nm: hold,
+            ..PhysicsConfig::default()
+        };
+        let poses = [
+            Pose::new(-0.072, 0.0, 0.0),
+            Pose::new(-0.022, 0.0, 0.0),
+            Pose::new(0.028, 0.0, 0.0),
+        ];
+        let mut w = PhysicsWorld::new(&poses, &[p.clone(), p.clone(), p], config);
+        assert_eq!(w.couple_touching(), 2);
+        w
+    }
+
+    #[test]
+    fn a_coupling_breaks_beyond_its_holding_limit_and_holds_below_it() {
+        // Robot 2 hangs from two pairs: 0.785 N at about 25 mm, about 0.01 N·m a pair.
+        let mut weak = cantilever(0.004);
+        run(&mut weak, &[Pwm::default(); 3], 1.0);
+        assert!(weak.breaks() >= 1);
+        assert_eq!(weak.fallen(), &[false, false, true]);
+        let mut strong = cantilever(0.05);
+        run(&mut strong, &[Pwm::default(); 3], 1.0);
+        assert_eq!(strong.breaks(), 0);
+        assert_eq!(strong.fallen(), &[false, false, false]);
+        assert!(strong.height(2) > -0.005, "sags {}", strong.height(2));
+    }
+
+    #[test]
+    fn the_same_inputs_give_the_same_poses() {
+        let p = RobotProfile::pilot();
+        let make = || {
+            let mut w = PhysicsWorld::new(
+                &[Pose::new(0.0, 0.0, 0.3)],
+                std::slice::from_ref(&p),
+                PhysicsConfig::default(),
+            );
+            run(
+                &mut w,
+                &[Pwm {
+                    left: 90.0,
+                    right: 140.0,
+                }],
+                1.0,
+            );
+            w.pose(0)
+        };
+        assert_eq!(make(), make());
+    }
+
+    #[test]
+    fn a_pilot_climbs_a_6_mm_step_and_a_lone_non_pilot_does_not() {
+        let climb = |profile: RobotProfile| {
+            let config = PhysicsConfig {
+                terrain: gap_terrain(0.005, 0.006),
+                ..PhysicsConfig::default()
+            };
+            let mut w = PhysicsWorld::new(&[Pose::new(-0.06, 0.0, 0.0)], &[profile], config);
+            run(&mut w, &[pwm(120.0)], 4.0);
+            (w.standing_on(0), w.fallen()[0])
+        };
+        assert_eq!(climb(RobotProfile::pilot()), (Some(1), false));
+        // The caster meets the step face: the lone non-pilot stays on the near platform.
+        assert_eq!(climb(RobotProfile::non_pilot()), (Some(0), false));
+    }
+}

@@ -13,6 +13,8 @@
 //! d = M / 255 (zero inside the dead band) its torque is τ = τ_stall (d − ω / ω_free), at most
 //! τ_stall, where ω_free is the wheel speed that eq. 7 gives at full PWM, k_v · 255 / r. The
 //! engine solves it implicitly as a joint motor: target speed d · ω_free, gain τ_stall / ω_free.
+//! The paper gives neither kind's gear ratio; both are given the same stall torque at the wheel
+//! ([`crate::PhysicsConfig::stall_torque_nm`]), a pilot's shared by the two wheels of a side.
 
 use crate::{CHASSIS, PhysicsConfig, TERRAIN, WHEELS};
 use puzzle_shared::{Pose, Pwm, RobotKind, RobotProfile, Vec2};
@@ -22,8 +24,10 @@ use rapier3d::prelude::*;
 pub const WHEEL_RADIUS_M: f64 = 0.011;
 /// Half the wheel's width, metres.
 pub const WHEEL_HALF_WIDTH_M: f64 = 0.003;
-/// Ball caster radius, metres (estimate: a 15 mm ball caster).
-pub const CASTER_RADIUS_M: f64 = 0.0075;
+/// Ball caster radius, metres (estimate).
+pub const CASTER_RADIUS_M: f64 = 0.009;
+/// Height of the chassis box's underside above the ground, metres: the wheels' axles.
+pub const CHASSIS_CLEARANCE_M: f64 = WHEEL_RADIUS_M;
 /// Chassis box height, metres.
 pub const CHASSIS_HEIGHT_M: f64 = 0.03;
 /// Mass of one robot, kg (80 g, as the kinematic world's support model).
@@ -83,7 +87,7 @@ pub(crate) struct RobotBuild<'a> {
 impl RobotBuild<'_> {
     /// Inserts the robot's bodies, colliders and wheel joints; returns the robot.
     pub(crate) fn insert(&self, world: &mut rapier3d::pipeline::PhysicsWorld) -> Robot {
-        let centre_height = CASTER_RADIUS_M + CHASSIS_HEIGHT_M / 2.0;
+        let centre_height = CHASSIS_CLEARANCE_M + CHASSIS_HEIGHT_M / 2.0;
         let (wheel_x, casters): (&[f64], &[f64]) = match self.profile.kind {
             RobotKind::NonPilot => (
                 &[0.0],
@@ -230,9 +234,6 @@ impl Robot {
         }
         self.last = Some(duties);
         let free = p.k_v * p.pwm_range / WHEEL_RADIUS_M;
-        // The same electronics behind a pilot's four times faster gearing (§VI-A: k_v 0.0024
-        // against 0.0006): a quarter of the torque.
-        let stall = stall * RobotProfile::non_pilot().k_v / p.k_v;
         for w in &self.wheels {
             let d = if w.side == Side::Left {
                 duties[0]
