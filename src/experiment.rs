@@ -14,7 +14,7 @@
 use puzzle_agent::pwm::{PwmWeights, map_to_pwm};
 use puzzle_physics::PhysicsConfig;
 use puzzle_shared::goal::{Goal, GoalLayout};
-use puzzle_shared::{Platform, Pose, RobotKind, RobotProfile, Terrain};
+use puzzle_shared::{Pose, RobotKind, RobotProfile, Terrain};
 use puzzle_world::{Pwm, World, WorldConfig};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -276,20 +276,7 @@ fn starts(config: Config, kinds: &[RobotKind], sweep: &Sweep) -> (Vec<Pose>, Vec
 
 /// The near platform up to x = 0 and the far one from x = `gap`, the sweep's step higher.
 fn gap_terrain(gap: f64, sweep: &Sweep) -> Terrain {
-    Terrain {
-        platforms: vec![
-            Platform {
-                x: [-3.0, 0.0],
-                y: [-3.0, 3.0],
-                height: 0.0,
-            },
-            Platform {
-                x: [gap, 3.0],
-                y: [-3.0, 3.0],
-                height: sweep.step_height,
-            },
-        ],
-    }
+    Terrain::gap(gap, sweep.step_height, 3.0)
 }
 
 /// Each robot's §V PWM for the straight û = (0.1 m/s, 0).

@@ -46,6 +46,25 @@ pub enum Ground {
 }
 
 impl Terrain {
+    /// A gap to cross (§VII-C): a floor from x = −`extent` to 0 and a platform from x = `gap`
+    /// to `extent`, `rise` higher, both spanning y = ±`extent`.
+    pub fn gap(gap: f64, rise: f64, extent: f64) -> Self {
+        Self {
+            platforms: vec![
+                Platform {
+                    x: [-extent, 0.0],
+                    y: [-extent, extent],
+                    height: 0.0,
+                },
+                Platform {
+                    x: [gap, extent],
+                    y: [-extent, extent],
+                    height: rise,
+                },
+            ],
+        }
+    }
+
     /// No platforms: a flat floor everywhere.
     pub fn is_flat(&self) -> bool {
         self.platforms.is_empty()

@@ -6,7 +6,7 @@
 
 use divan::{Bencher, black_box};
 use puzzle_physics::{PhysicsConfig, PhysicsWorld};
-use puzzle_shared::{Platform, Pose, Pwm, RobotKind, RobotProfile, Terrain};
+use puzzle_shared::{Pose, Pwm, RobotKind, RobotProfile, Terrain};
 
 const DT: f64 = 1.0 / 500.0;
 
@@ -35,20 +35,8 @@ fn scene() -> (PhysicsWorld, Vec<Pwm>) {
             profiles.push(RobotProfile::for_kind(kind));
         }
     }
-    let terrain = Terrain {
-        platforms: vec![
-            Platform {
-                x: [-3.0, 0.0],
-                y: [-3.0, 3.0],
-                height: 0.0,
-            },
-            Platform {
-                x: [0.04, 3.0],
-                y: [-3.0, 3.0],
-                height: 0.006,
-            },
-        ],
-    };
+    // The gap experiment's 40 mm gap onto a 6 mm step.
+    let terrain = Terrain::gap(0.04, 0.006, 3.0);
     let config = PhysicsConfig {
         terrain,
         ..PhysicsConfig::default()

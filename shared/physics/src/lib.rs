@@ -398,7 +398,6 @@ fn ground_height(terrain: &Terrain, pose: &Pose) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use puzzle_shared::Platform;
 
     const DT: f64 = 1.0 / 500.0;
 
@@ -414,20 +413,7 @@ mod tests {
 
     /// A floor up to x = 0 and another from x = `gap` at `rise` higher.
     fn gap_terrain(gap: f64, rise: f64) -> Terrain {
-        Terrain {
-            platforms: vec![
-                Platform {
-                    x: [-2.0, 0.0],
-                    y: [-2.0, 2.0],
-                    height: 0.0,
-                },
-                Platform {
-                    x: [gap, 2.0],
-                    y: [-2.0, 2.0],
-                    height: rise,
-                },
-            ],
-        }
+        Terrain::gap(gap, rise, 2.0)
     }
 
     #[test]
