@@ -37,9 +37,21 @@ const ASSEMBLY_BERTH: f64 = 0.25;
 const UNIT_BACK_OUT: f64 = 0.3;
 const UNIT_BACK_OUT_TICKS: u64 = 600;
 
+/// How long a lone robot whose dock stopped short close in queues in its lane before its pair
+/// starts again (ticks), and how close in (metres) ([`Schedule::requeue_lone`]).
+const REQUEUE_TICKS: u64 = 800;
+const REQUEUE_WITHIN: f64 = 0.15;
+
 /// Below this cosine between a robot's heading and the way away from a robot it lets go of,
 /// the two stand side by side for backing off (see [`Schedule::back_off_goal`]).
 const SIDE_BY_SIDE: f64 = 0.5;
+
+/// How often soon-due slots are handed to robots that can get there (ticks), how much shorter
+/// the new robot's way must be (metres), and what each body in a way adds to its length
+/// (metres) ([`Schedule::hand_over_soon_slots`]).
+const HAND_OVER_TICKS: u64 = 50;
+const HAND_OVER_GAIN: f64 = 0.3;
+const WAY_BODY_COST: f64 = 0.1;
 
 /// Tuning of the schedule.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -606,6 +618,7 @@ impl Schedule {
         self.retire_pairs(poses, &comp, root, tick);
         self.release_misplaced(poses, &conn, &comp, root, tick);
         self.release_strays(poses, &comp, root, tick);
+        self.hand_over_soon_slots(poses, &comp, root, tick);
         self.start_ready_pairs(poses, &comp, root, tick);
         self.watch_idle(tick);
         self.make_room(poses, &comp, root, tick);
@@ -780,6 +793,7 @@ impl Schedule {
             }
             if swapped_with.is_none() && reason != "derailed" {
                 self.back_out_unit(&e, poses, comp, root, tick);
+                self.requeue_lone(&e, poses, comp, tick);
             }
             self.stalls.push(Stall {
                 pair: e.pair,
@@ -809,6 +823,21 @@ impl Schedule {
         self.clearing[e.mover] = Some(([out.x, out.y], tick + UNIT_BACK_OUT_TICKS));
         self.waiting[e.mover] = None;
         self.blocked_until[e.pair] = self.blocked_until[e.pair].max(tick + UNIT_BACK_OUT_TICKS);
+    }
+
+    /// A lone robot whose dock stopped short, within [`REQUEUE_WITHIN`] of its goal pose, with
+    /// no one to take its slot waits [`REQUEUE_TICKS`] before its pair starts again, so it
+    /// queues in its lane meanwhile (next in line, it goes to its lane's queue point, aligned
+    /// on its slot's axis): with no other pair executing, the pair restarted on the next tick
+    /// where it stood, and a robot 2 cm off its axis 9 cm short of a slot in a notch (4 cm of
+    /// clear room to turn in) hunted there to the end of the run (a 36-robot polyomino, its
+    /// last pair).
+    fn requeue_lone(&mut self, e: &Exec, poses: &[Pose], comp: &[usize], tick: u64) {
+        let near = poses[e.mover].distance(&self.target_of(e, poses)) < REQUEUE_WITHIN;
+        if e.helper.is_some() || comp_size(comp, comp[e.mover]) != 1 || !near {
+            return;
+        }
+        self.blocked_until[e.pair] = self.blocked_until[e.pair].max(tick + REQUEUE_TICKS);
     }
 
     /// `anchored[c]`: assembly `c` (a component index) holds the root, a pilot, or a robot
@@ -1634,15 +1663,7 @@ impl Schedule {
                     .distance(&target)
                     .total_cmp(&poses[b].distance(&target))
             })?;
-        for plan in [&mut self.plan, &mut self.full_plan] {
-            let (sa, sb) = (plan.slot_of[mover], plan.slot_of[other]);
-            plan.slot_of[mover] = sb;
-            plan.slot_of[other] = sa;
-            plan.robot_of[sa] = other;
-            plan.robot_of[sb] = mover;
-        }
-        self.clearing[mover] = None;
-        self.waiting[mover] = None;
+        self.swap_slots(mover, other);
         Some(other)
     }
 
@@ -1816,15 +1837,12 @@ impl Schedule {
         (place == 1 && go).then_some((point, Waiting::AtEntry))
     }
 
-    /// Idle free robots inside the goal's footprint (grown by `keep_out`) drive out of it across
-    /// its nearest side: the slots' lanes run there, and a robot standing in one would wall it.
-    /// The footprint is placed where the goal is being built: around the root's pose.
-    fn make_room(&mut self, poses: &[Pose], comp: &[usize], root: usize, tick: u64) {
-        let n = poses.len();
+    /// Where the goal is being built (the frame that puts the goal's slots around the root's
+    /// pose) and its footprint in that frame, grown by `keep_out`: the lanes run there.
+    fn footprint(&self, poses: &[Pose], root: usize) -> (Pose, ([f64; 2], [f64; 2])) {
         let root_slot = self.plan.slot_of[root];
         let frame = poses[root].compose(&self.goal.poses[root_slot].inverse());
         let half = self.body.side / 2.0;
-        let centre = frame.transform_point(crate::order::centre(&self.goal.poses));
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for (s, p) in self.goal.poses.iter().enumerate() {
             if !self.in_goal[self.plan.robot_of[s]] {
@@ -1837,6 +1855,90 @@ impl Schedule {
                 hi[a] = hi[a].max(q[a] + half + self.settings.keep_out[a]);
             }
         }
+        (frame, (lo, hi))
+    }
+
+    /// Hands each slot whose pair is soon due (up to `queue_depth` in line, not started) to
+    /// a robot that can get there, every `HAND_OVER_TICKS`: the robot assigned to it swaps
+    /// slots with a free non-pilot whose own pair is further back, when that robot's way to
+    /// the slot's lane entry is `HAND_OVER_GAIN` shorter. A way is its straight length plus
+    /// `WAY_BODY_COST` for each body within a body side of it. The assignment (Alg. 2's
+    /// squared distances) is blind to the build order, and a crowded start packs robots
+    /// 1 cm apart: the first movers of a 64-robot mesh started 0.87 m out in the middle of
+    /// the crowd and took 32 and 45 s to reach the root, every pair after theirs waiting.
+    fn hand_over_soon_slots(&mut self, poses: &[Pose], comp: &[usize], root: usize, tick: u64) {
+        if !tick.is_multiple_of(HAND_OVER_TICKS) {
+            return;
+        }
+        let places = self.places_in_line();
+        let (frame, bounds) = self.footprint(poses, root);
+        let depth = self.settings.queue_depth.max(1);
+        let place_of =
+            |sch: &Self, r: usize| sch.pair_of_slot[sch.plan.slot_of[r]].map_or(0, |k| places[k]);
+        let mut soon: Vec<usize> = (0..poses.len())
+            .filter(|&r| (1..=depth).contains(&place_of(self, r)))
+            .filter(|&r| self.may_hand_over(r, comp, root, tick))
+            .collect();
+        soon.sort_by_key(|&r| place_of(self, r));
+        let mut taken = vec![false; poses.len()];
+        for r in soon {
+            if taken[r] {
+                continue;
+            }
+            let (entry, _) = self.waiting_point(r, &frame, bounds);
+            let way = |x: usize| way_length(poses, x, entry, self.body.side);
+            let mine = way(r);
+            let best = (0..poses.len())
+                .filter(|&c| !taken[c] && place_of(self, c) > depth + 1)
+                .filter(|&c| self.waiting[c].is_none() && self.may_hand_over(c, comp, root, tick))
+                .map(|c| (c, way(c)))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((c, _)) = best.filter(|&(_, w)| w + HAND_OVER_GAIN < mine) {
+                self.swap_slots(r, c);
+                taken[r] = true;
+                taken[c] = true;
+            }
+        }
+    }
+
+    /// Whether robot `r` may give its slot to another or take another's: a lone free
+    /// non-pilot of the goal, not the root, no unit's carrier, not pushing, letting go or
+    /// stepping aside.
+    fn may_hand_over(&self, r: usize, comp: &[usize], root: usize, tick: u64) -> bool {
+        r != root
+            && self.live[r]
+            && self.in_goal[r]
+            && !self.busy[r]
+            && self.kinds[r] == RobotKind::NonPilot
+            && comp_size(comp, comp[r]) == 1
+            && self.unit_partner[self.plan.slot_of[r]].is_none()
+            && self.tugs[r].is_none()
+            && self.releasing[r].is_none()
+            && tick >= self.aside_until[r]
+    }
+
+    /// Robots `a` and `b` swap slots, in the executed plan and the full one.
+    fn swap_slots(&mut self, a: usize, b: usize) {
+        for plan in [&mut self.plan, &mut self.full_plan] {
+            let (sa, sb) = (plan.slot_of[a], plan.slot_of[b]);
+            plan.slot_of[a] = sb;
+            plan.slot_of[b] = sa;
+            plan.robot_of[sa] = b;
+            plan.robot_of[sb] = a;
+        }
+        for r in [a, b] {
+            self.clearing[r] = None;
+            self.waiting[r] = None;
+        }
+    }
+
+    /// Idle free robots inside the goal's footprint (grown by `keep_out`) drive out of it across
+    /// its nearest side: the slots' lanes run there, and a robot standing in one would wall it.
+    /// The footprint is placed where the goal is being built: around the root's pose.
+    fn make_room(&mut self, poses: &[Pose], comp: &[usize], root: usize, tick: u64) {
+        let n = poses.len();
+        let (frame, (lo, hi)) = self.footprint(poses, root);
+        let centre = frame.transform_point(crate::order::centre(&self.goal.poses));
         let places = self.places_in_line();
         let place_of = |r: usize| self.pair_of_slot[self.plan.slot_of[r]].map_or(0, |k| places[k]);
         // Nearest first in line first: each queue point chosen is taken, so two robots of one
@@ -1974,6 +2076,18 @@ fn lane_strip(
     .iter()
     .map(|&[x, y]| slot.transform_point(puzzle_shared::Vec2::new(x, y)))
     .collect()
+}
+
+/// Robot `x`'s way to `to`: the straight length plus `WAY_BODY_COST` per other robot whose
+/// centre lies within `side` of the straight way (it must be passed or wait to move).
+fn way_length(poses: &[Pose], x: usize, to: Vec2, side: f64) -> f64 {
+    let from = poses[x].position();
+    let bodies = poses
+        .iter()
+        .enumerate()
+        .filter(|&(o, p)| o != x && point_segment_distance(p.position(), from, to) < side)
+        .count();
+    (to - from).norm() + WAY_BODY_COST * bodies as f64
 }
 
 /// The unit vector from `from`'s position to `pose`'s (the heading of `pose` when the two

@@ -680,3 +680,90 @@ fn a_unit_parked_in_a_stalled_movers_slot_is_named_and_drives_out_of_it() {
     let after = (Pose::new(to[0], to[1], 0.0).position() - target.position()).norm();
     assert!(after > before, "away from the slot: {before} -> {after}");
 }
+
+/// A line of six grown from its front slot (robot 0), robots placed as `at` gives them by
+/// slot; the schedule's first tick, and the robot assigned to each slot before it.
+fn line_of_six_first_tick(at: impl Fn(usize) -> Pose) -> (Schedule, Directive, Vec<usize>) {
+    let goal = Goal::generate(&GoalLayout::Line { n: 6 }, 0.05);
+    let starts = spread(&goal);
+    let mut s = schedule_with_root(&goal, &starts, 0);
+    let robot_of: Vec<usize> = (0..6)
+        .map(|slot| (0..6).find(|&r| s.plan().slot_of[r] == slot).unwrap())
+        .collect();
+    let mut poses = vec![Pose::new(0.0, 0.0, 0.0); 6];
+    for (slot, &r) in robot_of.iter().enumerate() {
+        poses[r] = at(slot);
+    }
+    let d = s.update(&poses, 0, &[], &[true; 6]);
+    (s, d, robot_of)
+}
+
+#[test]
+fn a_slot_due_now_goes_to_a_free_robot_that_can_get_there() {
+    // Slot 1 (behind the root) is due first; its lane comes in from behind the line. Its robot
+    // stands 1.5 m off to the side, the robot of slot 5 (due last) right on that lane.
+    let beside = |slot: usize| Pose::new(-0.3 * slot as f64, -0.6, 0.0);
+    let (s, d, robot_of) = line_of_six_first_tick(|slot| match slot {
+        0 => Pose::new(0.0, 0.0, 0.0),
+        1 => Pose::new(-0.6, 1.5, 0.0),
+        5 => Pose::new(-0.7, 0.0, 0.0),
+        _ => beside(slot),
+    });
+    let (far, near) = (robot_of[1], robot_of[5]);
+    assert_eq!(
+        s.plan().slot_of[near],
+        1,
+        "the robot on the lane takes slot 1"
+    );
+    assert_eq!(
+        s.plan().slot_of[far],
+        5,
+        "and the far one the slot due last"
+    );
+    assert!(matches!(d.tasks[near], Task::Dock { .. }), "{:?}", d.tasks);
+    assert!(!matches!(d.tasks[far], Task::Dock { .. }), "{:?}", d.tasks);
+
+    // With the robot of slot 1 on its lane already, nothing changes hands.
+    let (s, d, robot_of) = line_of_six_first_tick(|slot| match slot {
+        0 => Pose::new(0.0, 0.0, 0.0),
+        1 => Pose::new(-0.7, 0.0, 0.0),
+        _ => beside(slot),
+    });
+    for (slot, &r) in robot_of.iter().enumerate() {
+        assert_eq!(s.plan().slot_of[r], slot);
+    }
+    assert!(
+        matches!(d.tasks[robot_of[1]], Task::Dock { .. }),
+        "{:?}",
+        d.tasks
+    );
+}
+
+#[test]
+fn a_lone_mover_stalled_close_to_its_slot_queues_in_its_lane_before_it_tries_again() {
+    // A line of two: nobody to hand the slot to. Robot 1 stands 9 cm behind its goal pose and
+    // 2 cm off the axis, and does not move.
+    let goal = Goal::generate(&GoalLayout::Line { n: 2 }, 0.05);
+    let starts = vec![Pose::new(0.0, 0.0, 0.0), Pose::new(-0.14, 0.02, 0.0)];
+    let mut s = schedule_with_root(&goal, &starts, 0);
+    let live = [true; 2];
+    let limit = ScheduleSettings::default().stall_ticks;
+    let d = s.update(&starts, 0, &[], &live);
+    assert!(matches!(d.tasks[1], Task::Dock { .. }), "{:?}", d.tasks);
+    let mut tick = 1;
+    while s.stalls().is_empty() && tick <= limit + 5 {
+        s.update(&starts, tick, &[], &live);
+        tick += 1;
+    }
+    assert_eq!(s.stalls()[0].reason, "no progress", "{:?}", s.stalls());
+    // It waits on its lane, on the slot's axis, instead of docking again from where it stands.
+    let d = s.update(&starts, tick, &[], &live);
+    let Task::Wait { goal: at, .. } = d.tasks[1] else {
+        panic!("queued in its lane: {:?}", d.tasks);
+    };
+    assert!(at[1].abs() < 1e-9 && at[0] < -0.05 - 0.1, "{at:?}");
+    // And docks again later.
+    let restarted = (tick + 1..tick + 2 * limit)
+        .find(|&t| matches!(s.update(&starts, t, &[], &live).tasks[1], Task::Dock { .. }));
+    assert!(restarted.is_some());
+}
