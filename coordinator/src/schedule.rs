@@ -999,7 +999,33 @@ impl Schedule {
     /// Whether the build order lets pair `k` start: the pairs whose lanes its slot would
     /// obstruct are done.
     fn order_allows(&self, k: usize) -> bool {
-        self.plan.after[k].iter().all(|&j| self.done[j])
+        self.waits_for(k).iter().all(|&j| self.done[j])
+    }
+
+    /// The pairs pair `k` waits for: its `after`, and where a unit's slots stand in for one
+    /// another there, the unit's other pair too. The build order keeps a unit's constraints on
+    /// the pair that docks the unit into the goal, the one that waits for the unit's own pair;
+    /// where the unit's first slot is placed already (two pilots that start coupled side by
+    /// side), the unit's own pair docks into the goal itself, and it went unconstrained: a
+    /// 2 × 4 mesh filled the slot behind the pilot's partner's slot while that pair was being
+    /// re-planned, and walled it in.
+    fn waits_for(&self, k: usize) -> Vec<usize> {
+        let mut pairs = self.plan.after[k].clone();
+        let own = self.plan.unit_pair.get(k).copied().unwrap_or(false);
+        let into_goal = self.pair_of_slot[self.plan.pairs[k].slot_a];
+        if let Some(j) = into_goal.filter(|&j| own && self.done[j]) {
+            pairs.extend(self.plan.after[j].iter().filter(|&&i| i != k));
+        }
+        let units: Vec<usize> = pairs.iter().filter_map(|&j| self.unit_of(j)).collect();
+        pairs.extend(units.into_iter().filter(|&u| u != k));
+        pairs
+    }
+
+    /// The own pair of the unit whose first slot pair `j` places, if it places one.
+    fn unit_of(&self, j: usize) -> Option<usize> {
+        let partner = self.unit_partner[self.plan.pairs[j].slot_b]?;
+        let u = self.pair_of_slot[partner]?;
+        (u != j && self.plan.unit_pair.get(u).copied().unwrap_or(false)).then_some(u)
     }
 
     /// The progress guarantee's last line: while pairs remain and none has executed for
@@ -1135,7 +1161,7 @@ impl Schedule {
         let half_body = self.body.side / 2.0;
         let half_w = half_body + self.settings.lane_margin;
         let strips = |s: usize, a: i8| -> Vec<Vec<puzzle_shared::Vec2>> {
-            self.cells_of(s)
+            self.cells_of(s, placed)
                 .into_iter()
                 .map(|c| lane_strip(&self.goal.poses[c], a, self.lane_reach, half_body, half_w))
                 .collect()
@@ -1148,7 +1174,7 @@ impl Schedule {
             .collect();
         let planned = self.plan.approach.get(slot).copied().unwrap_or(1);
         let planned = if planned == 0 { 1 } else { planned };
-        let cells = self.cells_of(slot);
+        let cells = self.cells_of(slot, placed);
         [planned, -planned]
             .into_iter()
             .filter(|&a| only.is_none_or(|o| o == a))
@@ -1218,7 +1244,7 @@ impl Schedule {
     /// order has `t`'s wait for is done, but `k`.
     fn may_follow(&self, t: usize, k: usize) -> bool {
         self.pair_of_slot[t]
-            .is_some_and(|j| self.plan.after[j].iter().all(|&i| i == k || self.done[i]))
+            .is_some_and(|j| self.waits_for(j).iter().all(|&i| i == k || self.done[i]))
     }
 
     /// A tug for the lone `pilot` of pair `k`: the free non-pilot nearest the pilot's back (its
@@ -1380,10 +1406,18 @@ impl Schedule {
         carrier.filter(|_| idle && pilot)
     }
 
-    /// The slots that arrive together with slot `s`: itself, and its unit's other slot.
-    fn cells_of(&self, s: usize) -> Vec<usize> {
+    /// The slots that arrive together with slot `s`: itself, and its unit's other slot unless
+    /// that is in the goal already (a pilot that started where its slot is: its partner then
+    /// docks alone, and the pilot's lane, walled by then, is none of its business).
+    fn cells_of(&self, s: usize, placed: &[bool]) -> Vec<usize> {
         std::iter::once(s)
-            .chain(self.unit_partner.get(s).copied().flatten())
+            .chain(
+                self.unit_partner
+                    .get(s)
+                    .copied()
+                    .flatten()
+                    .filter(|&t| !placed[t]),
+            )
             .collect()
     }
 
@@ -1785,13 +1819,14 @@ impl Schedule {
                     stack.pop();
                     continue;
                 }
-                let pending: Vec<usize> = self.plan.after[j]
+                let waits = self.waits_for(j);
+                let pending: Vec<usize> = waits
                     .iter()
                     .copied()
                     .filter(|&i| place[i].is_none() && !stack.contains(&i))
                     .collect();
                 if pending.is_empty() {
-                    let ahead = self.plan.after[j].iter().filter_map(|&i| place[i]).max();
+                    let ahead = waits.iter().filter_map(|&i| place[i]).max();
                     place[j] = Some(1 + ahead.unwrap_or(0));
                     stack.pop();
                 } else {

@@ -767,3 +767,57 @@ fn a_lone_mover_stalled_close_to_its_slot_queues_in_its_lane_before_it_tries_aga
         .find(|&t| matches!(s.update(&starts, t, &[], &live).tasks[1], Task::Dock { .. }));
     assert!(restarted.is_some());
 }
+
+#[test]
+fn with_its_pilot_placed_a_units_own_pair_goes_before_the_slots_that_would_wall_it_in() {
+    // A 2 × 4 mesh with pilots at slots 0 (the root) and 4, which stand coupled side by side in
+    // place; slot 1 is placed too. Slot 5, beside the pilot of slot 4, is the unit's other
+    // slot: it can only come in from behind, past slot 2's place, and slot 2's robot is free.
+    let goal = Goal::generate(&GoalLayout::Mesh { rows: 2, cols: 4 }, 0.05);
+    let mut kinds = vec![RobotKind::NonPilot; 8];
+    kinds[0] = RobotKind::Pilot;
+    kinds[1] = RobotKind::Pilot;
+    let options = PlanOptions {
+        root_robot: Some(0),
+        pilots: kinds.iter().map(|k| *k == RobotKind::Pilot).collect(),
+        pilot_slots: vec![0, 4],
+        ..PlanOptions::default()
+    };
+    let mut starts = spread(&goal);
+    starts.swap(1, 4);
+    let p = plan(&goal, &starts, &body(), &options).unwrap();
+    assert_eq!((p.robot_of[0], p.robot_of[4]), (0, 1), "{p:?}");
+    let mut poses: Vec<Pose> = (0..8)
+        .map(|slot| Pose::new(-0.3 * slot as f64, 0.5, 0.0))
+        .collect();
+    for slot in [0, 4, 1] {
+        poses[p.robot_of[slot]] = goal.poses[slot];
+    }
+    poses[p.robot_of[5]] = goal.poses[5].compose(&Pose::new(-0.3, 0.0, 0.0));
+    poses[p.robot_of[2]] = goal.poses[2].compose(&Pose::new(-0.3, 0.0, 0.0));
+    let mut s = Schedule::new(goal, p.clone(), kinds, body(), ScheduleSettings::default());
+    let d = s.update(&poses, 0, &[], &[true; 8]);
+    assert_eq!(s.pairs_done(), 2, "{d:?}");
+    assert!(
+        matches!(d.tasks[p.robot_of[5]], Task::Dock { .. }),
+        "{:?}",
+        d.tasks
+    );
+    // Its mover is blocked and gives up the pair for a while. Slot 2 would wall slot 5's lane
+    // in: it still waits, though every pair its own `after` names is done (the build order put
+    // slot 5's constraints on the pilot's pair).
+    let d = s.update(&poses, 1, &[(p.robot_of[5], Vec::new())], &[true; 8]);
+    assert_eq!(s.stalls().len(), 1, "{:?}", s.stalls());
+    assert!(
+        !matches!(d.tasks[p.robot_of[2]], Task::Dock { .. }),
+        "{:?}",
+        d.tasks
+    );
+    let placing = |slot: usize| p.pairs.iter().position(|q| q.slot_b == slot).unwrap();
+    let placed = [placing(1), placing(4)];
+    assert!(
+        p.after[placing(2)].iter().all(|k| placed.contains(k)),
+        "{:?}",
+        p.after
+    );
+}
