@@ -42,6 +42,13 @@ const UNIT_BACK_OUT_TICKS: u64 = 600;
 const REQUEUE_TICKS: u64 = 800;
 const REQUEUE_WITHIN: f64 = 0.15;
 
+/// How far out along its approach a helper whose dock to a lone pilot made no progress backs
+/// off from its goal pose beside the pilot (metres), for how long at most (ticks), and how near
+/// the pilot the bodies are that the pilot drives away from ([`Schedule::back_off_helper`]).
+const HELPER_BACK_OFF: f64 = 0.15;
+const HELPER_BACK_OFF_TICKS: u64 = 600;
+const HELPER_ROOM: f64 = 0.15;
+
 /// Below this cosine between a robot's heading and the way away from a robot it lets go of,
 /// the two stand side by side for backing off (see [`Schedule::back_off_goal`]).
 const SIDE_BY_SIDE: f64 = 0.5;
@@ -795,6 +802,9 @@ impl Schedule {
                 self.back_out_unit(&e, poses, comp, root, tick);
                 self.requeue_lone(&e, poses, comp, tick);
             }
+            if swapped_with.is_none() && reason == "no progress" {
+                self.back_off_helper(&e, poses, comp, root, tick);
+            }
             self.stalls.push(Stall {
                 pair: e.pair,
                 mover: e.mover,
@@ -838,6 +848,39 @@ impl Schedule {
             return;
         }
         self.blocked_until[e.pair] = self.blocked_until[e.pair].max(tick + REQUEUE_TICKS);
+    }
+
+    /// A helper whose dock to its lone pilot made no progress backs off [`HELPER_BACK_OFF`] out
+    /// along its approach before the pair starts again, and the pilot drives away from the
+    /// still bodies near it ([`Schedule::drive_walled_pilot`]): restarted where it stood, a
+    /// helper 9 cm behind its pilot and 1.3 rad off its axis, with the end of the goal's line
+    /// 13 cm from the pilot, turned there for the last 180 s of a 16-robot run.
+    fn back_off_helper(
+        &mut self,
+        e: &Exec,
+        poses: &[Pose],
+        comp: &[usize],
+        root: usize,
+        tick: u64,
+    ) {
+        let Some(h) = e.helper.as_ref() else {
+            return;
+        };
+        if comp_size(comp, comp[e.mover]) != 1 || comp_size(comp, comp[e.anchor]) != 1 {
+            return;
+        }
+        let pilot = poses[e.anchor];
+        let target = pilot.compose(&h.relative);
+        let out = target.position() - pilot.position();
+        let back = target.position() + out / out.norm().max(1e-9) * HELPER_BACK_OFF;
+        self.clearing[e.mover] = Some(([back.x, back.y], tick + HELPER_BACK_OFF_TICKS));
+        self.waiting[e.mover] = None;
+        self.blocked_until[e.pair] = self.blocked_until[e.pair].max(tick + HELPER_BACK_OFF_TICKS);
+        let near: Vec<usize> = (0..poses.len())
+            .filter(|&r| r != e.anchor && r != e.mover)
+            .filter(|&r| (poses[r].position() - pilot.position()).norm() < HELPER_ROOM)
+            .collect();
+        self.drive_walled_pilot(e.anchor, &near, poses, comp, root, tick);
     }
 
     /// `anchored[c]`: assembly `c` (a component index) holds the root, a pilot, or a robot

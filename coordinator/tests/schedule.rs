@@ -632,6 +632,73 @@ fn a_lone_pilot_walled_in_by_the_root_drives_out_along_its_heading() {
     assert_eq!(s.stalls().last().map(|st| st.reason), Some("blocked"));
 }
 
+/// A helper whose dock to its lone pilot makes no progress (it stands 9 cm out, turned 1.3 rad
+/// off its axis) backs off along its approach before it tries again, and the pilot, 12 cm from
+/// the root, drives out along its heading away from it.
+#[test]
+fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_root() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
+    let starts = vec![
+        Pose::new(0.0, 0.0, 0.0),
+        Pose::new(0.03, 0.12, 0.0),
+        Pose::new(0.4, -0.3, 1.0),
+        Pose::new(-0.4, -0.3, 2.0),
+    ];
+    let (_, mut s) = two_pilots_rooted_at_the_first(goal, &starts, vec![0, 2]);
+    let live = [true; 4];
+    let d = s.update(&starts, 0, &[], &live);
+    let Some((helper, relative)) = (2..4).find_map(|r| match d.tasks[r] {
+        Task::Dock {
+            partner: 1,
+            relative,
+            ..
+        } => Some((r, relative)),
+        _ => None,
+    }) else {
+        panic!("a non-pilot goes to hold pilot 1: {:?}", d.tasks);
+    };
+    let target = starts[1].compose(&relative);
+    let mut poses = starts.clone();
+    poses[helper] = target.compose(&Pose::new(-0.09, 0.0, 1.3));
+    let limit = ScheduleSettings::default().stall_ticks;
+    let mut tick = 1;
+    let mut d = s.update(&poses, tick, &[], &live);
+    while s.stalls().iter().all(|st| st.reason != "no progress") && tick <= limit + 5 {
+        tick += 1;
+        d = s.update(&poses, tick, &[], &live);
+    }
+    let stall = s.stalls().last().cloned();
+    assert!(
+        stall.as_ref().is_some_and(|st| st.mover == helper),
+        "{:?}",
+        s.stalls()
+    );
+    let Task::Clear { goal: back } = d.tasks[helper] else {
+        panic!("the helper backs off: {:?}", d.tasks);
+    };
+    let out = target.position() - starts[1].position();
+    let want = target.position() + out / out.norm() * 0.15;
+    let back = Pose::new(back[0], back[1], 0.0).position();
+    assert!((back - want).norm() < 1e-9, "{back:?} against {want:?}");
+    let Task::Clear { goal: to } = d.tasks[1] else {
+        panic!("the pilot drives away from the root: {:?}", d.tasks);
+    };
+    let step = Pose::new(to[0], to[1], 0.0).position() - starts[1].position();
+    assert!(
+        step.y.abs() < 1e-9 && (step.x - 0.2).abs() < 1e-9,
+        "{step:?}"
+    );
+    // It does not start again where it stands before it has backed off.
+    for t in tick + 1..tick + 100 {
+        let d = s.update(&poses, t, &[], &live);
+        assert!(
+            !matches!(d.tasks[helper], Task::Dock { .. }),
+            "{t}: {:?}",
+            d.tasks
+        );
+    }
+}
+
 /// A mover held short of its slot by an idle unit parked across it (the contact guard stops it
 /// there, and it reports no corridor blocked) stalls, and the stall names the unit's robots and
 /// sends the unit out of the slot along its heading.
