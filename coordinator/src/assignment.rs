@@ -1,6 +1,6 @@
 //! Alg. 1 (find existing connection pairs) and Alg. 2 (connection-pair assignment).
 
-use crate::order::{LaneParams, build_order, build_order_with_pilots};
+use crate::order::{LaneParams, build_order, build_order_with_pilots, build_order_with_tugs};
 use puzzle_shared::geometry::BodyGeometry;
 use puzzle_shared::goal::coincident_points;
 use puzzle_shared::{Goal, Pose, Vec2};
@@ -643,6 +643,7 @@ fn order_pairs(
     }
     let params = LaneParams::default();
     let order = build_order_with_pilots(goal, body, root_slot, pilot_slot, &params)
+        .or_else(|_| build_order_with_tugs(goal, body, root_slot, pilot_slot, &params))
         .or_else(|_| build_order(goal, body, root_slot, &params))
         .map_err(|e| PlanError::Unbuildable(e.to_string()))?;
     debug_assert_eq!(order.order[0], root_slot);

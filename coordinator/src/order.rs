@@ -387,6 +387,8 @@ struct Parts<'a> {
     adj: &'a [Vec<usize>],
     root: usize,
     pilot: &'a [bool],
+    /// Whether pilots arrive in units (else each alone, pushed in by a tug).
+    units: bool,
     poses: &'a [Pose],
     /// The goal's centre: a slot's lane that leaves away from it is taken before one that
     /// leaves toward it.
@@ -480,46 +482,23 @@ type Peeled = (Vec<usize>, Vec<f64>, Vec<Option<usize>>);
 
 /// Takes the goal apart in `by_preference` order wherever a slot can leave: the slots in removal
 /// order and each one's lane (+1 forward, −1 reverse), or the slots left when none can. A pilot's
-/// slot (other than the root) leaves only together with a neighbouring non-pilot's (the pair of
-/// them arrives as one assembly), and a non-pilot that is the last such partner left for a pilot
-/// stays for it. A unit is recorded as (the slot that docks to the rest, then the other).
+/// slot (other than the root) leaves together with a neighbouring non-pilot's (the pair of them
+/// arrives as one assembly), and a non-pilot that is the last such partner left for a pilot
+/// stays for it. Without units (where no order with them exists) a pilot's slot leaves on its
+/// own, to be pushed in by a tug, and only once a non-pilot's has left: that one is built after
+/// it, and its robot is left free to push the pilot in. A unit is recorded as (the slot that
+/// docks to the rest, then the other).
 fn peel(by_preference: &[usize], parts: &Parts<'_>) -> Result<Peeled, Vec<usize>> {
     let n = parts.adj.len();
     let mut present = vec![true; n];
     let mut approach = vec![1.0; n];
     let mut unit = vec![None; n];
-    let mut removed = Vec::with_capacity(n);
+    let mut removed: Vec<usize> = Vec::with_capacity(n);
     while removed.len() + 1 < n {
-        let mut pick = None;
-        for &s in by_preference {
-            if !present[s] {
-                continue;
-            }
-            if parts.pilot[s] {
-                let found = parts
-                    .helpers(s, &present)
-                    .find_map(|h| parts.leaves(&[s, h], &present).map(|dir| (vec![s, h], dir)));
-                if found.is_some() {
-                    pick = found;
-                    break;
-                }
-                continue;
-            }
-            // The last partner a pilot still has stays until the pilot leaves with it.
-            let needed = parts.adj[s].iter().any(|&p| {
-                present[p]
-                    && parts.pilot[p]
-                    && p != parts.root
-                    && parts.helpers(p, &present).all(|h| h == s)
-            });
-            if needed {
-                continue;
-            }
-            if let Some(dir) = parts.leaves(&[s], &present) {
-                pick = Some((vec![s], dir));
-                break;
-            }
-        }
+        // Without units a pilot leaves on its own (a tug pushes it in), and only once a
+        // non-pilot, built after it, is out to be its tug.
+        let tug_out = !parts.units && removed.iter().any(|&s| !parts.pilot[s]);
+        let pick = parts.pick(by_preference, &present, tug_out);
         let Some((cells, dir)) = pick else {
             return Err((0..n).filter(|&s| present[s] && s != parts.root).collect());
         };
@@ -543,9 +522,56 @@ fn peel(by_preference: &[usize], parts: &Parts<'_>) -> Result<Peeled, Vec<usize>
     Ok((removed, approach, unit))
 }
 
+impl Parts<'_> {
+    /// The first slot in `by_preference` that can leave now, with its unit partner if it is a
+    /// pilot's (with units), and its lane; without units, a pilot only if `pilot_alone`.
+    fn pick(
+        &self,
+        by_preference: &[usize],
+        present: &[bool],
+        pilot_alone: bool,
+    ) -> Option<(Vec<usize>, f64)> {
+        for &s in by_preference {
+            if !present[s] {
+                continue;
+            }
+            if self.pilot[s] {
+                let found = if self.units {
+                    self.helpers(s, present)
+                        .find_map(|h| self.leaves(&[s, h], present).map(|dir| (vec![s, h], dir)))
+                } else if pilot_alone {
+                    self.leaves(&[s], present).map(|dir| (vec![s], dir))
+                } else {
+                    None
+                };
+                if found.is_some() {
+                    return found;
+                }
+                continue;
+            }
+            // The last partner a pilot still has stays until the pilot leaves with it.
+            let needed = self.units
+                && self.adj[s].iter().any(|&p| {
+                    present[p]
+                        && self.pilot[p]
+                        && p != self.root
+                        && self.helpers(p, present).all(|h| h == s)
+                });
+            if needed {
+                continue;
+            }
+            if let Some(dir) = self.leaves(&[s], present) {
+                return Some((vec![s], dir));
+            }
+        }
+        None
+    }
+}
+
 /// A taken-apart goal, for deriving the build order's constraints.
 struct Built<'a> {
     adj: &'a [Vec<usize>],
+    pilot: &'a [bool],
     lanes: &'a [[Vec<usize>; 2]],
     sides: &'a [[Vec<usize>; 2]],
     dist: &'a [usize],
@@ -620,6 +646,21 @@ impl Built<'_> {
                 require(s, t);
             }
         }
+        // A pilot that arrives on its own is pushed in by a tug, a free non-pilot whose own slot
+        // is not placed yet: the last lone non-pilot slot of the order waits for it, so that one
+        // is left (with every other slot placed first, nobody was left to push the last pilot
+        // of an 8 × 8 mesh in).
+        let lone = |s: usize| s != root && unit[s].is_none();
+        if let Some(q) = order
+            .iter()
+            .rev()
+            .copied()
+            .find(|&s| lone(s) && !self.pilot[s])
+        {
+            for &p in order.iter().filter(|&&p| lone(p) && self.pilot[p]) {
+                require(q, p);
+            }
+        }
         // Of a slot's two sides, the one filled later must wait for the slot (so both are never
         // present when it arrives).
         for (s, side) in sides.iter().enumerate() {
@@ -660,14 +701,39 @@ pub fn build_order(
 /// neighbouring non-pilot's as one unit: that robot first docks to the pilot wherever the pilot
 /// stands, and the two then dock into the goal as one assembly. The disassembly takes such a
 /// unit out only when both slots can leave along one lane together.
-// Its one `expect` cannot fire: every strategy that fails records its error first.
-#[allow(clippy::missing_panics_doc)]
 pub fn build_order_with_pilots(
     goal: &Goal,
     body: &BodyGeometry,
     root: usize,
     pilot: &[bool],
     params: &LaneParams,
+) -> Result<BuildOrder, OrderError> {
+    order_for(goal, body, root, pilot, params, true)
+}
+
+/// Plans the build order of `goal` grown from `root` with every pilot's slot (`pilot[s]`) but
+/// the root's pushed in on its own by a tug, where no order with units exists: the last lone
+/// non-pilot slot of the order waits for every such pilot, so that a tug is left for each.
+pub fn build_order_with_tugs(
+    goal: &Goal,
+    body: &BodyGeometry,
+    root: usize,
+    pilot: &[bool],
+    params: &LaneParams,
+) -> Result<BuildOrder, OrderError> {
+    order_for(goal, body, root, pilot, params, false)
+}
+
+/// [`build_order_with_pilots`] with `units`, else [`build_order_with_tugs`].
+// Its one `expect` cannot fire: every strategy that fails records its error first.
+#[allow(clippy::missing_panics_doc)]
+fn order_for(
+    goal: &Goal,
+    body: &BodyGeometry,
+    root: usize,
+    pilot: &[bool],
+    params: &LaneParams,
+    units: bool,
 ) -> Result<BuildOrder, OrderError> {
     let n = goal.len();
     if root >= n {
@@ -685,6 +751,7 @@ pub fn build_order_with_pilots(
         adj: &adj,
         root,
         pilot: &pilot,
+        units,
         poses: &goal.poses,
         centre: centre(&goal.poses),
     };
@@ -725,6 +792,7 @@ pub fn build_order_with_pilots(
     let order = removed;
     let parts = Built {
         adj: &adj,
+        pilot: &pilot,
         lanes: &lanes,
         sides: &sides,
         dist: &dist,

@@ -4,7 +4,7 @@
 use proptest::prelude::*;
 use puzzle_coordinator::order::{
     BuildOrder, LaneParams, adjacency, build_order, build_order_from_any, build_order_with_pilots,
-    first_walled_in, obstructs,
+    build_order_with_tugs, first_walled_in, obstructs,
 };
 use puzzle_shared::geometry::penetration;
 use puzzle_shared::goal::coincident_points;
@@ -286,7 +286,7 @@ proptest! {
     /// With pilots at random slots, every order the planner returns brings each pilot but the
     /// root's in a unit with a non-pilot along its axis, and neither the order nor a random
     /// schedule that keeps its constraints walls a unit or a slot in. Goals whose pilots cannot
-    /// all be carried are refused (the schedule then falls back on the order without units).
+    /// all be carried are refused (the schedule then falls back on the order with tugs).
     #[test]
     fn pilot_units_never_wall_a_slot_in(n in 2usize..=64, seed in any::<u64>(), every in 3u64..=8) {
         let cells = polyomino(n, seed);
@@ -452,4 +452,90 @@ proptest! {
             );
         }
     }
+}
+
+/// The first pilot slot (but the root's) of `sequence` placed when no non-pilot slot is left
+/// unplaced: nobody is then free to push it in (a tug is a free non-pilot whose own slot is
+/// not placed yet).
+fn first_without_a_tug(pilot: &[bool], sequence: &[usize]) -> Option<usize> {
+    let mut placed = vec![false; pilot.len()];
+    for (k, &s) in sequence.iter().enumerate() {
+        placed[s] = true;
+        let tug_left = (0..pilot.len()).any(|t| !pilot[t] && !placed[t]);
+        if k > 0 && pilot[s] && !tug_left {
+            return Some(s);
+        }
+    }
+    None
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// Without units, every pilot but the root's is pushed in by a tug: neither the order nor a
+    /// random schedule that keeps its constraints walls a slot in or places a pilot with no
+    /// non-pilot left to push it.
+    #[test]
+    fn pilots_without_units_always_have_a_tug_left(n in 2usize..=64, seed in any::<u64>(), every in 2u64..=8) {
+        let cells = polyomino(n, seed);
+        let goal = goal_of(&cells);
+        let pilot = pilots_of(n, 0, every, seed);
+        prop_assume!(pilot.iter().any(|&p| !p));
+        let body = BodyGeometry::puzzlebot();
+        if let Ok(order) = build_order_with_tugs(&goal, &body, 0, &pilot, &LaneParams::default()) {
+            prop_assert!(order.unit.iter().all(Option::is_none));
+            check_order(&goal, &order, seed)?;
+            prop_assert_eq!(first_without_a_tug(&pilot, &order.order), None, "{:?}", order.order);
+            for salt in 1..4u64 {
+                let mut state = seed ^ salt.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+                let schedule = random_schedule(&order, |k| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state % k as u64) as usize
+                });
+                prop_assert_eq!(first_without_a_tug(&pilot, &schedule), None, "{:?}", schedule);
+            }
+        }
+    }
+}
+
+#[test]
+fn two_pilots_that_share_their_one_partner_are_pushed_in_before_the_last_non_pilot() {
+    // A 2 x 4 mesh grown from slot 0, pilots at 4, 6 and 7 of the second row: 4 and 6 could
+    // only arrive with slot 5 (7 is a pilot), so no order with units exists. Without units,
+    // the order keeps a non-pilot's slot for after every pilot's.
+    let body = BodyGeometry::puzzlebot();
+    let cells: Vec<(i32, i32)> = (0..2).flat_map(|r| (0..4).map(move |c| (c, r))).collect();
+    let goal = goal_of(&cells);
+    let mut pilot = vec![false; 8];
+    for s in [0, 4, 6, 7] {
+        pilot[s] = true;
+    }
+    let params = LaneParams::default();
+    assert!(build_order_with_pilots(&goal, &body, 0, &pilot, &params).is_err());
+    let order = build_order_with_tugs(&goal, &body, 0, &pilot, &params).unwrap();
+    assert_eq!(first_walled_in(&goal, &body, &order.order, &params), None);
+    let last = *order.order.last().unwrap();
+    assert!(!pilot[last], "{:?}", order.order);
+    for p in [4, 6, 7] {
+        let mut waits = order.after[last].clone();
+        let mut seen = [false; 8];
+        while let Some(t) = waits.pop() {
+            if !std::mem::replace(&mut seen[t], true) {
+                waits.extend(order.after[t].iter().copied());
+            }
+        }
+        assert!(
+            seen[p],
+            "slot {last} waits for pilot {p}: {:?}",
+            order.after
+        );
+    }
+    // The order without pilots builds the pilots last here.
+    let plain = build_order(&goal, &body, 0, &params).unwrap();
+    assert_eq!(
+        first_without_a_tug(&pilot, &plain.order),
+        Some(*plain.order.last().unwrap())
+    );
 }
