@@ -23,14 +23,15 @@ use robot::{Robot, RobotBuild};
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhysicsConfig {
     /// Bending and twisting moment one connection pair (a knob in its hole) holds before the
-    /// coupling breaks, N·m (0.1: chosen with the play on one point of Fig. 7, where it does
-    /// not bind; docs/gap-experiment.md).
+    /// coupling breaks, N·m (0.1: an estimate kept while the play was fitted on one point of
+    /// Fig. 7, where it breaks the couplings of the trials that fail at the largest gaps;
+    /// docs/gap-experiment.md).
     pub hold_moment_nm: f64,
-    /// Play of a coupling in pitch, radians: a knob sits loosely enough in its hole that two
-    /// coupled robots bend about their shared side by this much either way before the knobs
-    /// bear (0.25°, fitted with the holding limit to one point of Fig. 7, the 8-robot line
-    /// with two pilots: docs/gap-experiment.md; the paper describes the drop this play gives,
-    /// §VII-C).
+    /// Play of a coupling, radians: a knob sits loosely enough in its hole that two coupled
+    /// robots tilt against each other by up to this much, about their shared side (pitch) or
+    /// about the axis across it (roll), before the knobs bear (fitted to one point of Fig. 7,
+    /// the 8-robot line with two pilots: docs/gap-experiment.md; the paper describes the drop
+    /// this play gives, §VII-C).
     pub play_rad: f64,
     /// Pulling force one connection pair holds, newtons.
     pub hold_force_n: f64,
@@ -45,6 +46,13 @@ pub struct PhysicsConfig {
     /// motor of the size that fits the 5 cm body and turns a wheel at the speed eq. 7 gives;
     /// an estimate). A pilot's motor drives its side's two wheels, half each.
     pub stall_torque_nm: f64,
+    /// Solver iterations a substep (the engine's internal PGS iterations; 16). The engine's
+    /// default of one leaves a chain of couplings that carries a sustained load short of
+    /// converged, and the couplings it solves first creep past their play: six robots in a
+    /// line, two of them hanging beyond an edge, bent 14° at one coupling after 0.5 s with one
+    /// iteration, 3° with 4, 0.46° with 16 (the play was 0.25°), at 1, 1.3 and 2.8 times the
+    /// cost. 16 is the fewest tried that keeps that bend within twice the play.
+    pub solver_iterations: usize,
     /// Platforms and gaps; without platforms a floor without end at height 0.
     pub terrain: Terrain,
 }
@@ -53,18 +61,20 @@ impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
             hold_moment_nm: 0.1,
-            play_rad: 0.25f64.to_radians(),
+            play_rad: 1f64.to_radians(),
             hold_force_n: 5.0,
             wheel_friction: 0.9,
             caster_friction: 0.02,
             body_friction: 0.3,
             stall_torque_nm: 0.2,
+            solver_iterations: 16,
             terrain: Terrain::default(),
         }
     }
 }
 
-/// A coupling between two robots: a joint at their shared side, rigid but for the pitch play.
+/// A coupling between two robots: a joint at their shared side, rigid but for the knobs' play
+/// (tilt either way, [`PhysicsConfig::play_rad`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Joint {
     /// The two robots, a < b.
@@ -72,8 +82,6 @@ pub struct Joint {
     /// Connection pairs the coupling holds by (1 or 2).
     pub pairs: usize,
     handle: ImpulseJointHandle,
-    /// The shared side's midpoint in a's frame, metres.
-    anchor: [f64; 3],
     /// The coupling's load as a fraction of what it holds, averaged over [`LOAD_TIME_S`].
     pub load: f64,
 }
@@ -132,6 +140,7 @@ impl PhysicsWorld {
         // Lengths here are millimetres to centimetres: the engine's tolerances scale with it.
         world.integration_parameters.length_unit = 0.02;
         world.integration_parameters.num_solver_iterations = 8;
+        world.integration_parameters.num_internal_pgs_iterations = config.solver_iterations.max(1);
         add_terrain(&mut world, &config.terrain);
         let low = lowest_top(&config.terrain);
         let robots = poses
@@ -180,35 +189,44 @@ impl PhysicsWorld {
         made
     }
 
-    /// Couples robots `a` and `b` rigidly where they stand now, holding by `pairs` connection
-    /// pairs.
+    /// Couples robots `a` and `b` where they stand now (rigid but for the play), holding by
+    /// `pairs` connection pairs.
     pub fn couple(&mut self, a: usize, b: usize, pairs: usize) {
         let (a, b) = (a.min(b), a.max(b));
         let (ha, hb) = (self.robots[a].chassis, self.robots[b].chassis);
         let pa = *self.world.bodies[ha].position();
         let pb = *self.world.bodies[hb].position();
         // The joint's frame sits halfway between the two centres, its x axis from a to b in
-        // a's plane, its y axis along the shared side: the axis the knobs' play lets the pair
-        // bend about.
+        // a's plane (the knobs' axis: a knob is a pin pushed sideways into the other robot's
+        // hole, §III), its y axis along the shared side.
         let mid = (pa.translation + pb.translation) * 0.5;
         let towards = pa.inverse_transform_point(pb.translation);
         let along = Rotation::from_rotation_z(towards.y.atan2(towards.x));
         let world_frame = Pose3::from_parts(mid, pa.rotation * along);
         let frame1 = pa.inverse() * world_frame;
-        let t = frame1.translation;
         let play = self.config.play_rad as f32;
-        let joint =
-            GenericJointBuilder::new(JointAxesMask::LOCKED_FIXED_AXES - JointAxesMask::ANG_Y)
-                .limits(JointAxis::AngY, [-play, play])
-                .local_frame1(frame1)
-                .local_frame2(pb.inverse() * world_frame)
-                .contacts_enabled(false);
+        // What a pin's clearance in its hole lets the pair do: tilt the pins in their holes
+        // (the pair pitches about the shared side, y), and move the side's two pins up and
+        // down against each other (the pair rolls about the pins' axis, x). Both are bounded by
+        // the same clearance, and neither is measured, so both get the same angle, as a cone:
+        // the limit is on the angle between the two robots' vertical axes, in whatever
+        // direction they tilt (a bare per-axis limit would let a pair lean 1.4 times as far
+        // diagonally). A line's pairs pitch with it; a mesh's side-by-side pairs (a front row)
+        // roll, which is what lets one of them climb a step before the other. Yaw stays locked:
+        // it changes nothing about what bears on the ground, and eq. 6 keeps coupled headings
+        // equal. The cone's angle is never negative: its lower bound only has to be below 0.
+        let tilt = JointAxesMask::ANG_X | JointAxesMask::ANG_Y;
+        let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_FIXED_AXES - tilt)
+            .coupled_axes(tilt)
+            .limits(JointAxis::AngX, [-play, play])
+            .local_frame1(frame1)
+            .local_frame2(pb.inverse() * world_frame)
+            .contacts_enabled(false);
         let handle = self.world.insert_impulse_joint(ha, hb, joint);
         self.joints.push(Joint {
             bodies: (a, b),
             pairs,
             handle,
-            anchor: [f64::from(t.x), f64::from(t.y), f64::from(t.z)],
             load: 0.0,
         });
     }
@@ -240,23 +258,19 @@ impl PhysicsWorld {
         let world = &mut self.world;
         let mut broken = Vec::new();
         // The engine solves in substeps and keeps each joint's impulses of the last one, in the
-        // joint's frame (body a's axes) with the moment about a's centre.
+        // joint's frame. Its linear rows push at the joint's anchor (the shared side's
+        // midpoint, where the knobs hold), so the moment the knobs carry is the angular rows
+        // alone: the locked yaw row and the play's limit row (zero until the pair leans against
+        // it; the cone's one row acts about an axis in the horizontal plane, square to yaw).
         let substep = dt / world.integration_parameters.num_solver_iterations as f64;
         self.joints.retain_mut(|j| {
             let Some(joint) = world.impulse_joints.get(j.handle) else {
                 return false;
             };
             let i = joint.impulses.map(|x| f64::from(x) / substep);
-            let f = [i[0], i[1], i[2]];
-            // The moment about the shared side, where the knobs hold: M − t × F.
-            let t = j.anchor;
-            let m = [
-                i[3] - (t[1] * f[2] - t[2] * f[1]),
-                i[4] - (t[2] * f[0] - t[0] * f[2]),
-                i[5] - (t[0] * f[1] - t[1] * f[0]),
-            ];
-            let lin = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
-            let ang = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+            let cone = f64::from(joint.data.limits[3].impulse) / substep;
+            let lin = (i[0] * i[0] + i[1] * i[1] + i[2] * i[2]).sqrt();
+            let ang = (i[3] * i[3] + i[4] * i[4] + i[5] * i[5] + cone * cone).sqrt();
             let pairs = j.pairs as f64;
             let ratio = (ang / (moment * pairs)).max(lin / (force * pairs));
             j.load += (ratio - j.load) * (dt / LOAD_TIME_S).min(1.0);
@@ -534,6 +548,141 @@ mod tests {
         assert_eq!(strong.breaks(), 0);
         assert_eq!(strong.fallen(), &[false, false, false]);
         assert!(strong.height(2) > -0.005, "sags {}", strong.height(2));
+    }
+
+    /// Two robots side by side (b to a's left) floating without gravity over a wide gap, the
+    /// given couple (N·m, world axes) on b and its opposite on a for 0.3 s. Returns the angle
+    /// between their vertical axes and their relative yaw, radians.
+    fn lean(play_deg: f64, couple: [f32; 3]) -> (f64, f64) {
+        let p = RobotProfile::non_pilot();
+        let config = PhysicsConfig {
+            terrain: gap_terrain(1.0, 0.0),
+            play_rad: play_deg.to_radians(),
+            ..PhysicsConfig::default()
+        };
+        let poses = [Pose::new(0.4, 0.0, 0.0), Pose::new(0.4, 0.05, 0.0)];
+        let mut w = PhysicsWorld::new(&poses, &[p.clone(), p], config);
+        assert_eq!(w.couple_touching(), 1);
+        w.world.gravity = Vector::ZERO;
+        let torque = Vector::new(couple[0], couple[1], couple[2]);
+        let (ha, hb) = (w.robots[0].chassis, w.robots[1].chassis);
+        w.world.bodies[hb].add_torque(torque, true);
+        w.world.bodies[ha].add_torque(-torque, true);
+        run(&mut w, &[Pwm::default(); 2], 0.3);
+        assert_eq!(w.breaks(), 0, "the couple is far below what two pairs hold");
+        let (ra, rb) = (
+            *w.world.bodies[ha].rotation(),
+            *w.world.bodies[hb].rotation(),
+        );
+        let up = f64::from((ra * Vector::Z).dot(rb * Vector::Z));
+        (
+            up.clamp(-1.0, 1.0).acos(),
+            w.pose(1).theta - w.pose(0).theta,
+        )
+    }
+
+    #[test]
+    fn a_side_by_side_pair_pitches_and_rolls_within_the_play_and_no_further() {
+        let play = 2f64.to_radians();
+        // About the axis across the shared side (the pins' axis, world y here: the roll that
+        // lets one robot of a mesh's front row climb before the other), and about the shared
+        // side (world x: the pitch of a line's pairs), each pushed well past the play.
+        for couple in [[0.0, 0.02, 0.0], [0.02, 0.0, 0.0], [0.014, -0.014, 0.0]] {
+            let (tilt, yaw) = lean(2.0, couple);
+            assert!(
+                tilt > 0.9 * play && tilt < 1.1 * play,
+                "{couple:?}: tilt {:.3}° against a play of 2°",
+                tilt.to_degrees()
+            );
+            assert!(yaw.abs() < 0.05 * play, "{couple:?}: yaw {yaw}");
+        }
+        // Yaw has no play.
+        let (tilt, yaw) = lean(2.0, [0.0, 0.0, 0.02]);
+        assert!(
+            tilt < 0.05 * play && yaw.abs() < 0.05 * play,
+            "{tilt} {yaw}"
+        );
+    }
+
+    /// Six robots in line, robots 4 and 5 beyond the edge, robot 3's front caster 2 mm before
+    /// it and robots 0–2 behind holding robot 3 down, left for 0.5 s.
+    fn overhang(config: PhysicsConfig) -> (PhysicsWorld, Vec<(usize, usize)>) {
+        let p = RobotProfile::non_pilot();
+        let config = PhysicsConfig {
+            terrain: gap_terrain(0.5, 0.0),
+            ..config
+        };
+        let poses: Vec<_> = (0..6)
+            .map(|k| Pose::new(-0.172 + 0.05 * k as f64, 0.0, 0.0))
+            .collect();
+        let mut w = PhysicsWorld::new(&poses, &vec![p; 6], config);
+        assert_eq!(w.couple_touching(), 5);
+        let mut broken = Vec::new();
+        for _ in 0..(0.5 / DT) as usize {
+            broken.extend(w.step(&[Pwm::default(); 6], DT).broken);
+        }
+        (w, broken)
+    }
+
+    #[test]
+    fn a_loaded_line_of_couplings_bends_by_its_play_not_further() {
+        let config = PhysicsConfig::default();
+        let play = config.play_rad;
+        let (w, broken) = overhang(config);
+        assert!(broken.is_empty());
+        for k in 0..5 {
+            let ra = *w.world.bodies[w.robots[k].chassis].rotation();
+            let rb = *w.world.bodies[w.robots[k + 1].chassis].rotation();
+            let tilt = f64::from((ra * Vector::Z).dot(rb * Vector::Z))
+                .clamp(-1.0, 1.0)
+                .acos();
+            assert!(
+                tilt < 1.5 * play,
+                "coupling {k}–{}: {:.2}° against a play of {:.2}°",
+                k + 1,
+                tilt.to_degrees(),
+                play.to_degrees()
+            );
+        }
+    }
+
+    #[test]
+    fn a_couplings_load_is_the_moment_of_everything_beyond_it() {
+        // Settled, the coupling at the edge (robots 3–4) carries the two hanging robots'
+        // weight at 25 and 75 mm from it, 0.785 N × 0.1 m ≈ 0.079 N·m, and the one beyond
+        // (4–5) the last robot's at 25 mm, 0.020 N·m: with a limit of 1 N·m a pair and a pull
+        // that never binds, their loads are those moments over two pairs.
+        let (w, broken) = overhang(PhysicsConfig {
+            hold_moment_nm: 1.0,
+            hold_force_n: 1e6,
+            ..PhysicsConfig::default()
+        });
+        assert!(broken.is_empty());
+        let moment = |bodies| {
+            let j = w
+                .joints()
+                .iter()
+                .find(|j| j.bodies == bodies)
+                .expect("holds");
+            j.load * 2.0
+        };
+        let (edge, last) = (moment((3, 4)), moment((4, 5)));
+        assert!((edge - 0.0785).abs() < 0.008, "edge {edge} N·m");
+        assert!((last - 0.0196).abs() < 0.003, "last {last} N·m");
+        // A pair holding 0.03 N·m gives way there; the default 0.1 N·m holds.
+        let hang = |hold_moment_nm| {
+            let (w, broken) = overhang(PhysicsConfig {
+                hold_moment_nm,
+                ..PhysicsConfig::default()
+            });
+            (broken, w.fallen().iter().filter(|f| **f).count())
+        };
+        let (broken, fallen) = hang(0.03);
+        assert!(
+            broken.contains(&(3, 4)) && fallen >= 2,
+            "{broken:?} {fallen}"
+        );
+        assert_eq!(hang(0.1), (Vec::new(), 0));
     }
 
     #[test]
