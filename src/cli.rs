@@ -213,6 +213,15 @@ pub struct GapArgs {
     /// (the value fitted in docs/gap-experiment.md when not given).
     #[arg(long)]
     pub hold_moment: Option<f64>,
+    /// With --physics: the couplings' play, degrees, the tilt a pair allows about either
+    /// horizontal axis before the knobs bear (the value fitted in docs/gap-experiment.md when
+    /// not given).
+    #[arg(long)]
+    pub play_deg: Option<f64>,
+    /// With --physics: solver iterations a substep (4 when not given; more converge a loaded
+    /// chain of couplings closer to its play, docs/gap-experiment.md).
+    #[arg(long)]
+    pub solver_iterations: Option<usize>,
     /// Seed of the sweep (every trial's noise seed derives from it).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

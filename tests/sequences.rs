@@ -321,11 +321,17 @@ fn the_physical_gap_experiment_bisects_each_trial_and_repeats_from_its_seed() {
     assert!(rows[1]["min_mm"].as_f64().unwrap() >= 10.0, "{:?}", rows[1]);
     let (again, _) = run("b");
     assert_eq!(trials, again, "same seed, same trials");
-    // The holding limit is a physical parameter: only with --physics, and positive.
+    // The holding limit, the play and the solver's iterations are physical parameters: only
+    // with --physics, and in range.
     for args in [
         &["--hold-moment", "0.05"][..],
         &["--physics", "--hold-moment", "-1"][..],
         &["--physics", "--trials", "0"][..],
+        &["--play-deg", "1"][..],
+        &["--physics", "--play-deg", "-1"][..],
+        &["--physics", "--play-deg", "90"][..],
+        &["--solver-iterations", "4"][..],
+        &["--physics", "--solver-iterations", "0"][..],
     ] {
         let mut all = vec!["experiment", "gap", "--robots", "1"];
         all.extend_from_slice(args);

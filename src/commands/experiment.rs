@@ -18,18 +18,38 @@ pub fn gap(a: &GapArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32,
     if a.hold_moment.is_some() && !a.physics {
         return Err(Failure::bad_input("--hold-moment: only with --physics"));
     }
-    let physics = match a.hold_moment {
-        Some(m) if !(m.is_finite() && m > 0.0) => {
-            return Err(Failure::bad_input(format!(
-                "--hold-moment: {m} is not a positive number of N·m"
-            )));
+    if (a.play_deg.is_some() || a.solver_iterations.is_some()) && !a.physics {
+        return Err(Failure::bad_input(
+            "--play-deg, --solver-iterations: only with --physics",
+        ));
+    }
+    if a.solver_iterations == Some(0) {
+        return Err(Failure::bad_input(
+            "--solver-iterations: must be at least 1",
+        ));
+    }
+    if let Some(m) = a.hold_moment.filter(|m| !(m.is_finite() && *m > 0.0)) {
+        return Err(Failure::bad_input(format!(
+            "--hold-moment: {m} is not a positive number of N·m"
+        )));
+    }
+    if let Some(p) = a
+        .play_deg
+        .filter(|p| !(p.is_finite() && (0.0..90.0).contains(p)))
+    {
+        return Err(Failure::bad_input(format!(
+            "--play-deg: {p} is not an angle from 0 to 90°"
+        )));
+    }
+    let physics = a.physics.then(|| {
+        let fitted = PhysicsConfig::default();
+        PhysicsConfig {
+            hold_moment_nm: a.hold_moment.unwrap_or(fitted.hold_moment_nm),
+            play_rad: a.play_deg.map_or(fitted.play_rad, f64::to_radians),
+            solver_iterations: a.solver_iterations.unwrap_or(fitted.solver_iterations),
+            ..fitted
         }
-        Some(m) => Some(PhysicsConfig {
-            hold_moment_nm: m,
-            ..PhysicsConfig::default()
-        }),
-        None => a.physics.then(PhysicsConfig::default),
-    };
+    });
     if let Some(n) = a.robots.iter().find(|&&n| n == 0 || n > 64) {
         return Err(Failure::bad_input(format!(
             "--robots: {n} is not between 1 and 64"
