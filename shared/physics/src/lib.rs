@@ -29,9 +29,9 @@ pub struct PhysicsConfig {
     pub hold_moment_nm: f64,
     /// Play of a coupling, radians: a knob sits loosely enough in its hole that two coupled
     /// robots tilt against each other by up to this much, about their shared side (pitch) or
-    /// about the axis across it (roll), before the knobs bear (fitted to one point of Fig. 7,
-    /// the 8-robot line with two pilots: docs/gap-experiment.md; the paper describes the drop
-    /// this play gives, §VII-C).
+    /// about the axis across it (roll), before the knobs bear (1°, fitted to one point of
+    /// Fig. 7, the 8-robot line with two pilots: docs/gap-experiment.md; the paper describes the
+    /// drop this play gives, §VII-C).
     pub play_rad: f64,
     /// Pulling force one connection pair holds, newtons.
     pub hold_force_n: f64,
