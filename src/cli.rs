@@ -218,7 +218,7 @@ pub struct GapArgs {
     /// not given).
     #[arg(long)]
     pub play_deg: Option<f64>,
-    /// With --physics: solver iterations a substep (4 when not given; more converge a loaded
+    /// With --physics: solver iterations a substep (16 when not given; more converge a loaded
     /// chain of couplings closer to its play, docs/gap-experiment.md).
     #[arg(long)]
     pub solver_iterations: Option<usize>,
