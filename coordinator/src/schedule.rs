@@ -36,6 +36,10 @@ const ASSEMBLY_BERTH: f64 = 0.25;
 /// metres, and for how long at most (ticks).
 const UNIT_BACK_OUT: f64 = 0.3;
 const UNIT_BACK_OUT_TICKS: u64 = 600;
+/// Bodies nearer a unit's non-pilot than this (metres) wedge it in ([`Schedule::back_out_unit`]).
+const UNIT_WEDGED: f64 = 0.15;
+/// How many times its pair has stopped before a wedged unit drives out of the wedge.
+const UNIT_WEDGED_TRIES: u32 = 3;
 
 /// How long a lone robot whose dock stopped short close in queues in its lane before its pair
 /// starts again (ticks), and how close in (metres) ([`Schedule::requeue_lone`]).
@@ -829,7 +833,27 @@ impl Schedule {
             return;
         }
         let target = self.target_of(e, poses);
-        let out = target.position() - target.heading() * (f64::from(e.approach) * UNIT_BACK_OUT);
+        let mut out =
+            target.position() - target.heading() * (f64::from(e.approach) * UNIT_BACK_OUT);
+        // Farther out than that, stopped a third time and with bodies close beside it, it
+        // drives straight along its heading away from them instead: a pushed pair turns about a
+        // point ahead of it, and wedged 10 cm beside a line, turned 2 rad from its way, one
+        // made no progress 31 times to the end of a 64-robot run. (From the first stop on, a
+        // 16-robot ring did not form and other runs were slower.)
+        let (at, h) = (poses[e.mover].position(), poses[e.mover].heading());
+        if (at - target.position()).norm() > UNIT_BACK_OUT
+            && self.retries[e.pair] >= UNIT_WEDGED_TRIES
+        {
+            let near: Vec<Vec2> = (0..poses.len())
+                .filter(|&r| comp[r] != comp[e.mover])
+                .map(|r| poses[r].position())
+                .filter(|p| (p - at).norm() < UNIT_WEDGED)
+                .collect();
+            if !near.is_empty() {
+                let from = near.iter().sum::<Vec2>() / near.len() as f64;
+                out = step_away(at, h, from, self.settings.clear_distance);
+            }
+        }
         self.clearing[e.mover] = Some(([out.x, out.y], tick + UNIT_BACK_OUT_TICKS));
         self.waiting[e.mover] = None;
         self.blocked_until[e.pair] = self.blocked_until[e.pair].max(tick + UNIT_BACK_OUT_TICKS);

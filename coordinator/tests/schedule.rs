@@ -699,6 +699,62 @@ fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_
     }
 }
 
+/// A unit (a pilot and the non-pilot pushing it) that makes no progress 0.6 m from its slot a
+/// third time, with a robot standing close beside it, drives straight along its own heading
+/// away from that robot: a pushed pair turns about a point ahead of it and cannot turn where it
+/// is wedged.
+#[test]
+fn a_wedged_unit_that_makes_no_progress_drives_along_its_heading_away_from_what_wedges_it() {
+    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
+    let starts = vec![
+        Pose::new(0.0, 0.0, 0.0),
+        Pose::new(0.3, 0.3, 0.5),
+        Pose::new(0.3, -0.3, -0.5),
+        Pose::new(-0.4, -0.3, 2.0),
+    ];
+    let (p, mut s) = two_pilots_rooted_at_the_first(goal.clone(), &starts, vec![0, 2]);
+    let k = p
+        .unit_pair
+        .iter()
+        .position(|&u| u)
+        .expect("pilot 1 arrives in a unit");
+    let (pilot_slot, carrier_slot) = (
+        p.slot_of[1],
+        p.pairs[k].slot_b + p.pairs[k].slot_a - p.slot_of[1],
+    );
+    let carrier = p.robot_of[carrier_slot];
+    // The unit stands coupled 0.6 m out, heading across the line; the fourth robot beside it.
+    let mut poses = starts.clone();
+    poses[1] = Pose::new(0.0, -0.6, std::f64::consts::FRAC_PI_2);
+    poses[carrier] = poses[1].compose(&goal.poses[pilot_slot].relative(&goal.poses[carrier_slot]));
+    let other = (2..4).find(|&r| r != carrier).unwrap();
+    let at = poses[carrier].position();
+    poses[other] = Pose::new(at.x + 0.08, at.y - 0.06, 0.0);
+    let live = [true; 4];
+    // It backs out along its lane the first two times, as any unit that stopped short; on the
+    // third it drives out of the wedge.
+    let mut cleared = Vec::new();
+    let mut tick = 0;
+    while cleared.len() < 3 && tick < 20_000 {
+        let d = s.update(&poses, tick, &[], &live);
+        let stalls = s.stalls().iter();
+        let n = stalls
+            .filter(|st| st.mover == carrier && st.reason == "no progress")
+            .count();
+        if n > cleared.len() {
+            cleared.push(d.tasks[carrier]);
+        }
+        tick += 1;
+    }
+    let cleared = cleared.get(2).copied();
+    let Some(Task::Clear { goal: to }) = cleared else {
+        panic!("the unit drives out: {cleared:?} {:?}", s.stalls());
+    };
+    let step = Pose::new(to[0], to[1], 0.0).position() - at;
+    let h = poses[carrier].heading();
+    assert!((step - h * 0.2).norm() < 1e-9, "{step:?} along {h:?}");
+}
+
 /// A mover held short of its slot by an idle unit parked across it (the contact guard stops it
 /// there, and it reports no corridor blocked) stalls, and the stall names the unit's robots and
 /// sends the unit out of the slot along its heading.
