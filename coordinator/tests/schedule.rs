@@ -49,6 +49,14 @@ fn two_pilots_rooted_at_the_first(
     (p, s)
 }
 
+/// A line of four grown from pilot 0, pilot 1's slot the third: robots 0–3 start at `starts`
+/// (robots 2 and 3 non-pilots).
+fn line_of_four_with_pilot_1_third(starts: &[Pose; 4]) -> (Goal, Plan, Schedule) {
+    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
+    let (p, s) = two_pilots_rooted_at_the_first(goal.clone(), starts, vec![0, 2]);
+    (goal, p, s)
+}
+
 fn movers(tasks: &[Task]) -> Vec<usize> {
     (0..tasks.len())
         .filter(|&r| matches!(tasks[r], Task::Dock { .. }))
@@ -601,15 +609,14 @@ fn a_pilot_with_neighbours_only_at_its_sides_gets_a_tug_in_front_or_behind() {
 /// cannot turn in place, and the sideways step a free robot in the way takes would not move it.
 #[test]
 fn a_lone_pilot_walled_in_by_the_root_drives_out_along_its_heading() {
-    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
     // Pilot 1 stands beside the root, a little ahead of it, heading as it does.
-    let starts = vec![
+    let starts = [
         Pose::new(0.0, 0.0, 0.0),
         Pose::new(0.03, 0.06, 0.0),
         Pose::new(0.4, -0.3, 1.0),
         Pose::new(-0.4, -0.3, 2.0),
     ];
-    let (_, mut s) = two_pilots_rooted_at_the_first(goal, &starts, vec![0, 2]);
+    let (_, _, mut s) = line_of_four_with_pilot_1_third(&starts);
     let live = [true; 4];
     let d = s.update(&starts, 0, &[], &live);
     let helper = (2..4)
@@ -637,14 +644,13 @@ fn a_lone_pilot_walled_in_by_the_root_drives_out_along_its_heading() {
 /// the root, drives out along its heading away from it.
 #[test]
 fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_root() {
-    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
-    let starts = vec![
+    let starts = [
         Pose::new(0.0, 0.0, 0.0),
         Pose::new(0.03, 0.12, 0.0),
         Pose::new(0.4, -0.3, 1.0),
         Pose::new(-0.4, -0.3, 2.0),
     ];
-    let (_, mut s) = two_pilots_rooted_at_the_first(goal, &starts, vec![0, 2]);
+    let (_, _, mut s) = line_of_four_with_pilot_1_third(&starts);
     let live = [true; 4];
     let d = s.update(&starts, 0, &[], &live);
     let Some((helper, relative)) = (2..4).find_map(|r| match d.tasks[r] {
@@ -658,7 +664,7 @@ fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_
         panic!("a non-pilot goes to hold pilot 1: {:?}", d.tasks);
     };
     let target = starts[1].compose(&relative);
-    let mut poses = starts.clone();
+    let mut poses = starts;
     poses[helper] = target.compose(&Pose::new(-0.09, 0.0, 1.3));
     let limit = ScheduleSettings::default().stall_ticks;
     let mut tick = 1;
@@ -705,14 +711,13 @@ fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_
 /// is wedged.
 #[test]
 fn a_wedged_unit_that_makes_no_progress_drives_along_its_heading_away_from_what_wedges_it() {
-    let goal = Goal::generate(&GoalLayout::Line { n: 4 }, 0.05);
-    let starts = vec![
+    let starts = [
         Pose::new(0.0, 0.0, 0.0),
         Pose::new(0.3, 0.3, 0.5),
         Pose::new(0.3, -0.3, -0.5),
         Pose::new(-0.4, -0.3, 2.0),
     ];
-    let (p, mut s) = two_pilots_rooted_at_the_first(goal.clone(), &starts, vec![0, 2]);
+    let (goal, p, mut s) = line_of_four_with_pilot_1_third(&starts);
     let k = p
         .unit_pair
         .iter()
@@ -724,7 +729,7 @@ fn a_wedged_unit_that_makes_no_progress_drives_along_its_heading_away_from_what_
     );
     let carrier = p.robot_of[carrier_slot];
     // The unit stands coupled 0.6 m out, heading across the line; the fourth robot beside it.
-    let mut poses = starts.clone();
+    let mut poses = starts;
     poses[1] = Pose::new(0.0, -0.6, std::f64::consts::FRAC_PI_2);
     poses[carrier] = poses[1].compose(&goal.poses[pilot_slot].relative(&goal.poses[carrier_slot]));
     let other = (2..4).find(|&r| r != carrier).unwrap();
