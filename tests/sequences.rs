@@ -215,14 +215,23 @@ fn sequence4_as_separate_processes_in_lock_step_is_the_closed_loop() {
     assert_eq!(v["latched_pairs"].as_u64(), Some(0));
 }
 
+/// `puzzle experiment gap ARGS --json --out OUT`, which must succeed: its JSON rows.
+fn gap_rows(out: &std::path::Path, args: &[&str]) -> Value {
+    let out = out.display().to_string();
+    let mut all = vec!["experiment", "gap"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--json", "--out", &out]);
+    let o = puzzle(&all);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    serde_json::from_str(stdout(&o).trim()).expect("JSON rows")
+}
+
 #[test]
 fn the_gap_experiment_writes_its_table_and_figure_and_repeats_from_its_seed() {
     let dir = tempfile::tempdir().unwrap();
     let run = |name: &str| {
         let out = dir.path().join(name);
-        let o = puzzle(&[
-            "experiment",
-            "gap",
+        let args = [
             "--trials",
             "2",
             "--robots",
@@ -231,12 +240,8 @@ fn the_gap_experiment_writes_its_table_and_figure_and_repeats_from_its_seed() {
             "10:40:10",
             "--seed",
             "5",
-            "--json",
-            "--out",
-            &out.display().to_string(),
-        ]);
-        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        let rows: Value = serde_json::from_str(stdout(&o).trim()).expect("JSON rows");
+        ];
+        let rows = gap_rows(&out, &args);
         (out, rows)
     };
     let (a, rows) = run("a");
@@ -286,9 +291,7 @@ fn the_physical_gap_experiment_bisects_each_trial_and_repeats_from_its_seed() {
     let dir = tempfile::tempdir().unwrap();
     let run = |name: &str| {
         let out = dir.path().join(name);
-        let o = puzzle(&[
-            "experiment",
-            "gap",
+        let args = [
             "--physics",
             "--trials",
             "2",
@@ -298,12 +301,8 @@ fn the_physical_gap_experiment_bisects_each_trial_and_repeats_from_its_seed() {
             "line",
             "--gaps-mm",
             "10:40:10",
-            "--json",
-            "--out",
-            &out.display().to_string(),
-        ]);
-        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        let rows: Value = serde_json::from_str(stdout(&o).trim()).expect("JSON rows");
+        ];
+        let rows = gap_rows(&out, &args);
         (
             std::fs::read_to_string(out.join("trials.csv")).unwrap(),
             rows,

@@ -66,6 +66,17 @@ fn random_schedule(order: &BuildOrder, mut pick: impl FnMut(usize) -> usize) -> 
     out
 }
 
+/// [`random_schedule`] with its picks drawn by xorshift from `seed`.
+fn seeded_schedule(order: &BuildOrder, seed: u64) -> Vec<usize> {
+    let mut state = seed | 1;
+    random_schedule(order, |k| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % k as u64) as usize
+    })
+}
+
 fn check(cells: &[(i32, i32)], root: usize, seed: u64) -> Result<(), TestCaseError> {
     let body = BodyGeometry::puzzlebot();
     let params = LaneParams::default();
@@ -81,13 +92,7 @@ fn check_order(goal: &Goal, order: &BuildOrder, seed: u64) -> Result<(), TestCas
     let body = BodyGeometry::puzzlebot();
     let params = LaneParams::default();
     prop_assert_eq!(first_walled_in(goal, &body, &order.order, &params), None);
-    let mut state = seed | 1;
-    let schedule = random_schedule(order, |k| {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state % k as u64) as usize
-    });
+    let schedule = seeded_schedule(order, seed);
     prop_assert_eq!(
         first_walled_in(goal, &body, &schedule, &params),
         None,
@@ -295,13 +300,7 @@ proptest! {
         let body = BodyGeometry::puzzlebot();
         if let Ok(order) = build_order_with_pilots(&goal, &body, 0, &pilot, &LaneParams::default()) {
             prop_assert_eq!(first_unit_walled_in(&goal, &order, &pilot, &order.order), None, "{:?}", order.order);
-            let mut state = seed | 1;
-            let schedule = random_schedule(&order, |k| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state % k as u64) as usize
-            });
+            let schedule = seeded_schedule(&order, seed);
             prop_assert_eq!(first_unit_walled_in(&goal, &order, &pilot, &schedule), None, "{:?}", schedule);
         }
     }
@@ -487,13 +486,7 @@ proptest! {
             check_order(&goal, &order, seed)?;
             prop_assert_eq!(first_without_a_tug(&pilot, &order.order), None, "{:?}", order.order);
             for salt in 1..4u64 {
-                let mut state = seed ^ salt.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
-                let schedule = random_schedule(&order, |k| {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    (state % k as u64) as usize
-                });
+                let schedule = seeded_schedule(&order, seed ^ salt.wrapping_mul(0x9e37_79b9_7f4a_7c15));
                 prop_assert_eq!(first_without_a_tug(&pilot, &schedule), None, "{:?}", schedule);
             }
         }
