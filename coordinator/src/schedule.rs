@@ -806,7 +806,9 @@ impl Schedule {
                 self.back_out_unit(&e, poses, comp, root, tick);
                 self.requeue_lone(&e, poses, comp, tick);
             }
-            if swapped_with.is_none() && reason == "no progress" {
+            // (A helper's slot handed to another robot leaves the pilot where it stands, with
+            // no room to hold it by: it backs off all the same.)
+            if reason == "no progress" {
                 self.back_off_helper(&e, poses, comp, root, tick);
             }
             self.stalls.push(Stall {
@@ -900,9 +902,15 @@ impl Schedule {
         self.clearing[e.mover] = Some(([back.x, back.y], tick + HELPER_BACK_OFF_TICKS));
         self.waiting[e.mover] = None;
         self.blocked_until[e.pair] = self.blocked_until[e.pair].max(tick + HELPER_BACK_OFF_TICKS);
+        // Still bodies beside the pilot, or in the room its helper lines up in: an assembly
+        // 20 cm behind a pilot whose back the helper was to hold left the helper no room to
+        // line up, and it made no progress 32 times to the end of a 64-robot run.
         let near: Vec<usize> = (0..poses.len())
             .filter(|&r| r != e.anchor && r != e.mover)
-            .filter(|&r| (poses[r].position() - pilot.position()).norm() < HELPER_ROOM)
+            .filter(|&r| {
+                let at = poses[r].position();
+                (at - pilot.position()).norm() < HELPER_ROOM || (at - back).norm() < HELPER_ROOM
+            })
             .collect();
         self.drive_walled_pilot(e.anchor, &near, poses, comp, root, tick);
     }
@@ -1273,11 +1281,17 @@ impl Schedule {
         tick: u64,
     ) -> Option<Exec> {
         let p = self.plan.slot_of[pilot];
+        let approach = f64::from(self.plan.approach.get(p).copied().unwrap_or(1));
         let helper = (0..self.goal.len())
             .filter(|&t| t != p && !placed[t])
             // Placed together with the pilot, the helper's slot must be one the build order
             // allows right after the pilot's.
             .filter(|&t| self.may_follow(t, k))
+            // In line with the pilot, it must trail it along the pilot's lane: leading, it would
+            // sweep through the pilot's slot past the neighbour the pilot docks to and catch on
+            // it (a 36-robot mesh: a helper behind a pilot arriving in reverse beside the root
+            // was held off by the root for the whole run, 2 of 35 pairs).
+            .filter(|&t| self.goal.poses[p].relative(&self.goal.poses[t]).x * approach <= 0.0)
             .filter_map(|t| {
                 let c = *self.goal.contacts_between(&self.body, t, p).first()?;
                 let r = self.plan.robot_of[t];

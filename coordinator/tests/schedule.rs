@@ -639,11 +639,10 @@ fn a_lone_pilot_walled_in_by_the_root_drives_out_along_its_heading() {
     assert_eq!(s.stalls().last().map(|st| st.reason), Some("blocked"));
 }
 
-/// A helper whose dock to its lone pilot makes no progress (it stands 9 cm out, turned 1.3 rad
-/// off its axis) backs off along its approach before it tries again, and the pilot, 12 cm from
-/// the root, drives out along its heading away from it.
-#[test]
-fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_root() {
+/// The line of four of [`line_of_four_with_pilot_1_third`], pilot 1 12 cm from the root, after
+/// its first tick: the schedule, the starts, the non-pilot that goes to hold pilot 1 and where
+/// it holds it (its pose relative to the pilot).
+fn pilot_1_and_its_helper() -> (Schedule, [Pose; 4], usize, Pose) {
     let starts = [
         Pose::new(0.0, 0.0, 0.0),
         Pose::new(0.03, 0.12, 0.0),
@@ -651,8 +650,7 @@ fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_
         Pose::new(-0.4, -0.3, 2.0),
     ];
     let (_, _, mut s) = line_of_four_with_pilot_1_third(&starts);
-    let live = [true; 4];
-    let d = s.update(&starts, 0, &[], &live);
+    let d = s.update(&starts, 0, &[], &[true; 4]);
     let Some((helper, relative)) = (2..4).find_map(|r| match d.tasks[r] {
         Task::Dock {
             partner: 1,
@@ -663,6 +661,16 @@ fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_
     }) else {
         panic!("a non-pilot goes to hold pilot 1: {:?}", d.tasks);
     };
+    (s, starts, helper, relative)
+}
+
+/// A helper whose dock to its lone pilot makes no progress (it stands 9 cm out, turned 1.3 rad
+/// off its axis) backs off along its approach before it tries again, and the pilot, 12 cm from
+/// the root, drives out along its heading away from it.
+#[test]
+fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_root() {
+    let (mut s, starts, helper, relative) = pilot_1_and_its_helper();
+    let live = [true; 4];
     let target = starts[1].compose(&relative);
     let mut poses = starts;
     poses[helper] = target.compose(&Pose::new(-0.09, 0.0, 1.3));
@@ -703,6 +711,62 @@ fn a_helper_that_makes_no_progress_backs_off_and_its_pilot_drives_away_from_the_
             d.tasks
         );
     }
+}
+
+/// A helper that makes no progress where the root stands in the room it lines up in, 20 cm
+/// behind the pilot (farther than the bodies beside a pilot), backs off and the pilot drives
+/// away from the root along its heading: the helper had no room to hold it by. So it does when
+/// another robot takes the helper's slot over: the pilot would stand where it is all the same.
+#[test]
+fn a_pilot_whose_helper_has_no_room_to_line_up_drives_away_from_what_fills_it() {
+    let (mut s, starts, helper, relative) = pilot_1_and_its_helper();
+    let live = [true; 4];
+    // The pilot stands so that the root is 15 cm out beyond the face the helper holds.
+    let face = relative.position();
+    let to_face = face / face.norm();
+    let mut poses = starts;
+    let at = -(face + to_face * 0.15);
+    poses[1] = Pose::new(at.x, at.y, 0.0);
+    assert!(poses[1].distance(&poses[0]) > 0.19);
+    poses[helper] = poses[1]
+        .compose(&relative)
+        .compose(&Pose::new(-0.09, 0.0, 1.3));
+    // The other non-pilot's own dock is blocked whenever it starts, so it is free to take the
+    // helper's slot over when the helper stalls.
+    let other = 5 - helper;
+    let limit = ScheduleSettings::default().stall_ticks;
+    let mut tick = 1;
+    let mut d = s.update(&poses, tick, &[], &live);
+    while s.stalls().iter().all(|st| st.reason != "no progress") && tick <= limit + 5 {
+        tick += 1;
+        let blocked = if matches!(d.tasks[other], Task::Dock { .. }) {
+            vec![(other, vec![0])]
+        } else {
+            Vec::new()
+        };
+        d = s.update(&poses, tick, &blocked, &live);
+    }
+    let stall = s.stalls().iter().find(|st| st.reason == "no progress");
+    assert_eq!(
+        stall.map(|st| (st.mover, st.swapped_with)),
+        Some((helper, Some(other))),
+        "the helper stalls and the other non-pilot takes its slot over: {:?}",
+        s.stalls()
+    );
+    let Task::Clear { goal: to } = d.tasks[1] else {
+        panic!(
+            "the pilot drives away from the root: {:?} {:?}",
+            d.tasks,
+            s.stalls()
+        );
+    };
+    let step = Pose::new(to[0], to[1], 0.0).position() - poses[1].position();
+    assert!(
+        step.y.abs() < 1e-9 && (step.x.abs() - 0.2).abs() < 1e-9,
+        "along its heading: {step:?}"
+    );
+    let away = poses[1].position() - poses[0].position();
+    assert!(step.dot(&away) > 0.0, "away from the root: {step:?}");
 }
 
 /// A unit (a pilot and the non-pilot pushing it) that makes no progress 0.6 m from its slot a
@@ -947,5 +1011,60 @@ fn with_its_pilot_placed_a_units_own_pair_goes_before_the_slots_that_would_wall_
         p.after[placing(2)].iter().all(|k| placed.contains(k)),
         "{:?}",
         p.after
+    );
+}
+
+/// A lone pilot's helper trails it along the pilot's lane, never leads: leading, it would sweep
+/// through the pilot's slot past the neighbour the pilot docks to and catch on it. A 6 × 6 mesh
+/// with pilots in an L at the root (no order with units exists): the pilot beside the root
+/// arrives in reverse, and the non-pilot of the slot behind it, nearest, does not hold it there.
+#[test]
+fn a_lone_pilots_helper_trails_it_along_its_lane() {
+    let goal = Goal {
+        poses: (0..36)
+            .map(|i| Pose::new(-0.05 * f64::from(i % 6), -0.05 * f64::from(i / 6), 0.0))
+            .collect(),
+    };
+    let pilot_slots = vec![2, 24, 25, 31];
+    let starts = spread(&goal);
+    let pilots: Vec<bool> = (0..36).map(|r| pilot_slots.contains(&r)).collect();
+    let options = PlanOptions {
+        root_robot: Some(31),
+        pilots: pilots.clone(),
+        pilot_slots,
+        ..PlanOptions::default()
+    };
+    let p = plan(&goal, &starts, &body(), &options).unwrap();
+    assert!(p.unit_pair.iter().all(|u| !u), "no order with units: {p:?}");
+    let (pilot, behind) = (p.robot_of[25], p.robot_of[26]);
+    assert_eq!(
+        p.approach[25], -1,
+        "the pilot beside the root arrives in reverse"
+    );
+    let mut poses = starts.clone();
+    poses[behind] = poses[pilot].compose(&Pose::new(-0.1, 0.0, 0.0));
+    let kinds = pilots
+        .iter()
+        .map(|&q| {
+            if q {
+                RobotKind::Pilot
+            } else {
+                RobotKind::NonPilot
+            }
+        })
+        .collect();
+    let mut s = Schedule::new(goal, p, kinds, body(), ScheduleSettings::default());
+    let d = s.update(&poses, 0, &[], &[true; 36]);
+    let Some(relative) = d.tasks.iter().find_map(|t| match t {
+        Task::Dock {
+            partner, relative, ..
+        } if *partner == pilot => Some(*relative),
+        _ => None,
+    }) else {
+        panic!("nobody goes to hold the pilot: {:?}", d.tasks);
+    };
+    assert!(
+        relative.x >= -1e-9,
+        "the helper holds the pilot in front or beside: {relative:?}"
     );
 }
