@@ -692,6 +692,27 @@ impl Schedule {
             .collect()
     }
 
+    /// The bodies within [`UNIT_WEDGED`] of a moving assembly's robots (a unit, a tug and its
+    /// pilot), off both sides' assemblies: a pushed pair turns about a point ahead of it and
+    /// the contact guard holds it short of any body, so an idle unit parked 3 cm from it held a
+    /// unit 28 cm from the end of a 64-robot line, reporting nothing blocked, until the run's
+    /// end (39 of 63 pairs). Named, the idle ones make room ([`Schedule::step_aside`]).
+    fn crowding_assembly(&self, e: &Exec, poses: &[Pose], comp: &[usize]) -> Vec<usize> {
+        let mine: Vec<usize> = (0..poses.len())
+            .filter(|&r| comp[r] == comp[e.mover])
+            .collect();
+        if mine.len() < 2 {
+            return Vec::new();
+        }
+        (0..poses.len())
+            .filter(|&r| comp[r] != comp[e.mover] && comp[r] != comp[e.anchor])
+            .filter(|&r| {
+                mine.iter()
+                    .any(|&m| poses[m].distance(&poses[r]) < UNIT_WEDGED)
+            })
+            .collect()
+    }
+
     /// A lone pilot whose helper was blocked by a body that will not step aside (the root,
     /// another pilot, an assembly) drives straight along its own heading, away from those
     /// bodies: it cannot turn in place, and across its axis it cannot move at all, so the
@@ -788,9 +809,12 @@ impl Schedule {
         for (e, reason) in stopped {
             let blockers = if reason == "no progress" && e.helper.is_none() {
                 let target = self.target_of(&e, poses);
-                let in_the_slot = self.in_the_slot(&e, &target, poses, comp);
-                self.step_aside(&in_the_slot, &target, poses, comp, root, tick);
-                in_the_slot
+                let mut in_the_way = self.in_the_slot(&e, &target, poses, comp);
+                in_the_way.extend(self.crowding_assembly(&e, poses, comp));
+                in_the_way.sort_unstable();
+                in_the_way.dedup();
+                self.step_aside(&in_the_way, &target, poses, comp, root, tick);
+                in_the_way
             } else {
                 Vec::new()
             };

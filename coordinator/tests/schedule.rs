@@ -57,6 +57,16 @@ fn line_of_four_with_pilot_1_third(starts: &[Pose; 4]) -> (Goal, Plan, Schedule)
     (goal, p, s)
 }
 
+/// Robot `r`'s dock reported blocked by the root (robot 0) whenever `tasks` give it one: it
+/// stands idle, its own pair given up each time.
+fn blocked_by_the_root(tasks: &[Task], r: usize) -> Vec<(usize, Vec<usize>)> {
+    if matches!(tasks[r], Task::Dock { .. }) {
+        vec![(r, vec![0])]
+    } else {
+        Vec::new()
+    }
+}
+
 fn movers(tasks: &[Task]) -> Vec<usize> {
     (0..tasks.len())
         .filter(|&r| matches!(tasks[r], Task::Dock { .. }))
@@ -739,12 +749,7 @@ fn a_pilot_whose_helper_has_no_room_to_line_up_drives_away_from_what_fills_it() 
     let mut d = s.update(&poses, tick, &[], &live);
     while s.stalls().iter().all(|st| st.reason != "no progress") && tick <= limit + 5 {
         tick += 1;
-        let blocked = if matches!(d.tasks[other], Task::Dock { .. }) {
-            vec![(other, vec![0])]
-        } else {
-            Vec::new()
-        };
-        d = s.update(&poses, tick, &blocked, &live);
+        d = s.update(&poses, tick, &blocked_by_the_root(&d.tasks, other), &live);
     }
     let stall = s.stalls().iter().find(|st| st.reason == "no progress");
     assert_eq!(
@@ -769,19 +774,17 @@ fn a_pilot_whose_helper_has_no_room_to_line_up_drives_away_from_what_fills_it() 
     assert!(step.dot(&away) > 0.0, "away from the root: {step:?}");
 }
 
-/// A unit (a pilot and the non-pilot pushing it) that makes no progress 0.6 m from its slot a
-/// third time, with a robot standing close beside it, drives straight along its own heading
-/// away from that robot: a pushed pair turns about a point ahead of it and cannot turn where it
-/// is wedged.
-#[test]
-fn a_wedged_unit_that_makes_no_progress_drives_along_its_heading_away_from_what_wedges_it() {
+/// The line of four of [`line_of_four_with_pilot_1_third`] with pilot 1 and its carrier standing
+/// coupled as their unit, `out` metres from the root across the line (heading across it): the
+/// schedule, the poses, the carrier and the other non-pilot.
+fn unit_of_pilot_1_at(out: f64) -> (Schedule, [Pose; 4], usize, usize) {
     let starts = [
         Pose::new(0.0, 0.0, 0.0),
         Pose::new(0.3, 0.3, 0.5),
         Pose::new(0.3, -0.3, -0.5),
         Pose::new(-0.4, -0.3, 2.0),
     ];
-    let (goal, p, mut s) = line_of_four_with_pilot_1_third(&starts);
+    let (goal, p, s) = line_of_four_with_pilot_1_third(&starts);
     let k = p
         .unit_pair
         .iter()
@@ -792,11 +795,21 @@ fn a_wedged_unit_that_makes_no_progress_drives_along_its_heading_away_from_what_
         p.pairs[k].slot_b + p.pairs[k].slot_a - p.slot_of[1],
     );
     let carrier = p.robot_of[carrier_slot];
-    // The unit stands coupled 0.6 m out, heading across the line; the fourth robot beside it.
     let mut poses = starts;
-    poses[1] = Pose::new(0.0, -0.6, std::f64::consts::FRAC_PI_2);
+    poses[1] = Pose::new(0.0, -out, std::f64::consts::FRAC_PI_2);
     poses[carrier] = poses[1].compose(&goal.poses[pilot_slot].relative(&goal.poses[carrier_slot]));
     let other = (2..4).find(|&r| r != carrier).unwrap();
+    (s, poses, carrier, other)
+}
+
+/// A unit (a pilot and the non-pilot pushing it) that makes no progress 0.6 m from its slot a
+/// third time, with a robot standing close beside it, drives straight along its own heading
+/// away from that robot: a pushed pair turns about a point ahead of it and cannot turn where it
+/// is wedged.
+#[test]
+fn a_wedged_unit_that_makes_no_progress_drives_along_its_heading_away_from_what_wedges_it() {
+    // The unit stands coupled 0.6 m out, heading across the line; the fourth robot beside it.
+    let (mut s, mut poses, carrier, other) = unit_of_pilot_1_at(0.6);
     let at = poses[carrier].position();
     poses[other] = Pose::new(at.x + 0.08, at.y - 0.06, 0.0);
     let live = [true; 4];
@@ -822,6 +835,40 @@ fn a_wedged_unit_that_makes_no_progress_drives_along_its_heading_away_from_what_
     let step = Pose::new(to[0], to[1], 0.0).position() - at;
     let h = poses[carrier].heading();
     assert!((step - h * 0.2).norm() < 1e-9, "{step:?} along {h:?}");
+}
+
+/// A unit that makes no progress 28 cm from its slot (nearer than a wedged unit drives out
+/// from) with an idle robot standing 5 cm from its pusher, out of its slot, names that robot
+/// as in its way, and the robot steps aside: the contact guard holds a pushed pair short of it,
+/// and the pair reports nothing blocked.
+#[test]
+fn a_unit_without_progress_names_the_robot_crowding_it_and_that_robot_makes_room() {
+    let (mut s, mut poses, carrier, other) = unit_of_pilot_1_at(0.28);
+    let at = poses[carrier].position();
+    poses[other] = Pose::new(at.x + 0.1, at.y, 0.0);
+    let live = [true; 4];
+    let mut tick = 0;
+    let mut d = s.update(&poses, tick, &[], &live);
+    let stalled = |s: &Schedule| {
+        s.stalls()
+            .iter()
+            .find(|st| st.mover == carrier && st.reason == "no progress")
+            .cloned()
+    };
+    // The robot's own dock is blocked whenever it starts, so it stands idle there.
+    while stalled(&s).is_none() && tick < 20_000 {
+        tick += 1;
+        d = s.update(&poses, tick, &blocked_by_the_root(&d.tasks, other), &live);
+    }
+    let Some(stall) = stalled(&s) else {
+        panic!("the unit stalls: {:?}", s.stalls());
+    };
+    assert!(stall.blockers.contains(&other), "{stall:?}");
+    assert!(
+        matches!(d.tasks[other], Task::Clear { .. }),
+        "the robot steps aside: {:?}",
+        d.tasks
+    );
 }
 
 /// A mover held short of its slot by an idle unit parked across it (the contact guard stops it
