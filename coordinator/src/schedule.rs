@@ -861,15 +861,14 @@ impl Schedule {
         let target = self.target_of(e, poses);
         let mut out =
             target.position() - target.heading() * (f64::from(e.approach) * UNIT_BACK_OUT);
-        // Farther out than that, stopped a third time and with bodies close beside it, it
-        // drives straight along its heading away from them instead: a pushed pair turns about a
-        // point ahead of it, and wedged 10 cm beside a line, turned 2 rad from its way, one
-        // made no progress 31 times to the end of a 64-robot run. (From the first stop on, a
-        // 16-robot ring did not form and other runs were slower.)
+        // Stopped a third time with bodies close beside it, it drives straight along its
+        // heading away from them instead: a pushed pair turns about a point ahead of it, and
+        // wedged 10 cm beside a line, turned 2 rad from its way, one made no progress 31 times
+        // to the end of a 64-robot run; another, 15 cm from its slot beside the end of a line,
+        // stood still 38 times, its way back to its lane running into the line. (From the
+        // first stop on, a 16-robot ring did not form and other runs were slower.)
         let (at, h) = (poses[e.mover].position(), poses[e.mover].heading());
-        if (at - target.position()).norm() > UNIT_BACK_OUT
-            && self.retries[e.pair] >= UNIT_WEDGED_TRIES
-        {
+        if self.retries[e.pair] >= UNIT_WEDGED_TRIES {
             let near: Vec<Vec2> = (0..poses.len())
                 .filter(|&r| comp[r] != comp[e.mover])
                 .map(|r| poses[r].position())

@@ -802,45 +802,55 @@ fn unit_of_pilot_1_at(out: f64) -> (Schedule, [Pose; 4], usize, usize) {
     (s, poses, carrier, other)
 }
 
-/// A unit (a pilot and the non-pilot pushing it) that makes no progress 0.6 m from its slot a
-/// third time, with a robot standing close beside it, drives straight along its own heading
-/// away from that robot: a pushed pair turns about a point ahead of it and cannot turn where it
-/// is wedged.
+/// A unit (a pilot and the non-pilot pushing it) that makes no progress a third time, with a
+/// robot standing close beside it, drives straight along its own heading away from that robot,
+/// 0.6 m from its slot as 0.2 m from it: a pushed pair turns about a point ahead of it and
+/// cannot turn where it is wedged, and backing out to its lane would press it into what wedges
+/// it.
 #[test]
 fn a_wedged_unit_that_makes_no_progress_drives_along_its_heading_away_from_what_wedges_it() {
-    // The unit stands coupled 0.6 m out, heading across the line; the fourth robot beside it.
-    let (mut s, mut poses, carrier, other) = unit_of_pilot_1_at(0.6);
-    let at = poses[carrier].position();
-    poses[other] = Pose::new(at.x + 0.08, at.y - 0.06, 0.0);
-    let live = [true; 4];
-    // It backs out along its lane the first two times, as any unit that stopped short; on the
-    // third it drives out of the wedge.
-    let mut cleared = Vec::new();
-    let mut tick = 0;
-    while cleared.len() < 3 && tick < 20_000 {
-        let d = s.update(&poses, tick, &[], &live);
-        let stalls = s.stalls().iter();
-        let n = stalls
-            .filter(|st| st.mover == carrier && st.reason == "no progress")
-            .count();
-        if n > cleared.len() {
-            cleared.push(d.tasks[carrier]);
+    for out in [0.6, 0.2] {
+        // The unit stands coupled `out` from the root, heading across the line; the fourth
+        // robot beside it.
+        let (mut s, mut poses, carrier, other) = unit_of_pilot_1_at(out);
+        let at = poses[carrier].position();
+        poses[other] = Pose::new(at.x + 0.08, at.y - 0.06, 0.0);
+        let live = [true; 4];
+        // It backs out along its lane the first two times, as any unit that stopped short; on
+        // the third it drives out of the wedge.
+        let mut cleared = Vec::new();
+        let mut tick = 0;
+        while cleared.len() < 3 && tick < 20_000 {
+            let d = s.update(&poses, tick, &[], &live);
+            let stalls = s.stalls().iter();
+            let n = stalls
+                .filter(|st| st.mover == carrier && st.reason == "no progress")
+                .count();
+            if n > cleared.len() {
+                cleared.push(d.tasks[carrier]);
+            }
+            tick += 1;
         }
-        tick += 1;
+        let cleared = cleared.get(2).copied();
+        let Some(Task::Clear { goal: to }) = cleared else {
+            panic!(
+                "{out} m out, the unit drives out: {cleared:?} {:?}",
+                s.stalls()
+            );
+        };
+        let step = Pose::new(to[0], to[1], 0.0).position() - at;
+        let h = poses[carrier].heading();
+        assert!(
+            (step - h * 0.2).norm() < 1e-9,
+            "{out} m out: {step:?} along {h:?}"
+        );
     }
-    let cleared = cleared.get(2).copied();
-    let Some(Task::Clear { goal: to }) = cleared else {
-        panic!("the unit drives out: {cleared:?} {:?}", s.stalls());
-    };
-    let step = Pose::new(to[0], to[1], 0.0).position() - at;
-    let h = poses[carrier].heading();
-    assert!((step - h * 0.2).norm() < 1e-9, "{step:?} along {h:?}");
 }
 
-/// A unit that makes no progress 28 cm from its slot (nearer than a wedged unit drives out
-/// from) with an idle robot standing 5 cm from its pusher, out of its slot, names that robot
-/// as in its way, and the robot steps aside: the contact guard holds a pushed pair short of it,
-/// and the pair reports nothing blocked.
+/// A unit that makes no progress (the first time) 28 cm from its slot, with an idle robot
+/// standing 5 cm from its pusher, out of its slot, names that robot as in its way, and the
+/// robot steps aside: the contact guard holds a pushed pair short of it, and the pair reports
+/// nothing blocked.
 #[test]
 fn a_unit_without_progress_names_the_robot_crowding_it_and_that_robot_makes_room() {
     let (mut s, mut poses, carrier, other) = unit_of_pilot_1_at(0.28);
