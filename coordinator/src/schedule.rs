@@ -694,9 +694,10 @@ impl Schedule {
 
     /// The bodies within [`UNIT_WEDGED`] of a moving assembly's robots (a unit, a tug and its
     /// pilot), off both sides' assemblies: a pushed pair turns about a point ahead of it and
-    /// the contact guard holds it short of any body, so an idle unit parked 3 cm from it held a
-    /// unit 28 cm from the end of a 64-robot line, reporting nothing blocked, until the run's
-    /// end (39 of 63 pairs). Named, the idle ones make room ([`Schedule::step_aside`]).
+    /// reports a body blocked only within 2 cm, once the contact guard has held it 2 s, so an
+    /// idle unit parked a few centimetres off held a unit 28 cm from the end of a 64-robot line,
+    /// reporting nothing blocked, until the run's end (39 of 63 pairs). Named, the idle ones
+    /// make room ([`Schedule::step_aside`]).
     fn crowding_assembly(&self, e: &Exec, poses: &[Pose], comp: &[usize]) -> Vec<usize> {
         let mine: Vec<usize> = (0..poses.len())
             .filter(|&r| comp[r] == comp[e.mover])
