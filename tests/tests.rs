@@ -15,3 +15,4 @@ mod runtime;
 mod scenarios;
 mod sequences;
 mod util;
+mod worlds;
