@@ -42,6 +42,17 @@ fn drive(poses: &[Pose], profiles: &[RobotProfile], pwm: &[Pwm], seconds: f64) -
     [kinematic.poses().to_vec(), physical.poses()]
 }
 
+/// One robot of `profile` from `start`, in both worlds: [`drive`] with `left`/`right` PWM.
+fn lone(profile: &RobotProfile, start: Pose, left: f64, right: f64, seconds: f64) -> [Pose; 2] {
+    let [k, p] = drive(
+        &[start],
+        std::slice::from_ref(profile),
+        &both(left, right, 1),
+        seconds,
+    );
+    [k[0], p[0]]
+}
+
 fn both(left: f64, right: f64, n: usize) -> Vec<Pwm> {
     vec![Pwm { left, right }; n]
 }
@@ -58,24 +69,12 @@ fn agrees(start: &Pose, want: &Pose, got: &Pose) -> bool {
 fn a_lone_robot_driven_straight_ends_in_the_same_place_in_both_worlds() {
     let start = Pose::new(0.0, 0.0, 0.3);
     for profile in [RobotProfile::non_pilot(), RobotProfile::pilot()] {
-        let [k, p] = drive(
-            &[start],
-            std::slice::from_ref(&profile),
-            &both(150.0, 150.0, 1),
-            3.0,
-        );
+        let [k, p] = lone(&profile, start, 150.0, 150.0, 3.0);
+        assert!(start.distance(&k) > 0.2, "{:?} drives: {k:?}", profile.kind);
         assert!(
-            start.distance(&k[0]) > 0.2,
-            "{:?} drives: {:?}",
-            profile.kind,
-            k[0]
-        );
-        assert!(
-            agrees(&start, &k[0], &p[0]),
-            "{:?}: kinematic {:?}, physical {:?}",
-            profile.kind,
-            k[0],
-            p[0]
+            agrees(&start, &k, &p),
+            "{:?}: kinematic {k:?}, physical {p:?}",
+            profile.kind
         );
     }
 }
@@ -84,13 +83,8 @@ fn a_lone_robot_driven_straight_ends_in_the_same_place_in_both_worlds() {
 fn below_the_start_up_pwm_a_robot_stands_in_both_worlds() {
     let start = Pose::new(0.0, 0.0, 0.3);
     for profile in [RobotProfile::non_pilot(), RobotProfile::pilot()] {
-        let [k, p] = drive(
-            &[start],
-            std::slice::from_ref(&profile),
-            &both(50.0, 50.0, 1),
-            2.0,
-        );
-        for (world, at) in [("kinematic", k[0]), ("physical", p[0])] {
+        let [k, p] = lone(&profile, start, 50.0, 50.0, 2.0);
+        for (world, at) in [("kinematic", k), ("physical", p)] {
             assert!(
                 start.distance(&at) < 0.002,
                 "{:?} in the {world} world: {at:?}",

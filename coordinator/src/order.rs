@@ -536,18 +536,10 @@ impl Parts<'_> {
                 continue;
             }
             if self.pilot[s] {
-                let found = if self.units {
-                    self.helpers(s, present)
-                        .find_map(|h| self.leaves(&[s, h], present).map(|dir| (vec![s, h], dir)))
-                } else if pilot_alone {
-                    self.leaves(&[s], present).map(|dir| (vec![s], dir))
-                } else {
-                    None
-                };
-                if found.is_some() {
-                    return found;
+                match self.pilot_leaving(s, present, pilot_alone) {
+                    Some(found) => return Some(found),
+                    None => continue,
                 }
-                continue;
             }
             // The last partner a pilot still has stays until the pilot leaves with it.
             let needed = self.units
@@ -565,6 +557,19 @@ impl Parts<'_> {
             }
         }
         None
+    }
+
+    /// Pilot slot `s` leaving now, with its lane: with units together with a partner that can
+    /// leave along one lane with it; without, on its own if `alone` allows.
+    fn pilot_leaving(&self, s: usize, present: &[bool], alone: bool) -> Option<(Vec<usize>, f64)> {
+        if self.units {
+            self.helpers(s, present)
+                .find_map(|h| self.leaves(&[s, h], present).map(|dir| (vec![s, h], dir)))
+        } else if alone {
+            self.leaves(&[s], present).map(|dir| (vec![s], dir))
+        } else {
+            None
+        }
     }
 }
 
