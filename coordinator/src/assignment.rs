@@ -245,8 +245,9 @@ pub struct Placement {
 /// means most of them must first leave its footprint; instead every candidate root (the given
 /// robot, else every pilot, else every robot) and every slot it could hold are tried, and the
 /// placement whose footprint — grown by `margin` (metres along and across the slots' heading
-/// axis, for the lanes) — holds the fewest other robots wins (ties: nearest the robots' centre).
-/// A robot marked in `fixed` (a pilot: it does not move until something docks to it) counts as
+/// axis, for the lanes) — holds the fewest other robots, counting each round of docks the
+/// build needs from that root slot at least (its eccentricity) as [`ROUND_IN_THE_WAY`] robots,
+/// wins (ties: nearest the robots' centre). A robot marked in `fixed` (a pilot: it does not move until something docks to it) counts as
 /// [`FIXED_IN_THE_WAY`] robots: the others leave the footprint, it would stand in a lane for good.
 /// Only slots marked in `roots` may be the root's (a slot from which no build order exists is
 /// not).
@@ -277,6 +278,8 @@ pub fn clear_placement(
     };
     let crowd = crate::order::centre(poses);
     let goal_centre = crate::order::centre(&goal.poses);
+    // A root deep inside the goal grows it in fewer rounds than one at a corner.
+    let ecc = crate::order::eccentricity(goal, body);
     // Bound the work for very large swarms: every k-th candidate root.
     let stride = (candidates.len() * n * n / 50_000_000).max(1);
     let mut best: Option<(f64, f64, usize, usize, [usize; 2])> = None;
@@ -293,10 +296,8 @@ pub fn clear_placement(
                 }
             }
             let off = (frame.transform_point(goal_centre) - crowd).norm();
-            // A root deep inside the goal grows it in fewer rounds than one at a corner: each
-            // body length from the goal's centre counts as half a robot in the way.
-            let eccentric = (goal.poses[s].position() - goal_centre).norm() / body.side;
-            let score = (inside + (FIXED_IN_THE_WAY - 1) * stuck) as f64 + 0.5 * eccentric;
+            let score =
+                (inside + (FIXED_IN_THE_WAY - 1) * stuck) as f64 + ROUND_IN_THE_WAY * ecc[s] as f64;
             if best.is_none_or(|(b, d, _, _, _)| {
                 score < b - 1e-9 || (score < b + 1e-9 && off < d - 1e-12)
             }) {
@@ -315,6 +316,14 @@ pub fn clear_placement(
         fixed_in_the_way,
     }
 }
+
+/// How many robots in the way each round of docks counts as, in [`clear_placement`]: a goal
+/// grows one contact-graph hop from its root per round, so its root's eccentricity bounds the
+/// rounds from below, and each round was 10–15 s of a 256-robot mesh's build where robots
+/// leaving the footprint cost a few seconds at the start. Rooted at a corner of the 16 × 16
+/// mesh (fewest robots in its footprint, 30 hops out) it formed in 514 s; at its centre
+/// (16 hops), measured in `docs/formation.md`.
+pub const ROUND_IN_THE_WAY: f64 = 5.0;
 
 /// How many robots in the way a robot that cannot leave the footprint counts as, in
 /// [`clear_placement`]: more than any goal's worth of robots that can.
@@ -739,6 +748,45 @@ mod tests {
             assert!(built.contains(&p.slot_a), "each pair grows the built part");
             built.push(p.slot_b);
         }
+    }
+
+    /// A crowd the goal cannot be placed clear of: a corner root leaves the fewest robots in
+    /// the footprint (7 here), but the build grows from the root a hop per round: from a corner
+    /// of a 7 × 7 mesh it takes 12 rounds, from the centre 6.
+    #[test]
+    fn a_crowded_goal_grows_from_its_centre_not_its_emptiest_corner() {
+        let body = BodyGeometry::puzzlebot();
+        let goal = Goal::generate(&GoalLayout::Mesh { rows: 7, cols: 7 }, body.side);
+        let poses: Vec<Pose> = (0..49)
+            .map(|k| Pose::new(0.07 * f64::from(k % 7), 0.07 * f64::from(k / 7), 0.0))
+            .collect();
+        let ecc = crate::order::eccentricity(&goal, &body);
+        assert_eq!(ecc.iter().min(), Some(&6));
+        assert_eq!(ecc.iter().max(), Some(&12));
+        let placed = place_goal(&goal, &poses, &body, &PlanOptions::default());
+        assert!(
+            ecc[placed.root_slot] <= 7,
+            "rooted at slot {} ({} robots in the way)",
+            placed.root_slot,
+            placed.in_the_way
+        );
+        let corner = (0..49).filter(|&s| ecc[s] == 12).collect::<Vec<_>>();
+        let roots: Vec<bool> = (0..49).map(|s| corner.contains(&s)).collect();
+        let cornered = clear_placement(
+            &goal,
+            &poses,
+            &body,
+            &(0..49).collect::<Vec<_>>(),
+            PLACEMENT_MARGIN,
+            &roots,
+            &[false; 49],
+        );
+        assert!(
+            cornered.in_the_way < placed.in_the_way,
+            "a corner root leaves {} in the way, the centre {}",
+            cornered.in_the_way,
+            placed.in_the_way
+        );
     }
 
     /// Two pilots that start one behind the other: a line rooted at either has the other on

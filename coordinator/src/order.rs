@@ -363,6 +363,22 @@ fn notched(sides: &[Vec<usize>; 2], present: &[bool]) -> bool {
     sides.iter().all(|side| side.iter().any(|&t| present[t]))
 }
 
+/// Each slot's eccentricity in the goal's contact graph: the most hops from it to any slot it
+/// reaches. A build grown from slot `s` takes at least `eccentricity[s]` rounds of docks
+/// (each slot docks to a neighbour placed in an earlier round).
+pub fn eccentricity(goal: &Goal, body: &BodyGeometry) -> Vec<usize> {
+    let adj = adjacency(goal, body);
+    (0..adj.len())
+        .map(|s| {
+            hops(&adj, s)
+                .into_iter()
+                .filter(|&d| d != usize::MAX)
+                .max()
+                .unwrap_or(0)
+        })
+        .collect()
+}
+
 /// Hop distance from `root` through touching slots (usize::MAX where unreachable).
 fn hops(adj: &[Vec<usize>], root: usize) -> Vec<usize> {
     let mut dist = vec![usize::MAX; adj.len()];
