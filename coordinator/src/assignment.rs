@@ -247,8 +247,9 @@ pub struct Placement {
 /// placement whose footprint — grown by `margin` (metres along and across the slots' heading
 /// axis, for the lanes) — holds the fewest other robots, counting each round of docks the
 /// build needs from that root slot at least (its eccentricity) as [`ROUND_IN_THE_WAY`] robots,
-/// wins (ties: nearest the robots' centre). A robot marked in `fixed` (a pilot: it does not move until something docks to it) counts as
-/// [`FIXED_IN_THE_WAY`] robots: the others leave the footprint, it would stand in a lane for good.
+/// wins (ties: nearest the robots' centre). A robot marked in `fixed` (a pilot: it does not
+/// move until something docks to it) counts as [`FIXED_IN_THE_WAY`] robots: the others leave
+/// the footprint, it would stand in a lane for good.
 /// Only slots marked in `roots` may be the root's (a slot from which no build order exists is
 /// not).
 pub fn clear_placement(
@@ -319,10 +320,11 @@ pub fn clear_placement(
 
 /// How many robots in the way each round of docks counts as, in [`clear_placement`]: a goal
 /// grows one contact-graph hop from its root per round, so its root's eccentricity bounds the
-/// rounds from below, and each round was 10–15 s of a 256-robot mesh's build where robots
-/// leaving the footprint cost a few seconds at the start. Rooted at a corner of the 16 × 16
-/// mesh (fewest robots in its footprint, 30 hops out) it formed in 514 s; at its centre
-/// (16 hops), measured in `docs/formation.md`.
+/// rounds from below, and in a 256-robot mesh's build every pair not yet started waited for
+/// earlier rounds, not for robots. Rooted at a corner (the fewest robots in its footprint, 30
+/// hops from the far corner) that mesh formed in 514 s, in 31 rounds; near its centre in 427 s,
+/// in 24. Chosen on that one run (5 and 10 root the same slots on every 16–64-robot run of the
+/// experiment's seeds 1–3) and judged on the rest in `docs/formation.md`.
 pub const ROUND_IN_THE_WAY: f64 = 5.0;
 
 /// How many robots in the way a robot that cannot leave the footprint counts as, in
