@@ -323,8 +323,9 @@ pub fn clear_placement(
 /// rounds from below, and in a 256-robot mesh's build every pair not yet started waited for
 /// earlier rounds, not for robots. Rooted at a corner (the fewest robots in its footprint, 30
 /// hops from the far corner) that mesh formed in 514 s, in 31 rounds; near its centre in 427 s,
-/// in 24. Chosen on that one run (5 and 10 root the same slots on every 16–64-robot run of the
-/// experiment's seeds 1–3) and judged on the rest in `docs/formation.md`.
+/// in 24. Chosen on that one run (with 5 and 10 the experiment's 16–64-robot runs without
+/// pilots, seeds 1–3, come out the same to the tick) and judged on the rest in
+/// `docs/formation.md`.
 pub const ROUND_IN_THE_WAY: f64 = 5.0;
 
 /// How many robots in the way a robot that cannot leave the footprint counts as, in
