@@ -1,14 +1,35 @@
-//! The two worlds where they overlap: lone robots and a coupled pair driving straight on flat
-//! ground. The kinematic world (the default: fast, exact lock-step) and the physical one
-//! (rapier3d, for terrain; `--physics` in the gap experiment) get the same wheel commands from
-//! the same poses, and must put the robots in the same places within 10 % of the way driven
-//! (the physical robots spin their wheels up and settle on them: measured 3–7 % short), agree on
-//! the dead band, and keep a coupled pair at the same spacing.
+//! The two worlds where they overlap: lone robots and a coupled pair on flat ground. The
+//! kinematic world (the default: fast, exact lock-step) and the physical one (rapier3d, for
+//! terrain; `--physics` in the gap experiment) get the same wheel commands from the same poses,
+//! and must put the robots in the same places within 10 % of the way driven (the physical robots
+//! spin their wheels up and settle on them: measured 3–7 % short driving straight), agree on the
+//! dead band, keep a coupled pair at the same spacing, and end a non-pilot's arcs within 0.1 rad
+//! of the same heading.
 //!
-//! Turning is not among them: the two worlds do not agree there yet. Measured with 120/200
-//! PWM for 1.5 s after 2 s straight, a non-pilot turns 0.63 rad in the kinematic world and
-//! 1.8 rad in the physical one, and a pilot (four geared wheels, skid-steered) covers a quarter of
-//! the way and ends turned the other way.
+//! Arcs are driven with commands whose eq. 7 twist lies inside the kind's polygon, as the closed
+//! loop's are. There a non-pilot turns as its wheel speeds say in both worlds (eq. 7's k_ω is
+//! 5 % below k_v over the 40 mm wheel base): after 2 s straight, 100/140 PWM for 1.5 s turns
+//! it 0.85 rad in the kinematic world and 0.86 rad in the physical one.
+//!
+//! Not agreed, and not tested:
+//! - Outside the polygon the kinematic world clamps ω to what the polygon allows at the
+//!   commanded speed, a rule the physical world has no mechanism for. At 120/200 (the right
+//!   wheel beyond M_max) a non-pilot turns 0.63 rad kinematic and 1.76 rad physical, as eq. 7
+//!   unclamped gives (1.70 rad).
+//! - A pilot's turn. Its calibrated k_ω is an eighteenth of k_v over the wheel base: it
+//!   skid-steers. The physical pilot's motors (0.2 N·m stall torque a side, 18 N at the
+//!   ground against 0.8 N of weight) slide its four wheels sideways without giving way, and
+//!   friction in the engine is the same every way, so it turns as a wheel pair with little scrub:
+//!   4.3 rad at 120/200 against 0.40 rad kinematic (0.59 of its wheel speeds' 7.2 rad; read as a
+//!   heading, turned the other way). A motor weak enough to give way as the calibration says
+//!   (τ_stall ω_free = 0.7 W, 0.0126 N·m a side) turns it 0.37 rad there and within 0.17 rad of
+//!   the kinematic heading at 200/120, 100/140 and 80/180, but at the gap experiment's PWM 60 no
+//!   longer lifts it onto the 6 mm step across a 10 mm gap, so it was not adopted. The pilot's
+//!   turn would want sideways wheel friction above the forward one (not tried: the engine's
+//!   contact friction is one coefficient every way).
+//! - Turns on a stopped wheel: a non-pilot pivoting on one (0/120) turns 2.32 rad physically
+//!   against 2.56 rad kinematic, but the stopped wheel's contact sticks and slips (with the
+//!   weaker motor above, 1.3 or 2.3 rad for motors 3 % apart).
 
 use puzzle_physics::{PhysicsConfig, PhysicsWorld};
 use puzzle_shared::{Pose, RobotProfile};
@@ -21,6 +42,15 @@ const PHYSICS_STEP: f64 = 0.002;
 /// Both worlds from `poses`, actuation noise off, touching robots coupled, after `seconds` of
 /// the same `pwm`.
 fn drive(poses: &[Pose], profiles: &[RobotProfile], pwm: &[Pwm], seconds: f64) -> [Vec<Pose>; 2] {
+    drive_phases(poses, profiles, &[(pwm, seconds)])
+}
+
+/// [`drive`] through `phases` one after the other, each the same `pwm` for its seconds.
+fn drive_phases(
+    poses: &[Pose],
+    profiles: &[RobotProfile],
+    phases: &[(&[Pwm], f64)],
+) -> [Vec<Pose>; 2] {
     let config = WorldConfig {
         noise: false,
         ..WorldConfig::default()
@@ -28,10 +58,12 @@ fn drive(poses: &[Pose], profiles: &[RobotProfile], pwm: &[Pwm], seconds: f64) -
     let mut kinematic = World::new(poses.to_vec(), profiles.to_vec(), config);
     let mut physical = PhysicsWorld::new(poses, profiles, PhysicsConfig::default());
     physical.couple_touching();
-    for _ in 0..(seconds / TICK).round() as usize {
-        kinematic.step(pwm, TICK);
-        for _ in 0..(TICK / PHYSICS_STEP).round() as usize {
-            physical.step(pwm, PHYSICS_STEP);
+    for &(pwm, seconds) in phases {
+        for _ in 0..(seconds / TICK).round() as usize {
+            kinematic.step(pwm, TICK);
+            for _ in 0..(TICK / PHYSICS_STEP).round() as usize {
+                physical.step(pwm, PHYSICS_STEP);
+            }
         }
     }
     assert_eq!(
@@ -111,4 +143,49 @@ fn a_coupled_pair_driven_straight_stays_coupled_at_its_spacing_in_both_worlds() 
             "{poses:?}"
         );
     }
+}
+
+/// One robot of `profile` from `start`: 2 s straight at 150/150 PWM, then 1.5 s of each
+/// `left`/`right` pair, in both worlds. Each pair must be one the closed loop sends: its eq. 7
+/// twist inside the kind's polygon, where the kinematic world applies eq. 7 unclamped. The
+/// ends must [`agree`](agrees) (measured: within 7 % of the way and 0.013 rad).
+fn arcs(profile: &RobotProfile, pairs: &[(f64, f64)]) {
+    let start = Pose::new(0.0, 0.0, 0.3);
+    for &(left, right) in pairs {
+        let (v, omega) = (
+            profile.k_v * (left + right) / 2.0,
+            profile.k_omega * (right - left),
+        );
+        assert!(
+            profile.is_feasible(v, omega, 1e-9),
+            "{left}/{right} asks a {:?} for ({v}, {omega}), outside its polygon",
+            profile.kind
+        );
+        let [k, p] = drive_phases(
+            &[start],
+            std::slice::from_ref(profile),
+            &[(&both(150.0, 150.0, 1), 2.0), (&both(left, right, 1), 1.5)],
+        );
+        let (k, p) = (k[0], p[0]);
+        assert!(
+            agrees(&start, &k, &p),
+            "{:?} at {left}/{right}: kinematic {k:?}, physical {p:?}",
+            profile.kind
+        );
+    }
+}
+
+#[test]
+fn a_non_pilot_driving_arcs_ends_in_the_same_place_and_heading_in_both_worlds() {
+    // Both wheels above the start-up PWM, from a gentle arc to a sharp one (0.43 to 1.7 rad in
+    // the 1.5 s).
+    arcs(
+        &RobotProfile::non_pilot(),
+        &[
+            (100.0, 140.0),
+            (140.0, 100.0),
+            (150.0, 170.0),
+            (70.0, 150.0),
+        ],
+    );
 }
