@@ -152,10 +152,7 @@ fn a_coupled_pair_driven_straight_stays_coupled_at_its_spacing_in_both_worlds() 
 fn arcs(profile: &RobotProfile, pairs: &[(f64, f64)]) {
     let start = Pose::new(0.0, 0.0, 0.3);
     for &(left, right) in pairs {
-        let (v, omega) = (
-            profile.k_v * (left + right) / 2.0,
-            profile.k_omega * (right - left),
-        );
+        let (v, omega) = puzzle_agent::pwm::pwm_to_velocity(profile, left, right);
         assert!(
             profile.is_feasible(v, omega, 1e-9),
             "{left}/{right} asks a {:?} for ({v}, {omega}), outside its polygon",
