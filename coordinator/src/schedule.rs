@@ -63,6 +63,17 @@ const SIDE_BY_SIDE: f64 = 0.5;
 const HAND_OVER_TICKS: u64 = 50;
 const HAND_OVER_GAIN: f64 = 0.3;
 const WAY_BODY_COST: f64 = 0.1;
+/// Where a far free robot waits nearer its lane ([`Schedule::park_point`]): looked for every
+/// `PARK_EVERY_TICKS`; from `PARK_FROM` off its lane's entry outward in `PARK_STEP`s; only
+/// when it gains more than `PARK_MOVE`; `PARK_CLEAR` from every body (more than
+/// `crowded_within`, so it is not sent spreading again) and `PARK_OFF_LANE` beyond a
+/// body's half width off every unplaced slot's lane and off the footprint.
+const PARK_EVERY_TICKS: u64 = 100;
+const PARK_FROM: f64 = 0.2;
+const PARK_STEP: f64 = 0.05;
+const PARK_MOVE: f64 = 0.3;
+const PARK_CLEAR: f64 = 0.1;
+const PARK_OFF_LANE: f64 = 0.05;
 
 /// Tuning of the schedule.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,6 +105,15 @@ pub struct ScheduleSettings {
     pub queue_from: f64,
     /// Robots this many places in line and nearer queue in their lanes (2; 1: only the next).
     pub queue_depth: usize,
+    /// A free non-pilot farther than this from its lane's entry while its pair is soon due
+    /// (`gather_places`) comes nearer ([`Schedule::park_point`]), metres (0.6; 0: it waits
+    /// where it is): a 16 × 16 mesh's last docks started 1–2.7 m out, each 20–36 s on the build's
+    /// critical path.
+    pub gather_far: f64,
+    /// Only robots whose pairs are this many places in line or nearer come nearer (8): with
+    /// every robot gathered, those of a line stood packed round its two ends, in the way of
+    /// the movers (64-robot lines took 370–466 s against 263–289).
+    pub gather_places: usize,
     /// Ticks a pair may execute before it is abandoned and retried later.
     pub pair_timeout_ticks: u64,
     /// Ticks a mover may go without getting 5 mm closer to its goal pose before its pair is
@@ -122,6 +142,8 @@ impl Default for ScheduleSettings {
             stage_far: 0.4,
             queue_from: 0.17,
             queue_depth: 2,
+            gather_far: 0.6,
+            gather_places: 8,
             pair_timeout_ticks: 6_000,
             stall_ticks: 2_000,
             grow_from_root: true,
@@ -1904,6 +1926,66 @@ impl Schedule {
         (frame.transform_point(local), (local - g.position()).norm())
     }
 
+    /// Where free robot `r`, its pair soon due but not next, waits nearer its lane's entry
+    /// ([`Schedule::waiting_point`]) when it is more than `gather_far` from there: the point
+    /// on the straight way between the two nearest the entry (from `PARK_FROM` out, and at
+    /// least `PARK_MOVE` short of where it stands) that lies off the footprint, off every
+    /// unplaced slot's lane (by its planned approach) and `PARK_CLEAR` from every body and
+    /// every point already chosen. So the robots the build needs last are not the ones
+    /// farthest out: the crowd spreads from the goal as it is built and, unchecked, the last
+    /// free robots stood 2–2.7 m off. `None`: near enough, a pilot (it moves only when
+    /// carried, §VII-B), or no such point.
+    fn park_point(
+        &self,
+        r: usize,
+        frame: &Pose,
+        bounds: ([f64; 2], [f64; 2]),
+        poses: &[Pose],
+        placed: &[bool],
+        parked: &[puzzle_shared::Vec2],
+    ) -> Option<puzzle_shared::Vec2> {
+        let far = self.settings.gather_far;
+        let (entry, _) = self.waiting_point(r, frame, bounds);
+        let me = poses[r].position();
+        let d = (me - entry).norm();
+        if far <= 0.0 || d <= far || self.kinds[r] != RobotKind::NonPilot {
+            return None;
+        }
+        let dir = (me - entry) / d;
+        let (lo, hi) = bounds;
+        let half_w = self.body.side / 2.0 + PARK_OFF_LANE;
+        let lanes: Vec<(Pose, f64)> = (0..self.goal.len())
+            .filter(|&s| !placed[s])
+            .map(|s| {
+                let a = f64::from(self.plan.approach.get(s).copied().unwrap_or(1));
+                (frame.compose(&self.goal.poses[s]), a)
+            })
+            .collect();
+        let open = |p: puzzle_shared::Vec2| {
+            let l = frame.inverse_transform_point(p);
+            let m = PARK_OFF_LANE;
+            let on_footprint =
+                l.x > lo[0] - m && l.x < hi[0] + m && l.y > lo[1] - m && l.y < hi[1] + m;
+            // In a slot's frame its lane is the strip behind it (approach +1) or ahead.
+            let on_a_lane = lanes.iter().any(|(g, a)| {
+                let q = g.inverse_transform_point(p);
+                q.y.abs() < half_w && q.x * a <= 0.0
+            });
+            !on_footprint
+                && !on_a_lane
+                && poses
+                    .iter()
+                    .enumerate()
+                    .all(|(o, q)| o == r || (q.position() - p).norm() >= PARK_CLEAR)
+                && parked.iter().all(|c| (c - p).norm() >= PARK_CLEAR)
+        };
+        let steps = ((d - PARK_FROM) / PARK_STEP).floor().max(0.0) as usize;
+        (0..steps)
+            .map(|i| entry + dir * (PARK_FROM + PARK_STEP * i as f64))
+            .take_while(|p| (me - p).norm() > PARK_MOVE)
+            .find(|&p| open(p))
+    }
+
     /// Pair `k` is in C_exec.
     fn running(&self, k: usize) -> bool {
         self.exec.iter().any(|e| e.pair == k)
@@ -2087,6 +2169,11 @@ impl Schedule {
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by_key(|&r| place_of(r));
         let mut claimed: Vec<puzzle_shared::Vec2> = Vec::new();
+        let placed = self.placed_slots();
+        let mut parked: Vec<puzzle_shared::Vec2> = Vec::new();
+        let pilots_out = (0..n).any(|r| {
+            self.kinds[r] == RobotKind::Pilot && self.live[r] && !placed[self.plan.slot_of[r]]
+        });
         for r in order {
             let free = comp_size(comp, comp[r]) == 1
                 && self.live[r]
@@ -2145,6 +2232,19 @@ impl Schedule {
                         puzzle_shared::Vec2::new(1.0, 0.0)
                     };
                     let goal = me + away * self.settings.spread_step;
+                    self.clearing[r] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
+                } else if place > 0
+                    // Uncrowded and far from its lane while its pair is soon due: it comes
+                    // nearer (where it is not in the way), once it has finished any other move
+                    // and once every pilot is in the goal (before, the room round the goal is
+                    // the units' and helpers').
+                    && place <= self.settings.gather_places
+                    && !pilots_out
+                    && self.clearing[r].is_none()
+                    && tick.is_multiple_of(PARK_EVERY_TICKS)
+                    && let Some(goal) = self.park_point(r, &frame, (lo, hi), poses, &placed, &parked)
+                {
+                    parked.push(goal);
                     self.clearing[r] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
                 }
                 continue;

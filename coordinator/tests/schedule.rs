@@ -1125,3 +1125,70 @@ fn a_lone_pilots_helper_trails_it_along_its_lane() {
         "the helper holds the pilot in front or beside: {relative:?}"
     );
 }
+
+/// A line of nine grown from its middle robot (on its slot, so the goal's frame is the
+/// world's), the robots of slots 1–8 but 0 0.4 m to the side of their slots, slot 0's robot 2 m
+/// beyond the line's end and 1.2 m to the side; the first tick's task of slot 0's robot.
+fn far_end_of_a_line_of_nine(settings: ScheduleSettings) -> (Pose, Task, Vec<Pose>) {
+    let goal = Goal::generate(&GoalLayout::Line { n: 9 }, 0.05);
+    let starts = spread(&goal);
+    let p = plan(
+        &goal,
+        &starts,
+        &body(),
+        &PlanOptions {
+            root_robot: Some(4),
+            ..PlanOptions::default()
+        },
+    )
+    .unwrap();
+    let far = p.robot_of[0];
+    let poses: Vec<Pose> = (0..9)
+        .map(|r| {
+            let g = goal.poses[p.slot_of[r]];
+            match p.slot_of[r] {
+                4 => g,
+                0 => Pose::new(g.x + 2.0, 1.2, -2.0),
+                _ => Pose::new(g.x, 0.4, 0.5),
+            }
+        })
+        .collect();
+    let mut s = Schedule::new(goal, p, vec![RobotKind::NonPilot; 9], body(), settings);
+    let d = s.update(&poses, 0, &[], &[true; 9]);
+    (poses[far], d.tasks[far], poses)
+}
+
+#[test]
+fn a_far_robot_whose_pair_waits_comes_nearer_its_lane_off_the_goal_and_every_lane() {
+    // Slot 0's pair is third in line once 4–3 runs (then 3–2, 2–1, 1–0), so it neither
+    // queues nor stages: it comes nearer on its own. Its lane's entry lies past the line's
+    // end at x = 0.345 (slots run from 0 to -0.4 m; the footprint reaches 0.025 + 0.22
+    // beyond, the entry 0.1 further).
+    let (at, task, poses) = far_end_of_a_line_of_nine(ScheduleSettings::default());
+    let Task::Clear { goal } = task else {
+        panic!("slot 0's robot should come nearer: {task:?}");
+    };
+    let goal = puzzle_shared::Vec2::new(goal[0], goal[1]);
+    let entry = puzzle_shared::Vec2::new(0.345, 0.0);
+    let before = (at.position() - entry).norm();
+    let after = (goal - entry).norm();
+    assert!(after < 0.6, "within 0.6 m of its lane's entry: {after} m");
+    assert!(before - after > 0.3, "{before} m -> {after} m");
+    // Off the footprint (x from -0.4 - 0.245 to 0.245, |y| to 0.025 + 0.08) and the lanes
+    // beyond the line's ends (|y| to a body's half width), each with 5 cm to spare; clear of
+    // every body.
+    let on_footprint = goal.x > -0.695 && goal.x < 0.295 && goal.y.abs() < 0.155;
+    assert!(!on_footprint, "on the footprint: {goal:?}");
+    assert!(goal.y.abs() >= 0.075 - 1e-9, "on a lane: {goal:?}");
+    for (o, q) in poses.iter().enumerate() {
+        let gap = (q.position() - goal).norm();
+        assert!(gap >= 0.1 - 1e-9, "robot {o} only {gap} m from {goal:?}");
+    }
+    // Not asked to, it waits where it is.
+    let off = ScheduleSettings {
+        gather_far: 0.0,
+        ..ScheduleSettings::default()
+    };
+    let (_, task, _) = far_end_of_a_line_of_nine(off);
+    assert_eq!(task, Task::Idle);
+}
