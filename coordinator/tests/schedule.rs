@@ -477,16 +477,7 @@ fn a_spreading_robot_in_a_blocked_movers_way_steps_off_its_lane() {
     let mut starts = spread(&goal);
     // Robot 8, far down the build order, starts crowded against robot 7.
     starts[8] = starts[7].compose(&Pose::new(0.0, 0.08, 0.0));
-    let p = plan(
-        &goal,
-        &starts,
-        &body(),
-        &PlanOptions {
-            root_robot: Some(4),
-            ..PlanOptions::default()
-        },
-    )
-    .unwrap();
+    let p = plan_from_robot_4(&goal, &starts);
     // Nobody waits in line here (no staging): every idle robot outside only spreads out.
     let settings = ScheduleSettings {
         stage_out: 0.0,
@@ -1126,22 +1117,22 @@ fn a_lone_pilots_helper_trails_it_along_its_lane() {
     );
 }
 
+/// Alg. 2's plan of `goal` from `starts`, grown from robot 4.
+fn plan_from_robot_4(goal: &Goal, starts: &[Pose]) -> Plan {
+    let options = PlanOptions {
+        root_robot: Some(4),
+        ..PlanOptions::default()
+    };
+    plan(goal, starts, &body(), &options).unwrap()
+}
+
 /// A line of nine grown from its middle robot (on its slot, so the goal's frame is the
 /// world's), the robots of slots 1–8 but 0 0.4 m to the side of their slots, slot 0's robot 2 m
 /// beyond the line's end and 1.2 m to the side; the first tick's task of slot 0's robot.
 fn far_end_of_a_line_of_nine(settings: ScheduleSettings) -> (Pose, Task, Vec<Pose>) {
     let goal = Goal::generate(&GoalLayout::Line { n: 9 }, 0.05);
     let starts = spread(&goal);
-    let p = plan(
-        &goal,
-        &starts,
-        &body(),
-        &PlanOptions {
-            root_robot: Some(4),
-            ..PlanOptions::default()
-        },
-    )
-    .unwrap();
+    let p = plan_from_robot_4(&goal, &starts);
     let far = p.robot_of[0];
     let poses: Vec<Pose> = (0..9)
         .map(|r| {
