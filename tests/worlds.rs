@@ -3,33 +3,35 @@
 //! terrain; `--physics` in the gap experiment) get the same wheel commands from the same poses,
 //! and must put the robots in the same places within 10 % of the way driven (the physical robots
 //! spin their wheels up and settle on them: measured 3–7 % short driving straight), agree on the
-//! dead band, keep a coupled pair at the same spacing, and end a non-pilot's arcs within 0.1 rad
-//! of the same heading.
+//! dead band, keep a coupled pair at the same spacing, and end arcs within 0.1 rad of the same
+//! heading.
 //!
 //! Arcs are driven with commands whose eq. 7 twist lies inside the kind's polygon, as the closed
 //! loop's are. There a non-pilot turns as its wheel speeds say in both worlds (eq. 7's k_ω is
 //! 5 % below k_v over the 40 mm wheel base): after 2 s straight, 100/140 PWM for 1.5 s turns
 //! it 0.85 rad in the kinematic world and 0.86 rad in the physical one.
 //!
+//! A pilot skid-steers: its calibrated k_ω is an eighteenth of k_v over the wheel base. The
+//! physical pilot's wheels take sideways friction on an ellipse of μ 0.9 along and 4.5 across
+//! (`PhysicsConfig::pilot_lateral_friction`, fitted on the 120/180 turn: 0.29 rad physical
+//! against 0.30 kinematic), and its arcs agree: within 6 % of the way and 0.09 rad of heading at
+//! 100/140, 140/100, 120/180, 70/150 and 180/80, of which 0.046 rad is the 2 s straight before
+//! them (from heading 0.3 its launch turns the physical pilot that much in its first 0.2 s;
+//! from heading 0, −0.023 rad). With friction the same every way it turned 0.59 of what its
+//! wheel speeds say, ending 1.2 to 2.8 rad off the kinematic heading and 27–49 % of the way
+//! away at those five pairs.
+//!
 //! Not agreed, and not tested:
+//! - A pilot's sharper arcs: at 80/180 (ω 0.33 rad/s) it ends 0.146 rad off, turning 0.60 rad
+//!   against 0.50; its gentlest ones turn short (100/140: 0.15 rad against 0.20; 150/130:
+//!   0.06 against 0.10), why not measured.
 //! - Outside the polygon the kinematic world clamps ω to what the polygon allows at the
 //!   commanded speed, a rule the physical world has no mechanism for. At 120/200 (the right
 //!   wheel beyond M_max) a non-pilot turns 0.63 rad kinematic and 1.76 rad physical, as eq. 7
 //!   unclamped gives (1.70 rad).
-//! - A pilot's turn. Its calibrated k_ω is an eighteenth of k_v over the wheel base: it
-//!   skid-steers. The physical pilot's motors (0.2 N·m stall torque a side, 18 N at the
-//!   ground against 0.8 N of weight) slide its four wheels sideways without giving way, and
-//!   friction in the engine is the same every way, so it turns as a wheel pair with little scrub:
-//!   4.3 rad at 120/200 against 0.40 rad kinematic (0.59 of its wheel speeds' 7.2 rad; read as a
-//!   heading, turned the other way). A motor weak enough to give way as the calibration says
-//!   (τ_stall ω_free = 0.7 W, 0.0126 N·m a side) turns it 0.37 rad there and within 0.17 rad of
-//!   the kinematic heading at 200/120, 100/140 and 80/180, but at the gap experiment's PWM 60 no
-//!   longer lifts it onto the 6 mm step across a 10 mm gap, so it was not adopted. The pilot's
-//!   turn would want sideways wheel friction above the forward one (not tried: the engine's
-//!   contact friction is one coefficient every way).
 //! - Turns on a stopped wheel: a non-pilot pivoting on one (0/120) turns 2.32 rad physically
-//!   against 2.56 rad kinematic, but the stopped wheel's contact sticks and slips (with the
-//!   weaker motor above, 1.3 or 2.3 rad for motors 3 % apart).
+//!   against 2.56 rad kinematic, but the stopped wheel's contact sticks and slips (with a
+//!   weaker motor, τ_stall ω_free = 0.7 W, 1.3 or 2.3 rad for motors 3 % apart).
 
 use puzzle_physics::{PhysicsConfig, PhysicsWorld};
 use puzzle_shared::{Pose, RobotProfile};
@@ -148,7 +150,8 @@ fn a_coupled_pair_driven_straight_stays_coupled_at_its_spacing_in_both_worlds() 
 /// One robot of `profile` from `start`: 2 s straight at 150/150 PWM, then 1.5 s of each
 /// `left`/`right` pair, in both worlds. Each pair must be one the closed loop sends: its eq. 7
 /// twist inside the kind's polygon, where the kinematic world applies eq. 7 unclamped. The
-/// ends must [`agree`](agrees) (measured: within 7 % of the way and 0.013 rad).
+/// ends must [`agree`](agrees) (measured: a non-pilot within 7 % of the way and 0.013 rad, a
+/// pilot within 6 % and 0.086 rad).
 fn arcs(profile: &RobotProfile, pairs: &[(f64, f64)]) {
     let start = Pose::new(0.0, 0.0, 0.3);
     for &(left, right) in pairs {
@@ -183,6 +186,23 @@ fn a_non_pilot_driving_arcs_ends_in_the_same_place_and_heading_in_both_worlds() 
             (140.0, 100.0),
             (150.0, 170.0),
             (70.0, 150.0),
+        ],
+    );
+}
+
+#[test]
+fn a_pilot_driving_arcs_ends_in_the_same_place_and_heading_in_both_worlds() {
+    // Its sideways wheel friction was fitted on 120/180; the other pairs judge it. Gentle to
+    // sharper arcs, 0.20 to 0.50 rad in the 1.5 s (measured: 4–6 % of the way, 0.007–0.086 rad
+    // of heading; with the same friction every way 27–49 % and 1.2–2.8 rad).
+    arcs(
+        &RobotProfile::pilot(),
+        &[
+            (100.0, 140.0),
+            (140.0, 100.0),
+            (120.0, 180.0),
+            (70.0, 150.0),
+            (180.0, 80.0),
         ],
     );
 }

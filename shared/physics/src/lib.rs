@@ -40,6 +40,16 @@ pub struct PhysicsConfig {
     /// Caster–ground friction coefficient: a ball caster rolls every way, so its contact carries
     /// almost no tangential force (0.02).
     pub caster_friction: f64,
+    /// Sideways friction coefficient of a pilot's geared wheels: μ_y of an elliptic friction
+    /// limit whose forward coefficient is [`Self::wheel_friction`] (the robot module's
+    /// `Robot::grip`). A pilot skid-steers: its four wheels slide sideways as it turns, and its
+    /// calibrated k_ω (eq. 7, §VI-A) is an eighteenth of k_v over the wheel base. With friction
+    /// the same every way (μ_y = μ_x) the physical pilot turned 0.59 of what its wheel speeds
+    /// say, ten times the calibration. 4.5 is fitted on one turn, 120/180 PWM for 1.5 s after
+    /// 2 s straight (μ_y 4, 4.5 and 5 turn it 0.32, 0.29 and 0.22 rad; the kinematic world
+    /// 0.30), and judged on the other arcs in tests/worlds.rs. An effective coefficient that
+    /// holds the turn to the calibration, not a measured property of a tyre.
+    pub pilot_lateral_friction: f64,
     /// Body–ground friction coefficient (printed plastic on a platform: 0.3).
     pub body_friction: f64,
     /// Stall torque of one drive motor at full PWM, at the wheels, N·m (0.2: a micro metal gear
@@ -65,6 +75,7 @@ impl Default for PhysicsConfig {
             hold_force_n: 5.0,
             wheel_friction: 0.9,
             caster_friction: 0.02,
+            pilot_lateral_friction: 4.5,
             body_friction: 0.3,
             stall_torque_nm: 0.2,
             solver_iterations: 16,
@@ -142,6 +153,8 @@ impl PhysicsWorld {
         world.integration_parameters.num_solver_iterations = 8;
         world.integration_parameters.num_internal_pgs_iterations = config.solver_iterations.max(1);
         add_terrain(&mut world, &config.terrain);
+        // What a pilot's wheels' sideways friction holds against.
+        let anchor = world.insert_body(RigidBodyBuilder::fixed());
         let low = lowest_top(&config.terrain);
         let robots = poses
             .iter()
@@ -153,6 +166,7 @@ impl PhysicsWorld {
                     pose: *pose,
                     ground,
                     config: &config,
+                    anchor,
                 }
                 .insert(&mut world)
             })
@@ -236,6 +250,7 @@ impl PhysicsWorld {
         for (k, robot) in self.robots.iter_mut().enumerate() {
             let cmd = pwm.get(k).copied().unwrap_or_default();
             robot.drive(&mut self.world, cmd, self.config.stall_torque_nm);
+            robot.grip(&mut self.world, &self.config, dt);
         }
         self.world.integration_parameters.dt = dt as f32;
         self.world.step();

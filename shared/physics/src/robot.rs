@@ -15,6 +15,12 @@
 //! engine solves it implicitly as a joint motor: target speed d · ω_free, gain τ_stall / ω_free.
 //! The paper gives neither kind's gear ratio; both are given the same stall torque at the wheel
 //! ([`crate::PhysicsConfig::stall_torque_nm`]), a pilot's shared by the two wheels of a side.
+//!
+//! Wheel friction. The engine's contact friction is one coefficient every way. A non-pilot's
+//! wheels sit on its turning axis and barely slide sideways, so that is all they get. A pilot's
+//! four wheels slide sideways whenever it turns (it skid-steers), and its calibrated k_ω says
+//! they resist it far more than rolling: each of its wheels also has a grip joint to a fixed
+//! anchor that adds the sideways friction of an elliptic limit ([`Robot::grip`]).
 
 use crate::{CHASSIS, PhysicsConfig, TERRAIN, WHEELS};
 use puzzle_shared::{Pose, Pwm, RobotKind, RobotProfile, Vec2};
@@ -57,6 +63,11 @@ struct Wheel {
     side: Side,
     /// A pilot's motor drives two wheels through its gears: half its torque each.
     share: f64,
+    body: RigidBodyHandle,
+    collider: ColliderHandle,
+    /// A pilot's wheel: the joint to the ground that carries the sideways friction beyond the
+    /// engine's contact ([`crate::PhysicsConfig::pilot_lateral_friction`]).
+    grip: Option<ImpulseJointHandle>,
 }
 
 /// One robot in the engine.
@@ -82,6 +93,8 @@ pub(crate) struct RobotBuild<'a> {
     /// Height of the ground under the robot, metres.
     pub(crate) ground: f64,
     pub(crate) config: &'a PhysicsConfig,
+    /// A fixed body without shape: what a pilot's wheels' grip joints hold against.
+    pub(crate) anchor: RigidBodyHandle,
 }
 
 impl RobotBuild<'_> {
@@ -142,11 +155,24 @@ impl RobotBuild<'_> {
             for (side, y) in [(Side::Left, WHEEL_Y_M), (Side::Right, -WHEEL_Y_M)] {
                 let local =
                     Vector::new(x as f32, y as f32, (WHEEL_RADIUS_M - centre_height) as f32);
-                let joint = self.wheel(world, chassis, local);
+                let (joint, body, collider) = self.wheel(world, chassis, local);
+                let grip = (self.profile.kind == RobotKind::Pilot).then(|| {
+                    // All six axes free: the joint only carries its sideways motor, set each
+                    // step by `Robot::grip`.
+                    let joint = GenericJointBuilder::new(JointAxesMask::empty())
+                        .contacts_enabled(false)
+                        .motor_model(JointAxis::LinY, MotorModel::ForceBased)
+                        .motor_velocity(JointAxis::LinY, 0.0, 0.0)
+                        .motor_max_force(JointAxis::LinY, 0.0);
+                    world.insert_impulse_joint(self.anchor, body, joint)
+                });
                 wheels.push(Wheel {
                     joint,
                     side,
                     share: 1.0 / wheel_x.len() as f64,
+                    body,
+                    collider,
+                    grip,
                 });
                 footprint.push(Vec2::new(x, y));
             }
@@ -162,13 +188,14 @@ impl RobotBuild<'_> {
         }
     }
 
-    /// One wheel body at `local` (chassis frame) on a revolute joint about the chassis's y axis.
+    /// One wheel body at `local` (chassis frame) on a revolute joint about the chassis's y axis:
+    /// its joint, body and collider.
     fn wheel(
         &self,
         world: &mut rapier3d::pipeline::PhysicsWorld,
         chassis: RigidBodyHandle,
         local: Vector,
-    ) -> ImpulseJointHandle {
+    ) -> (ImpulseJointHandle, RigidBodyHandle, ColliderHandle) {
         let at = *world.bodies[chassis].position() * local;
         let rotation = world.bodies[chassis].rotation().to_scaled_axis();
         let body = world.insert_body(
@@ -178,7 +205,7 @@ impl RobotBuild<'_> {
                 .can_sleep(false),
         );
         // A cylinder's axis is its local y: the axle.
-        world.insert_collider(
+        let collider = world.insert_collider(
             ColliderBuilder::round_cylinder(
                 (WHEEL_HALF_WIDTH_M - 0.001) as f32,
                 (WHEEL_RADIUS_M - 0.001) as f32,
@@ -199,7 +226,11 @@ impl RobotBuild<'_> {
             .contacts_enabled(false)
             .motor_model(MotorModel::ForceBased)
             .motor_velocity(0.0, 0.0);
-        world.insert_impulse_joint(chassis, body, joint)
+        (
+            world.insert_impulse_joint(chassis, body, joint),
+            body,
+            collider,
+        )
     }
 }
 
@@ -248,4 +279,71 @@ impl Robot {
             }
         }
     }
+
+    /// Sets each pilot wheel's sideways friction for the coming step from the wheel's slip and
+    /// load now (see [`crate::PhysicsConfig::pilot_lateral_friction`]): anisotropic Coulomb
+    /// friction with an elliptic limit, μ_x along the rolling direction and μ_y along the axle,
+    /// the force opposing the slip s in the ellipse's metric,
+    /// F = −N (μ_x² s_x, μ_y² s_y) / √(μ_x² s_x² + μ_y² s_y²). The engine's contact supplies an
+    /// isotropic μ_x (−N μ_x s / |s|); the grip joint adds the rest of the sideways part as a
+    /// damper on the sideways slip whose damping is taken from the slip now. That keeps the force
+    /// implicit in the slip (stable at any damping, as a rolling wheel's near-zero slip asks)
+    /// and homogeneous of degree zero in it, as Coulomb friction is: with motors that hold their
+    /// speed, a turn twice as fast in wheel speeds meets the same forces and turns twice as
+    /// fast, as eq. 7's ω = k_ω (M_r − M_l) asks.
+    pub(crate) fn grip(
+        &self,
+        world: &mut rapier3d::pipeline::PhysicsWorld,
+        config: &PhysicsConfig,
+        dt: f64,
+    ) {
+        let (mu_x, mu_y) = (config.wheel_friction, config.pilot_lateral_friction);
+        for w in &self.wheels {
+            let Some(grip) = w.grip else { continue };
+            let load = normal_load(world, w.collider, dt);
+            let body = &world.bodies[w.body];
+            let up = Vector::Z;
+            let axle = body.rotation() * Vector::Y;
+            let side = (axle - up * axle.dot(up)).normalize_or_zero();
+            let forward = side.cross(up);
+            let contact = body.translation() - up * WHEEL_RADIUS_M as f32;
+            let slip = body.velocity_at_point(contact);
+            let (sx, sy) = (f64::from(slip.dot(forward)), f64::from(slip.dot(side)));
+            // A slip this small counts as this small: the damping stays finite when the wheel
+            // rolls without slipping.
+            let floor = SLIP_FLOOR_M_S * SLIP_FLOOR_M_S;
+            let isotropic = (sx * sx + sy * sy + floor).sqrt();
+            let elliptic = (mu_x * mu_x * (sx * sx + floor) + mu_y * mu_y * sy * sy).sqrt();
+            let damping = load * (mu_y * mu_y / elliptic - mu_x / isotropic).max(0.0);
+            // Sliding purely sideways the ellipse gives μ_y N, of which the contact gives μ_x N.
+            let limit = load * (mu_y - mu_x).max(0.0);
+            let frame = Pose3::from_parts(
+                contact,
+                Rotation::from_mat3(&Matrix::from_cols(forward, side, up)),
+            );
+            let on_wheel = body.position().inverse() * frame;
+            if let Some(j) = world.impulse_joints.get_mut(grip, false) {
+                j.data
+                    .set_local_frame1(frame)
+                    .set_local_frame2(on_wheel)
+                    .set_motor_velocity(JointAxis::LinY, 0.0, damping as f32)
+                    .set_motor_max_force(JointAxis::LinY, limit as f32);
+            }
+        }
+    }
+}
+
+/// Slip speed below which a wheel's slip direction is not resolved, m/s (1 mm/s: under a
+/// hundredth of a pilot's slowest speed, k_v M_min = 0.144 m/s).
+const SLIP_FLOOR_M_S: f64 = 0.001;
+
+/// The normal force on a collider from its contacts in the last step, newtons: the engine's
+/// contact impulses over the step (a standing pilot's four wheels sum to its weight, 0.785 N).
+fn normal_load(world: &rapier3d::pipeline::PhysicsWorld, collider: ColliderHandle, dt: f64) -> f64 {
+    let impulse: f32 = world
+        .narrow_phase
+        .contact_pairs_with(collider)
+        .map(ContactPair::total_impulse_magnitude)
+        .sum();
+    f64::from(impulse) / dt
 }
