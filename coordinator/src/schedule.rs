@@ -1930,7 +1930,7 @@ impl Schedule {
     /// ([`Schedule::waiting_point`]) when it is more than `gather_far` from there: the point
     /// on the straight way between the two nearest the entry (from `PARK_FROM` out, and at
     /// least `PARK_MOVE` short of where it stands) that lies off the footprint, off every
-    /// unplaced slot's lane (by its planned approach) and `PARK_CLEAR` from every body and
+    /// unplaced slot's lane (`lanes`, by its planned approach) and `PARK_CLEAR` from every body and
     /// every point already chosen. So the robots the build needs last are not the ones
     /// farthest out: the crowd spreads from the goal as it is built and, unchecked, the last
     /// free robots stood 2–2.7 m off. `None`: near enough, a pilot (it moves only when
@@ -1941,7 +1941,7 @@ impl Schedule {
         frame: &Pose,
         bounds: ([f64; 2], [f64; 2]),
         poses: &[Pose],
-        placed: &[bool],
+        lanes: &[(Pose, f64)],
         parked: &[puzzle_shared::Vec2],
     ) -> Option<puzzle_shared::Vec2> {
         let far = self.settings.gather_far;
@@ -1954,13 +1954,6 @@ impl Schedule {
         let dir = (me - entry) / d;
         let (lo, hi) = bounds;
         let half_w = self.body.side / 2.0 + PARK_OFF_LANE;
-        let lanes: Vec<(Pose, f64)> = (0..self.goal.len())
-            .filter(|&s| !placed[s])
-            .map(|s| {
-                let a = f64::from(self.plan.approach.get(s).copied().unwrap_or(1));
-                (frame.compose(&self.goal.poses[s]), a)
-            })
-            .collect();
         let open = |p: puzzle_shared::Vec2| {
             let l = frame.inverse_transform_point(p);
             let m = PARK_OFF_LANE;
@@ -1984,6 +1977,25 @@ impl Schedule {
             .map(|i| entry + dir * (PARK_FROM + PARK_STEP * i as f64))
             .take_while(|p| (me - p).norm() > PARK_MOVE)
             .find(|&p| open(p))
+    }
+
+    /// Each unplaced slot's pose where the goal is being built (`frame`) and its planned
+    /// approach: the lanes robots coming nearer keep off ([`Schedule::park_point`]). `None`
+    /// while a live pilot is not in the goal yet, when no one comes nearer.
+    fn unplaced_lanes(&self, frame: &Pose) -> Option<Vec<(Pose, f64)>> {
+        let placed = self.placed_slots();
+        let pilot_out = (0..self.kinds.len()).any(|r| {
+            self.kinds[r] == RobotKind::Pilot && self.live[r] && !placed[self.plan.slot_of[r]]
+        });
+        (!pilot_out).then(|| {
+            (0..self.goal.len())
+                .filter(|&s| !placed[s])
+                .map(|s| {
+                    let a = f64::from(self.plan.approach.get(s).copied().unwrap_or(1));
+                    (frame.compose(&self.goal.poses[s]), a)
+                })
+                .collect()
+        })
     }
 
     /// Pair `k` is in C_exec.
@@ -2169,11 +2181,14 @@ impl Schedule {
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by_key(|&r| place_of(r));
         let mut claimed: Vec<puzzle_shared::Vec2> = Vec::new();
-        let placed = self.placed_slots();
+        // Robots come nearer only every `PARK_EVERY_TICKS`, and only once every pilot is in the
+        // goal (before, the room round the goal is the units' and helpers'): the lanes they
+        // keep off are worked out on those ticks alone.
+        let lanes = tick
+            .is_multiple_of(PARK_EVERY_TICKS)
+            .then(|| self.unplaced_lanes(&frame))
+            .flatten();
         let mut parked: Vec<puzzle_shared::Vec2> = Vec::new();
-        let pilots_out = (0..n).any(|r| {
-            self.kinds[r] == RobotKind::Pilot && self.live[r] && !placed[self.plan.slot_of[r]]
-        });
         for r in order {
             let free = comp_size(comp, comp[r]) == 1
                 && self.live[r]
@@ -2233,16 +2248,13 @@ impl Schedule {
                     };
                     let goal = me + away * self.settings.spread_step;
                     self.clearing[r] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
-                } else if place > 0
+                } else if let Some(lanes) = &lanes
                     // Uncrowded and far from its lane while its pair is soon due: it comes
-                    // nearer (where it is not in the way), once it has finished any other move
-                    // and once every pilot is in the goal (before, the room round the goal is
-                    // the units' and helpers').
+                    // nearer (where it is not in the way), once it has finished any other move.
+                    && place > 0
                     && place <= self.settings.gather_places
-                    && !pilots_out
                     && self.clearing[r].is_none()
-                    && tick.is_multiple_of(PARK_EVERY_TICKS)
-                    && let Some(goal) = self.park_point(r, &frame, (lo, hi), poses, &placed, &parked)
+                    && let Some(goal) = self.park_point(r, &frame, (lo, hi), poses, lanes, &parked)
                 {
                     parked.push(goal);
                     self.clearing[r] = Some(([goal.x, goal.y], tick + self.settings.clear_ticks));
