@@ -321,7 +321,10 @@ pub struct Guard<'a> {
     movers: &'a [MoverBody<'a>],
     rel: Vec<Pose>,
     outlines: Vec<Vec<Vec2>>,
+    /// The smallest gap to all of them now (zero where they touch or overlap).
     now: f64,
+    /// The gap to each of them now, negative by the depth where bodies overlap.
+    now_each: Vec<f64>,
 }
 
 impl<'a> Guard<'a> {
@@ -344,11 +347,41 @@ impl<'a> Guard<'a> {
             rel,
             outlines,
             now: f64::INFINITY,
+            now_each: Vec::new(),
         };
         if !guard.outlines.is_empty() {
-            guard.now = guard.gap(&leader);
+            guard.now_each = guard.gaps(&leader);
+            guard.now = guard
+                .now_each
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min)
+                .max(0.0);
         }
         guard
+    }
+
+    /// The gap between the mover's bodies, with the steered point at `at`, and each body near
+    /// it; negative by the depth where they would overlap. (A gap clamped at zero cannot tell
+    /// sliding along a body it touches from pressing into it.)
+    fn gaps(&self, at: &Pose) -> Vec<f64> {
+        let mine: Vec<Vec<Vec2>> = self
+            .movers
+            .iter()
+            .zip(&self.rel)
+            .map(|(m, r)| m.profile.body.outline_world(&at.compose(r)))
+            .collect();
+        self.outlines
+            .iter()
+            .map(|o| {
+                mine.iter()
+                    .map(|m| match puzzle_shared::geometry::penetration(m, o) {
+                        Some(depth) => -depth,
+                        None => puzzle_shared::geometry::polygon_distance(m, o),
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect()
     }
 
     /// The smallest gap between the mover's bodies, with the steered point at `at`, and the
@@ -372,8 +405,11 @@ impl<'a> Guard<'a> {
         }
         let (v, w) = (ahead * u[0], ahead * u[1]);
         ![0.5, 1.0].iter().any(|f| {
-            let g = self.gap(&roll(&self.leader, v, w, GUARD_HORIZON * f));
-            g < GUARD_GAP && g < self.now - 1e-5
+            let after = self.gaps(&roll(&self.leader, v, w, GUARD_HORIZON * f));
+            after
+                .iter()
+                .zip(&self.now_each)
+                .any(|(&g, &now)| g < GUARD_GAP && g < now - 1e-5)
         })
     }
 

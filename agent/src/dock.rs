@@ -845,6 +845,40 @@ pub fn walls(
         .collect()
 }
 
+/// Where an assembly inside an obstacle's disc steers to leave it, `depth` metres in: a point
+/// straight ahead of or behind it on its own axis, on the side that leads out (toward `to`
+/// where its axis runs nearly round the disc); `None` where a body stands in the way there.
+/// An assembly turns on a circle wider than the few centimetres to the disc's edge, and
+/// steered for a point radially out it turned forward and back about the same spot: a tug
+/// pushing its pilot in a 64-robot mesh, 2.4 cm from such a point, stood so for 50 s, three
+/// times over.
+fn leave_along_axis(
+    from: Vec2,
+    to: Vec2,
+    away: Vec2,
+    depth: f64,
+    movers: &[MoverBody<'_>],
+    obstacles: &[Obstacle<'_>],
+    params: &DockParams,
+) -> Option<Vec2> {
+    let h = movers[0].pose.heading();
+    let out = h.dot(&away);
+    let sign = if out.abs() > TANGENTIAL {
+        out.signum()
+    } else if h.dot(&(to - from)) < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    crate::avoid::Guard::new(&movers[0].pose, movers, obstacles)
+        .keeps_clear([sign * params.v_cruise, 0.0], 1.0)
+        .then(|| from + h * (sign * (depth + 0.02)))
+}
+
+/// Below this cosine between an assembly's axis and the way out of a disc, its axis runs
+/// round the disc and either way along it leads out ([`leave_along_axis`]).
+const TANGENTIAL: f64 = 0.2;
+
 /// The next point to steer at on the way from `from` to `to`: `to` itself if the straight path is
 /// clear of every obstacle's disc, otherwise a detour point beside the first disc in the way.
 fn waypoint(
@@ -872,13 +906,20 @@ fn waypoint(
     }
     let Some((_, c, r)) = first else { return to };
     if (from - c).norm() < r {
-        // Already inside the disc: leave it radially first.
+        // Already inside the disc: leave it radially first (an assembly along its axis, where
+        // it can).
         let away = from - c;
         let away = if away.norm() > 1e-9 {
             away.normalize()
         } else {
             Vec2::new(1.0, 0.0)
         };
+        let depth = r - (from - c).norm();
+        if movers.len() > 1
+            && let Some(p) = leave_along_axis(from, to, away, depth, movers, obstacles, params)
+        {
+            return p;
+        }
         return c + away * (r + 0.02);
     }
     let seg = (to - from).normalize();
@@ -895,6 +936,7 @@ fn waypoint(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::FRAC_PI_2;
 
     /// The aim of a robot docking on its partner's right (partner at +y of the goal pose),
     /// arriving along `travel_axis`, among neighbours at `others` (goal frame), each nudged by
@@ -948,5 +990,67 @@ mod tests {
             "between the partner and the diagonal: {aim:?}"
         );
         assert!(aim.x.abs() < 1e-9, "nothing ahead: {aim:?}");
+    }
+
+    /// The point a robot at the origin heading `theta` steers for toward (1, 0.3), alone or
+    /// pushing a pilot 5 cm ahead, among non-pilot bodies at `others`.
+    fn way_out(theta: f64, pushing: bool, others: &[(f64, f64)]) -> Vec2 {
+        let (np, pilot) = (RobotProfile::non_pilot(), RobotProfile::pilot());
+        let me = Pose::new(0.0, 0.0, theta);
+        let mut movers = vec![MoverBody {
+            pose: me,
+            profile: &np,
+        }];
+        if pushing {
+            let pose = me.compose(&Pose::new(0.05, 0.0, 0.0));
+            movers.push(MoverBody {
+                pose,
+                profile: &pilot,
+            });
+        }
+        let obstacles: Vec<Obstacle<'_>> = others
+            .iter()
+            .enumerate()
+            .map(|(k, &(x, y))| Obstacle::new(k + 2, Pose::new(x, y, 0.0), &np, true))
+            .collect();
+        let to = Vec2::new(1.0, 0.3);
+        waypoint(
+            Vec2::zeros(),
+            to,
+            &movers,
+            &obstacles,
+            &DockParams::default(),
+        )
+    }
+
+    /// A body 11.5 cm to the right of the robot: inside the room a pushed pair keeps round it,
+    /// and outside a lone robot's.
+    const BESIDE: (f64, f64) = (0.0, -0.115);
+
+    #[test]
+    fn an_assembly_inside_the_room_round_a_body_leaves_it_along_its_own_axis() {
+        // Its axis runs round the body: ahead, toward where it is going.
+        let p = way_out(0.0, true, &[BESIDE]);
+        assert!(p.y.abs() < 1e-9 && p.x > 0.02, "straight ahead: {p:?}");
+        // Heading away from the body: ahead; heading at it: straight back.
+        let p = way_out(FRAC_PI_2, true, &[BESIDE]);
+        assert!(p.x.abs() < 1e-9 && p.y > 0.02, "straight ahead: {p:?}");
+        let p = way_out(-FRAC_PI_2, true, &[BESIDE]);
+        assert!(p.x.abs() < 1e-9 && p.y > 0.02, "straight back: {p:?}");
+    }
+
+    #[test]
+    fn an_assembly_whose_way_out_along_its_axis_is_blocked_leaves_radially() {
+        // A body 2 mm in front of the pilot: the radial point, beyond the room's edge.
+        let p = way_out(0.0, true, &[BESIDE, (0.102, 0.0)]);
+        assert!(p.x.abs() < 1e-9 && p.y > 0.0, "radially out: {p:?}");
+    }
+
+    #[test]
+    fn a_lone_robot_is_outside_that_room_and_leaves_its_own_radially() {
+        // The same body is outside a lone robot's room: the way round it starts ahead.
+        assert!(way_out(0.0, false, &[BESIDE]).x > 0.0);
+        let p = way_out(0.0, false, &[(0.0, -0.06)]);
+        assert!(p.x.abs() < 1e-9 && p.y > 0.0, "radially out: {p:?}");
     }
 }

@@ -243,13 +243,10 @@ fn a_pushed_pair_near_its_slot_drives_to_its_corridor_and_docks() {
 }
 
 /// A unit (a pilot and the non-pilot pushing it) whose way to its slot beside the root is
-/// crossed by another unit waiting for its turn, 1 cm off: mesh36-seed3 with pilots, where
-/// the contact guard held the pushed pair back and it backed out and pressed in again until
-/// its pair stalled, again and again, while the idle unit never moved (it holds still until
-/// told to). Held back for 2 s of tries, the pusher names the waiting unit's robots as
-/// blocking it (so that the coordinator moves them, as for a blocked corridor), and stops.
-#[test]
-fn a_pushed_pair_held_back_by_a_waiting_unit_names_it_as_blocking() {
+/// crossed by another unit waiting for its turn, 1 cm off (mesh36-seed3 with pilots), and the
+/// pilot's partner's side at the root: the unit's pilot, the root, the waiting unit's two
+/// robots, and the pusher.
+fn passing_a_waiting_unit() -> (Vec<Pose>, Task) {
     let poses = vec![
         Pose::new(-0.1802, -0.2524, 1.8439),
         Pose::new(-0.2178, 0.0502, 1.9459),
@@ -257,17 +254,59 @@ fn a_pushed_pair_held_back_by_a_waiting_unit_names_it_as_blocking() {
         Pose::new(-0.1185, -0.2618, -1.2489),
         Pose::new(-0.1667, -0.3005, 1.8439),
     ];
-    let (root, me) = (1, 4);
-    let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT, 1, 2], me);
     // The pilot's side meets the root's: the pusher behind and beside the root.
     let task = Task::Dock {
         pair: 0,
-        partner: root,
+        partner: 1,
         my_point: 7,
         partner_point: 2,
         relative: Pose::new(-0.05, 0.05, 0.0),
         approach: 1,
     };
+    (poses, task)
+}
+
+/// The pushed pair of [`passing_a_waiting_unit`] stands inside the room its way keeps round
+/// the waiting unit, which it leaves along its own axis, and docks without touching it. Before,
+/// it steered for a point radially out of that room, pressed against the unit until the
+/// contact guard held it back, and never docked.
+#[test]
+fn a_pushed_pair_passing_a_waiting_unit_leaves_along_its_axis_and_docks() {
+    let (poses, task) = passing_a_waiting_unit();
+    let (root, me) = (1, 4);
+    let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT, 1, 2], me);
+    let (docked_at, collisions) = push(&mut world, &profiles, &mut pusher, &task, 6000, |w, _| {
+        coupled(w, PILOT, root)
+    });
+    assert!(
+        docked_at.is_some(),
+        "the pair never docked in 60 s: the pusher at {:?}",
+        world.poses()[me]
+    );
+    assert!(
+        coupled(&world, PILOT, me),
+        "the pusher still holds its pilot"
+    );
+    assert!(coupled(&world, 2, 3), "the waiting unit is one assembly");
+    assert_eq!(collisions, 0);
+}
+
+/// The pushed pair of [`passing_a_waiting_unit`] with a robot standing 2 mm ahead of its pilot:
+/// it can leave the room round the waiting unit along its axis neither way it leads out, and
+/// the contact guard holds it back. Held back for 2 s of tries, the pusher names the bodies in
+/// its way as blocking it (so that the coordinator moves them, as for a blocked corridor), and
+/// stops: in mesh36-seed3 with pilots the pushed pair backed out and pressed in again until its
+/// pair stalled, again and again, while the idle unit never moved (it holds still until told
+/// to). The guard weighs each body's gap for itself: compared as the smallest gap of all, the
+/// pilot touching the robot ahead let every command pass, also one pressing into it, which the
+/// world refused, and the pusher stood so to the end without naming anything.
+#[test]
+fn a_pushed_pair_held_back_by_a_waiting_unit_names_it_as_blocking() {
+    let (mut poses, task) = passing_a_waiting_unit();
+    let ahead = poses[PILOT].compose(&Pose::new(0.052, 0.0, 0.0));
+    poses.push(ahead);
+    let me = 4;
+    let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT, 1, 2], me);
     let (named_at, collisions) = push(&mut world, &profiles, &mut pusher, &task, 6000, |_, a| {
         !a.blocked_by().is_empty()
     });
@@ -280,8 +319,8 @@ fn a_pushed_pair_held_back_by_a_waiting_unit_names_it_as_blocking() {
     named.sort_unstable();
     assert_eq!(
         named,
-        vec![2, 3],
-        "the waiting unit's robots, and only they"
+        vec![2, 3, 5],
+        "the waiting unit's robots and the robot ahead, and only they"
     );
     assert!(coupled(&world, 2, 3), "the waiting unit is one assembly");
     assert!(
