@@ -218,6 +218,10 @@ pub struct DockState {
     /// Approach ticks the contact guard has held the mover's command back since it last let a
     /// command through as it was (see `Agent`'s report of the bodies in the way).
     pub guard_held: u32,
+    /// How far ahead of the leader's centre the steered point lies, metres: a pushed
+    /// assembly's pivot ([`crate::carried_pivot`]), 0 for any other mover. The leader's body
+    /// stands this far behind the steered pose the law is given.
+    pub pivot: f64,
 }
 
 impl DockState {
@@ -240,6 +244,7 @@ impl DockState {
             way: WayState::default(),
             to_go: 0.0,
             guard_held: 0,
+            pivot: 0.0,
         }
     }
 }
@@ -626,7 +631,7 @@ fn approach_command(
         }
         return Err([v, w]);
     }
-    let detour = waypoint(me.position(), via, movers, obstacles, params);
+    let detour = waypoint(me.position(), via, movers, obstacles, params, state.pivot);
     state.to_go = (detour - me.position()).norm();
     let pursuing = state.rejoin || detour != target_point;
     let heading_wanted = if pursuing {
@@ -810,7 +815,7 @@ pub fn goto_command(
     if state.sign == 0.0 {
         state.sign = 1.0;
     }
-    let w = waypoint(p, goal, std::slice::from_ref(me), obstacles, params);
+    let w = waypoint(p, goal, std::slice::from_ref(me), obstacles, params, 0.0);
     let to = w - p;
     let err = wrap_angle(to.y.atan2(to.x) - me.pose.theta);
     let (speed, steer) = pursue(&mut state.sign, err, me.profile, params);
@@ -845,24 +850,32 @@ pub fn walls(
         .collect()
 }
 
-/// Where an assembly inside an obstacle's disc steers to leave it, `depth` metres in: a point
-/// straight ahead of or behind it on its own axis, on the side that leads out (toward `to`
-/// where its axis runs nearly round the disc); `None` where a body stands in the way there.
-/// An assembly turns on a circle wider than the few centimetres to the disc's edge, and
-/// steered for a point radially out it turned forward and back about the same spot: a tug
-/// pushing its pilot in a 64-robot mesh, 2.4 cm from such a point, stood so for 50 s, three
-/// times over.
+/// Where an assembly inside the disc at `c` of radius `r` steers to leave it when the point
+/// radially out of it lies abeam ([`ABEAM`]): a point straight ahead of or behind it on its own
+/// axis, 2 cm past the disc's edge, on the side that leads out (toward `to` where its axis runs
+/// nearly round the disc), if the guard lets it drive the whole way there; else `None`, and it
+/// steers for the radial point. An assembly turns on a circle wider than the few centimetres to
+/// the disc's edge, and steered for a point radially out abeam it turned forward and back about
+/// the same spot: a tug pushing its pilot in a 64-robot mesh, 2.4 cm from such a point, stood
+/// so for 50 s, three times over. (Leaving along its axis whatever the angle, pairs drove into
+/// places they could not back out of.)
 fn leave_along_axis(
-    from: Vec2,
     to: Vec2,
-    away: Vec2,
-    depth: f64,
+    (c, r): (Vec2, f64),
     movers: &[MoverBody<'_>],
     obstacles: &[Obstacle<'_>],
     params: &DockParams,
+    pivot: f64,
 ) -> Option<Vec2> {
+    let from = movers[0].pose.position();
+    let away = (from - c).try_normalize(1e-9)?;
+    let depth = r - (from - c).norm();
     let h = movers[0].pose.heading();
     let out = h.dot(&away);
+    if out.abs() > ABEAM {
+        // The way out lies near enough ahead or behind for the assembly to turn onto it.
+        return None;
+    }
     let sign = if out.abs() > TANGENTIAL {
         out.signum()
     } else if h.dot(&(to - from)) < 0.0 {
@@ -870,10 +883,22 @@ fn leave_along_axis(
     } else {
         1.0
     };
-    crate::avoid::Guard::new(&movers[0].pose, movers, obstacles)
-        .keeps_clear([sign * params.v_cruise, 0.0], 1.0)
-        .then(|| from + h * (sign * (depth + 0.02)))
+    // The bodies where they stand (the leader's behind the steered point), clear of the guard
+    // the whole way to the point: clear only for the guard's next instant, a pair drove 3 cm
+    // toward a body it then had to back away from, and again, for ten minutes.
+    let mut bodies = movers.to_vec();
+    bodies[0].pose = movers[0].pose.compose(&Pose::new(-pivot, 0.0, 0.0));
+    let way = depth + 0.02;
+    let ahead = way / (params.v_cruise * crate::avoid::GUARD_HORIZON);
+    crate::avoid::Guard::new(&movers[0].pose, &bodies, obstacles)
+        .keeps_clear([sign * params.v_cruise, 0.0], ahead)
+        .then(|| from + h * (sign * way))
 }
+
+/// Below this cosine between an assembly's axis and the way out of a disc (more than 60°
+/// off its axis), the point radially out lies too far to its side to turn onto, and it leaves
+/// along its axis ([`leave_along_axis`]).
+const ABEAM: f64 = 0.5;
 
 /// Below this cosine between an assembly's axis and the way out of a disc, its axis runs
 /// round the disc and either way along it leads out ([`leave_along_axis`]).
@@ -887,6 +912,7 @@ fn waypoint(
     movers: &[MoverBody<'_>],
     obstacles: &[Obstacle<'_>],
     params: &DockParams,
+    pivot: f64,
 ) -> Vec2 {
     let reach = reach(movers);
     let mut first: Option<(f64, Vec2, f64)> = None;
@@ -914,9 +940,8 @@ fn waypoint(
         } else {
             Vec2::new(1.0, 0.0)
         };
-        let depth = r - (from - c).norm();
         if movers.len() > 1
-            && let Some(p) = leave_along_axis(from, to, away, depth, movers, obstacles, params)
+            && let Some(p) = leave_along_axis(to, (c, r), movers, obstacles, params, pivot)
         {
             return p;
         }
@@ -936,7 +961,6 @@ fn waypoint(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::FRAC_PI_2;
 
     /// The aim of a robot docking on its partner's right (partner at +y of the goal pose),
     /// arriving along `travel_axis`, among neighbours at `others` (goal frame), each nudged by
@@ -1020,6 +1044,7 @@ mod tests {
             &movers,
             &obstacles,
             &DockParams::default(),
+            0.0,
         )
     }
 
@@ -1028,15 +1053,19 @@ mod tests {
     const BESIDE: (f64, f64) = (0.0, -0.115);
 
     #[test]
-    fn an_assembly_inside_the_room_round_a_body_leaves_it_along_its_own_axis() {
-        // Its axis runs round the body: ahead, toward where it is going.
+    fn an_assembly_with_the_way_out_abeam_leaves_along_its_own_axis() {
+        // Its axis runs round the body: along it toward where it is going, ahead or back.
         let p = way_out(0.0, true, &[BESIDE]);
         assert!(p.y.abs() < 1e-9 && p.x > 0.02, "straight ahead: {p:?}");
-        // Heading away from the body: ahead; heading at it: straight back.
-        let p = way_out(FRAC_PI_2, true, &[BESIDE]);
-        assert!(p.x.abs() < 1e-9 && p.y > 0.02, "straight ahead: {p:?}");
-        let p = way_out(-FRAC_PI_2, true, &[BESIDE]);
-        assert!(p.x.abs() < 1e-9 && p.y > 0.02, "straight back: {p:?}");
+        let p = way_out(PI, true, &[BESIDE]);
+        assert!(p.y.abs() < 1e-9 && p.x > 0.02, "straight back: {p:?}");
+    }
+
+    #[test]
+    fn an_assembly_with_the_way_out_near_its_axis_leaves_radially() {
+        // Heading 52° off the way out: it turns onto the radial point.
+        let p = way_out(0.9, true, &[BESIDE]);
+        assert!(p.x.abs() < 1e-9 && p.y > 0.0, "radially out: {p:?}");
     }
 
     #[test]

@@ -432,6 +432,7 @@ impl Agent {
         let target = d.target.compose(&pivot);
         let mut steered = movers.clone();
         steered[0].pose = me.compose(&pivot);
+        state.pivot = pivot.x;
         let u = dock::staged_command(state, &target, normal, &steered, &obstacles, &params);
         // On the way to the corridor no body may be pressed. From its entry on, the corridor
         // search has already made sure the bodies slide flush past the goal's neighbours (the

@@ -103,6 +103,19 @@ fn pushed_world(
     (world, profiles, pusher)
 }
 
+/// The pusher's dock that brings the pilot's front against `partner`'s back, the pusher 10 cm
+/// behind the partner, arriving forward.
+fn behind(partner: usize) -> Task {
+    Task::Dock {
+        pair: 0,
+        partner,
+        my_point: 0,
+        partner_point: 5,
+        relative: Pose::new(-0.10, 0.0, 0.0),
+        approach: 1,
+    }
+}
+
 fn coupled(world: &World, a: usize, b: usize) -> bool {
     world
         .couplings()
@@ -152,15 +165,7 @@ fn a_pushed_pair_goes_round_an_assembly_between_it_and_its_slot() {
     let me = poses.len() - 1;
     let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT], me);
     let middle = 4;
-    // The pilot's front meets the middle robot's back: pusher 10 cm behind it, arriving forward.
-    let task = Task::Dock {
-        pair: 0,
-        partner: middle,
-        my_point: 0,
-        partner_point: 5,
-        relative: Pose::new(-0.10, 0.0, 0.0),
-        approach: 1,
-    };
+    let task = behind(middle);
     let (docked_at, collisions) =
         push(&mut world, &profiles, &mut pusher, &task, 30_000, |w, _| {
             coupled(w, PILOT, middle)
@@ -266,33 +271,37 @@ fn passing_a_waiting_unit() -> (Vec<Pose>, Task) {
     (poses, task)
 }
 
-/// The pushed pair of [`passing_a_waiting_unit`] stands inside the room its way keeps round
-/// the waiting unit, which it leaves along its own axis, and docks without touching it. Before,
-/// it steered for a point radially out of that room, pressed against the unit until the
-/// contact guard held it back, and never docked.
+/// A pushed pair with a body beside it, 7–9 cm from the pusher's side and 4 cm ahead, bound for
+/// a slot 0.45 m away on that side: its pivot starts inside the room its way keeps round the
+/// body, and the point radially out of it lies abeam, inside the pair's turning circle. It
+/// leaves along its own axis and docks; steered for the radial point, it turned forward and
+/// back beside the body, and none of the three docked in 120 s (a tug in mesh64-seed1 with
+/// pilots stood so for 80 s).
 #[test]
-fn a_pushed_pair_passing_a_waiting_unit_leaves_along_its_axis_and_docks() {
-    let (poses, task) = passing_a_waiting_unit();
-    let (root, me) = (1, 4);
-    let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT, 1, 2], me);
-    let (docked_at, collisions) = push(&mut world, &profiles, &mut pusher, &task, 6000, |w, _| {
-        coupled(w, PILOT, root)
-    });
-    assert!(
-        docked_at.is_some(),
-        "the pair never docked in 60 s: the pusher at {:?}",
-        world.poses()[me]
-    );
-    assert!(
-        coupled(&world, PILOT, me),
-        "the pusher still holds its pilot"
-    );
-    assert!(coupled(&world, 2, 3), "the waiting unit is one assembly");
-    assert_eq!(collisions, 0);
+fn a_pushed_pair_with_a_body_abeam_leaves_along_its_axis_and_docks() {
+    for beside in [0.07, 0.08, 0.09] {
+        let poses = vec![
+            Pose::new(0.05, 0.0, 0.0),
+            Pose::new(0.2, -0.4, 0.0),
+            Pose::new(0.04, -beside, 0.0),
+            Pose::new(0.0, 0.0, 0.0),
+        ];
+        let (anchor, me) = (1, 3);
+        let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT], me);
+        let task = behind(anchor);
+        let (docked_at, collisions) =
+            push(&mut world, &profiles, &mut pusher, &task, 12_000, |w, _| {
+                coupled(w, PILOT, anchor)
+            });
+        assert!(
+            docked_at.is_some(),
+            "the body {beside} m beside: never docked in 120 s"
+        );
+        assert_docked_behind(&world, anchor, me, docked_at, collisions);
+    }
 }
 
 /// The pushed pair of [`passing_a_waiting_unit`] with a robot standing 2 mm ahead of its pilot:
-/// it can leave the room round the waiting unit along its axis neither way it leads out, and
 /// the contact guard holds it back. Held back for 2 s of tries, the pusher names the bodies in
 /// its way as blocking it (so that the coordinator moves them, as for a blocked corridor), and
 /// stops: in mesh36-seed3 with pilots the pushed pair backed out and pressed in again until its
