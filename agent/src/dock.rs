@@ -218,9 +218,9 @@ pub struct DockState {
     /// Approach ticks the contact guard has held the mover's command back since it last let a
     /// command through as it was (see `Agent`'s report of the bodies in the way).
     pub guard_held: u32,
-    /// How far ahead of the leader's centre the steered point lies, metres: a pushed
-    /// assembly's pivot ([`crate::carried_pivot`]), 0 for any other mover. The leader's body
-    /// stands this far behind the steered pose the law is given.
+    /// How far ahead of the leader's centre the steered point lies, metres (negative: behind):
+    /// a pushed assembly's pivot ([`crate::carried_pivot`]), 0 for any other mover. The leader's
+    /// body stands this far behind the steered pose the law is given.
     pub pivot: f64,
 }
 
@@ -932,8 +932,8 @@ fn waypoint(
     }
     let Some((_, c, r)) = first else { return to };
     if (from - c).norm() < r {
-        // Already inside the disc: leave it radially first (an assembly along its axis, where
-        // it can).
+        // Already inside the disc: leave it radially first (an assembly whose way out lies
+        // abeam, along its axis, where it can).
         let away = from - c;
         let away = if away.norm() > 1e-9 {
             away.normalize()
