@@ -313,6 +313,11 @@ pub fn touches(me: &MoverBody<'_>, obstacles: &[Obstacle<'_>]) -> bool {
     })
 }
 
+/// The smallest of signed `gaps`, zero where bodies touch or overlap (infinite for none).
+fn smallest(gaps: &[f64]) -> f64 {
+    gaps.iter().copied().fold(f64::INFINITY, f64::min).max(0.0)
+}
+
 /// The contact guard's view of one tick (see [`guard`]): the mover's bodies relative to the
 /// steered point, the outlines of the bodies near enough to matter and the gap to them now,
 /// gathered once for every command tried against them.
@@ -351,12 +356,7 @@ impl<'a> Guard<'a> {
         };
         if !guard.outlines.is_empty() {
             guard.now_each = guard.gaps(&leader);
-            guard.now = guard
-                .now_each
-                .iter()
-                .copied()
-                .fold(f64::INFINITY, f64::min)
-                .max(0.0);
+            guard.now = smallest(&guard.now_each);
         }
         guard
     }
@@ -375,10 +375,7 @@ impl<'a> Guard<'a> {
             .iter()
             .map(|o| {
                 mine.iter()
-                    .map(|m| match puzzle_shared::geometry::penetration(m, o) {
-                        Some(depth) => -depth,
-                        None => puzzle_shared::geometry::polygon_distance(m, o),
-                    })
+                    .map(|m| puzzle_shared::geometry::signed_distance(m, o))
                     .fold(f64::INFINITY, f64::min)
             })
             .collect()
@@ -387,14 +384,7 @@ impl<'a> Guard<'a> {
     /// The smallest gap between the mover's bodies, with the steered point at `at`, and the
     /// bodies near it.
     fn gap(&self, at: &Pose) -> f64 {
-        let mut g = f64::INFINITY;
-        for (m, r) in self.movers.iter().zip(&self.rel) {
-            let mine = m.profile.body.outline_world(&at.compose(r));
-            for o in &self.outlines {
-                g = g.min(puzzle_shared::geometry::polygon_distance(&mine, o));
-            }
-        }
-        g
+        smallest(&self.gaps(at))
     }
 
     /// Whether `u`, rolled out `ahead` times as far as [`GUARD_HORIZON`] (as `ahead` times the

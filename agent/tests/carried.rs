@@ -218,15 +218,7 @@ fn a_pushed_pair_near_its_slot_drives_to_its_corridor_and_docks() {
     ];
     let (anchor, me) = (1, 2);
     let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT], me);
-    // The pilot's front meets the anchor's back: the pusher 10 cm behind the anchor.
-    let task = Task::Dock {
-        pair: 0,
-        partner: anchor,
-        my_point: 0,
-        partner_point: 5,
-        relative: Pose::new(-0.10, 0.0, 0.0),
-        approach: 1,
-    };
+    let task = behind(anchor);
     let goal = Pose::new(-0.10, 0.0, 0.0);
     let last = std::cell::Cell::new(pusher_at);
     let drove = std::cell::Cell::new(false);
@@ -245,30 +237,6 @@ fn a_pushed_pair_near_its_slot_drives_to_its_corridor_and_docks() {
         "the pair never drove within DRIVE_FROM of its goal pose"
     );
     assert_docked_behind(&world, anchor, me, docked_at, collisions);
-}
-
-/// A unit (a pilot and the non-pilot pushing it) whose way to its slot beside the root is
-/// crossed by another unit waiting for its turn, 1 cm off (mesh36-seed3 with pilots), and the
-/// pilot's partner's side at the root: the unit's pilot, the root, the waiting unit's two
-/// robots, and the pusher.
-fn passing_a_waiting_unit() -> (Vec<Pose>, Task) {
-    let poses = vec![
-        Pose::new(-0.1802, -0.2524, 1.8439),
-        Pose::new(-0.2178, 0.0502, 1.9459),
-        Pose::new(-0.1026, -0.3092, -1.2489),
-        Pose::new(-0.1185, -0.2618, -1.2489),
-        Pose::new(-0.1667, -0.3005, 1.8439),
-    ];
-    // The pilot's side meets the root's: the pusher behind and beside the root.
-    let task = Task::Dock {
-        pair: 0,
-        partner: 1,
-        my_point: 7,
-        partner_point: 2,
-        relative: Pose::new(-0.05, 0.05, 0.0),
-        approach: 1,
-    };
-    (poses, task)
 }
 
 /// A pushed pair with a body beside it, 7–9 cm from the pusher's side and 4 cm ahead, bound for
@@ -301,8 +269,9 @@ fn a_pushed_pair_with_a_body_abeam_leaves_along_its_axis_and_docks() {
     }
 }
 
-/// The pushed pair of [`passing_a_waiting_unit`] with a robot standing 2 mm ahead of its pilot:
-/// the contact guard holds it back. Held back for 2 s of tries, the pusher names the bodies in
+/// A unit (a pilot and the non-pilot pushing it) whose way to its slot beside the root is
+/// crossed by another unit waiting for its turn, 1 cm off (mesh36-seed3 with pilots), and a
+/// robot standing 2 mm ahead of its pilot: the contact guard holds it back. Held back for 2 s of tries, the pusher names the bodies in
 /// its way as blocking it (so that the coordinator moves them, as for a blocked corridor), and
 /// stops: in mesh36-seed3 with pilots the pushed pair backed out and pressed in again until its
 /// pair stalled, again and again, while the idle unit never moved (it holds still until told
@@ -311,10 +280,25 @@ fn a_pushed_pair_with_a_body_abeam_leaves_along_its_axis_and_docks() {
 /// world refused, and the pusher stood so to the end without naming anything.
 #[test]
 fn a_pushed_pair_held_back_by_a_waiting_unit_names_it_as_blocking() {
-    let (mut poses, task) = passing_a_waiting_unit();
-    let ahead = poses[PILOT].compose(&Pose::new(0.052, 0.0, 0.0));
-    poses.push(ahead);
+    let pilot_at = Pose::new(-0.1802, -0.2524, 1.8439);
+    let poses = vec![
+        pilot_at,
+        Pose::new(-0.2178, 0.0502, 1.9459),
+        Pose::new(-0.1026, -0.3092, -1.2489),
+        Pose::new(-0.1185, -0.2618, -1.2489),
+        Pose::new(-0.1667, -0.3005, 1.8439),
+        pilot_at.compose(&Pose::new(0.052, 0.0, 0.0)),
+    ];
     let me = 4;
+    // The pilot's side meets the root's: the pusher behind and beside the root.
+    let task = Task::Dock {
+        pair: 0,
+        partner: 1,
+        my_point: 7,
+        partner_point: 2,
+        relative: Pose::new(-0.05, 0.05, 0.0),
+        approach: 1,
+    };
     let (mut world, profiles, mut pusher) = pushed_world(poses, &[PILOT, 1, 2], me);
     let (named_at, collisions) = push(&mut world, &profiles, &mut pusher, &task, 6000, |_, a| {
         !a.blocked_by().is_empty()

@@ -139,8 +139,14 @@ fn project(poly: &[Vec2], n: Vec2) -> (f64, f64) {
 
 /// Smallest distance between two convex polygons; 0 when they overlap or touch.
 pub fn polygon_distance(a: &[Vec2], b: &[Vec2]) -> f64 {
-    if penetration(a, b).is_some() {
-        return 0.0;
+    signed_distance(a, b).max(0.0)
+}
+
+/// [`polygon_distance`] where the polygons are apart, the negated [`penetration`] depth where
+/// they overlap: unlike the distance, it tells a body touching another from one pressed into it.
+pub fn signed_distance(a: &[Vec2], b: &[Vec2]) -> f64 {
+    if let Some(depth) = penetration(a, b) {
+        return -depth;
     }
     let mut d = f64::INFINITY;
     for (p, q) in [(a, b), (b, a)] {
