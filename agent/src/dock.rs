@@ -430,7 +430,7 @@ pub fn staged_command(
     advance_phase(state, along, lateral, psi, in_corridor, params);
 
     let (v_travel, omega) = match state.phase {
-        Phase::Unstick => unstick_command(state, &me, profile, obstacles, dir),
+        Phase::Unstick => unstick_command(state, movers, obstacles, dir),
         Phase::Final | Phase::Backoff => {
             let backing = state.phase == Phase::Backoff;
             let speed = if backing {
@@ -721,25 +721,37 @@ fn aim_point(
 }
 
 /// Stuck against a body during the approach: straight out the way it came if that is free,
-/// else straight on, else wait. Returns (v along the travel direction, ω).
+/// else straight on, else wait. Returns (v along the travel direction, ω). Free means that no
+/// body of the mover (the leader's where it stands, `pivot` behind the steered pose), moved
+/// 2 cm that way, overlaps another: probing the steered pose alone, a pushed pair's pusher,
+/// which stands behind it, backed into the goal's assembly.
 fn unstick_command(
     state: &DockState,
-    me: &Pose,
-    profile: &RobotProfile,
+    movers: &[MoverBody<'_>],
     obstacles: &[Obstacle<'_>],
     dir: f64,
 ) -> (f64, f64) {
+    let steered = movers[0].pose;
+    // A lone robot's (or any unpushed leader's) own pose, exactly as given.
+    let leader = if state.pivot == 0.0 {
+        steered
+    } else {
+        steered.compose(&Pose::new(-state.pivot, 0.0, 0.0))
+    };
     let free = |sign: f64| {
-        let probe = Pose::new(
-            me.x + sign * 0.02 * me.theta.cos(),
-            me.y + sign * 0.02 * me.theta.sin(),
-            me.theta,
+        let (dx, dy) = (
+            sign * UNSTICK_PROBE * steered.theta.cos(),
+            sign * UNSTICK_PROBE * steered.theta.sin(),
         );
-        let outline = profile.body.outline_world(&probe);
-        obstacles.iter().all(|o| {
-            o.pose.distance(&probe) > 0.1
-                || penetration(&outline, &o.profile.body.outline_world(&o.pose))
-                    .is_none_or(|d| d < 1e-4)
+        movers.iter().enumerate().all(|(k, m)| {
+            let at = if k == 0 { leader } else { m.pose };
+            let probe = Pose::new(at.x + dx, at.y + dy, at.theta);
+            let outline = m.profile.body.outline_world(&probe);
+            obstacles.iter().all(|o| {
+                o.pose.distance(&probe) > 0.1
+                    || penetration(&outline, &o.profile.body.outline_world(&o.pose))
+                        .is_none_or(|d| d < 1e-4)
+            })
         })
     };
     let back = -state.last_v_sign;
@@ -751,8 +763,11 @@ fn unstick_command(
         0.0
     };
     // Along the travel direction: the caller multiplies by dir.
-    (actual * dir * profile.a_v, 0.0)
+    (actual * dir * movers[0].profile.a_v, 0.0)
 }
+
+/// How far a stuck mover's way out must be free, metres ([`unstick_command`]).
+const UNSTICK_PROBE: f64 = 0.02;
 
 /// A pursuit driving forward backs up instead once its point lies more than this far off its
 /// heading, radians ([`pursue`]).
@@ -1081,5 +1096,48 @@ mod tests {
         assert!(way_out(0.0, false, &[BESIDE]).x > 0.0);
         let p = way_out(0.0, false, &[(0.0, -0.06)]);
         assert!(p.x.abs() < 1e-9 && p.y > 0.0, "radially out: {p:?}");
+    }
+
+    /// One tick of a non-pilot at the origin pushing a pilot 5 cm ahead, stuck during its
+    /// approach (it was driving forward), with a non-pilot body `gap` metres behind the pusher
+    /// where one is given: the command along the pusher's heading.
+    fn unstick_speed(behind: Option<f64>) -> f64 {
+        let (np, pilot) = (RobotProfile::non_pilot(), RobotProfile::pilot());
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let pilot_pose = Pose::new(0.05, 0.0, 0.0);
+        let true_bodies = [
+            MoverBody {
+                pose: me,
+                profile: &np,
+            },
+            MoverBody {
+                pose: pilot_pose,
+                profile: &pilot,
+            },
+        ];
+        let pivot = crate::carried_pivot(&true_bodies).expect("a pushed pair");
+        let mut steered = true_bodies;
+        steered[0].pose = me.compose(&Pose::new(pivot, 0.0, 0.0));
+        let obstacles: Vec<Obstacle<'_>> = behind
+            .map(|gap| Obstacle::new(2, Pose::new(-0.05 - gap, 0.0, 0.0), &np, true))
+            .into_iter()
+            .collect();
+        let mut state = DockState::new(1.0, 0.07, 0.1, &steered[0].pose);
+        state.phase = Phase::Unstick;
+        state.last_v_sign = 1.0;
+        state.pivot = pivot;
+        let target = Pose::new(1.0, 0.5, 0.0);
+        let normal = Vec2::new(1.0, 0.0);
+        let params = DockParams::default();
+        staged_command(&mut state, &target, normal, &steered, &obstacles, &params)[0]
+    }
+
+    #[test]
+    fn a_stuck_pusher_backs_out_only_where_its_own_body_is_free() {
+        // Nothing behind: straight back the way it came.
+        assert!(unstick_speed(None) < 0.0);
+        // A body 5 mm behind the pusher, which stands behind the steered pivot: straight on.
+        let v = unstick_speed(Some(0.005));
+        assert!(v > 0.0, "away from the body behind: {v}");
     }
 }
