@@ -343,10 +343,13 @@ pub const PLACEMENT_MARGIN: [f64; 2] = [0.22, 0.08];
 /// Where a goal placed clear of the robots grows from (see [`clear_placement`]): the given root
 /// robot, else a pilot (it cannot move on its own), else any robot; a root slot of the root's
 /// kind where slots are reserved, from which the goal can be built — with every reserved pilot
-/// carried in a unit where possible, else at all. When every pilot root leaves another pilot
-/// standing in the goal's footprint (two pilots that start side by side in a crowd), a
-/// non-pilot root with every pilot carried in is taken instead, if one leaves fewer there: a
-/// pilot in a lane would wall it in for good.
+/// carried in a unit where possible, else at all. A non-pilot root with every pilot carried in
+/// is taken instead where it scores better by more than one more unit costs
+/// ([`CARRIED_ROOT_IN_THE_WAY`]), by the score [`clear_placement`] minimises: where every pilot
+/// root leaves another pilot standing in the goal's footprint (two pilots that start side by
+/// side in a crowd; a pilot in a lane would wall it in for good), and where the pilot roots
+/// lie far out on the goal (a 64-robot line whose pilot roots were its end slots grew 63
+/// rounds deep, and formed in 505 s instead of not within 1 280 s when rooted in its middle).
 fn place_goal(
     goal: &Goal,
     poses: &[Pose],
@@ -361,18 +364,28 @@ fn place_goal(
         _ => (0..n).collect(),
     };
     let (first, _) = place_from(goal, poses, body, options, &candidates);
-    if first.fixed_in_the_way == 0 || options.root_robot.is_some() {
+    if options.root_robot.is_some() || !(0..n).any(pilot) {
         return first;
     }
     let others: Vec<usize> = (0..n).filter(|&r| !pilot(r)).collect();
     if others.is_empty() {
         return first;
     }
+    let ecc = crate::order::eccentricity(goal, body);
+    let cost = |p: &Placement| {
+        (p.in_the_way + (FIXED_IN_THE_WAY - 1) * p.fixed_in_the_way) as f64
+            + ROUND_IN_THE_WAY * ecc[p.root_slot] as f64
+    };
     match place_from(goal, poses, body, options, &others) {
-        (p, true) if p.fixed_in_the_way < first.fixed_in_the_way => p,
+        (p, true) if cost(&p) + CARRIED_ROOT_IN_THE_WAY < cost(&first) => p,
         _ => first,
     }
 }
+
+/// How many robots in the way a pilot carried in counts as where a non-pilot roots the goal
+/// instead of it ([`place_goal`]): a unit's dock into the goal takes 60-95 s, six to nine rounds
+/// of lone docks.
+pub const CARRIED_ROOT_IN_THE_WAY: f64 = 40.0;
 
 /// The best placement rooted at one of `candidates` (all pilots or all non-pilots) whose root
 /// slot the goal can be built from, and whether every reserved pilot slot other than the
@@ -830,5 +843,46 @@ mod tests {
             &pilots,
         );
         assert_eq!(rooted.fixed_in_the_way, 1);
+    }
+
+    /// A line of `n` with pilots at both ends: one pilot at the origin, the other far off, the
+    /// non-pilots on a circle of 3 m round it heading outward (so a line placed at any one of
+    /// them holds no other robot). Where the placement roots it, and that slot's rounds.
+    fn line_with_pilots_at_its_ends(n: usize) -> (bool, usize) {
+        let body = BodyGeometry::puzzlebot();
+        let goal = Goal::generate(&GoalLayout::Line { n }, body.side);
+        let mut poses = vec![Pose::new(0.0, 0.0, 0.0), Pose::new(10.0, 0.0, 0.0)];
+        poses.extend((2..n).map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / (n - 2) as f64;
+            Pose::new(3.0 * a.cos(), 3.0 * a.sin(), a)
+        }));
+        let pilots: Vec<bool> = (0..n).map(|r| r < 2).collect();
+        let options = PlanOptions {
+            root_robot: None,
+            pilot_slots: vec![0, n - 1],
+            pilots: pilots.clone(),
+            place_clear: true,
+        };
+        let placed = place_goal(&goal, &poses, &body, &options);
+        assert_eq!(placed.in_the_way, 0);
+        let plan = plan(&goal, &poses, &body, &options).unwrap();
+        let units = plan.unit_pair.iter().filter(|u| **u).count();
+        let pilot_root = pilots[placed.root_robot];
+        assert_eq!(
+            units,
+            if pilot_root { 1 } else { 2 },
+            "every other pilot carried"
+        );
+        let rounds = crate::order::eccentricity(&goal, &body)[placed.root_slot];
+        (pilot_root, rounds)
+    }
+
+    #[test]
+    fn a_long_line_with_pilots_at_its_ends_grows_from_its_middle() {
+        // Rooted at a pilot, 31 rounds from the far end; at a non-pilot in the middle, 16, with
+        // both pilots carried in.
+        assert_eq!(line_with_pilots_at_its_ends(32), (false, 16));
+        // Six robots: 5 rounds from a pilot root against 3, not worth a second unit.
+        assert_eq!(line_with_pilots_at_its_ends(6), (true, 5));
     }
 }
