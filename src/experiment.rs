@@ -164,6 +164,13 @@ pub struct Trial {
     /// Times a step stopped the assembly.
     pub stalls: u64,
     pub breaks: u64,
+    /// Of the breaks, those where the moment at the shared side was the larger part of what
+    /// the coupling holds, and those of two robots side by side (the physical world only:
+    /// `puzzle_physics::BreakTally`).
+    pub breaks_by_moment: Option<u64>,
+    /// Of the breaks by moment, those where its yaw part was the larger.
+    pub breaks_by_yaw: Option<u64>,
+    pub breaks_side_by_side: Option<u64>,
     pub time_s: f64,
 }
 
@@ -239,6 +246,9 @@ impl Trial {
             fell: 0,
             stalls: 0,
             breaks: 0,
+            breaks_by_moment: None,
+            breaks_by_yaw: None,
+            breaks_side_by_side: None,
             time_s: 0.0,
         }
     }
@@ -439,12 +449,15 @@ pub fn max_gaps(trials: &[Trial], sweep: &Sweep) -> Vec<MaxGap> {
 
 /// The trials as CSV, one row each.
 pub fn trials_csv(trials: &[Trial]) -> String {
-    let mut s =
-        String::from("layout,robots,pilots,gap_mm,trial,seed,crossed,fell,stalls,breaks,time_s\n");
+    let mut s = String::from(
+        "layout,robots,pilots,gap_mm,trial,seed,crossed,fell,stalls,breaks,time_s,\
+         breaks_by_moment,breaks_by_yaw,breaks_side_by_side\n",
+    );
+    let count = |c: Option<u64>| c.map(|c| c.to_string()).unwrap_or_default();
     for t in trials {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             t.layout.name(),
             t.robots,
             t.pilots.name(),
@@ -455,7 +468,10 @@ pub fn trials_csv(trials: &[Trial]) -> String {
             t.fell,
             t.stalls,
             t.breaks,
-            t.time_s
+            t.time_s,
+            count(t.breaks_by_moment),
+            count(t.breaks_by_yaw),
+            count(t.breaks_side_by_side)
         );
     }
     s

@@ -52,6 +52,9 @@ pub fn trial(
         fell,
         stalls: 0,
         breaks: world.breaks(),
+        breaks_by_moment: Some(world.break_tally().moment),
+        breaks_by_yaw: Some(world.break_tally().yaw),
+        breaks_side_by_side: Some(world.break_tally().side_by_side),
         time_s: tick as f64 / PHYSICS_HZ,
         ..Trial::start(config, gap, trial, seed)
     })

@@ -97,6 +97,24 @@ pub struct Joint {
     pub load: f64,
 }
 
+/// How the couplings that broke gave way, counted since the world was made: by the load that
+/// was the larger part of what they hold at the step they broke (the moment at the shared side
+/// or the pull), and by how the two robots stood (side by side, as a mesh's rows, or end to
+/// end, as a line).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BreakTally {
+    /// Breaks where the moment was the larger part of what the coupling holds.
+    pub moment: u64,
+    /// Breaks where the pull was.
+    pub pull: u64,
+    /// Of the breaks by moment, those where the moment about the vertical (the coupling's
+    /// locked yaw: the two robots driven to turn against each other) was larger than the one
+    /// about the horizontal (the tilt its play ends in).
+    pub yaw: u64,
+    /// Breaks of a coupling between two robots side by side (the rest are end to end).
+    pub side_by_side: u64,
+}
+
 /// What happened in one step.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PhysicsEvents {
@@ -125,6 +143,7 @@ pub struct PhysicsWorld {
     joints: Vec<Joint>,
     fallen: Vec<bool>,
     breaks: u64,
+    tally: BreakTally,
     steps: u64,
 }
 
@@ -178,6 +197,7 @@ impl PhysicsWorld {
             robots,
             joints: Vec::new(),
             breaks: 0,
+            tally: BreakTally::default(),
             steps: 0,
         }
     }
@@ -287,18 +307,29 @@ impl PhysicsWorld {
             let lin = (i[0] * i[0] + i[1] * i[1] + i[2] * i[2]).sqrt();
             let ang = (i[3] * i[3] + i[4] * i[4] + i[5] * i[5] + cone * cone).sqrt();
             let pairs = j.pairs as f64;
-            let ratio = (ang / (moment * pairs)).max(lin / (force * pairs));
-            j.load += (ratio - j.load) * (dt / LOAD_TIME_S).min(1.0);
+            let (bend, pull) = (ang / (moment * pairs), lin / (force * pairs));
+            j.load += (bend.max(pull) - j.load) * (dt / LOAD_TIME_S).min(1.0);
             let holds = j.load <= 1.0;
             if !holds {
-                broken.push(*j);
+                // The joint's z axis is the vertical of the first robot: its row is the yaw.
+                let tilt = (i[3] * i[3] + i[4] * i[4] + cone * cone).sqrt();
+                broken.push((*j, bend >= pull, i[5].abs() > tilt));
             }
             holds
         });
-        for j in broken {
-            world.remove_impulse_joint(j.handle);
+        for (j, by_moment, by_yaw) in broken {
+            self.world.remove_impulse_joint(j.handle);
             events.broken.push(j.bodies);
             self.breaks += 1;
+            let (a, b) = j.bodies;
+            let rel = self.pose(a).relative(&self.pose(b));
+            self.tally.side_by_side += u64::from(rel.y.abs() > rel.x.abs());
+            if by_moment {
+                self.tally.moment += 1;
+                self.tally.yaw += u64::from(by_yaw);
+            } else {
+                self.tally.pull += 1;
+            }
         }
     }
 
@@ -361,6 +392,11 @@ impl PhysicsWorld {
     /// Couplings broken since the world was made.
     pub fn breaks(&self) -> u64 {
         self.breaks
+    }
+
+    /// How the couplings broken since the world was made gave way.
+    pub fn break_tally(&self) -> BreakTally {
+        self.tally
     }
 
     /// Sets robot `k`'s motor gains (left, right): each wheel's duty is scaled by its gain, the
@@ -622,13 +658,19 @@ mod tests {
     /// Six robots in line, robots 4 and 5 beyond the edge, robot 3's front caster 2 mm before
     /// it and robots 0–2 behind holding robot 3 down, left for 0.5 s.
     fn overhang(config: PhysicsConfig) -> (PhysicsWorld, Vec<(usize, usize)>) {
+        overhang_heading(config, 0.0)
+    }
+
+    /// Six non-pilots coupled in a row along x, each heading `theta` (0: end to end, a line;
+    /// π/2: side by side, a mesh's row), the last two beyond the edge of a gap, for 0.5 s.
+    fn overhang_heading(config: PhysicsConfig, theta: f64) -> (PhysicsWorld, Vec<(usize, usize)>) {
         let p = RobotProfile::non_pilot();
         let config = PhysicsConfig {
             terrain: gap_terrain(0.5, 0.0),
             ..config
         };
         let poses: Vec<_> = (0..6)
-            .map(|k| Pose::new(-0.172 + 0.05 * k as f64, 0.0, 0.0))
+            .map(|k| Pose::new(-0.172 + 0.05 * k as f64, 0.0, theta))
             .collect();
         let mut w = PhysicsWorld::new(&poses, &vec![p; 6], config);
         assert_eq!(w.couple_touching(), 5);
@@ -698,6 +740,46 @@ mod tests {
             "{broken:?} {fallen}"
         );
         assert_eq!(hang(0.1), (Vec::new(), 0));
+    }
+
+    #[test]
+    fn a_break_is_told_by_the_load_that_broke_it_and_how_the_pair_stood() {
+        let tally = |hold_moment_nm, hold_force_n, theta| {
+            let config = PhysicsConfig {
+                hold_moment_nm,
+                hold_force_n,
+                ..PhysicsConfig::default()
+            };
+            let (w, broken) = overhang_heading(config, theta);
+            assert!(!broken.is_empty(), "a coupling gives way");
+            (w.breaks(), w.break_tally())
+        };
+        // A line's couplings, end to end: bent where they hold little moment, pulled apart
+        // where they hold little pull.
+        let (n, bent) = tally(0.03, 1e6, 0.0);
+        assert_eq!((bent.moment, bent.pull, bent.side_by_side), (n, 0, 0));
+        let (n, pulled) = tally(1e6, 0.05, 0.0);
+        assert_eq!((pulled.moment, pulled.pull, pulled.side_by_side), (0, n, 0));
+        assert_eq!(bent.yaw, 0, "the weight tilts, it does not turn");
+        // The same row side by side.
+        let (n, row) = tally(0.03, 1e6, std::f64::consts::FRAC_PI_2);
+        assert_eq!((row.moment, row.side_by_side), (n, n));
+        // Two robots end to end on the floor, each turning on the spot the other way: the
+        // coupling is twisted about the vertical (by about 0.004 N·m: their wheels slip, so a
+        // pair holding 0.001 N·m gives way).
+        let p = RobotProfile::non_pilot();
+        let config = PhysicsConfig {
+            hold_moment_nm: 0.001,
+            hold_force_n: 1e6,
+            ..PhysicsConfig::default()
+        };
+        let poses = [Pose::new(0.0, 0.0, 0.0), Pose::new(0.05, 0.0, 0.0)];
+        let mut w = PhysicsWorld::new(&poses, &[p.clone(), p], config);
+        assert_eq!(w.couple_touching(), 1);
+        let spin = |m: f64| Pwm { left: -m, right: m };
+        run(&mut w, &[spin(-200.0), spin(200.0)], 0.5);
+        let twisted = w.break_tally();
+        assert_eq!((w.breaks(), twisted.moment, twisted.yaw), (1, 1, 1));
     }
 
     #[test]
