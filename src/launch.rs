@@ -12,6 +12,8 @@ use puzzle_transport::ice::IceConfig;
 use std::io::{Read, Write};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// The picture `run` draws unless told otherwise, in the system's temporary directory (not
@@ -280,9 +282,14 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
             a.transport.name()
         );
     }
+    // Told to stop (Ctrl-C reaches the whole process group, a `kill` only this process), `run`
+    // stops its children and cleans up as when the world ends by itself: ended by the signal
+    // instead, it left about a hundred of the swarm's shared-memory segments behind.
+    let stop = Arc::new(AtomicBool::new(false));
+    puzzle_bridge::stop_on_signal(Arc::clone(&stop)).map_err(Failure::from)?;
     let mut children = launch.start(&s, a, picture.as_ref())?;
     let processes = children.0.len();
-    let (report_text, world_status) = await_world(&mut children)?;
+    let (report_text, world_status) = await_world(&mut children, &stop)?;
     drop(children);
     // The world's summary has no stalls (the coordinator re-plans them): the coordinator's file.
     let stalls = std::fs::read_to_string(&launch.stalls_file)
@@ -290,15 +297,12 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .filter(serde_json::Value::is_array)
         .unwrap_or_else(|| serde_json::json!([]));
-    let _ = std::fs::remove_dir_all(&dir);
-    if a.transport == TransportKind::Iceoryx2 {
-        // The root directory and the swarm's shared-memory segments, including those of a
-        // process that had to be killed; left alone while someone else (an observer, a
-        // `puzzle status`) still has a node there.
-        let ice = IceConfig::for_swarm(&swarm);
-        if !ice.in_use().unwrap_or(true) {
-            let _ = ice.remove_all();
-        }
+    clean_up(a.transport, &swarm, &dir);
+    if stop.load(Ordering::SeqCst) {
+        return Err(Failure {
+            code: 130,
+            message: format!("interrupted: every process of swarm {swarm} was stopped"),
+        });
     }
     let no_report = || Failure {
         code: 1,
@@ -348,17 +352,54 @@ pub fn cmd_run(a: &RunOptions, out: &mut dyn Write, err: &mut dyn Write) -> Resu
     Ok(if report.summary.completed { 0 } else { 1 })
 }
 
-/// Waits for the world to end (its stdout carries the report), then gives the others a moment
-/// to stop by themselves (they do once the sequence is over).
-fn await_world(children: &mut Children) -> Result<(String, std::process::ExitStatus), Failure> {
-    let mut report_text = String::new();
-    if let Some(o) = children.0[0].1.stdout.as_mut() {
-        let _ = o.read_to_string(&mut report_text);
+/// Removes what the run's processes leave: the children's directory `dir` and, over iceoryx2,
+/// the root directory and the swarm's shared-memory segments, including those of a process
+/// that had to be killed; left alone while someone else (an observer, a `puzzle status`) still
+/// has a node there.
+fn clean_up(transport: TransportKind, swarm: &str, dir: &std::path::Path) {
+    let _ = std::fs::remove_dir_all(dir);
+    if transport == TransportKind::Iceoryx2 {
+        let ice = IceConfig::for_swarm(swarm);
+        if !ice.in_use().unwrap_or(true) {
+            let _ = ice.remove_all();
+        }
     }
-    let world_status = children.0[0].1.wait().map_err(|e| Failure {
-        code: 1,
-        message: format!("world: {e}"),
-    })?;
+}
+
+/// Waits for the world to end (its stdout carries the report), then gives the others a moment
+/// to stop by themselves (they do once the sequence is over). Once `stop` is set, every child
+/// is killed instead.
+fn await_world(
+    children: &mut Children,
+    stop: &AtomicBool,
+) -> Result<(String, std::process::ExitStatus), Failure> {
+    let reader = children.0[0].1.stdout.take().map(|mut o| {
+        std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = o.read_to_string(&mut text);
+            text
+        })
+    });
+    let world_status = loop {
+        if stop.load(Ordering::SeqCst) {
+            for (_, c) in &mut children.0 {
+                let _ = c.kill();
+            }
+        }
+        match children.0[0].1.try_wait() {
+            Ok(Some(status)) => break status,
+            Ok(None) => std::thread::sleep(Duration::from_millis(20)),
+            Err(e) => {
+                return Err(Failure {
+                    code: 1,
+                    message: format!("world: {e}"),
+                });
+            }
+        }
+    };
+    let report_text = reader
+        .map(|r| r.join().unwrap_or_default())
+        .unwrap_or_default();
     let deadline = Instant::now() + Duration::from_secs(5);
     for (_, c) in &mut children.0[1..] {
         while Instant::now() < deadline && matches!(c.try_wait(), Ok(None)) {

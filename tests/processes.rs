@@ -1,6 +1,8 @@
 //! The swarm as separate OS processes: `puzzle run` over iceoryx2 and over zenoh (loopback).
 
-use crate::util::{puzzle, puzzle_bounded, scenario_path, stderr, stdout};
+use crate::util::{
+    bounded_output, puzzle, puzzle_bounded, scenario_path, spawn_puzzle, stderr, stdout,
+};
 use puzzle_transport::ice::IceConfig;
 use serde_json::Value;
 use std::time::Duration;
@@ -61,6 +63,37 @@ fn check_run(transport: &str) {
 #[test]
 fn run_forms_mesh4_over_iceoryx2() {
     check_run("iceoryx2");
+}
+
+#[test]
+fn run_told_to_stop_stops_every_process_and_leaves_no_files() {
+    let child = spawn_puzzle(&["run", "--no-plot"]);
+    let pid = child.id();
+    let swarm = format!("run{pid}");
+    // Stopped once the swarm is up (its shared-memory root made, the robots on their way).
+    let root = IceConfig::for_swarm(&swarm).root;
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !root.exists() && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let sent = std::process::Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(sent.success());
+    let o = bounded_output(child, "puzzle run, stopped", LIMIT);
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(stderr(&o).contains("interrupted"), "{}", stderr(&o));
+    let leftovers = std::process::Command::new("pgrep")
+        .args(["-f", &format!("--swarm {swarm}")])
+        .output()
+        .expect("pgrep runs");
+    assert!(
+        String::from_utf8_lossy(&leftovers.stdout).trim().is_empty(),
+        "processes of {swarm} still running"
+    );
+    assert!(!root.exists(), "stale iceoryx2 files of {swarm}");
 }
 
 #[test]
