@@ -732,12 +732,7 @@ fn unstick_command(
     dir: f64,
 ) -> (f64, f64) {
     let steered = movers[0].pose;
-    // A lone robot's (or any unpushed leader's) own pose, exactly as given.
-    let leader = if state.pivot == 0.0 {
-        steered
-    } else {
-        steered.compose(&Pose::new(-state.pivot, 0.0, 0.0))
-    };
+    let leader = where_it_stands(&steered, state.pivot);
     let free = |sign: f64| {
         let (dx, dy) = (
             sign * UNSTICK_PROBE * steered.theta.cos(),
@@ -764,6 +759,16 @@ fn unstick_command(
     };
     // Along the travel direction: the caller multiplies by dir.
     (actual * dir * movers[0].profile.a_v, 0.0)
+}
+
+/// Where a leader stands whose law steers the point `pivot` ahead of it, posed at `steered`
+/// ([`DockState::pivot`]); a leader steered by its own centre, exactly `steered`.
+fn where_it_stands(steered: &Pose, pivot: f64) -> Pose {
+    if pivot == 0.0 {
+        *steered
+    } else {
+        steered.compose(&Pose::new(-pivot, 0.0, 0.0))
+    }
 }
 
 /// How far a stuck mover's way out must be free, metres ([`unstick_command`]).
@@ -902,7 +907,7 @@ fn leave_along_axis(
     // the whole way to the point: clear only for the guard's next instant, a pair drove 3 cm
     // toward a body it then had to back away from, and again, for ten minutes.
     let mut bodies = movers.to_vec();
-    bodies[0].pose = movers[0].pose.compose(&Pose::new(-pivot, 0.0, 0.0));
+    bodies[0].pose = where_it_stands(&movers[0].pose, pivot);
     let way = depth + 0.02;
     let ahead = way / (params.v_cruise * crate::avoid::GUARD_HORIZON);
     crate::avoid::Guard::new(&movers[0].pose, &bodies, obstacles)

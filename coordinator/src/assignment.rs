@@ -238,6 +238,9 @@ pub struct Placement {
     pub in_the_way: usize,
     /// Of those, the ones marked `fixed` (pilots).
     pub fixed_in_the_way: usize,
+    /// What the placement was chosen by, lower better: robots in the way, each fixed one as
+    /// [`FIXED_IN_THE_WAY`], and [`ROUND_IN_THE_WAY`] a round of the root slot's eccentricity.
+    pub score: f64,
 }
 
 /// The goal grows around its root, which stands still, so the root robot and its slot fix where
@@ -306,7 +309,7 @@ pub fn clear_placement(
             }
         }
     }
-    let (_, _, root_robot, root_slot, [in_the_way, fixed_in_the_way]) =
+    let (score, _, root_robot, root_slot, [in_the_way, fixed_in_the_way]) =
         best.unwrap_or((0.0, 0.0, 0, 0, [0, 0]));
     let frame = poses[root_robot].compose(&goal.poses[root_slot].inverse());
     Placement {
@@ -315,6 +318,7 @@ pub fn clear_placement(
         poses: goal.poses.iter().map(|p| frame.compose(p)).collect(),
         in_the_way,
         fixed_in_the_way,
+        score,
     }
 }
 
@@ -345,7 +349,7 @@ pub const PLACEMENT_MARGIN: [f64; 2] = [0.22, 0.08];
 /// kind where slots are reserved, from which the goal can be built — with every reserved pilot
 /// carried in a unit where possible, else at all. A non-pilot root with every pilot carried in
 /// is taken instead where it scores better by more than one more unit costs
-/// ([`CARRIED_ROOT_IN_THE_WAY`]), by the score [`clear_placement`] minimises: where every pilot
+/// ([`CARRIED_ROOT_IN_THE_WAY`]), by [`Placement::score`]: where every pilot
 /// root leaves another pilot standing in the goal's footprint (two pilots that start side by
 /// side in a crowd; a pilot in a lane would wall it in for good), and where the pilot roots
 /// lie far out on the goal (a 64-robot line whose pilot roots were its end slots grew 63
@@ -371,13 +375,8 @@ fn place_goal(
     if others.is_empty() {
         return first;
     }
-    let ecc = crate::order::eccentricity(goal, body);
-    let cost = |p: &Placement| {
-        (p.in_the_way + (FIXED_IN_THE_WAY - 1) * p.fixed_in_the_way) as f64
-            + ROUND_IN_THE_WAY * ecc[p.root_slot] as f64
-    };
     match place_from(goal, poses, body, options, &others) {
-        (p, true) if cost(&p) + CARRIED_ROOT_IN_THE_WAY < cost(&first) => p,
+        (p, true) if p.score + CARRIED_ROOT_IN_THE_WAY < first.score => p,
         _ => first,
     }
 }

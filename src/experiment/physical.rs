@@ -45,6 +45,7 @@ pub fn trial(
     let pwm = straight_pwm(&profiles);
     let (tick, fell) = drive(&mut world, &pwm, max_ticks(config, gap, sweep, PHYSICS_HZ));
     let far = 1;
+    let tally = world.break_tally();
     Some(Trial {
         crossed: (0..config.robots)
             .filter(|&k| world.standing_on(k) == Some(far))
@@ -52,9 +53,9 @@ pub fn trial(
         fell,
         stalls: 0,
         breaks: world.breaks(),
-        breaks_by_moment: Some(world.break_tally().moment),
-        breaks_by_yaw: Some(world.break_tally().yaw),
-        breaks_side_by_side: Some(world.break_tally().side_by_side),
+        breaks_by_moment: Some(tally.moment),
+        breaks_by_yaw: Some(tally.yaw),
+        breaks_side_by_side: Some(tally.side_by_side),
         time_s: tick as f64 / PHYSICS_HZ,
         ..Trial::start(config, gap, trial, seed)
     })
